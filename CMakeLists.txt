@@ -1,0 +1,34 @@
+cmake_minimum_required(VERSION 3.25)
+project(frametree VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(FRAMETREE_BUILD_TESTS "Build the test suite" ON)
+option(FRAMETREE_BUILD_BENCHMARKS "Build the benchmarks (bench/)" OFF)
+option(FRAMETREE_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
+option(FRAMETREE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(FRAMETREE_TSAN "Build with ThreadSanitizer (core tests only are expected to be clean)" OFF)
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(FrametreeOptions)
+
+find_package(absl REQUIRED)
+
+add_subdirectory(core)
+add_subdirectory(proto)
+add_subdirectory(server)
+add_subdirectory(client)
+
+if(FRAMETREE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(FRAMETREE_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# The one list of Debian 12 packages frametree needs, by purpose. Idempotent: installs only what
+# is missing, with apt-get (as root, or through sudo).
+#
+#   scripts/install-deps.sh [build] [test] [runtime] [bench] [container]
+#   (no argument = build + test)
+set -euo pipefail
+
+BUILD_PKGS=(
+  build-essential cmake ninja-build ccache pkg-config
+  libabsl-dev libprotobuf-dev protobuf-compiler libgrpc++-dev protobuf-compiler-grpc grpc-proto
+  libsqlite3-dev nlohmann-json3-dev
+)
+TEST_PKGS=(
+  libgtest-dev libgmock-dev clang-format python3 python3-grpcio python3-grpc-tools
+  python3-protobuf openssl
+)
+RUNTIME_PKGS=(
+  libgrpc++1.51 libgrpc29 libprotobuf32 libsqlite3-0 ca-certificates
+)
+BENCH_PKGS=(
+  libbenchmark-dev libeigen3-dev libtf2-dev valgrind
+)
+CONTAINER_PKGS=(
+  podman buildah fuse-overlayfs slirp4netns uidmap mmdebstrap runc
+)
+
+want=()
+sets=("$@")
+[ ${#sets[@]} -gt 0 ] || sets=(build test)
+for s in "${sets[@]}"; do
+  case "$s" in
+    build) want+=("${BUILD_PKGS[@]}") ;;
+    test) want+=("${TEST_PKGS[@]}") ;;
+    runtime) want+=("${RUNTIME_PKGS[@]}") ;;
+    bench) want+=("${BENCH_PKGS[@]}") ;;
+    container) want+=("${CONTAINER_PKGS[@]}") ;;
+    all) want+=("${BUILD_PKGS[@]}" "${TEST_PKGS[@]}" "${RUNTIME_PKGS[@]}" "${BENCH_PKGS[@]}" "${CONTAINER_PKGS[@]}") ;;
+    *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, bench, container, all)" >&2; exit 2 ;;
+  esac
+done
+
+# npm (for the Dockerfile linter) may come from Debian or from a Node.js the machine already has;
+# Debian's npm conflicts with a non-Debian nodejs, so ask for it only when no npm is on PATH.
+for s in "${sets[@]}"; do
+  if [[ "$s" == test || "$s" == all ]] && ! command -v npm >/dev/null 2>&1; then want+=(npm); fi
+done
+
+# The Dockerfile linter used by tests/lint, from npm's registry (not packaged by Debian), pinned.
+DOCKERFILE_UTILS_VERSION=0.16.3
+want_linter=0
+for s in "${sets[@]}"; do
+  [[ "$s" == test || "$s" == all ]] && want_linter=1
+done
+linter_ok() {
+  command -v dockerfile-utils >/dev/null 2>&1 &&
+    [[ "$(dockerfile-utils --version 2>/dev/null)" == *" version $DOCKERFILE_UTILS_VERSION "* ]]
+}
+
+missing=()
+for p in "${want[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q '^install ok installed$'; then
+    missing+=("$p")
+  fi
+done
+if [ ${#missing[@]} -eq 0 ] && { [ $want_linter -eq 0 ] || linter_ok; }; then exit 0; fi
+
+SUDO=()
+if [ "$(id -u)" -ne 0 ]; then
+  command -v sudo >/dev/null || { echo "install-deps.sh: need root or sudo to install: ${missing[*]}" >&2; exit 1; }
+  SUDO=(sudo)
+fi
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "install-deps.sh: installing ${missing[*]}" >&2
+  export DEBIAN_FRONTEND=noninteractive
+  "${SUDO[@]}" apt-get update -qq
+  "${SUDO[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+if [ $want_linter -eq 1 ] && ! linter_ok; then
+  echo "install-deps.sh: installing dockerfile-utils@$DOCKERFILE_UTILS_VERSION with npm" >&2
+  "${SUDO[@]}" npm install -g --no-fund --no-audit "dockerfile-utils@$DOCKERFILE_UTILS_VERSION"
+fi

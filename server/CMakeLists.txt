@@ -1,0 +1,20 @@
+find_package(gRPC CONFIG REQUIRED)
+
+# The service, its wire <-> core conversions and the server assembly; linked by the binary and
+# by the service tests.
+add_library(frametree_server_lib STATIC
+  log.cc
+  server.cc)
+add_library(frametree::server ALIAS frametree_server_lib)
+target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(frametree_server_lib PUBLIC
+  frametree::core frametree::proto
+  gRPC::grpc++ gRPC::grpc++_reflection
+  absl::status absl::statusor absl::strings absl::time absl::synchronization)
+frametree_target_options(frametree_server_lib)
+
+add_executable(frametree-server server_main.cc)
+target_link_libraries(frametree-server PRIVATE
+  frametree::server absl::flags absl::flags_parse absl::flags_usage)
+frametree_target_options(frametree-server)
+frametree_binary(frametree-server)

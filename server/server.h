@@ -1,0 +1,54 @@
+// frametree-server's assembly: options, the gRPC server with its services, start and a
+// graceful stop. main() (server_main.cc) owns flags and signals; tests build a Server directly.
+#ifndef FRAMETREE_SERVER_SERVER_H_
+#define FRAMETREE_SERVER_SERVER_H_
+
+#include <grpcpp/grpcpp.h>
+
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+
+namespace frametree::server {
+
+struct ServerOptions {
+  // "host:port" (IPv4, [IPv6] or a name) or "unix:/path/to/socket".
+  std::string listen_address = "127.0.0.1:50051";
+  // Largest request the server accepts (bigger: RESOURCE_EXHAUSTED).
+  int max_receive_message_bytes = 64 << 20;
+  // HTTP/2 keepalive pings on idle connections, so half-open peers of long watches go away.
+  absl::Duration keepalive_time = absl::Seconds(30);
+  absl::Duration keepalive_timeout = absl::Seconds(10);
+};
+
+// Checks an address the way the server will use it; returns INVALID_ARGUMENT naming the flag.
+absl::Status ValidateListenAddress(absl::string_view address);
+
+class Server {
+ public:
+  // Builds and starts the server; fails (UNAVAILABLE) if the address cannot be bound.
+  static absl::StatusOr<std::unique_ptr<Server>> Start(const ServerOptions& options);
+  ~Server();
+
+  // The port actually bound (useful with port 0); 0 for unix sockets.
+  int port() const { return port_; }
+  grpc::Server& grpc_server() { return *server_; }
+
+  // Marks health NOT_SERVING, then stops: in-flight calls get until `grace` to finish, then
+  // are cancelled. Idempotent.
+  void Shutdown(absl::Duration grace);
+  // Blocks until the server has shut down.
+  void Wait();
+
+ private:
+  Server() = default;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+  bool shut_down_ = false;
+};
+
+}  // namespace frametree::server
+
+#endif  // FRAMETREE_SERVER_SERVER_H_

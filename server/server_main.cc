@@ -1,0 +1,109 @@
+// frametree-server: the frame tree over gRPC.
+#include <pthread.h>
+#include <signal.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/flags/usage_config.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
+#include "server/log.h"
+#include "server/server.h"
+
+ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
+          "Address to serve on: HOST:PORT (IPv4, [IPv6], or a name) or unix:/path/to.sock. "
+          "Port 0 picks a free port (printed at start).");
+ABSL_FLAG(int, max_message_mb, 64,
+          "Largest request accepted, in MiB; bigger requests fail with RESOURCE_EXHAUSTED.");
+ABSL_FLAG(absl::Duration, shutdown_grace, absl::Seconds(5),
+          "On SIGTERM/SIGINT: how long in-flight calls and watches may run before they are "
+          "cancelled (keep below the container runtime's stop timeout, 10s by default).");
+ABSL_FLAG(absl::Duration, keepalive_time, absl::Seconds(30),
+          "Interval of HTTP/2 keepalive pings on idle connections.");
+ABSL_FLAG(absl::Duration, keepalive_timeout, absl::Seconds(10),
+          "A connection whose keepalive ping is not answered within this is closed.");
+
+namespace {
+
+using frametree::server::LogError;
+using frametree::server::LogInfo;
+
+int Run() {
+  frametree::server::ServerOptions options;
+  options.listen_address = absl::GetFlag(FLAGS_listen);
+  options.max_receive_message_bytes = absl::GetFlag(FLAGS_max_message_mb) << 20;
+  options.keepalive_time = absl::GetFlag(FLAGS_keepalive_time);
+  options.keepalive_timeout = absl::GetFlag(FLAGS_keepalive_timeout);
+  if (absl::GetFlag(FLAGS_max_message_mb) < 1 || absl::GetFlag(FLAGS_max_message_mb) > 1024) {
+    LogError("--max_message_mb must be within 1..1024, got ", absl::GetFlag(FLAGS_max_message_mb));
+    return 2;
+  }
+  if (absl::Status s = frametree::server::ValidateListenAddress(options.listen_address); !s.ok()) {
+    LogError(s.message());
+    return 2;
+  }
+
+  auto server = frametree::server::Server::Start(options);
+  if (!server.ok()) {
+    LogError(server.status().message());
+    return 1;
+  }
+  LogInfo("frametree-server listening on ", options.listen_address,
+          (*server)->port() != 0 ? absl::StrCat(" (port ", (*server)->port(), ")") : "");
+
+  // The signal thread: SIGTERM/SIGINT stop the server gracefully. Signals are blocked in every
+  // thread (see main), so only sigwait() sees them; Shutdown() is never called from a handler.
+  std::thread signals([&server] {
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGINT);
+    int sig = 0;
+    sigwait(&set, &sig);
+    LogInfo("received ", sig == SIGTERM ? "SIGTERM" : "SIGINT", ": shutting down (grace ",
+            absl::FormatDuration(absl::GetFlag(FLAGS_shutdown_grace)), ")");
+    (*server)->Shutdown(absl::GetFlag(FLAGS_shutdown_grace));
+  });
+  (*server)->Wait();
+  signals.join();
+  LogInfo("frametree-server stopped");
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // Block the stop signals before any gRPC thread exists, so every thread inherits the mask.
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+
+  // --help lists this program's own flags (abseil's default filter matches on the binary name).
+  absl::FlagsUsageConfig usage_config;
+  usage_config.contains_help_flags = [](absl::string_view file) {
+    return !absl::StrContains(file, "absl/");
+  };
+  usage_config.contains_helpshort_flags = usage_config.contains_help_flags;
+  absl::SetFlagsUsageConfig(usage_config);
+  absl::SetProgramUsageMessage(
+      "a shared tree of coordinate frames over gRPC.\n"
+      "Usage: frametree-server [--listen=127.0.0.1:50051] [flags]\n"
+      "Every flag can also come from the environment with --fromenv=NAME,... or "
+      "--tryfromenv=NAME,... (variable FLAGS_NAME).");
+  std::vector<char*> positional = absl::ParseCommandLine(argc, argv);
+  if (positional.size() > 1) {
+    std::fprintf(stderr, "frametree-server: unexpected argument '%s' (see --help)\n",
+                 positional[1]);
+    return 2;
+  }
+  return Run();
+}

@@ -1,0 +1,21 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Each level of tests lives in its own folder: core (math), tree (frame tree), conformance
+# (the test-vector runner), service (in-process server over a real channel), e2e (the real
+# binaries), interop (a Python grpcio client), lint (Dockerfile and formatting).
+foreach(dir core tree conformance service e2e interop lint)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
+
+# Formatting is part of the test suite: clang-format --dry-run -Werror over our C++ sources.
+find_program(FRAMETREE_CLANG_FORMAT NAMES clang-format clang-format-14)
+if(FRAMETREE_CLANG_FORMAT)
+  add_test(NAME format.clang_format
+    COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-format ${FRAMETREE_CLANG_FORMAT}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+else()
+  message(WARNING "clang-format not found: the format check is not registered")
+endif()

@@ -1,0 +1,84 @@
+"""Helpers for end-to-end tests: start the real frametree-server binary and run the CLI.
+
+Every process a test starts is tracked and ended by its own pid; nothing else is touched.
+Servers listen on loopback port 0 (the kernel picks a free port) or on a unix socket.
+"""
+
+import os
+import re
+import signal
+import subprocess
+import time
+
+BUILD_DIR = os.environ["FRAMETREE_BUILD_DIR"]
+SERVER = os.path.join(BUILD_DIR, "frametree-server")
+CLI = os.path.join(BUILD_DIR, "frametree")
+
+
+class ServerProcess:
+    """A frametree-server child process; use as a context manager."""
+
+    def __init__(self, *flags, listen="127.0.0.1:0", wait=True):
+        self.flags = list(flags)
+        self.listen = listen
+        self.proc = subprocess.Popen(
+            [SERVER, f"--listen={listen}", *self.flags],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        self.log = []
+        self.port = None
+        if wait:
+            self._wait_listening()
+
+    def _wait_listening(self, timeout=20.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            line = self.proc.stderr.readline()
+            if not line:
+                raise RuntimeError("server exited before listening: " + "".join(self.log))
+            self.log.append(line)
+            m = re.search(r"listening on (\S+)(?: \(port (\d+)\))?", line)
+            if m:
+                self.port = int(m.group(2)) if m.group(2) else None
+                return
+        raise RuntimeError("server did not report listening in time: " + "".join(self.log))
+
+    @property
+    def address(self):
+        if self.listen.startswith("unix:"):
+            return self.listen
+        host = self.listen.rsplit(":", 1)[0]
+        return f"{host}:{self.port}"
+
+    def stop(self, sig=signal.SIGTERM, timeout=15.0):
+        """Sends `sig` to the server and returns its exit code (killing it after `timeout`)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+                raise
+        rest = self.proc.stderr.read()
+        if rest:
+            self.log.append(rest)
+        return self.proc.returncode
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self.proc.stderr.close()
+
+
+def cli(*args, server=None, timeout=30.0):
+    """Runs the CLI; returns (exit code, stdout, stderr)."""
+    argv = [CLI]
+    if server is not None:
+        argv.append(f"--server={server}")
+    argv.extend(args)
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
+    return r.returncode, r.stdout, r.stderr
