@@ -3,8 +3,11 @@ find_package(gRPC CONFIG REQUIRED)
 # The service, its wire <-> core conversions and the server assembly; linked by the binary and
 # by the service tests.
 add_library(frametree_server_lib STATIC
+  convert.cc
+  errors.cc
   log.cc
-  server.cc)
+  server.cc
+  service.cc)
 add_library(frametree::server ALIAS frametree_server_lib)
 target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_server_lib PUBLIC

@@ -46,7 +46,9 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
 
   std::unique_ptr<Server> server(new Server());
+  server->service_ = std::make_unique<FrameTreeService>(options.tree, options.service);
   grpc::ServerBuilder builder;
+  builder.RegisterService(server->service_.get());
   // gRPC turns SO_REUSEPORT on by default: a second server on the same port would bind
   // silently and take half the connections. Refuse instead.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
@@ -74,6 +76,7 @@ void Server::Shutdown(absl::Duration grace) {
   if (shut_down_ || server_ == nullptr) return;
   shut_down_ = true;
   server_->GetHealthCheckService()->SetServingStatus(false);
+  service_->BeginShutdown();
   server_->Shutdown(std::chrono::system_clock::now() +
                     std::chrono::microseconds(absl::ToInt64Microseconds(grace)));
 }

@@ -10,6 +10,8 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "frametree/core/frame_tree.h"
+#include "server/service.h"
 
 namespace frametree::server {
 
@@ -21,6 +23,9 @@ struct ServerOptions {
   // HTTP/2 keepalive pings on idle connections, so half-open peers of long watches go away.
   absl::Duration keepalive_time = absl::Seconds(30);
   absl::Duration keepalive_timeout = absl::Seconds(10);
+  // The frame tree (history limits, retained revisions, clock) and the service's limits.
+  FrameTreeOptions tree;
+  ServiceOptions service;
 };
 
 // Checks an address the way the server will use it; returns INVALID_ARGUMENT naming the flag.
@@ -35,15 +40,17 @@ class Server {
   // The port actually bound (useful with port 0); 0 for unix sockets.
   int port() const { return port_; }
   grpc::Server& grpc_server() { return *server_; }
+  FrameTreeService& service() { return *service_; }
 
-  // Marks health NOT_SERVING, then stops: in-flight calls get until `grace` to finish, then
-  // are cancelled. Idempotent.
+  // Marks health NOT_SERVING, ends watch streams with UNAVAILABLE, then stops: in-flight
+  // calls get until `grace` to finish, then are cancelled. Idempotent.
   void Shutdown(absl::Duration grace);
   // Blocks until the server has shut down.
   void Wait();
 
  private:
   Server() = default;
+  std::unique_ptr<FrameTreeService> service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
   bool shut_down_ = false;

@@ -27,6 +27,23 @@ ABSL_FLAG(absl::Duration, shutdown_grace, absl::Seconds(5),
           "cancelled (keep below the container runtime's stop timeout, 10s by default).");
 ABSL_FLAG(absl::Duration, keepalive_time, absl::Seconds(30),
           "Interval of HTTP/2 keepalive pings on idle connections.");
+ABSL_FLAG(absl::Duration, history_window, absl::Seconds(10),
+          "Default history of a dynamic frame: samples older than this behind its newest stamp "
+          "are dropped (a frame may set its own).");
+ABSL_FLAG(int, max_samples, 1000,
+          "Default most samples kept per dynamic frame (a frame may set its own).");
+ABSL_FLAG(int, retained_revisions, 64,
+          "How many recent revisions stay readable with at_revision and resumable by WatchTree.");
+ABSL_FLAG(int, max_frames, 1000000,
+          "Most frames the tree may hold; a write beyond it fails with RESOURCE_EXHAUSTED.");
+ABSL_FLAG(int, max_batch, 10000,
+          "Most operations in one PutFrames/DeleteFrames batch, samples in one upsert, lookups "
+          "in one LookupBatch and terms in one Compose.");
+ABSL_FLAG(int, max_watchers, 1000,
+          "Most concurrent WatchTree + WatchTransform streams; more fail with RESOURCE_EXHAUSTED.");
+ABSL_FLAG(std::string, store, "memory",
+          "Where committed revisions are kept: 'memory' (lost on exit). The durable SQLite "
+          "store (--store=PATH) is not built yet: see README.md.");
 ABSL_FLAG(absl::Duration, keepalive_timeout, absl::Seconds(10),
           "A connection whose keepalive ping is not answered within this is closed.");
 
@@ -41,8 +58,38 @@ int Run() {
   options.max_receive_message_bytes = absl::GetFlag(FLAGS_max_message_mb) << 20;
   options.keepalive_time = absl::GetFlag(FLAGS_keepalive_time);
   options.keepalive_timeout = absl::GetFlag(FLAGS_keepalive_timeout);
-  if (absl::GetFlag(FLAGS_max_message_mb) < 1 || absl::GetFlag(FLAGS_max_message_mb) > 1024) {
-    LogError("--max_message_mb must be within 1..1024, got ", absl::GetFlag(FLAGS_max_message_mb));
+  options.tree.default_history.window_ns =
+      absl::ToInt64Nanoseconds(absl::GetFlag(FLAGS_history_window));
+  options.tree.default_history.max_samples = absl::GetFlag(FLAGS_max_samples);
+  options.tree.retained_revisions = absl::GetFlag(FLAGS_retained_revisions);
+  options.service.max_frames = absl::GetFlag(FLAGS_max_frames);
+  options.service.max_watchers = absl::GetFlag(FLAGS_max_watchers);
+  const int max_batch = absl::GetFlag(FLAGS_max_batch);
+  options.service.limits.max_batch_operations = max_batch;
+  options.service.limits.max_samples_per_frame_op = max_batch;
+  options.service.limits.max_lookups_per_batch = max_batch;
+  options.service.limits.max_compose_terms = max_batch;
+  struct IntRange {
+    const char* flag;
+    int64_t value, lo, hi;
+  };
+  for (const IntRange& r : {
+           IntRange{"--max_message_mb", absl::GetFlag(FLAGS_max_message_mb), 1, 1024},
+           IntRange{"--max_samples", absl::GetFlag(FLAGS_max_samples), 1, 1 << 24},
+           IntRange{"--retained_revisions", absl::GetFlag(FLAGS_retained_revisions), 1, 1 << 20},
+           IntRange{"--max_frames", absl::GetFlag(FLAGS_max_frames), 1, 1 << 30},
+           IntRange{"--max_batch", max_batch, 1, 1 << 24},
+           IntRange{"--max_watchers", absl::GetFlag(FLAGS_max_watchers), 0, 1 << 20},
+           IntRange{"--history_window (ns)", options.tree.default_history.window_ns, 1, INT64_MAX},
+       }) {
+    if (r.value < r.lo || r.value > r.hi) {
+      LogError(r.flag, " must be within ", r.lo, "..", r.hi, ", got ", r.value);
+      return 2;
+    }
+  }
+  if (absl::GetFlag(FLAGS_store) != "memory") {
+    LogError("--store=", absl::GetFlag(FLAGS_store),
+             ": only 'memory' is available in this build (the SQLite store is not built yet)");
     return 2;
   }
   if (absl::Status s = frametree::server::ValidateListenAddress(options.listen_address); !s.ok()) {

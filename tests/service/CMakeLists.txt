@@ -1,4 +1,6 @@
-add_executable(service_tests health_service_test.cc)
+add_executable(service_tests
+  health_service_test.cc
+  frametree_service_test.cc)
 target_link_libraries(service_tests PRIVATE frametree::server GTest::gtest_main)
 frametree_target_options(service_tests)
 gtest_discover_tests(service_tests TEST_PREFIX "service." DISCOVERY_TIMEOUT 60)

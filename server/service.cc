@@ -1,0 +1,738 @@
+#include "server/service.h"
+
+#include <grpcpp/alarm.h>
+
+#include <cmath>
+#include <optional>
+#include <set>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "frametree/core/frame_name.h"
+#include "frametree/core/packed_points.h"
+#include "frametree/core/status_macros.h"
+#include "server/errors.h"
+
+namespace frametree::server {
+
+// ----------------------------------------------------------------------------- watch hub
+
+// A live watch stream, woken after every commit.
+class Watcher {
+ public:
+  virtual ~Watcher() = default;
+  // A new revision may be available (called with the hub's lock held: never blocks).
+  virtual void Poke() = 0;
+  // Ends the stream with `status` (server shutdown).
+  virtual void Stop(const grpc::Status& status) = 0;
+};
+
+// The registry of live watch streams. Lock order: hub, then a watcher's own lock; a watcher
+// never calls into the hub while holding its own lock.
+class WatchHub {
+ public:
+  explicit WatchHub(int max_watchers) : max_watchers_(max_watchers) {}
+
+  absl::Status Add(Watcher* watcher) {
+    absl::MutexLock lock(&mu_);
+    if (shutting_down_) return absl::UnavailableError("server shutting down: no new watches");
+    if (static_cast<int>(watchers_.size()) >= max_watchers_) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "too many watch streams: the server's limit is ", max_watchers_, " (--max_watchers)"));
+    }
+    watchers_.insert(watcher);
+    return absl::OkStatus();
+  }
+  void Remove(Watcher* watcher) {
+    absl::MutexLock lock(&mu_);
+    watchers_.erase(watcher);
+  }
+  void NotifyAll() {
+    absl::MutexLock lock(&mu_);
+    for (Watcher* w : watchers_) w->Poke();
+  }
+  void ShutdownAll() {
+    absl::MutexLock lock(&mu_);
+    shutting_down_ = true;
+    for (Watcher* w : watchers_) {
+      w->Stop(grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                           "server shutting down; reconnect and resume from the last revision"));
+    }
+  }
+  int count() {
+    absl::MutexLock lock(&mu_);
+    return static_cast<int>(watchers_.size());
+  }
+
+ private:
+  absl::Mutex mu_;
+  std::set<Watcher*> watchers_ ABSL_GUARDED_BY(mu_);
+  bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
+  const int max_watchers_;
+};
+
+namespace {
+
+// The common state machine of a server-streaming watch: one write at a time, Finish exactly
+// once (deferred while a write is in flight), unregistered and deleted in OnDone.
+template <typename Event>
+class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher {
+ public:
+  StreamingWatcher(FrameTreeService* service, WatchHub* hub, Method method)
+      : service_(service), hub_(hub), method_(method) {}
+
+  void Poke() override {
+    absl::MutexLock lock(&mu_);
+    if (!done_ && !writing_) Next();
+  }
+  void Stop(const grpc::Status& status) override {
+    absl::MutexLock lock(&mu_);
+    FinishLocked(status);
+  }
+  void OnWriteDone(bool ok) override {
+    absl::MutexLock lock(&mu_);
+    writing_ = false;
+    if (finish_wanted_) {
+      FinishNow(*finish_wanted_);
+    } else if (!ok) {
+      FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "stream closed by the client"));
+    } else if (!done_) {
+      Next();
+    }
+  }
+  void OnCancel() override {
+    absl::MutexLock lock(&mu_);
+    FinishLocked(grpc::Status::CANCELLED);
+  }
+  void OnDone() override {
+    if (registered_) hub_->Remove(this);
+    service_->Count(method_, final_ok_);
+    if (ReadyToDelete()) delete this;
+  }
+
+ protected:
+  // Registers with the hub, or finishes with the hub's refusal. Call last in a constructor.
+  void Register() {
+    absl::Status status = hub_->Add(this);
+    if (!status.ok()) {
+      absl::MutexLock lock(&mu_);
+      FinishLocked(ToGrpcStatus(status));
+      return;
+    }
+    registered_ = true;
+    absl::MutexLock lock(&mu_);
+    if (!done_) Next();
+  }
+  // Finds the next event to send and writes it, or returns if there is none yet.
+  virtual void Next() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) = 0;
+  // Called once from OnDone: false if a pending callback (a timer) will delete the reactor.
+  virtual bool ReadyToDelete() { return true; }
+
+  void Write(const Event& event) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    event_ = event;
+    writing_ = true;
+    this->StartWrite(&event_);
+  }
+  void FinishLocked(const grpc::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (done_) return;
+    done_ = true;
+    if (writing_) {
+      finish_wanted_ = status;
+    } else {
+      FinishNow(status);
+    }
+  }
+
+  absl::Mutex mu_;
+  bool done_ ABSL_GUARDED_BY(mu_) = false;
+
+ private:
+  void FinishNow(const grpc::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    finish_wanted_.reset();
+    final_ok_ = status.ok() || status.error_code() == grpc::StatusCode::CANCELLED;
+    this->Finish(status);
+  }
+
+  FrameTreeService* const service_;
+  WatchHub* const hub_;
+  const Method method_;
+  bool registered_ = false;
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  std::optional<grpc::Status> finish_wanted_ ABSL_GUARDED_BY(mu_);
+  bool final_ok_ = true;
+  Event event_ ABSL_GUARDED_BY(mu_);
+};
+
+// Is `name` in the subtree of `root` in `snapshot`?
+bool InSubtree(const Snapshot& snapshot, absl::string_view name, absl::string_view root) {
+  std::string current(name);
+  for (int guard = 0; guard < 1 << 20; ++guard) {
+    if (current == root) return true;
+    absl::StatusOr<FrameRecord> record = snapshot.GetFrame(current, false);
+    if (!record.ok() || record->parent.empty()) return false;
+    current = record->parent;
+  }
+  return false;
+}
+
+class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
+ public:
+  TreeWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
+              const v1::WatchTreeRequest& request)
+      : StreamingWatcher(service, hub, Method::kWatchTree), tree_(tree), root_(request.root()) {
+    absl::Status status = Start(request);
+    if (!status.ok()) {
+      absl::MutexLock lock(&mu_);
+      FinishLocked(ToGrpcStatus(status));
+      return;
+    }
+    Register();
+  }
+
+ private:
+  absl::Status Start(const v1::WatchTreeRequest& request) {
+    if (!root_.empty()) FRAMETREE_RETURN_IF_ERROR(ValidateFrameName(root_, "root"));
+    if (request.start_after_revision() < 0) {
+      return InvalidField("start_after_revision", "", "must be >= 0 (0 = the current tree first)");
+    }
+    if (request.start_after_revision() == 0) {
+      // The current tree as one snapshot event, then every change after it.
+      std::shared_ptr<const Snapshot> snapshot = tree_->snapshot();
+      FRAMETREE_ASSIGN_OR_RETURN(std::vector<FrameRecord> frames,
+                                 snapshot->ListFrames(root_, true));
+      SortParentsFirst(frames);
+      first_.set_revision(snapshot->revision());
+      *first_.mutable_commit_time() = ToTimestamp(snapshot->commit_time_ns());
+      first_.set_snapshot(true);
+      for (const FrameRecord& frame : frames) {
+        v1::FrameChange* change = first_.add_changes();
+        change->set_kind(v1::FrameChange::KIND_CREATED);
+        ToProto(frame, change->mutable_frame());
+      }
+      has_first_ = true;
+      last_sent_ = snapshot->revision();
+      return absl::OkStatus();
+    }
+    last_sent_ = request.start_after_revision();
+    absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> events =
+        tree_->ChangesSince(last_sent_);
+    if (!events.ok()) return WithDetail(events.status(), RevisionDetail());
+    return absl::OkStatus();
+  }
+
+  v1::ErrorDetail RevisionDetail() const {
+    v1::ErrorDetail detail;
+    detail.set_revision(tree_->revision());
+    return detail;
+  }
+
+  void Next() override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (has_first_) {
+      has_first_ = false;
+      Write(first_);
+      first_.Clear();
+      return;
+    }
+    while (true) {
+      absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> events =
+          tree_->ChangesSince(last_sent_);
+      if (!events.ok()) {
+        FinishLocked(FellBehind());
+        return;
+      }
+      if (events->empty()) return;
+      for (const std::shared_ptr<const ChangeEvent>& event : *events) {
+        last_sent_ = event->revision;
+        v1::WatchTreeEvent out;
+        if (!Convert(*event, &out)) {
+          FinishLocked(FellBehind());
+          return;
+        }
+        if (root_.empty() || out.changes_size() > 0) {
+          Write(out);
+          return;
+        }
+      }
+    }
+  }
+
+  // The event as sent to this watcher (only frames under root_); false if the snapshots it
+  // needs were compacted meanwhile.
+  bool Convert(const ChangeEvent& event, v1::WatchTreeEvent* out) {
+    absl::StatusOr<std::shared_ptr<const Snapshot>> after = tree_->SnapshotAt(event.revision);
+    if (!after.ok()) return false;
+    ToProto(event, after->get(), out);
+    if (root_.empty()) return true;
+    absl::StatusOr<std::shared_ptr<const Snapshot>> before = tree_->SnapshotAt(event.revision - 1);
+    auto* changes = out->mutable_changes();
+    for (int i = changes->size() - 1; i >= 0; --i) {
+      const std::string& name = changes->Get(i).frame().name();
+      const bool inside =
+          InSubtree(**after, name, root_) || (before.ok() && InSubtree(**before, name, root_));
+      if (!inside) changes->DeleteSubrange(i, 1);
+    }
+    return true;
+  }
+
+  grpc::Status FellBehind() const {
+    return ToGrpcStatus(WithDetail(absl::ResourceExhaustedError(absl::StrCat(
+                                       "watch fell behind: revisions after ", last_sent_,
+                                       " are no longer retained (the server keeps the last ",
+                                       tree_->options().retained_revisions,
+                                       "); re-read with ListFrames and watch from its revision")),
+                                   RevisionDetail()));
+  }
+
+  FrameTree* const tree_;
+  const std::string root_;
+  int64_t last_sent_ ABSL_GUARDED_BY(mu_) = 0;
+  bool has_first_ ABSL_GUARDED_BY(mu_) = false;
+  v1::WatchTreeEvent first_ ABSL_GUARDED_BY(mu_);
+};
+
+class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> {
+ public:
+  TransformWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
+                   const v1::WatchTransformRequest& request)
+      : StreamingWatcher(service, hub, Method::kWatchTransform),
+        tree_(tree),
+        pair_(request.lookup().target_frame(), request.lookup().source_frame()) {
+    absl::Status status = Start(request);
+    if (!status.ok()) {
+      absl::MutexLock lock(&mu_);
+      FinishLocked(ToGrpcStatus(status));
+      return;
+    }
+    Register();
+  }
+
+ private:
+  absl::Status Start(const v1::WatchTransformRequest& request) {
+    if (!request.has_lookup()) return InvalidField("lookup", "", "required");
+    FRAMETREE_ASSIGN_OR_RETURN(spec_, FromProto(request.lookup(), "lookup"));
+    if (!spec_.fixed_frame.empty()) {
+      return InvalidField("lookup.fixed_frame", "", "time travel cannot be watched");
+    }
+    if (request.lookup().at_revision() != 0) {
+      return InvalidField("lookup.at_revision", "", "a watch follows the newest revision");
+    }
+    if (request.has_min_interval()) {
+      FRAMETREE_ASSIGN_OR_RETURN(TimeNs interval,
+                                 FromProto(request.min_interval(), "min_interval"));
+      min_interval_ = absl::Nanoseconds(interval);
+    }
+    deadband_angle_ = request.deadband_angle_rad();
+    deadband_distance_ = request.deadband_distance_m();
+    if (!std::isfinite(deadband_angle_) || deadband_angle_ < 0) {
+      return InvalidField("deadband_angle_rad", "", "must be finite and >= 0");
+    }
+    if (!std::isfinite(deadband_distance_) || deadband_distance_ < 0) {
+      return InvalidField("deadband_distance_m", "", "must be finite and >= 0");
+    }
+    return absl::OkStatus();
+  }
+
+  void Next() override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (alarm_pending_) return;
+    std::shared_ptr<const Snapshot> snapshot = tree_->snapshot();
+    if (snapshot->revision() == seen_revision_) return;
+    seen_revision_ = snapshot->revision();
+    if (!pair_.Changed(*snapshot)) return;
+    v1::WatchTransformEvent event;
+    absl::StatusOr<LookupResult> result = RunLookup(*snapshot, spec_);
+    if (result.ok()) {
+      if (last_sent_ && !last_error_ &&
+          last_sent_->RotationAngleTo(result->X_TS) <= deadband_angle_ &&
+          last_sent_->TranslationDistanceTo(result->X_TS) <= deadband_distance_ &&
+          (deadband_angle_ > 0 || deadband_distance_ > 0)) {
+        return;  // inside the deadband: nothing to tell
+      }
+      ToProto(*result, event.mutable_value());
+      last_sent_ = result->X_TS;
+      last_error_ = false;
+    } else {
+      *event.mutable_error() = DetailOf(result.status());
+      event.mutable_error()->set_revision(snapshot->revision());
+      last_error_ = true;
+    }
+    const absl::Time now = absl::Now();
+    if (min_interval_ > absl::ZeroDuration() && now < last_write_time_ + min_interval_) {
+      // Too soon: wait, then send the newest value (coalescing what came meanwhile).
+      seen_revision_ = -1;
+      pair_ = PairWatch(pair_.target(), pair_.source());
+      alarm_pending_ = true;
+      alarm_.Set(absl::ToChronoTime(last_write_time_ + min_interval_), [this](bool) {
+        bool remove = false;
+        {
+          absl::MutexLock lock(&mu_);
+          alarm_pending_ = false;
+          remove = on_done_called_;
+          if (!done_ && !remove) Next();
+        }
+        if (remove) delete this;  // OnDone ran while the timer was pending
+      });
+      return;
+    }
+    last_write_time_ = now;
+    Write(event);
+  }
+
+  bool ReadyToDelete() override {
+    absl::MutexLock lock(&mu_);
+    on_done_called_ = true;
+    if (alarm_pending_) alarm_.Cancel();  // its callback deletes this reactor
+    return !alarm_pending_;
+  }
+
+  FrameTree* const tree_;
+  LookupSpec spec_;
+  bool on_done_called_ ABSL_GUARDED_BY(mu_) = false;
+  PairWatch pair_ ABSL_GUARDED_BY(mu_);
+  int64_t seen_revision_ ABSL_GUARDED_BY(mu_) = -1;
+  std::optional<RigidTransform> last_sent_ ABSL_GUARDED_BY(mu_);
+  bool last_error_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Duration min_interval_ = absl::ZeroDuration();
+  double deadband_angle_ = 0;
+  double deadband_distance_ = 0;
+  absl::Time last_write_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  bool alarm_pending_ ABSL_GUARDED_BY(mu_) = false;
+  grpc::Alarm alarm_;
+};
+
+}  // namespace
+
+// ----------------------------------------------------------------------------- service
+
+FrameTreeService::FrameTreeService(FrameTreeOptions tree_options, ServiceOptions options)
+    : options_(options),
+      tree_(std::make_unique<FrameTree>(std::move(tree_options))),
+      hub_(std::make_unique<WatchHub>(options.max_watchers)),
+      start_time_(absl::Now()) {
+  if (options_.ttl_sweep_interval > absl::ZeroDuration()) {
+    sweeper_ = std::thread([this] {
+      while (!stop_sweeper_.WaitForNotificationWithTimeout(options_.ttl_sweep_interval)) {
+        SweepExpired();
+      }
+    });
+  }
+}
+
+FrameTreeService::~FrameTreeService() {
+  stop_sweeper_.Notify();
+  if (sweeper_.joinable()) sweeper_.join();
+}
+
+void FrameTreeService::BeginShutdown() { hub_->ShutdownAll(); }
+
+void FrameTreeService::Count(Method method, bool ok) {
+  calls_[static_cast<int>(method)].fetch_add(1, std::memory_order_relaxed);
+  if (!ok) errors_[static_cast<int>(method)].fetch_add(1, std::memory_order_relaxed);
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::Finish(grpc::CallbackServerContext* context,
+                                                   Method method, const absl::Status& status) {
+  Count(method, status.ok());
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(ToGrpcStatus(status));
+  return reactor;
+}
+
+absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTreeService::SnapshotFor(
+    int64_t revision) const {
+  if (revision < 0) return InvalidField("at_revision", "", "must be >= 0 (0 = the newest)");
+  if (revision == 0) return tree_->snapshot();
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = tree_->SnapshotAt(revision);
+  if (!snapshot.ok()) {
+    v1::ErrorDetail detail;
+    detail.set_field("at_revision");
+    detail.set_revision(tree_->revision());
+    return WithDetail(snapshot.status(), detail);
+  }
+  return snapshot;
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTreeService::Write(WriteBatch batch) {
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
+  {
+    absl::MutexLock lock(&write_mu_);
+    std::shared_ptr<const Snapshot> current = tree_->snapshot();
+    // The frame limit, checked exactly: writes are serialised here.
+    std::set<std::string_view> created;
+    for (const FrameOp& op : batch.ops) {
+      if (const auto* put = std::get_if<PutFrame>(&op);
+          put != nullptr && !current->Contains(put->name)) {
+        created.insert(put->name);
+      }
+    }
+    if (current->frame_count() + static_cast<int64_t>(created.size()) > options_.max_frames) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "the batch would bring the tree to ", current->frame_count() + created.size(),
+          " frames, more than the server's limit of ", options_.max_frames, " (--max_frames)"));
+    }
+    event = tree_->Commit(std::move(batch));
+    if (!event.ok()) {
+      v1::ErrorDetail detail;
+      detail.set_revision(current->revision());
+      return WithDetail(event.status(), detail);
+    }
+  }
+  hub_->NotifyAll();
+  return event;
+}
+
+void FrameTreeService::SweepExpired() {
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
+  {
+    absl::MutexLock lock(&write_mu_);
+    event = tree_->ExpireStale(tree_->options().clock ? tree_->options().clock()
+                                                      : absl::ToUnixNanos(absl::Now()));
+  }
+  if (event.ok() && *event != nullptr) hub_->NotifyAll();
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::PutFrames(grpc::CallbackServerContext* context,
+                                                      const v1::PutFramesRequest* request,
+                                                      v1::PutFramesResponse* response) {
+  absl::StatusOr<WriteBatch> batch = FromProto(*request, options_.limits);
+  if (!batch.ok()) return Finish(context, Method::kPutFrames, batch.status());
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = Write(*std::move(batch));
+  if (!event.ok()) return Finish(context, Method::kPutFrames, event.status());
+  response->set_revision((*event)->revision);
+  *response->mutable_commit_time() = ToTimestamp((*event)->commit_time_ns);
+  return Finish(context, Method::kPutFrames, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::DeleteFrames(grpc::CallbackServerContext* context,
+                                                         const v1::DeleteFramesRequest* request,
+                                                         v1::DeleteFramesResponse* response) {
+  absl::StatusOr<WriteBatch> batch = FromProto(*request, options_.limits);
+  if (!batch.ok()) return Finish(context, Method::kDeleteFrames, batch.status());
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = Write(*std::move(batch));
+  if (!event.ok()) return Finish(context, Method::kDeleteFrames, event.status());
+  response->set_revision((*event)->revision);
+  for (const FrameChange& change : (*event)->changes) {
+    if (change.kind == ChangeKind::kDeleted) response->add_deleted(change.frame);
+  }
+  return Finish(context, Method::kDeleteFrames, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerContext* context,
+                                                       const v1::ListFramesRequest* request,
+                                                       v1::ListFramesResponse* response) {
+  if (!request->root().empty()) {
+    if (absl::Status s = ValidateFrameName(request->root(), "root"); !s.ok()) {
+      return Finish(context, Method::kListFrames, s);
+    }
+  }
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
+  if (!snapshot.ok()) return Finish(context, Method::kListFrames, snapshot.status());
+  absl::StatusOr<std::vector<FrameRecord>> frames = (*snapshot)->ListFrames(request->root(), true);
+  if (!frames.ok()) return Finish(context, Method::kListFrames, frames.status());
+  SortParentsFirst(*frames);
+  response->set_revision((*snapshot)->revision());
+  for (const FrameRecord& frame : *frames) ToProto(frame, response->add_frames());
+  return Finish(context, Method::kListFrames, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext* context,
+                                                     const v1::GetFrameRequest* request,
+                                                     v1::GetFrameResponse* response) {
+  if (absl::Status s = ValidateFrameName(request->name(), "name"); !s.ok()) {
+    return Finish(context, Method::kGetFrame, s);
+  }
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
+  if (!snapshot.ok()) return Finish(context, Method::kGetFrame, snapshot.status());
+  absl::StatusOr<FrameRecord> frame = (*snapshot)->GetFrame(request->name(), true);
+  if (!frame.ok()) return Finish(context, Method::kGetFrame, frame.status());
+  response->set_revision((*snapshot)->revision());
+  ToProto(*frame, response->mutable_frame());
+  return Finish(context, Method::kGetFrame, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::Lookup(grpc::CallbackServerContext* context,
+                                                   const v1::LookupRequest* request,
+                                                   v1::LookupResponse* response) {
+  absl::StatusOr<LookupSpec> spec = FromProto(*request, "");
+  if (!spec.ok()) return Finish(context, Method::kLookup, spec.status());
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
+  if (!snapshot.ok()) return Finish(context, Method::kLookup, snapshot.status());
+  absl::StatusOr<LookupResult> result = RunLookup(**snapshot, *spec);
+  if (!result.ok()) return Finish(context, Method::kLookup, result.status());
+  ToProto(*result, response);
+  return Finish(context, Method::kLookup, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerContext* context,
+                                                        const v1::LookupBatchRequest* request,
+                                                        v1::LookupBatchResponse* response) {
+  if (request->lookups_size() > options_.limits.max_lookups_per_batch) {
+    return Finish(context, Method::kLookupBatch,
+                  absl::ResourceExhaustedError(absl::StrCat(
+                      "lookups: ", request->lookups_size(), " entries, more than the limit of ",
+                      options_.limits.max_lookups_per_batch)));
+  }
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
+  if (!snapshot.ok()) return Finish(context, Method::kLookupBatch, snapshot.status());
+  response->set_revision((*snapshot)->revision());
+  response->mutable_results()->Reserve(request->lookups_size());
+  for (int i = 0; i < request->lookups_size(); ++i) {
+    v1::LookupResult* out = response->add_results();
+    absl::StatusOr<LookupSpec> spec =
+        FromProto(request->lookups(i), absl::StrCat("lookups[", i, "]"));
+    absl::StatusOr<LookupResult> result =
+        spec.ok() ? RunLookup(**snapshot, *spec) : absl::StatusOr<LookupResult>(spec.status());
+    if (result.ok()) {
+      ToProto(*result, out->mutable_response());
+    } else {
+      *out->mutable_error() = DetailOf(result.status());
+    }
+  }
+  return Finish(context, Method::kLookupBatch, absl::OkStatus());
+}
+
+absl::StatusOr<RigidTransform> FrameTreeService::EvaluateTerm(const Snapshot& snapshot,
+                                                              const v1::ComposeTerm& term,
+                                                              absl::string_view field) const {
+  RigidTransform X = RigidTransform::Identity();
+  switch (term.term_case()) {
+    case v1::ComposeTerm::kTransform: {
+      FRAMETREE_ASSIGN_OR_RETURN(X, FromProto(term.transform(), absl::StrCat(field, ".transform")));
+      break;
+    }
+    case v1::ComposeTerm::kLookup: {
+      FRAMETREE_ASSIGN_OR_RETURN(LookupSpec spec,
+                                 FromProto(term.lookup(), absl::StrCat(field, ".lookup")));
+      FRAMETREE_ASSIGN_OR_RETURN(LookupResult result, RunLookup(snapshot, spec));
+      X = result.X_TS;
+      break;
+    }
+    case v1::ComposeTerm::TERM_NOT_SET:
+      return InvalidField(field, "", "unset: give transform or lookup");
+  }
+  return term.invert() ? X.Inverse() : X;
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::Compose(grpc::CallbackServerContext* context,
+                                                    const v1::ComposeRequest* request,
+                                                    v1::ComposeResponse* response) {
+  if (request->terms_size() == 0) {
+    return Finish(context, Method::kCompose,
+                  InvalidField("terms", "", "empty: nothing to compose"));
+  }
+  if (request->terms_size() > options_.limits.max_compose_terms) {
+    return Finish(context, Method::kCompose,
+                  absl::ResourceExhaustedError(absl::StrCat("terms: ", request->terms_size(),
+                                                            " entries, more than the limit of ",
+                                                            options_.limits.max_compose_terms)));
+  }
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
+  if (!snapshot.ok()) return Finish(context, Method::kCompose, snapshot.status());
+  RigidTransform X = RigidTransform::Identity();
+  for (int i = 0; i < request->terms_size(); ++i) {
+    absl::StatusOr<RigidTransform> term =
+        EvaluateTerm(**snapshot, request->terms(i), absl::StrCat("terms[", i, "]"));
+    if (!term.ok()) return Finish(context, Method::kCompose, term.status());
+    X = X * *term;
+  }
+  ToProto(X.Normalized(), response->mutable_transform());
+  response->set_revision((*snapshot)->revision());
+  return Finish(context, Method::kCompose, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* context,
+                                                  const v1::ApplyRequest* request,
+                                                  v1::ApplyResponse* response) {
+  auto fail = [&](const absl::Status& s) { return Finish(context, Method::kApply, s); };
+  if (!request->has_transform()) return fail(InvalidField("transform", "", "required"));
+  if (request->points_size() % 3 != 0) {
+    return fail(InvalidField(
+        "points", "",
+        absl::StrCat("packed x,y,z triples expected, got ", request->points_size(), " numbers")));
+  }
+  if (request->vectors_size() % 3 != 0) {
+    return fail(InvalidField(
+        "vectors", "",
+        absl::StrCat("packed x,y,z triples expected, got ", request->vectors_size(), " numbers")));
+  }
+  for (int i = 0; i < request->points_size(); ++i) {
+    if (!std::isfinite(request->points(i))) {
+      return fail(InvalidField(absl::StrCat("points[", i, "]"), "", "not finite"));
+    }
+  }
+  for (int i = 0; i < request->vectors_size(); ++i) {
+    if (!std::isfinite(request->vectors(i))) {
+      return fail(InvalidField(absl::StrCat("vectors[", i, "]"), "", "not finite"));
+    }
+  }
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
+  if (!snapshot.ok()) return fail(snapshot.status());
+  absl::StatusOr<RigidTransform> X_AB = EvaluateTerm(**snapshot, request->transform(), "transform");
+  if (!X_AB.ok()) return fail(X_AB.status());
+  std::vector<RigidTransform> poses;
+  poses.reserve(request->poses_size());
+  for (int i = 0; i < request->poses_size(); ++i) {
+    absl::StatusOr<RigidTransform> X_BC =
+        FromProto(request->poses(i), absl::StrCat("poses[", i, "]"));
+    if (!X_BC.ok()) return fail(X_BC.status());
+    poses.push_back(*X_BC);
+  }
+  response->mutable_points()->Resize(request->points_size(), 0.0);
+  TransformPackedPoints(
+      *X_AB, absl::MakeConstSpan(request->points().data(), request->points_size()),
+      absl::MakeSpan(response->mutable_points()->mutable_data(), response->points_size()));
+  response->mutable_vectors()->Resize(request->vectors_size(), 0.0);
+  RotatePackedVectors(
+      *X_AB, absl::MakeConstSpan(request->vectors().data(), request->vectors_size()),
+      absl::MakeSpan(response->mutable_vectors()->mutable_data(), response->vectors_size()));
+  for (const RigidTransform& X_BC : poses) ToProto(*X_AB * X_BC, response->add_poses());
+  ToProto(*X_AB, response->mutable_transform());
+  response->set_revision((*snapshot)->revision());
+  return fail(absl::OkStatus());
+}
+
+grpc::ServerWriteReactor<v1::WatchTreeEvent>* FrameTreeService::WatchTree(
+    grpc::CallbackServerContext* /*context*/, const v1::WatchTreeRequest* request) {
+  return new TreeWatcher(this, tree_.get(), hub_.get(), *request);
+}
+
+grpc::ServerWriteReactor<v1::WatchTransformEvent>* FrameTreeService::WatchTransform(
+    grpc::CallbackServerContext* /*context*/, const v1::WatchTransformRequest* request) {
+  return new TransformWatcher(this, tree_.get(), hub_.get(), *request);
+}
+
+grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext* context,
+                                                     const v1::GetStatsRequest* /*request*/,
+                                                     v1::GetStatsResponse* response) {
+  std::shared_ptr<const Snapshot> snapshot = tree_->snapshot();
+  response->set_revision(snapshot->revision());
+  response->set_frames(snapshot->frame_count());
+  int64_t samples = 0;
+  if (absl::StatusOr<std::vector<FrameRecord>> frames = snapshot->ListFrames("", true);
+      frames.ok()) {
+    for (const FrameRecord& frame : *frames) samples += static_cast<int64_t>(frame.samples.size());
+  }
+  response->set_samples(samples);
+  response->set_oldest_retained_revision(tree_->oldest_retained_revision());
+  response->set_retained_revisions(snapshot->revision() - tree_->oldest_retained_revision() + 1);
+  response->set_watchers(hub_->count());
+  *response->mutable_start_time() = ToTimestamp(absl::ToUnixNanos(start_time_));
+  static constexpr const char* kNames[] = {"PutFrames", "DeleteFrames",   "ListFrames", "GetFrame",
+                                           "Lookup",    "LookupBatch",    "Compose",    "Apply",
+                                           "WatchTree", "WatchTransform", "GetStats"};
+  static_assert(std::size(kNames) == static_cast<size_t>(Method::kCount));
+  // This call counts itself, so a client sees at least one GetStats call.
+  Count(Method::kGetStats, true);
+  for (int i = 0; i < static_cast<int>(Method::kCount); ++i) {
+    v1::MethodStats* m = response->add_methods();
+    m->set_method(kNames[i]);
+    m->set_calls(calls_[i].load(std::memory_order_relaxed));
+    m->set_errors(errors_[i].load(std::memory_order_relaxed));
+  }
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(grpc::Status::OK);
+  return reactor;
+}
+
+}  // namespace frametree::server

@@ -1,0 +1,128 @@
+// The frametree.v1.FrameTree service: thin handlers over the core's FrameTree (callback API).
+// Each handler converts the request (server/convert.h), calls the core, converts the answer.
+// Writes are serialised through one write path; watches pull committed events from the core's
+// change feed, so a slow stream holds no buffer of its own: one that falls behind the retained
+// revisions is ended with RESOURCE_EXHAUSTED.
+#ifndef FRAMETREE_SERVER_SERVICE_H_
+#define FRAMETREE_SERVER_SERVICE_H_
+
+#include <grpcpp/grpcpp.h>
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <set>
+#include <string>
+#include <thread>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
+#include "absl/time/time.h"
+#include "frametree/core/frame_tree.h"
+#include "frametree/v1/frametree.grpc.pb.h"
+#include "server/convert.h"
+
+namespace frametree::server {
+
+struct ServiceOptions {
+  RequestLimits limits;
+  // Most frames the tree may hold; a batch that would exceed it fails with RESOURCE_EXHAUSTED.
+  int max_frames = 1'000'000;
+  // Most concurrent WatchTree + WatchTransform streams; more fail with RESOURCE_EXHAUSTED.
+  int max_watchers = 1'000;
+  // How often frames whose time-to-live ran out are deleted (0: never, for tests).
+  absl::Duration ttl_sweep_interval = absl::Milliseconds(100);
+};
+
+// The RPC methods, for per-method statistics.
+enum class Method : int {
+  kPutFrames,
+  kDeleteFrames,
+  kListFrames,
+  kGetFrame,
+  kLookup,
+  kLookupBatch,
+  kCompose,
+  kApply,
+  kWatchTree,
+  kWatchTransform,
+  kGetStats,
+  kCount,
+};
+
+class WatchHub;
+
+class FrameTreeService final : public v1::FrameTree::CallbackService {
+ public:
+  FrameTreeService(FrameTreeOptions tree_options, ServiceOptions options);
+  ~FrameTreeService() override;
+
+  // Ends every watch stream with UNAVAILABLE ("server shutting down") and refuses new ones.
+  void BeginShutdown();
+
+  FrameTree& tree() { return *tree_; }
+
+  grpc::ServerUnaryReactor* PutFrames(grpc::CallbackServerContext* context,
+                                      const v1::PutFramesRequest* request,
+                                      v1::PutFramesResponse* response) override;
+  grpc::ServerUnaryReactor* DeleteFrames(grpc::CallbackServerContext* context,
+                                         const v1::DeleteFramesRequest* request,
+                                         v1::DeleteFramesResponse* response) override;
+  grpc::ServerUnaryReactor* ListFrames(grpc::CallbackServerContext* context,
+                                       const v1::ListFramesRequest* request,
+                                       v1::ListFramesResponse* response) override;
+  grpc::ServerUnaryReactor* GetFrame(grpc::CallbackServerContext* context,
+                                     const v1::GetFrameRequest* request,
+                                     v1::GetFrameResponse* response) override;
+  grpc::ServerUnaryReactor* Lookup(grpc::CallbackServerContext* context,
+                                   const v1::LookupRequest* request,
+                                   v1::LookupResponse* response) override;
+  grpc::ServerUnaryReactor* LookupBatch(grpc::CallbackServerContext* context,
+                                        const v1::LookupBatchRequest* request,
+                                        v1::LookupBatchResponse* response) override;
+  grpc::ServerUnaryReactor* Compose(grpc::CallbackServerContext* context,
+                                    const v1::ComposeRequest* request,
+                                    v1::ComposeResponse* response) override;
+  grpc::ServerUnaryReactor* Apply(grpc::CallbackServerContext* context,
+                                  const v1::ApplyRequest* request,
+                                  v1::ApplyResponse* response) override;
+  grpc::ServerWriteReactor<v1::WatchTreeEvent>* WatchTree(
+      grpc::CallbackServerContext* context, const v1::WatchTreeRequest* request) override;
+  grpc::ServerWriteReactor<v1::WatchTransformEvent>* WatchTransform(
+      grpc::CallbackServerContext* context, const v1::WatchTransformRequest* request) override;
+  grpc::ServerUnaryReactor* GetStats(grpc::CallbackServerContext* context,
+                                     const v1::GetStatsRequest* request,
+                                     v1::GetStatsResponse* response) override;
+
+  // Counts a finished call of `method` (errors when !ok).
+  void Count(Method method, bool ok);
+
+ private:
+  grpc::ServerUnaryReactor* Finish(grpc::CallbackServerContext* context, Method method,
+                                   const absl::Status& status);
+  // The snapshot at `revision` (0: the newest).
+  absl::StatusOr<std::shared_ptr<const Snapshot>> SnapshotFor(int64_t revision) const;
+  // Validates limits, commits, and wakes the watchers. Serialised.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Write(WriteBatch batch);
+  // X for a Compose/Apply term.
+  absl::StatusOr<RigidTransform> EvaluateTerm(const Snapshot& snapshot, const v1::ComposeTerm& term,
+                                              absl::string_view field) const;
+  void SweepExpired();
+
+  ServiceOptions options_;
+  std::unique_ptr<FrameTree> tree_;
+  std::unique_ptr<WatchHub> hub_;
+  absl::Mutex write_mu_;
+  absl::Time start_time_;
+  std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> calls_{};
+  std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> errors_{};
+  absl::Notification stop_sweeper_;
+  std::thread sweeper_;
+};
+
+}  // namespace frametree::server
+
+#endif  // FRAMETREE_SERVER_SERVICE_H_
