@@ -10,3 +10,4 @@ function(frametree_e2e_test name script)
 endfunction()
 
 frametree_e2e_test(server_lifecycle server_lifecycle_test)
+frametree_e2e_test(shutdown shutdown_test)

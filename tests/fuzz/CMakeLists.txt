@@ -1,0 +1,10 @@
+# libFuzzer targets (clang only): configure with
+#   CXX=clang++ cmake -B build-fuzz -DFRAMETREE_BUILD_FUZZERS=ON ...   (scripts/fuzz does this)
+if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "FRAMETREE_BUILD_FUZZERS needs clang (CXX=clang++)")
+endif()
+add_executable(request_fuzzer request_fuzzer.cc)
+target_compile_options(request_fuzzer PRIVATE -fsanitize=fuzzer,address,undefined)
+target_link_options(request_fuzzer PRIVATE -fsanitize=fuzzer,address,undefined)
+target_link_libraries(request_fuzzer PRIVATE frametree::server)
+frametree_target_options(request_fuzzer)

@@ -1,0 +1,71 @@
+"""Python stubs for frametree.v1, generated at import time from the repo's .proto files with
+grpc_tools.protoc (Debian's python3-grpc-tools), into a temporary directory."""
+
+import atexit
+import os
+import shutil
+import sys
+import tempfile
+
+from grpc_tools import protoc
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PROTO_DIR = os.path.join(HERE, "..", "..", "proto")
+HEALTH_DIR = "/usr/share/grpc-proto"
+
+
+def _generate():
+    out = tempfile.mkdtemp(prefix="frametree-py-")
+    atexit.register(shutil.rmtree, out, True)
+    # grpc_tools bundles the well-known types (timestamp, duration, wrappers, any).
+    import grpc_tools
+    wkt = os.path.join(os.path.dirname(grpc_tools.__file__), "_proto")
+    includes = [PROTO_DIR, HEALTH_DIR]
+    if os.path.isdir(wkt):
+        includes.append(wkt)
+    else:
+        includes.append("/usr/include")
+    args = ["grpc_tools.protoc"] + [f"-I{d}" for d in includes] + [
+        f"--python_out={out}", f"--grpc_python_out={out}",
+        "frametree/v1/frametree.proto", "google/rpc/status.proto"]
+    if protoc.main(args) != 0:
+        raise RuntimeError("grpc_tools.protoc failed on the repo's protos")
+    sys.path.insert(0, out)
+    return out
+
+
+OUT_DIR = _generate()
+
+from frametree.v1 import frametree_pb2 as pb  # noqa: E402,F401
+from frametree.v1 import frametree_pb2_grpc as pb_grpc  # noqa: E402,F401
+from google.rpc import status_pb2  # noqa: E402,F401
+
+
+def error_detail(rpc_error):
+    """The frametree.v1.ErrorDetail inside the google.rpc.Status trailer of an RpcError."""
+    for key, value in rpc_error.trailing_metadata() or ():
+        if key == "grpc-status-details-bin":
+            status = status_pb2.Status.FromString(value)
+            detail = pb.ErrorDetail()
+            if status.details and status.details[0].Unpack(detail):
+                return detail
+    return None
+
+
+def timestamp(ns):
+    """int64 nanoseconds -> Timestamp (floor seconds, 0 <= nanos < 1e9)."""
+    t = pb.google_dot_protobuf_dot_timestamp__pb2.Timestamp()
+    t.seconds, t.nanos = divmod(ns, 1_000_000_000)
+    return t
+
+
+def timestamp_ns(t):
+    return t.seconds * 1_000_000_000 + t.nanos
+
+
+def pose(q_xyzw, t_xyz):
+    """A TransformInput from scipy-order [x, y, z, w] and a translation."""
+    x, y, z, w = q_xyzw
+    return pb.TransformInput(rotation_translation=pb.RotationTranslation(
+        rotation=pb.Quaternion(w=w, x=x, y=y, z=z),
+        translation=pb.Vector3(x=t_xyz[0], y=t_xyz[1], z=t_xyz[2])))
