@@ -21,6 +21,7 @@ include(FrametreeOptions)
 find_package(absl REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(store)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)

@@ -2,24 +2,27 @@
 # The one list of Debian 12 packages frametree needs, by purpose. Idempotent: installs only what
 # is missing, with apt-get (as root, or through sudo).
 #
-#   scripts/install-deps.sh [build] [test] [runtime] [bench] [container]
+#   scripts/install-deps.sh [build] [test] [runtime] [bench] [container] [fuzz] [all]
 #   (no argument = build + test)
 set -euo pipefail
 
 BUILD_PKGS=(
   build-essential cmake ninja-build ccache pkg-config
   libabsl-dev libprotobuf-dev protobuf-compiler libgrpc++-dev protobuf-compiler-grpc grpc-proto
-  libsqlite3-dev nlohmann-json3-dev
+  libsqlite3-dev nlohmann-json3-dev libyaml-cpp-dev
 )
 TEST_PKGS=(
   libgtest-dev libgmock-dev clang-format python3 python3-grpcio python3-grpc-tools
   python3-protobuf openssl
 )
 RUNTIME_PKGS=(
-  libgrpc++1.51 libgrpc29 libprotobuf32 libsqlite3-0 ca-certificates
+  libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libsqlite3-0 ca-certificates
 )
 BENCH_PKGS=(
   libbenchmark-dev libeigen3-dev libtf2-dev valgrind
+)
+FUZZ_PKGS=(
+  clang libclang-rt-14-dev
 )
 CONTAINER_PKGS=(
   podman buildah fuse-overlayfs slirp4netns uidmap mmdebstrap runc
@@ -35,8 +38,9 @@ for s in "${sets[@]}"; do
     runtime) want+=("${RUNTIME_PKGS[@]}") ;;
     bench) want+=("${BENCH_PKGS[@]}") ;;
     container) want+=("${CONTAINER_PKGS[@]}") ;;
+    fuzz) want+=("${FUZZ_PKGS[@]}") ;;
     all) want+=("${BUILD_PKGS[@]}" "${TEST_PKGS[@]}" "${RUNTIME_PKGS[@]}" "${BENCH_PKGS[@]}" "${CONTAINER_PKGS[@]}") ;;
-    *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, bench, container, all)" >&2; exit 2 ;;
+    *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, bench, container, fuzz, all)" >&2; exit 2 ;;
   esac
 done
 

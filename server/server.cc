@@ -45,8 +45,13 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
 
+  absl::StatusOr<std::unique_ptr<store::Store>> store = store::OpenStore(options.store);
+  if (!store.ok()) return store.status();
+  absl::StatusOr<std::unique_ptr<FrameTreeService>> service =
+      FrameTreeService::Create(options.tree, options.service, *std::move(store));
+  if (!service.ok()) return service.status();
   std::unique_ptr<Server> server(new Server());
-  server->service_ = std::make_unique<FrameTreeService>(options.tree, options.service);
+  server->service_ = *std::move(service);
   grpc::ServerBuilder builder;
   builder.RegisterService(server->service_.get());
   // gRPC turns SO_REUSEPORT on by default: a second server on the same port would bind
@@ -79,6 +84,7 @@ void Server::Shutdown(absl::Duration grace) {
   service_->BeginShutdown();
   server_->Shutdown(std::chrono::system_clock::now() +
                     std::chrono::microseconds(absl::ToInt64Microseconds(grace)));
+  service_->FlushWrites();
 }
 
 void Server::Wait() {

@@ -23,6 +23,8 @@ struct ServerOptions {
   // HTTP/2 keepalive pings on idle connections, so half-open peers of long watches go away.
   absl::Duration keepalive_time = absl::Seconds(30);
   absl::Duration keepalive_timeout = absl::Seconds(10);
+  // Where revisions are kept: "memory", or the path of the SQLite store file.
+  std::string store = "memory";
   // The frame tree (history limits, retained revisions, clock) and the service's limits.
   FrameTreeOptions tree;
   ServiceOptions service;
@@ -33,7 +35,9 @@ absl::Status ValidateListenAddress(absl::string_view address);
 
 class Server {
  public:
-  // Builds and starts the server; fails (UNAVAILABLE) if the address cannot be bound.
+  // Opens the store, loads its last revision, builds and starts the server. Fails if the
+  // store is unusable (FAILED_PRECONDITION, UNAVAILABLE, DATA_LOSS) or the address cannot be
+  // bound (UNAVAILABLE).
   static absl::StatusOr<std::unique_ptr<Server>> Start(const ServerOptions& options);
   ~Server();
 
@@ -43,7 +47,8 @@ class Server {
   FrameTreeService& service() { return *service_; }
 
   // Marks health NOT_SERVING, ends watch streams with UNAVAILABLE, then stops: in-flight
-  // calls get until `grace` to finish, then are cancelled. Idempotent.
+  // calls get until `grace` to finish, then are cancelled; every write accepted by then is
+  // answered and durable before this returns. Idempotent.
   void Shutdown(absl::Duration grace);
   // Blocks until the server has shut down.
   void Wait();

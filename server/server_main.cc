@@ -41,9 +41,9 @@ ABSL_FLAG(int, max_batch, 10000,
           "in one LookupBatch and terms in one Compose.");
 ABSL_FLAG(int, max_watchers, 1000,
           "Most concurrent WatchTree + WatchTransform streams; more fail with RESOURCE_EXHAUSTED.");
-ABSL_FLAG(std::string, store, "memory",
-          "Where committed revisions are kept: 'memory' (lost on exit). The durable SQLite "
-          "store (--store=PATH) is not built yet: see README.md.");
+ABSL_FLAG(std::string, store, "frametree.db",
+          "Where committed revisions are kept: PATH of the embedded SQLite store (created if "
+          "missing; every acknowledged write is on disk), or 'memory' (lost on exit).");
 ABSL_FLAG(absl::Duration, keepalive_timeout, absl::Seconds(10),
           "A connection whose keepalive ping is not answered within this is closed.");
 
@@ -87,11 +87,7 @@ int Run() {
       return 2;
     }
   }
-  if (absl::GetFlag(FLAGS_store) != "memory") {
-    LogError("--store=", absl::GetFlag(FLAGS_store),
-             ": only 'memory' is available in this build (the SQLite store is not built yet)");
-    return 2;
-  }
+  options.store = absl::GetFlag(FLAGS_store);
   if (absl::Status s = frametree::server::ValidateListenAddress(options.listen_address); !s.ok()) {
     LogError(s.message());
     return 2;
@@ -102,6 +98,8 @@ int Run() {
     LogError(server.status().message());
     return 1;
   }
+  LogInfo("store: ", (*server)->service().store().Describe(), ", revision ",
+          (*server)->service().tree().revision());
   LogInfo("frametree-server listening on ", options.listen_address,
           (*server)->port() != 0 ? absl::StrCat(" (port ", (*server)->port(), ")") : "");
 

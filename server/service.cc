@@ -405,10 +405,34 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
 
 // ----------------------------------------------------------------------------- service
 
-FrameTreeService::FrameTreeService(FrameTreeOptions tree_options, ServiceOptions options)
+absl::StatusOr<std::unique_ptr<FrameTreeService>> FrameTreeService::Create(
+    FrameTreeOptions tree_options, ServiceOptions options, std::unique_ptr<store::Store> store) {
+  FRAMETREE_ASSIGN_OR_RETURN(store::PersistedState state, store->Load());
+  std::unique_ptr<FrameTree> tree;
+  if (state.revision == 0 && state.frames.empty()) {
+    tree = std::make_unique<FrameTree>(std::move(tree_options));
+  } else {
+    absl::StatusOr<std::unique_ptr<FrameTree>> restored = FrameTree::Restore(
+        std::move(tree_options), state.revision, state.commit_time_ns, state.frames);
+    if (!restored.ok()) {
+      return absl::DataLossError(
+          absl::StrCat("store ", store->Describe(),
+                       " does not hold a valid tree: ", restored.status().message()));
+    }
+    tree = *std::move(restored);
+  }
+  return std::unique_ptr<FrameTreeService>(
+      new FrameTreeService(options, std::move(tree), std::move(store)));
+}
+
+FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<FrameTree> tree,
+                                   std::unique_ptr<store::Store> store)
     : options_(options),
-      tree_(std::make_unique<FrameTree>(std::move(tree_options))),
+      store_(std::move(store)),
+      tree_(std::move(tree)),
       hub_(std::make_unique<WatchHub>(options.max_watchers)),
+      writes_(std::make_unique<WritePath>(tree_.get(), store_.get(), options.max_frames,
+                                          [this] { hub_->NotifyAll(); })),
       start_time_(absl::Now()) {
   if (options_.ttl_sweep_interval > absl::ZeroDuration()) {
     sweeper_ = std::thread([this] {
@@ -422,6 +446,7 @@ FrameTreeService::FrameTreeService(FrameTreeOptions tree_options, ServiceOptions
 FrameTreeService::~FrameTreeService() {
   stop_sweeper_.Notify();
   if (sweeper_.joinable()) sweeper_.join();
+  writes_.reset();  // answers what is queued, then stops its thread
 }
 
 void FrameTreeService::BeginShutdown() { hub_->ShutdownAll(); }
@@ -453,43 +478,9 @@ absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTreeService::SnapshotFor(
   return snapshot;
 }
 
-absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTreeService::Write(WriteBatch batch) {
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
-  {
-    absl::MutexLock lock(&write_mu_);
-    std::shared_ptr<const Snapshot> current = tree_->snapshot();
-    // The frame limit, checked exactly: writes are serialised here.
-    std::set<std::string_view> created;
-    for (const FrameOp& op : batch.ops) {
-      if (const auto* put = std::get_if<PutFrame>(&op);
-          put != nullptr && !current->Contains(put->name)) {
-        created.insert(put->name);
-      }
-    }
-    if (current->frame_count() + static_cast<int64_t>(created.size()) > options_.max_frames) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "the batch would bring the tree to ", current->frame_count() + created.size(),
-          " frames, more than the server's limit of ", options_.max_frames, " (--max_frames)"));
-    }
-    event = tree_->Commit(std::move(batch));
-    if (!event.ok()) {
-      v1::ErrorDetail detail;
-      detail.set_revision(current->revision());
-      return WithDetail(event.status(), detail);
-    }
-  }
-  hub_->NotifyAll();
-  return event;
-}
-
 void FrameTreeService::SweepExpired() {
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
-  {
-    absl::MutexLock lock(&write_mu_);
-    event = tree_->ExpireStale(tree_->options().clock ? tree_->options().clock()
-                                                      : absl::ToUnixNanos(absl::Now()));
-  }
-  if (event.ok() && *event != nullptr) hub_->NotifyAll();
+  writes_->SubmitExpiry(tree_->options().clock ? tree_->options().clock()
+                                               : absl::ToUnixNanos(absl::Now()));
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::PutFrames(grpc::CallbackServerContext* context,
@@ -497,11 +488,15 @@ grpc::ServerUnaryReactor* FrameTreeService::PutFrames(grpc::CallbackServerContex
                                                       v1::PutFramesResponse* response) {
   absl::StatusOr<WriteBatch> batch = FromProto(*request, options_.limits);
   if (!batch.ok()) return Finish(context, Method::kPutFrames, batch.status());
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = Write(*std::move(batch));
-  if (!event.ok()) return Finish(context, Method::kPutFrames, event.status());
-  response->set_revision((*event)->revision);
-  *response->mutable_commit_time() = ToTimestamp((*event)->commit_time_ns);
-  return Finish(context, Method::kPutFrames, absl::OkStatus());
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  writes_->Submit(*std::move(batch), [this, reactor, response](auto event) {
+    if (event.ok()) {
+      response->set_revision((*event)->revision);
+      *response->mutable_commit_time() = ToTimestamp((*event)->commit_time_ns);
+    }
+    FinishWrite(reactor, Method::kPutFrames, event.status());
+  });
+  return reactor;
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::DeleteFrames(grpc::CallbackServerContext* context,
@@ -509,13 +504,29 @@ grpc::ServerUnaryReactor* FrameTreeService::DeleteFrames(grpc::CallbackServerCon
                                                          v1::DeleteFramesResponse* response) {
   absl::StatusOr<WriteBatch> batch = FromProto(*request, options_.limits);
   if (!batch.ok()) return Finish(context, Method::kDeleteFrames, batch.status());
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = Write(*std::move(batch));
-  if (!event.ok()) return Finish(context, Method::kDeleteFrames, event.status());
-  response->set_revision((*event)->revision);
-  for (const FrameChange& change : (*event)->changes) {
-    if (change.kind == ChangeKind::kDeleted) response->add_deleted(change.frame);
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  writes_->Submit(*std::move(batch), [this, reactor, response](auto event) {
+    if (event.ok()) {
+      response->set_revision((*event)->revision);
+      for (const FrameChange& change : (*event)->changes) {
+        if (change.kind == ChangeKind::kDeleted) response->add_deleted(change.frame);
+      }
+    }
+    FinishWrite(reactor, Method::kDeleteFrames, event.status());
+  });
+  return reactor;
+}
+
+void FrameTreeService::FinishWrite(grpc::ServerUnaryReactor* reactor, Method method,
+                                   const absl::Status& status) {
+  Count(method, status.ok());
+  if (status.ok()) {
+    reactor->Finish(grpc::Status::OK);
+    return;
   }
-  return Finish(context, Method::kDeleteFrames, absl::OkStatus());
+  v1::ErrorDetail detail;
+  detail.set_revision(tree_->revision());
+  reactor->Finish(ToGrpcStatus(WithDetail(status, detail)));
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerContext* context,

@@ -24,6 +24,8 @@
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.grpc.pb.h"
 #include "server/convert.h"
+#include "server/write_path.h"
+#include "store/store.h"
 
 namespace frametree::server {
 
@@ -57,11 +59,17 @@ class WatchHub;
 
 class FrameTreeService final : public v1::FrameTree::CallbackService {
  public:
-  FrameTreeService(FrameTreeOptions tree_options, ServiceOptions options);
+  // Loads the store's last committed revision into a new tree. Fails if the store cannot be
+  // read or its contents do not form a valid tree.
+  static absl::StatusOr<std::unique_ptr<FrameTreeService>> Create(
+      FrameTreeOptions tree_options, ServiceOptions options, std::unique_ptr<store::Store> store);
   ~FrameTreeService() override;
 
   // Ends every watch stream with UNAVAILABLE ("server shutting down") and refuses new ones.
   void BeginShutdown();
+  // Waits until every write submitted so far is answered (durable or failed).
+  void FlushWrites() { writes_->Flush(); }
+  const store::Store& store() const { return *store_; }
 
   FrameTree& tree() { return *tree_; }
 
@@ -103,19 +111,22 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
  private:
   grpc::ServerUnaryReactor* Finish(grpc::CallbackServerContext* context, Method method,
                                    const absl::Status& status);
+  // Answers a write submitted to the write path (from the committer thread, or inline).
+  void FinishWrite(grpc::ServerUnaryReactor* reactor, Method method, const absl::Status& status);
   // The snapshot at `revision` (0: the newest).
   absl::StatusOr<std::shared_ptr<const Snapshot>> SnapshotFor(int64_t revision) const;
-  // Validates limits, commits, and wakes the watchers. Serialised.
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Write(WriteBatch batch);
+  FrameTreeService(ServiceOptions options, std::unique_ptr<FrameTree> tree,
+                   std::unique_ptr<store::Store> store);
   // X for a Compose/Apply term.
   absl::StatusOr<RigidTransform> EvaluateTerm(const Snapshot& snapshot, const v1::ComposeTerm& term,
                                               absl::string_view field) const;
   void SweepExpired();
 
   ServiceOptions options_;
+  std::unique_ptr<store::Store> store_;
   std::unique_ptr<FrameTree> tree_;
   std::unique_ptr<WatchHub> hub_;
-  absl::Mutex write_mu_;
+  std::unique_ptr<WritePath> writes_;
   absl::Time start_time_;
   std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> calls_{};
   std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> errors_{};

@@ -11,3 +11,6 @@ endfunction()
 
 frametree_e2e_test(server_lifecycle server_lifecycle_test)
 frametree_e2e_test(shutdown shutdown_test)
+frametree_e2e_test(store_crash store_crash_test)
+frametree_e2e_test(store_faults store_faults_test)
+frametree_e2e_test(cli cli_test)

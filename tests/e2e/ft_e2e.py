@@ -20,6 +20,8 @@ class ServerProcess:
 
     def __init__(self, *flags, listen="127.0.0.1:0", wait=True):
         self.flags = list(flags)
+        if not any(f.startswith("--store") for f in self.flags):
+            self.flags.append("--store=memory")  # tests never share a store file by accident
         self.listen = listen
         self.proc = subprocess.Popen(
             [SERVER, f"--listen={listen}", *self.flags],
@@ -82,3 +84,11 @@ def cli(*args, server=None, timeout=30.0):
     argv.extend(args)
     r = subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
     return r.returncode, r.stdout, r.stderr
+
+
+def run_server(*flags, timeout=30.0):
+    """Runs the server to completion (for flag and start-up errors); returns CompletedProcess."""
+    if not any(f.startswith("--store") for f in flags):
+        flags = (*flags, "--store=memory")
+    return subprocess.run([SERVER, "--listen=127.0.0.1:0", *flags], capture_output=True,
+                          text=True, timeout=timeout)

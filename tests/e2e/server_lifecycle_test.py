@@ -19,7 +19,9 @@ class HelpTest(unittest.TestCase):
 
     def test_server_help_describes_every_flag(self):
         text = self.help_text(ft_e2e.SERVER)
-        for flag in ("--listen", "--max_message_mb", "--shutdown_grace", "--keepalive_time",
+        for flag in ("--listen", "--store", "--history_window", "--max_samples",
+                     "--retained_revisions", "--max_frames", "--max_batch", "--max_watchers",
+                     "--max_message_mb", "--shutdown_grace", "--keepalive_time",
                      "--keepalive_timeout"):
             self.assertIn(flag, text)
 
@@ -61,7 +63,7 @@ class LifecycleTest(unittest.TestCase):
     def test_second_server_on_same_port_refuses_to_start(self):
         # SO_REUSEPORT is off: a second server must not silently share the port.
         with ServerProcess() as first:
-            r = subprocess.run([ft_e2e.SERVER, f"--listen=127.0.0.1:{first.port}"],
+            r = subprocess.run([ft_e2e.SERVER, f"--listen=127.0.0.1:{first.port}", "--store=memory"],
                                capture_output=True, text=True, timeout=30)
             self.assertEqual(r.returncode, 1)
             self.assertIn("cannot listen", r.stderr)
@@ -69,7 +71,7 @@ class LifecycleTest(unittest.TestCase):
 
     def test_bad_listen_address_is_a_usage_error(self):
         for bad in ("nonsense", "127.0.0.1:99999", "unix:"):
-            r = subprocess.run([ft_e2e.SERVER, f"--listen={bad}"], capture_output=True,
+            r = subprocess.run([ft_e2e.SERVER, f"--listen={bad}", "--store=memory"], capture_output=True,
                                text=True, timeout=30)
             self.assertEqual(r.returncode, 2, bad)
             self.assertIn("--listen", r.stderr)

@@ -29,7 +29,7 @@ def rt(w, x, y, z, tx, ty, tz):
 class InteropTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.proc = subprocess.Popen([SERVER, "--listen=127.0.0.1:0"], stderr=subprocess.PIPE,
+        cls.proc = subprocess.Popen([SERVER, "--listen=127.0.0.1:0", "--store=memory"], stderr=subprocess.PIPE,
                                     text=True)
         port = None
         for line in cls.proc.stderr:

@@ -160,7 +160,7 @@ def main():
     proc = None
     address = args.server
     if args.server_binary:
-        proc = subprocess.Popen([args.server_binary, "--listen=127.0.0.1:0", "--max_frames=1000000"],
+        proc = subprocess.Popen([args.server_binary, "--listen=127.0.0.1:0", "--store=memory"],
                                 stderr=subprocess.PIPE, text=True)
         for line in proc.stderr:
             m = re.search(r"listening on \S+ \(port (\d+)\)", line)

@@ -1,0 +1,253 @@
+// The frame tree: a named forest of frames with stamped history, atomic write batches,
+// revisions, immutable snapshots, lookups at any time and a change feed. No I/O, no logging;
+// errors are absl::Status. The rules are written down in docs/semantics.md.
+//
+//   FrameTree tree(options);
+//   WriteBatch batch;
+//   batch.ops.push_back(PutFrame{.name = "base", .parent = "world", ...});
+//   absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = tree.Commit(std::move(batch));
+//   std::shared_ptr<const Snapshot> snap = tree.snapshot();
+//   absl::StatusOr<LookupResult> X_WB = snap->Lookup("world", "base", LookupTime::Latest());
+#ifndef FRAMETREE_CORE_FRAME_TREE_H_
+#define FRAMETREE_CORE_FRAME_TREE_H_
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/time/time.h"
+#include "frametree/core/frame_tree_internal.h"
+#include "frametree/core/frame_tree_types.h"
+
+namespace frametree {
+
+// The structured part of an OUT_OF_RANGE lookup error (also spelled out in its message).
+struct OutOfRangeDetail {
+  std::vector<std::string> edges;  // offending edges (child frame names), in walk order
+  std::optional<TimeNs> time_ns;   // the time that was asked for (or the common time)
+};
+// The detail attached to an OUT_OF_RANGE status returned by a lookup; nullopt for any other
+// status.
+std::optional<OutOfRangeDetail> GetOutOfRangeDetail(const absl::Status& status);
+
+// One immutable revision of the tree. Thread-safe: every method is const and never blocks.
+class Snapshot {
+ public:
+  int64_t revision() const { return revision_; }
+  TimeNs commit_time_ns() const { return commit_time_ns_; }
+  // The event that produced this revision (nullptr for revision 0, the empty tree).
+  const std::shared_ptr<const ChangeEvent>& event() const { return event_; }
+  int32_t frame_count() const { return frame_count_; }
+
+  // The id of a frame in this snapshot (kNoFrame if absent). Ids are stable while a frame
+  // exists; a deleted frame's id may be reused by a later frame.
+  FrameId Find(absl::string_view name) const { return names_->Find(name); }
+  bool Contains(absl::string_view name) const { return Find(name) != kNoFrame; }
+
+  // NOT_FOUND for an unknown frame.
+  absl::StatusOr<FrameRecord> GetFrame(absl::string_view name, bool with_samples = true) const;
+  // The newest sample of a frame without copying its history (a static frame's pose, at
+  // stamp 0); nullopt for an unknown frame or a dynamic one with no sample.
+  std::optional<Sample> NewestSample(absl::string_view name) const;
+  // Every frame, sorted by name; with `subtree_root` set, only that frame and its descendants
+  // (NOT_FOUND if it does not exist).
+  absl::StatusOr<std::vector<FrameRecord>> ListFrames(absl::string_view subtree_root = "",
+                                                      bool with_samples = false) const;
+
+  // X_TS (target T, source S) through the nearest common ancestor. Errors: NOT_FOUND (unknown
+  // frame), FAILED_PRECONDITION (different trees, naming both roots), OUT_OF_RANGE (a dynamic
+  // edge on the path has no sample at the time asked, naming the edge, before/after and its
+  // range; GetOutOfRangeDetail gives the edges).
+  absl::StatusOr<LookupResult> Lookup(absl::string_view target, absl::string_view source,
+                                      LookupTime time = LookupTime::Latest(),
+                                      LookupOptions options = {}) const;
+  absl::StatusOr<LookupResult> Lookup(FrameId target, FrameId source,
+                                      LookupTime time = LookupTime::Latest(),
+                                      LookupOptions options = {}) const;
+  // tf2's advanced form: X_T(t₁)S(t₂) = X_TF(t₁) · X_FS(t₂) through the fixed frame F.
+  absl::StatusOr<LookupResult> LookupTimeTravel(absl::string_view target, LookupTime target_time,
+                                                absl::string_view source, LookupTime source_time,
+                                                absl::string_view fixed,
+                                                LookupOptions options = {}) const;
+
+  // The edges (child frame ids) on the path between target and source, in walk order: from
+  // the source up to the nearest common ancestor, then from the target up to it.
+  absl::StatusOr<std::vector<FrameId>> PathEdges(absl::string_view target,
+                                                 absl::string_view source) const;
+  // The last revision that changed frame `id` (0 if it does not exist).
+  int64_t ModifiedRevision(FrameId id) const;
+  // The frame's name (precondition: a valid id of this snapshot).
+  const std::string& Name(FrameId id) const { return nodes_[id].info->name; }
+
+  // Approximate heap bytes owned by this snapshot alone if it were the only one (samples,
+  // nodes, names), for memory accounting in benchmarks and tests.
+  std::size_t ApproximateBytes() const;
+
+ private:
+  friend class FrameTree;
+  friend class TreeWriter;
+  Snapshot() = default;
+
+  // The lookup walk without allocation; false when the slow path must answer (an error, a
+  // path to report, or LATEST_COMMON).
+  bool ComposeFast(FrameId target, FrameId source, const LookupTime& time,
+                   Interpolation interpolation, LookupResult* result) const;
+  absl::StatusOr<LookupResult> LookupResolved(FrameId target, FrameId source, LookupTime time,
+                                              const LookupOptions& options) const;
+  absl::Status NotFound(absl::string_view name, absl::string_view role) const;
+
+  int64_t revision_ = 0;
+  TimeNs commit_time_ns_ = 0;
+  int32_t frame_count_ = 0;
+  tree_internal::PersistentTable<tree_internal::FrameNode> nodes_;
+  std::shared_ptr<const tree_internal::NameIndex> names_;
+  std::shared_ptr<const ChangeEvent> event_;
+};
+
+struct FrameTreeOptions {
+  // History limits of dynamic frames that do not set their own.
+  HistoryLimits default_history;
+  // How many revisions (snapshots and change events) stay readable, >= 1.
+  int32_t retained_revisions = 64;
+  // The commit time (ns since the epoch) for unstamped poses and the TTL clock. Default: the
+  // system clock.
+  std::function<TimeNs()> clock;
+  // The authority recorded on TTL expiry events.
+  std::string expiry_authority = "frametree/ttl";
+};
+
+// The mutable owner of the snapshots. Commit, ExpireStale and Replay are serialised among
+// themselves; reads (snapshot(), SnapshotAt, ChangesSince) only copy a pointer under a short
+// lock and never wait for a commit in progress.
+class FrameTree {
+ public:
+  explicit FrameTree(FrameTreeOptions options = {});
+  FrameTree(const FrameTree&) = delete;
+  FrameTree& operator=(const FrameTree&) = delete;
+
+  // Applies `batch` atomically as the next revision and returns its event. Errors leave the
+  // tree unchanged: INVALID_ARGUMENT (bad name, empty batch, static frame without exactly one
+  // pose, TTL on a static frame, ...), NOT_FOUND (unknown frame or parent),
+  // FAILED_PRECONDITION (cycle or self-parenting, delete with children without `recursive`,
+  // move of a dynamic frame with no sample), OUT_OF_RANGE (sample older than the window),
+  // ABORTED (expected_revision mismatch).
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(WriteBatch batch);
+  // Deletes every dynamic frame with a TTL whose last pose arrived at or before now - ttl,
+  // with its subtree, as one revision (source kExpiry). Returns nullptr (and commits nothing)
+  // when nothing expired.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> ExpireStale(TimeNs now_ns);
+  // Two-phase commit, for a durable store. Stage() applies `batch` on top of the newest staged
+  // revision (or the published one when none is staged) without publishing it: readers do not
+  // see it. PublishStaged() publishes every staged revision, in order; DiscardStaged() forgets
+  // them, leaving the tree as it was before the first Stage(). Commit() is Stage() followed by
+  // PublishStaged(). Errors of Stage() are those of Commit() and stage nothing.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(WriteBatch batch);
+  // ExpireStale's staged form: nullptr (nothing staged) when nothing expired.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiry(TimeNs now_ns);
+  // The snapshot after the newest staged revision, or the newest published one.
+  std::shared_ptr<const Snapshot> staged_snapshot() const;
+  void PublishStaged();
+  void DiscardStaged();
+  // Re-applies a persisted event (precondition for success: event.revision == revision() + 1)
+  // with its recorded commit time, ignoring expected_revision. FAILED_PRECONDITION on a gap.
+  absl::Status Replay(const ChangeEvent& event);
+  // A tree whose current revision is `revision`, holding `frames` (any order; parents are
+  // resolved by name). Older revisions are not readable. INVALID_ARGUMENT / NOT_FOUND /
+  // FAILED_PRECONDITION for inconsistent records.
+  static absl::StatusOr<std::unique_ptr<FrameTree>> Restore(FrameTreeOptions options,
+                                                            int64_t revision, TimeNs commit_time_ns,
+                                                            const std::vector<FrameRecord>& frames);
+
+  // The newest snapshot.
+  std::shared_ptr<const Snapshot> snapshot() const;
+  // A retained snapshot; OUT_OF_RANGE if compacted (older than the last K) or not committed.
+  absl::StatusOr<std::shared_ptr<const Snapshot>> SnapshotAt(int64_t revision) const;
+  int64_t revision() const { return published_revision_.load(std::memory_order_acquire); }
+  int64_t oldest_retained_revision() const;
+
+  // The events of revisions after `after_revision`, in order, with no gap (empty if none).
+  // OUT_OF_RANGE if some of them were compacted or after_revision is in the future.
+  absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> ChangesSince(
+      int64_t after_revision) const;
+  // Blocks until revision() > after_revision or the deadline passes; returns revision().
+  int64_t AwaitRevisionAfter(int64_t after_revision, absl::Time deadline) const;
+
+  const FrameTreeOptions& options() const { return options_; }
+
+ private:
+  friend class SnapshotReader;
+  // Require write_mu_.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Publish(std::shared_ptr<Snapshot> next);
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch batch);
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
+  void PublishStagedLocked();
+  std::shared_ptr<const Snapshot> StagedBaseLocked() const;
+
+  // std::mutex rather than absl::Mutex: ThreadSanitizer understands it with an uninstrumented
+  // system Abseil.
+  FrameTreeOptions options_;
+  mutable std::mutex write_mu_;    // serialises writers
+  std::vector<FrameId> free_ids_;  // guarded by write_mu_
+  // Staged, unpublished revisions, oldest first, and free_ids_ as it was before the first.
+  std::vector<std::shared_ptr<Snapshot>> staged_;  // guarded by write_mu_
+  std::vector<FrameId> free_ids_before_staging_;   // guarded by write_mu_
+  mutable std::mutex mu_;  // guards the two below; held only to copy a pointer
+  std::shared_ptr<const Snapshot> current_;
+  std::deque<std::shared_ptr<const Snapshot>> retained_;
+  mutable std::condition_variable published_;  // signalled (with mu_) on every new revision
+  std::atomic<int64_t> published_revision_{0};
+};
+
+// A per-thread handle for fast reads: it keeps the current snapshot and re-reads it only when
+// the revision has changed, so concurrent readers share no written cache line. Not
+// thread-safe itself: one per reader thread.
+class SnapshotReader {
+ public:
+  explicit SnapshotReader(const FrameTree& tree) : tree_(&tree), cached_(tree.snapshot()) {}
+  const Snapshot& Get() {
+    if (tree_->revision() != cached_->revision()) cached_ = tree_->snapshot();
+    return *cached_;
+  }
+  const std::shared_ptr<const Snapshot>& GetShared() {
+    Get();
+    return cached_;
+  }
+
+ private:
+  const FrameTree* tree_;
+  std::shared_ptr<const Snapshot> cached_;
+};
+
+// Watches the path between a target and a source: Changed(snapshot) is true when any edge on
+// the path, or the path itself (re-parenting, frames appearing or disappearing), differs from
+// what the previous call saw. The first call is always true.
+class PairWatch {
+ public:
+  PairWatch(std::string target, std::string source)
+      : target_(std::move(target)), source_(std::move(source)) {}
+  bool Changed(const Snapshot& snapshot);
+  const std::string& target() const { return target_; }
+  const std::string& source() const { return source_; }
+
+ private:
+  std::string target_;
+  std::string source_;
+  bool seen_ = false;
+  absl::StatusCode last_code_ = absl::StatusCode::kOk;
+  // (edge id, modified revision) along the path, in walk order.
+  std::vector<std::pair<FrameId, int64_t>> signature_;
+};
+
+}  // namespace frametree
+
+#endif  // FRAMETREE_CORE_FRAME_TREE_H_

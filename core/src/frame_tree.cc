@@ -1,0 +1,1428 @@
+#include "frametree/core/frame_tree.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <utility>
+
+#include "absl/base/attributes.h"
+#include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
+#include "absl/strings/cord.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/time/clock.h"
+#include "frametree/core/frame_name.h"
+#include "frametree/core/status_macros.h"
+
+// Function multiversioning (an ifunc chosen at load time). Not under the sanitizers: their
+// runtimes are not initialised yet when ifunc resolvers run, and the binary crashes at start.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && \
+    !defined(__SANITIZE_THREAD__) && !defined(__SANITIZE_ADDRESS__)
+#define FRAMETREE_TREE_CLONES __attribute__((target_clones("arch=haswell", "default")))
+#else
+#define FRAMETREE_TREE_CLONES
+#endif
+
+namespace frametree {
+
+using tree_internal::FrameInfo;
+using tree_internal::FrameNode;
+using tree_internal::HistoryView;
+using tree_internal::NameIndex;
+using tree_internal::PersistentTable;
+using tree_internal::SampleBuffer;
+
+namespace {
+
+constexpr char kOutOfRangePayloadUrl[] = "frametree/out_of_range";
+
+// a - b, saturated to the int64 range.
+TimeNs SaturatingSub(TimeNs a, TimeNs b) {
+  TimeNs out;
+  if (__builtin_sub_overflow(a, b, &out)) {
+    return b < 0 ? std::numeric_limits<TimeNs>::max() : std::numeric_limits<TimeNs>::min();
+  }
+  return out;
+}
+
+// (t - a) / (b - a) for a < t < b, exact differences (they may exceed int64 but not uint64).
+double Fraction(TimeNs a, TimeNs t, TimeNs b) {
+  const uint64_t num = static_cast<uint64_t>(t) - static_cast<uint64_t>(a);
+  const uint64_t den = static_cast<uint64_t>(b) - static_cast<uint64_t>(a);
+  return static_cast<double>(num) / static_cast<double>(den);
+}
+
+// Capacity of a new sample buffer for `live` samples and growth room: about 25 % slack, so
+// appends are amortised O(1) and a full edge wastes at most a quarter of its samples' bytes.
+uint32_t GrownCapacity(uint32_t live, int32_t max_samples) {
+  const uint64_t want = static_cast<uint64_t>(live) + live / 4 + 1;
+  const uint64_t cap = static_cast<uint64_t>(max_samples) + max_samples / 4 + 1;
+  return static_cast<uint32_t>(std::max<uint64_t>(std::min(want, cap), live + 1));
+}
+
+int ChangeRank(ChangeKind kind) {
+  switch (kind) {
+    case ChangeKind::kUpdated:
+      return 0;
+    case ChangeKind::kReparented:
+    case ChangeKind::kRetyped:
+      return 1;
+    case ChangeKind::kCreated:
+    case ChangeKind::kDeleted:
+    case ChangeKind::kExpired:
+      return 2;
+  }
+  return 0;
+}
+
+}  // namespace
+
+std::optional<OutOfRangeDetail> GetOutOfRangeDetail(const absl::Status& status) {
+  if (status.code() != absl::StatusCode::kOutOfRange) return std::nullopt;
+  auto payload = status.GetPayload(kOutOfRangePayloadUrl);  // absl::optional here
+  if (!payload.has_value()) return std::nullopt;
+  OutOfRangeDetail detail;
+  for (absl::string_view part : absl::StrSplit(std::string(*payload), ';')) {
+    if (absl::ConsumePrefix(&part, "edges=")) {
+      for (absl::string_view e : absl::StrSplit(part, ',', absl::SkipEmpty())) {
+        detail.edges.emplace_back(e);
+      }
+    } else if (absl::ConsumePrefix(&part, "time_ns=")) {
+      TimeNs t;
+      if (absl::SimpleAtoi(part, &t)) detail.time_ns = t;
+    }
+  }
+  return detail;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Snapshot: reads.
+
+absl::Status Snapshot::NotFound(absl::string_view name, absl::string_view role) const {
+  return absl::NotFoundError(
+      absl::StrCat(role, " frame '", name, "' does not exist (revision ", revision_, ")"));
+}
+
+int64_t Snapshot::ModifiedRevision(FrameId id) const {
+  if (id < 0 || id >= nodes_.size()) return 0;
+  const FrameNode& n = nodes_[id];
+  return n.alive ? n.modified_revision : 0;
+}
+
+namespace {
+
+// ---- Interpolation on raw unit dual quaternions (the lookup's hot path) ----
+// The same curves as RigidTransform::ScLerp / SlerpLerp, with one atan2 and one sincos per
+// edge and no intermediate factories; the conformance vectors check both against the oracle.
+
+// Hamilton product written out, forced inline (GCC otherwise keeps it out of line here).
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline Quaternion QMul(const Quaternion& a, const Quaternion& b) {
+  const double aw = a.w(), ax = a.x(), ay = a.y(), az = a.z();
+  const double bw = b.w(), bx = b.x(), by = b.y(), bz = b.z();
+  return Quaternion(aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                    aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw);
+}
+
+// Q₁Q₂ = r₁r₂ + ε(r₁d₂ + d₁r₂), scalar and inline so the compiler can interleave independent
+// products.
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuaternion Mul(const DualQuaternion& p,
+                                                       const DualQuaternion& q) {
+  return DualQuaternion(QMul(p.real(), q.real()),
+                        QMul(p.real(), q.dual()) + QMul(p.dual(), q.real()));
+}
+
+// The rotation part of a unit dual quaternion relative to another, r_a† r_b, on the shorter
+// path (w >= 0).
+inline Quaternion ShortRelative(const Quaternion& a, const Quaternion& b) {
+  const Quaternion rel = a.Conjugate() * b;
+  return rel.w() < 0 ? -rel : rel;
+}
+
+// Q_a (Q_a† Q_b')^τ through the dual-angle form Q = cos φ̂ + n̂ sin φ̂ (φ̂ = φ + ερ,
+// n̂ = n + εm), for which Q^τ = cos τφ̂ + n̂ sin τφ̂.
+DualQuaternion ScLerpDq(const DualQuaternion& a, const DualQuaternion& b, double tau) {
+  DualQuaternion rel = Mul(a.QuaternionConjugate(), b);
+  if (rel.real().w() < 0) rel = -rel;
+  const Quaternion& r = rel.real();
+  const Quaternion& d = rel.dual();
+  const Vector3 v = r.vec();
+  const double s = v.Norm();  // sin φ
+  if (s < 1e-100) {
+    // No rotation (to far below round-off): a pure translation, Q^τ = 1 + ετ d to first
+    // order in the (vanishing) angle.
+    return Mul(a, DualQuaternion(Quaternion(1, v * tau), d * tau));
+  }
+  const double phi = std::atan2(s, r.w());
+  const double inv_s = 1.0 / s;
+  const Vector3 n = v * inv_s;
+  const double rho = -d.w() * inv_s;                        // half the pitch distance
+  const Vector3 m = (d.vec() - n * (rho * r.w())) * inv_s;  // moment part of the axis
+  double sn, c;
+  sincos(tau * phi, &sn, &c);
+  const double trho = tau * rho;
+  return Mul(
+      a, DualQuaternion(Quaternion(c, n * sn), Quaternion(-trho * sn, n * (trho * c) + m * sn)));
+}
+
+using EdgeList = absl::InlinedVector<FrameId, 64>;
+
+// Translation t = 2 vec(d r†) of a unit dual quaternion.
+inline Vector3 TranslationOf(const DualQuaternion& q) {
+  const Quaternion& r = q.real();
+  const Quaternion& d = q.dual();
+  const Vector3 u = r.vec();
+  const Vector3 dv = d.vec();
+  return (dv * r.w() - u * d.w() + u.Cross(dv)) * 2.0;
+}
+
+// tf2's curve: slerp of the rotations (shorter path), lerp of the translations.
+DualQuaternion SlerpLerpDq(const DualQuaternion& a, const DualQuaternion& b, double tau) {
+  const Quaternion rel = ShortRelative(a.real(), b.real());
+  const Vector3 v = rel.vec();
+  const double s = v.Norm();
+  Quaternion r;
+  if (s < 1e-100) {
+    r = a.real() * Quaternion(1, v * tau);
+  } else {
+    double sn, c;
+    sincos(tau * std::atan2(s, rel.w()), &sn, &c);
+    r = a.real() * Quaternion(c, v * (sn / s));
+  }
+  const Vector3 t = TranslationOf(a) * (1.0 - tau) + TranslationOf(b) * tau;
+  // d = ½ t r, t pure: ½(−t·u, w t + t × u).
+  const Vector3 u = r.vec();
+  return DualQuaternion(r, Quaternion(-0.5 * t.Dot(u), (t * r.w() + t.Cross(u)) * 0.5));
+}
+
+// X_PC of an edge at `time`, or false if it has no sample there.
+inline bool EdgeValue(const FrameNode& node, const LookupTime& time, Interpolation interpolation,
+                      DualQuaternion* X_PC) {
+  if (node.kind == FrameKind::kStatic) {
+    *X_PC = node.X_PC.dual_quaternion();
+    return true;
+  }
+  const HistoryView& h = node.history;
+  const uint32_t n = h.size();
+  if (n == 0) return false;
+  if (time.mode != LookupTime::Mode::kAt) {
+    *X_PC = h.pose(n - 1).dual_quaternion();
+    return true;
+  }
+  const TimeNs* stamps = h.buffer->stamps() + h.begin;
+  const TimeNs t = time.time_ns;
+  if (t < stamps[0] || t > stamps[n - 1]) return false;
+  const uint32_t i = static_cast<uint32_t>(std::lower_bound(stamps, stamps + n, t) - stamps);
+  if (stamps[i] == t) {
+    *X_PC = h.pose(i).dual_quaternion();
+    return true;
+  }
+  const double u = Fraction(stamps[i - 1], t, stamps[i]);
+  const DualQuaternion& qa = h.pose(i - 1).dual_quaternion();
+  const DualQuaternion& qb = h.pose(i).dual_quaternion();
+  *X_PC = interpolation == Interpolation::kScLerp ? ScLerpDq(qa, qb, u) : SlerpLerpDq(qa, qb, u);
+  return true;
+}
+
+// X_TS = X_NT⁻¹ X_NS as a RigidTransform, re-normalised once at the end: the rotation is
+// normalised and the dual part rebuilt from it and the translation (the composed product is
+// unit to round-off, so this only removes the drift of long chains).
+RigidTransform Finish(const DualQuaternion& X_NT, const DualQuaternion& X_NS) {
+  const Quaternion rt = X_NT.real().Conjugate();
+  const DualQuaternion X(QMul(rt, X_NS.real()),
+                         QMul(rt, X_NS.dual()) + QMul(X_NT.dual().Conjugate(), X_NS.real()));
+  return RigidTransform::FromRotationTranslation(X.real(), TranslationOf(X));
+}
+
+}  // namespace
+
+namespace {
+
+// e[n-1] * ... * e[1] * e[0] (the edges collected walking up, so the product runs from the
+// top of the path down). Four independent chains hide the latency of each product.
+// Cloned for AVX2+FMA CPUs (selected at load time); the products are most of a long lookup.
+FRAMETREE_TREE_CLONES DualQuaternion ProductTopDown(const DualQuaternion* const* e, int n) {
+  if (n == 0) return DualQuaternion::Identity();
+  if (n < 8) {
+    DualQuaternion acc = *e[0];
+    for (int i = 1; i < n; ++i) acc = Mul(*e[i], acc);
+    return acc;
+  }
+  // Split [0, n) into two contiguous runs, each its own dependency chain:
+  // lo = e[h-1] ... e[0], hi = e[n-1] ... e[h].
+  const int h = n / 2;
+  DualQuaternion lo = *e[0], hi = *e[h];
+  for (int i = 1; i < h; ++i) {
+    lo = Mul(*e[i], lo);
+    hi = Mul(*e[h + i], hi);
+  }
+  if (n - h > h) hi = Mul(*e[n - 1], hi);
+  return Mul(hi, lo);
+}
+
+constexpr int kFastPathEdges = 64;  // per side; longer paths take the slow path
+
+// Uninitialised room for one interpolated edge value.
+union EdgeSlot {
+  EdgeSlot() {}
+  DualQuaternion value;
+};
+
+}  // namespace
+
+bool Snapshot::ComposeFast(FrameId target, FrameId source, const LookupTime& time,
+                           Interpolation interpolation, LookupResult* result) const {
+  const FrameNode* a = &nodes_[source];
+  const FrameNode* b = &nodes_[target];
+  // Edge values, as pointers to stored poses (or to interpolated values kept in `buf`).
+  const DualQuaternion* side_s[kFastPathEdges];
+  const DualQuaternion* side_t[kFastPathEdges];
+  EdgeSlot buf_s[kFastPathEdges];
+  EdgeSlot buf_t[kFastPathEdges];
+  int ns = 0, nt = 0;
+  TimeNs newest_min = std::numeric_limits<TimeNs>::max();
+  bool any_dynamic = false;
+  const bool at = time.mode == LookupTime::Mode::kAt;
+  // Stores the edge value of `node`; false if it has none at `time`.
+  auto edge = [&](const FrameNode* node, const DualQuaternion** slot, EdgeSlot* scratch) {
+    if (node->kind == FrameKind::kStatic) {
+      *slot = &node->X_PC.dual_quaternion();
+      return true;
+    }
+    const HistoryView& h = node->history;
+    if (h.empty()) return false;
+    if (!at) {
+      any_dynamic = true;
+      newest_min = std::min(newest_min, h.newest());
+      *slot = &h.pose(h.size() - 1).dual_quaternion();
+      return true;
+    }
+    if (!EdgeValue(*node, time, interpolation, &scratch->value)) return false;
+    *slot = &scratch->value;
+    return true;
+  };
+  while (a->depth > b->depth) {
+    if (ns == kFastPathEdges || !edge(a, &side_s[ns], &buf_s[ns])) return false;
+    ++ns;
+    a = &nodes_[a->parent];
+  }
+  while (b->depth > a->depth) {
+    if (nt == kFastPathEdges || !edge(b, &side_t[nt], &buf_t[nt])) return false;
+    ++nt;
+    b = &nodes_[b->parent];
+  }
+  while (a != b) {
+    if (a->parent == kNoFrame || ns == kFastPathEdges || nt == kFastPathEdges) return false;
+    if (!edge(a, &side_s[ns], &buf_s[ns]) || !edge(b, &side_t[nt], &buf_t[nt])) return false;
+    ++ns;
+    ++nt;
+    a = &nodes_[a->parent];
+    b = &nodes_[b->parent];
+  }
+  result->X_TS = Finish(ProductTopDown(side_t, nt), ProductTopDown(side_s, ns));
+  if (at) {
+    result->time_ns = time.time_ns;
+  } else if (any_dynamic) {
+    result->time_ns = newest_min;
+  }
+  return true;
+}
+
+absl::StatusOr<LookupResult> Snapshot::Lookup(absl::string_view target, absl::string_view source,
+                                              LookupTime time, LookupOptions options) const {
+  const FrameId t = Find(target);
+  if (t == kNoFrame) return NotFound(target, "target");
+  const FrameId s = Find(source);
+  if (s == kNoFrame) return NotFound(source, "source");
+  return LookupResolved(t, s, time, options);
+}
+
+absl::StatusOr<LookupResult> Snapshot::Lookup(FrameId target, FrameId source, LookupTime time,
+                                              LookupOptions options) const {
+  if (target < 0 || target >= nodes_.size() || !nodes_[target].alive) {
+    return absl::NotFoundError(absl::StrCat("target frame id ", target, " does not exist"));
+  }
+  if (source < 0 || source >= nodes_.size() || !nodes_[source].alive) {
+    return absl::NotFoundError(absl::StrCat("source frame id ", source, " does not exist"));
+  }
+  return LookupResolved(target, source, time, options);
+}
+
+absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId source,
+                                                      LookupTime time,
+                                                      const LookupOptions& options) const {
+  LookupResult result;
+  result.revision = revision_;
+  if (target == source) {
+    if (time.mode == LookupTime::Mode::kAt) result.time_ns = time.time_ns;
+    if (options.want_path) result.path.push_back(Name(source));
+    return result;
+  }
+  if (!options.want_path && time.mode != LookupTime::Mode::kLatestCommon &&
+      ComposeFast(target, source, time, options.interpolation, &result)) {
+    return result;
+  }
+  // The slow path: collect the path, resolve the time, report errors in walk order.
+  // The path: edges from the source up to the nearest common ancestor, then from the target.
+  EdgeList up_s, up_t;
+  FrameId a = source, b = target;
+  while (nodes_[a].depth > nodes_[b].depth) {
+    up_s.push_back(a);
+    a = nodes_[a].parent;
+  }
+  while (nodes_[b].depth > nodes_[a].depth) {
+    up_t.push_back(b);
+    b = nodes_[b].parent;
+  }
+  while (a != b) {
+    if (nodes_[a].parent == kNoFrame) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("frames '", Name(target), "' and '", Name(source),
+                       "' are not connected: they are in different trees, with roots '", Name(b),
+                       "' and '", Name(a), "' (revision ", revision_, ")"));
+    }
+    up_s.push_back(a);
+    up_t.push_back(b);
+    a = nodes_[a].parent;
+    b = nodes_[b].parent;
+  }
+  const FrameId nca = a;
+
+  // Resolve LATEST_COMMON to a time; check for edges with no samples.
+  LookupTime eval = time;
+  std::optional<TimeNs> newest_min;
+  bool empty_edge = false;
+  if (time.mode != LookupTime::Mode::kAt) {
+    for (const EdgeList* side : {&up_s, &up_t}) {
+      for (FrameId e : *side) {
+        const FrameNode& n = nodes_[e];
+        if (n.kind != FrameKind::kDynamic) continue;
+        if (n.history.empty()) {
+          empty_edge = true;
+          continue;
+        }
+        const TimeNs newest = n.history.newest();
+        if (!newest_min.has_value() || newest < *newest_min) newest_min = newest;
+      }
+    }
+    result.time_ns = newest_min;
+    if (time.mode == LookupTime::Mode::kLatestCommon && newest_min.has_value()) {
+      eval = LookupTime::At(*newest_min);
+    }
+  } else {
+    result.time_ns = time.time_ns;
+  }
+
+  // Evaluate and compose: X_NS = X_N,a_k ... X_a_1,S (left-multiplying while walking up).
+  EdgeList offending;
+  DualQuaternion X_NS = DualQuaternion::Identity();
+  DualQuaternion X_NT = DualQuaternion::Identity();
+  DualQuaternion X_PC;
+  if (!empty_edge) {
+    for (FrameId e : up_s) {
+      if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
+        X_NS = Mul(X_PC, X_NS);
+      } else {
+        offending.push_back(e);
+      }
+    }
+    for (FrameId e : up_t) {
+      if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
+        X_NT = Mul(X_PC, X_NT);
+      } else {
+        offending.push_back(e);
+      }
+    }
+  } else {
+    for (const EdgeList* side : {&up_s, &up_t}) {
+      for (FrameId e : *side) {
+        if (nodes_[e].kind == FrameKind::kDynamic && nodes_[e].history.empty()) {
+          offending.push_back(e);
+        }
+      }
+    }
+  }
+  if (!offending.empty()) {
+    const FrameNode& n = nodes_[offending[0]];
+    const std::string& edge = Name(offending[0]);
+    const std::string parent = n.parent == kNoFrame ? "" : Name(n.parent);
+    std::string message = absl::StrCat("lookup of X_", Name(target), "_", Name(source));
+    std::optional<TimeNs> used;
+    if (eval.mode == LookupTime::Mode::kAt) {
+      used = eval.time_ns;
+      absl::StrAppend(&message, " at t = ", eval.time_ns, " ns");
+      if (time.mode == LookupTime::Mode::kLatestCommon) {
+        absl::StrAppend(&message, " (the latest common time of the path)");
+      }
+    } else {
+      absl::StrAppend(&message, " (",
+                      time.mode == LookupTime::Mode::kLatest ? "latest" : "latest common", ")");
+    }
+    absl::StrAppend(&message, ": edge '", edge, "' (parent '", parent, "') ");
+    if (n.history.empty()) {
+      absl::StrAppend(&message, "has no samples");
+    } else {
+      const TimeNs first = n.history.oldest(), last = n.history.newest();
+      absl::StrAppend(&message, "has samples in [", first, ", ", last, "] ns; t is ",
+                      eval.time_ns < first ? "before its first" : "after its last", " sample by ",
+                      eval.time_ns < first ? SaturatingSub(first, eval.time_ns)
+                                           : SaturatingSub(eval.time_ns, last),
+                      " ns");
+    }
+    std::vector<std::string> names;
+    for (FrameId e : offending) names.push_back(Name(e));
+    if (names.size() > 1) {
+      absl::StrAppend(&message, "; out-of-range edges in walk order: ", absl::StrJoin(names, ", "));
+    }
+    absl::StrAppend(&message, " (revision ", revision_, ")");
+    absl::Status status = absl::OutOfRangeError(message);
+    std::string payload = absl::StrCat("edges=", absl::StrJoin(names, ","));
+    if (used.has_value()) absl::StrAppend(&payload, ";time_ns=", *used);
+    status.SetPayload(kOutOfRangePayloadUrl, absl::Cord(payload));
+    return status;
+  }
+  result.X_TS = Finish(X_NT, X_NS);
+  if (options.want_path) {
+    for (FrameId e : up_s) result.path.push_back(Name(e));
+    result.path.push_back(Name(nca));
+    for (auto it = up_t.rbegin(); it != up_t.rend(); ++it) result.path.push_back(Name(*it));
+  }
+  return result;
+}
+
+absl::StatusOr<LookupResult> Snapshot::LookupTimeTravel(
+    absl::string_view target, LookupTime target_time, absl::string_view source,
+    LookupTime source_time, absl::string_view fixed, LookupOptions options) const {
+  const FrameId t = Find(target);
+  if (t == kNoFrame) return NotFound(target, "target");
+  const FrameId s = Find(source);
+  if (s == kNoFrame) return NotFound(source, "source");
+  const FrameId f = Find(fixed);
+  if (f == kNoFrame) return NotFound(fixed, "fixed");
+  FRAMETREE_ASSIGN_OR_RETURN(LookupResult X_TF, LookupResolved(t, f, target_time, options));
+  FRAMETREE_ASSIGN_OR_RETURN(LookupResult X_FS, LookupResolved(f, s, source_time, options));
+  LookupResult result;
+  result.revision = revision_;
+  result.X_TS = X_TF.X_TS * X_FS.X_TS;
+  result.time_ns = X_TF.time_ns;
+  result.source_time_ns = X_FS.time_ns;
+  if (options.want_path) {
+    result.path = std::move(X_FS.path);  // source .. fixed
+    result.path.insert(result.path.end(), X_TF.path.begin() + 1, X_TF.path.end());  // .. target
+  }
+  return result;
+}
+
+absl::StatusOr<std::vector<FrameId>> Snapshot::PathEdges(absl::string_view target,
+                                                         absl::string_view source) const {
+  const FrameId t = Find(target);
+  if (t == kNoFrame) return NotFound(target, "target");
+  const FrameId s = Find(source);
+  if (s == kNoFrame) return NotFound(source, "source");
+  std::vector<FrameId> up_s, up_t;
+  FrameId a = s, b = t;
+  while (nodes_[a].depth > nodes_[b].depth) {
+    up_s.push_back(a);
+    a = nodes_[a].parent;
+  }
+  while (nodes_[b].depth > nodes_[a].depth) {
+    up_t.push_back(b);
+    b = nodes_[b].parent;
+  }
+  while (a != b) {
+    if (nodes_[a].parent == kNoFrame) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "frames '", target, "' and '", source, "' are in different trees, with roots '", Name(b),
+          "' and '", Name(a), "' (revision ", revision_, ")"));
+    }
+    up_s.push_back(a);
+    up_t.push_back(b);
+    a = nodes_[a].parent;
+    b = nodes_[b].parent;
+  }
+  up_s.insert(up_s.end(), up_t.begin(), up_t.end());
+  return up_s;
+}
+
+namespace {
+
+FrameRecord MakeRecord(const Snapshot& snap, const FrameNode& n, bool with_samples) {
+  FrameRecord r;
+  r.name = n.info->name;
+  r.parent = n.parent == kNoFrame ? "" : snap.Name(n.parent);
+  r.kind = n.kind;
+  if (n.kind == FrameKind::kStatic) {
+    r.samples.push_back(Sample{0, n.X_PC});
+  } else if (with_samples) {
+    r.samples.reserve(n.history.size());
+    for (uint32_t i = 0; i < n.history.size(); ++i) {
+      r.samples.push_back(Sample{n.history.stamp(i), n.history.pose(i)});
+    }
+  }
+  r.ttl_ns = n.info->ttl_ns;
+  r.history = n.info->history;
+  r.authority = n.info->authority;
+  r.modified_revision = n.modified_revision;
+  r.last_arrival_ns = n.last_arrival_ns;
+  r.depth = n.depth;
+  r.child_count = n.child_count;
+  return r;
+}
+
+}  // namespace
+
+absl::StatusOr<FrameRecord> Snapshot::GetFrame(absl::string_view name, bool with_samples) const {
+  const FrameId id = Find(name);
+  if (id == kNoFrame) return NotFound(name, "the");
+  return MakeRecord(*this, nodes_[id], with_samples);
+}
+
+std::optional<Sample> Snapshot::NewestSample(absl::string_view name) const {
+  const FrameId id = Find(name);
+  if (id == kNoFrame) return std::nullopt;
+  const FrameNode& n = nodes_[id];
+  if (n.kind == FrameKind::kStatic) return Sample{0, n.X_PC};
+  if (n.history.size() == 0) return std::nullopt;
+  const uint32_t last = n.history.size() - 1;
+  return Sample{n.history.stamp(last), n.history.pose(last)};
+}
+
+absl::StatusOr<std::vector<FrameRecord>> Snapshot::ListFrames(absl::string_view subtree_root,
+                                                              bool with_samples) const {
+  FrameId root = kNoFrame;
+  if (!subtree_root.empty()) {
+    root = Find(subtree_root);
+    if (root == kNoFrame) return NotFound(subtree_root, "subtree root");
+  }
+  std::vector<FrameRecord> out;
+  for (FrameId i = 0; i < nodes_.size(); ++i) {
+    const FrameNode& n = nodes_[i];
+    if (!n.alive) continue;
+    if (root != kNoFrame) {
+      FrameId a = i;
+      while (a != kNoFrame && a != root) a = nodes_[a].parent;
+      if (a != root) continue;
+    }
+    out.push_back(MakeRecord(*this, n, with_samples));
+  }
+  std::sort(out.begin(), out.end(),
+            [](const FrameRecord& x, const FrameRecord& y) { return x.name < y.name; });
+  return out;
+}
+
+std::size_t tree_internal::NameIndex::AllocatedBytes() const {
+  std::size_t bytes = sizeof(*this);
+  for (const auto& s : shards_) {
+    bytes += sizeof(Shard) + s->capacity() * (sizeof(std::pair<std::string, FrameId>) + 1);
+    for (const auto& [name, id] : *s) {
+      if (name.capacity() > 15) bytes += name.capacity() + 1;
+    }
+  }
+  return bytes;
+}
+
+std::size_t Snapshot::ApproximateBytes() const {
+  std::size_t bytes = sizeof(*this) + nodes_.AllocatedBytes() + names_->AllocatedBytes();
+  for (FrameId i = 0; i < nodes_.size(); ++i) {
+    const FrameNode& n = nodes_[i];
+    if (!n.alive) continue;
+    if (n.history.buffer) bytes += n.history.buffer->AllocatedBytes();
+    bytes += sizeof(FrameInfo) + 16;  // the info block and its control block
+    if (n.info->name.capacity() > 15) bytes += n.info->name.capacity() + 1;
+  }
+  return bytes;
+}
+
+// ---------------------------------------------------------------------------------------------
+// TreeWriter: builds the next snapshot from a base, one operation at a time. Any error
+// abandons the writer; the base is never modified (appends to a shared sample buffer go past
+// every published view, see SampleBuffer).
+
+// The field an error message names ("ops[3]", "ops[3].poses[1]"), formatted only on error.
+struct FieldName {
+  std::size_t op;
+  int pose = -1;
+  std::string str() const {
+    return pose < 0 ? absl::StrCat("ops[", op, "]")
+                    : absl::StrCat("ops[", op, "].poses[", pose, "]");
+  }
+};
+
+absl::Status CheckName(absl::string_view name, const FieldName& field, absl::string_view suffix) {
+  if (ValidateFrameName(name, "").ok()) return absl::OkStatus();
+  return ValidateFrameName(name, absl::StrCat(field.str(), suffix));
+}
+
+class TreeWriter {
+ public:
+  TreeWriter(const Snapshot& base, const FrameTreeOptions& options, std::vector<FrameId>* free_ids,
+             int64_t revision, TimeNs commit_time, absl::string_view authority, bool expiry)
+      : base_(base),
+        options_(options),
+        free_ids_(free_ids),
+        nodes_(base.nodes_),
+        names_(base.names_),
+        frame_count_(base.frame_count_),
+        revision_(revision),
+        commit_time_(commit_time),
+        authority_(authority),
+        expiry_(expiry) {}
+
+  absl::Status Apply(FrameOp& op, std::size_t index) {
+    const FieldName field{index};
+    if (auto* put = std::get_if<PutFrame>(&op)) return ApplyPut(*put, field);
+    if (auto* move = std::get_if<MoveFrame>(&op)) return ApplyMove(*move, field);
+    return ApplyDelete(std::get<DeleteFrame>(op), field);
+  }
+
+  // Deletes the frames whose TTL elapsed at `now`; appends the DeleteFrames to `ops`.
+  void Expire(TimeNs now, std::vector<FrameOp>* ops) {
+    std::vector<FrameId> expired;
+    for (FrameId i = 0; i < nodes_.size(); ++i) {
+      const FrameNode& n = nodes_.Get(i);
+      if (!n.alive || n.kind != FrameKind::kDynamic || !n.info->ttl_ns.has_value()) continue;
+      if (SaturatingSub(now, n.last_arrival_ns) >= *n.info->ttl_ns) expired.push_back(i);
+    }
+    for (FrameId id : expired) {
+      if (!nodes_.Get(id).alive) continue;  // already gone with an expired ancestor
+      ops->push_back(DeleteFrame{nodes_.Get(id).info->name, true});
+      DeleteSubtree(id);
+    }
+  }
+
+  // Restore: creates a frame from a record (parents first).
+  absl::Status Restore(const FrameRecord& r) {
+    FRAMETREE_RETURN_IF_ERROR(ValidateFrameName(r.name, "frames[].name"));
+    if (Find(r.name) != kNoFrame) {
+      return absl::InvalidArgumentError(absl::StrCat("frame '", r.name, "' appears twice"));
+    }
+    FrameId parent = kNoFrame;
+    if (!r.parent.empty()) {
+      parent = Find(r.parent);
+      if (parent == kNoFrame) {
+        return absl::NotFoundError(
+            absl::StrCat("parent '", r.parent, "' of frame '", r.name, "' does not exist"));
+      }
+    }
+    auto info = std::make_shared<FrameInfo>();
+    info->name = r.name;
+    info->authority = r.authority;
+    info->ttl_ns = r.ttl_ns;
+    info->history = r.history;
+    FRAMETREE_RETURN_IF_ERROR(ValidateLimits(info->history, r.name));
+    const FrameId id = Create(r.name, parent, r.kind, std::move(info));
+    FrameNode& n = nodes_.Mutable(id);
+    n.modified_revision = r.modified_revision;
+    n.last_arrival_ns = r.last_arrival_ns;
+    if (r.kind == FrameKind::kStatic) {
+      if (r.samples.size() != 1) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("static frame '", r.name, "' needs exactly one sample"));
+      }
+      n.X_PC = r.samples[0].X_PC;
+    } else if (!r.samples.empty()) {
+      auto buf = std::make_shared<SampleBuffer>(
+          GrownCapacity(static_cast<uint32_t>(r.samples.size()), n.info->history.max_samples));
+      for (std::size_t i = 0; i < r.samples.size(); ++i) {
+        if (i > 0 && r.samples[i].stamp_ns <= r.samples[i - 1].stamp_ns) {
+          return absl::InvalidArgumentError(
+              absl::StrCat("samples of frame '", r.name, "' are not strictly increasing"));
+        }
+        buf->Append(r.samples[i].stamp_ns, r.samples[i].X_PC);
+      }
+      n.history = HistoryView{std::move(buf), 0, static_cast<uint32_t>(r.samples.size())};
+    }
+    return absl::OkStatus();
+  }
+
+  std::vector<FrameChange> TakeChanges() {
+    for (FrameChange& c : changes_) {
+      const FrameId id = Find(c.frame);
+      if (id != kNoFrame && c.kind != ChangeKind::kDeleted && c.kind != ChangeKind::kExpired) {
+        const FrameId p = nodes_.Get(id).parent;
+        c.parent = p == kNoFrame ? "" : nodes_.Get(p).info->name;
+      } else {
+        c.parent.clear();
+      }
+    }
+    return std::move(changes_);
+  }
+  bool empty() const { return changes_.empty(); }
+
+  std::shared_ptr<Snapshot> Finish(std::shared_ptr<const ChangeEvent> event) {
+    auto snap = std::shared_ptr<Snapshot>(new Snapshot());
+    snap->revision_ = revision_;
+    snap->commit_time_ns_ = commit_time_;
+    snap->frame_count_ = frame_count_;
+    snap->nodes_ = std::move(nodes_).Build();
+    snap->names_ = owned_names_ ? std::shared_ptr<const NameIndex>(std::move(owned_names_))
+                                : std::move(names_);
+    snap->event_ = std::move(event);
+    // Ids freed by this write become reusable; the ones taken are removed.
+    free_ids_->resize(free_ids_->size() - taken_ids_);
+    free_ids_->insert(free_ids_->end(), freed_ids_.begin(), freed_ids_.end());
+    return snap;
+  }
+
+ private:
+  FrameId Find(absl::string_view name) const {
+    return owned_names_ ? owned_names_->Find(name) : names_->Find(name);
+  }
+  NameIndex& MutableNames() {
+    if (!owned_names_) owned_names_ = std::make_shared<NameIndex>(*names_);
+    return *owned_names_;
+  }
+  const std::string& NameOf(FrameId id) const { return nodes_.Get(id).info->name; }
+
+  void Record(const std::string& frame, ChangeKind kind) {
+    if (expiry_ && kind == ChangeKind::kDeleted) kind = ChangeKind::kExpired;
+    // Small batches search the list; larger ones index it by name.
+    constexpr std::size_t kLinear = 8;
+    std::size_t at = changes_.size();
+    if (changes_.size() <= kLinear) {
+      for (std::size_t i = 0; i < changes_.size(); ++i) {
+        if (changes_[i].frame == frame) {
+          at = i;
+          break;
+        }
+      }
+    } else {
+      if (change_index_.empty()) {
+        for (std::size_t i = 0; i < changes_.size(); ++i) change_index_[changes_[i].frame] = i;
+      }
+      auto it = change_index_.find(frame);
+      if (it != change_index_.end()) at = it->second;
+    }
+    if (at == changes_.size()) {
+      changes_.push_back(FrameChange{frame, kind, ""});
+      if (!change_index_.empty()) change_index_[frame] = at;
+    } else if (ChangeRank(kind) >= ChangeRank(changes_[at].kind)) {
+      changes_[at].kind = kind;
+    }
+  }
+
+  std::shared_ptr<const FrameInfo> InfoWithAuthority(const std::shared_ptr<const FrameInfo>& info) {
+    if (info->authority == authority_) return info;
+    auto copy = std::make_shared<FrameInfo>(*info);
+    copy->authority = std::string(authority_);
+    return copy;
+  }
+
+  static absl::Status ValidateLimits(const HistoryLimits& h, absl::string_view where) {
+    if (h.window_ns <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where, ": history.window_ns must be > 0, got ", h.window_ns));
+    }
+    if (h.max_samples < 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where, ": history.max_samples must be >= 1, got ", h.max_samples));
+    }
+    return absl::OkStatus();
+  }
+
+  FrameId Create(const std::string& name, FrameId parent, FrameKind kind,
+                 std::shared_ptr<const FrameInfo> info) {
+    FrameId id;
+    if (taken_ids_ < free_ids_->size()) {
+      id = (*free_ids_)[free_ids_->size() - 1 - taken_ids_];
+      ++taken_ids_;
+    } else {
+      id = nodes_.Grow();
+    }
+    FrameNode& n = nodes_.Mutable(id);
+    n = FrameNode();
+    n.parent = parent;
+    n.depth = parent == kNoFrame ? 0 : nodes_.Get(parent).depth + 1;
+    n.alive = true;
+    n.kind = kind;
+    n.modified_revision = revision_;
+    n.last_arrival_ns = commit_time_;
+    n.info = std::move(info);
+    if (parent != kNoFrame) ++nodes_.Mutable(parent).child_count;
+    MutableNames().Set(name, id);
+    ++frame_count_;
+    return id;
+  }
+
+  // Every descendant of `root` (not `root` itself). O(frames).
+  std::vector<FrameId> Descendants(FrameId root) const {
+    std::vector<FrameId> out;
+    // 0 unknown, 1 under root, 2 not under root.
+    std::vector<uint8_t> state(static_cast<std::size_t>(nodes_.size()), 0);
+    state[root] = 1;
+    std::vector<FrameId> chain;
+    for (FrameId i = 0; i < nodes_.size(); ++i) {
+      if (!nodes_.Get(i).alive || state[i] != 0) continue;
+      chain.clear();
+      FrameId a = i;
+      while (a != kNoFrame && state[a] == 0) {
+        chain.push_back(a);
+        a = nodes_.Get(a).parent;
+      }
+      const uint8_t s = a == kNoFrame ? 2 : state[a];
+      for (FrameId c : chain) state[c] = s;
+    }
+    for (FrameId i = 0; i < nodes_.size(); ++i) {
+      if (i != root && state[i] == 1 && nodes_.Get(i).alive) out.push_back(i);
+    }
+    return out;
+  }
+
+  void Remove(FrameId id) {
+    const std::string name = NameOf(id);
+    FrameNode& n = nodes_.Mutable(id);
+    const FrameId parent = n.parent;
+    n = FrameNode();  // releases the history and the info
+    if (parent != kNoFrame && nodes_.Get(parent).alive) --nodes_.Mutable(parent).child_count;
+    MutableNames().Erase(name);
+    freed_ids_.push_back(id);
+    --frame_count_;
+    Record(name, ChangeKind::kDeleted);
+  }
+
+  void DeleteSubtree(FrameId id) {
+    if (nodes_.Get(id).child_count > 0) {
+      std::vector<FrameId> below = Descendants(id);
+      // Deepest first, so child counts stay consistent.
+      std::sort(below.begin(), below.end(),
+                [this](FrameId x, FrameId y) { return nodes_.Get(x).depth > nodes_.Get(y).depth; });
+      for (FrameId d : below) Remove(d);
+    }
+    Remove(id);
+  }
+
+  // Inserts one sample into a dynamic edge (see docs/semantics.md, "History").
+  absl::Status InsertSample(FrameNode& n, TimeNs stamp, const RigidTransform& X_PC,
+                            const FieldName& field) {
+    const HistoryLimits& limits = n.info->history;
+    HistoryView& h = n.history;
+    if (h.empty()) {
+      h = HistoryView{std::make_shared<SampleBuffer>(GrownCapacity(0, limits.max_samples)), 0, 0};
+      h.buffer->Append(stamp, X_PC);
+      h.end = 1;
+      return absl::OkStatus();
+    }
+    const TimeNs newest = h.newest();
+    if (stamp > newest) {
+      if (h.end == h.buffer->size() && h.end < h.buffer->capacity()) {
+        h.buffer->Append(stamp, X_PC);  // past every published view: in place
+        ++h.end;
+      } else {
+        Rebuild(h, limits, h.size(), &stamp, &X_PC, false);
+      }
+    } else {
+      const TimeNs oldest_allowed = SaturatingSub(newest, limits.window_ns);
+      if (stamp < oldest_allowed) {
+        return absl::OutOfRangeError(
+            absl::StrCat(field.str(), ": sample of frame '", n.info->name, "' at stamp ", stamp,
+                         " ns is older than its history window: window_ns = ", limits.window_ns,
+                         " behind the newest stamp ", newest, " ns, so stamps before ",
+                         oldest_allowed, " ns are rejected"));
+      }
+      const TimeNs* stamps = h.buffer->stamps() + h.begin;
+      const uint32_t pos =
+          static_cast<uint32_t>(std::lower_bound(stamps, stamps + h.size(), stamp) - stamps);
+      Rebuild(h, limits, pos, &stamp, &X_PC, stamps[pos] == stamp);
+    }
+    Trim(h, limits);
+    return absl::OkStatus();
+  }
+
+  // Copies the view into a new buffer, inserting (or, with `replace`, overwriting) the sample
+  // at position `pos`.
+  static void Rebuild(HistoryView& h, const HistoryLimits& limits, uint32_t pos,
+                      const TimeNs* stamp, const RigidTransform* X_PC, bool replace) {
+    const uint32_t live = h.size() + (replace ? 0 : 1);
+    auto buf = std::make_shared<SampleBuffer>(GrownCapacity(live, limits.max_samples));
+    for (uint32_t i = 0; i < h.size(); ++i) {
+      if (i == pos) {
+        buf->Append(*stamp, *X_PC);
+        if (replace) continue;
+      }
+      buf->Append(h.stamp(i), h.pose(i));
+    }
+    if (pos == h.size()) buf->Append(*stamp, *X_PC);
+    h = HistoryView{std::move(buf), 0, live};
+  }
+
+  static void Trim(HistoryView& h, const HistoryLimits& limits) {
+    const TimeNs cutoff = SaturatingSub(h.newest(), limits.window_ns);
+    while (h.size() > 1 && h.oldest() < cutoff) ++h.begin;
+    while (h.size() > static_cast<uint32_t>(limits.max_samples)) ++h.begin;
+  }
+
+  absl::Status ApplyPut(PutFrame& op, const FieldName& field) {
+    FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+    if (!op.parent.empty()) {
+      FRAMETREE_RETURN_IF_ERROR(CheckName(op.parent, field, ".parent"));
+    }
+    const auto where = [&] { return absl::StrCat(field.str(), " (frame '", op.name, "')"); };
+    if (op.kind == FrameKind::kStatic) {
+      if (op.poses.size() != 1) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            where(), ": a static frame takes exactly one pose in 'poses', got ", op.poses.size()));
+      }
+      if (op.ttl_ns.has_value() && *op.ttl_ns != 0) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(where(), ": ttl_ns applies to dynamic frames only"));
+      }
+      if (op.history.has_value()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(where(), ": history limits apply to dynamic frames only"));
+      }
+    } else {
+      if (op.ttl_ns.has_value() && *op.ttl_ns < 0) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(where(), ": ttl_ns must be >= 0 (0 removes the TTL), got ", *op.ttl_ns));
+      }
+      if (op.history.has_value()) FRAMETREE_RETURN_IF_ERROR(ValidateLimits(*op.history, where()));
+      for (PoseInput& p : op.poses) {
+        if (!p.stamp_ns.has_value()) p.stamp_ns = commit_time_;  // recorded in the event
+      }
+    }
+    FrameId parent = kNoFrame;
+    if (!op.parent.empty()) {
+      if (op.parent == op.name) {
+        return absl::FailedPreconditionError(
+            absl::StrCat(where(), ": a frame cannot be its own parent"));
+      }
+      parent = Find(op.parent);
+      if (parent == kNoFrame) {
+        return absl::NotFoundError(absl::StrCat(field.str(), ".parent: parent frame '", op.parent,
+                                                "' of frame '", op.name, "' does not exist"));
+      }
+    }
+    FrameId id = Find(op.name);
+    ChangeKind kind = ChangeKind::kUpdated;
+    if (id == kNoFrame) {
+      auto info = std::make_shared<FrameInfo>();
+      info->name = op.name;
+      info->authority = std::string(authority_);
+      if (op.kind == FrameKind::kDynamic) {
+        info->history = op.history.value_or(options_.default_history);
+        if (op.ttl_ns.has_value() && *op.ttl_ns > 0) info->ttl_ns = op.ttl_ns;
+      }
+      id = Create(op.name, parent, op.kind, std::move(info));
+      kind = ChangeKind::kCreated;
+    } else {
+      const FrameNode& old = nodes_.Get(id);
+      const bool reparent = old.parent != parent;
+      const bool retype = old.kind != op.kind;
+      if (reparent) {
+        for (FrameId a = parent; a != kNoFrame; a = nodes_.Get(a).parent) {
+          if (a == id) {
+            return absl::FailedPreconditionError(absl::StrCat(
+                where(), ": re-parenting under '", op.parent, "' would make a cycle: '", op.parent,
+                "' is a descendant of '", op.name, "'"));
+          }
+        }
+        const FrameId old_parent = old.parent;
+        const int32_t old_depth = old.depth;
+        const int32_t new_depth = parent == kNoFrame ? 0 : nodes_.Get(parent).depth + 1;
+        if (old_parent != kNoFrame) --nodes_.Mutable(old_parent).child_count;
+        if (parent != kNoFrame) ++nodes_.Mutable(parent).child_count;
+        FrameNode& n = nodes_.Mutable(id);
+        n.parent = parent;
+        n.depth = new_depth;
+        if (n.child_count > 0 && new_depth != old_depth) {
+          for (FrameId d : Descendants(id)) nodes_.Mutable(d).depth += new_depth - old_depth;
+        }
+        kind = ChangeKind::kReparented;
+      } else if (retype) {
+        kind = ChangeKind::kRetyped;
+      }
+      FrameNode& n = nodes_.Mutable(id);
+      if (reparent || retype) n.history = HistoryView();  // history is cleared
+      n.kind = op.kind;
+      // Frame settings.
+      const FrameInfo& info = *n.info;
+      std::optional<TimeNs> ttl = info.ttl_ns;
+      HistoryLimits limits = info.history;
+      if (op.kind == FrameKind::kStatic) {
+        ttl.reset();
+        limits = options_.default_history;
+      } else {
+        if (op.ttl_ns.has_value()) {
+          ttl = *op.ttl_ns > 0 ? op.ttl_ns : std::nullopt;
+        }
+        if (op.history.has_value()) limits = *op.history;
+      }
+      if (ttl != info.ttl_ns || limits.window_ns != info.history.window_ns ||
+          limits.max_samples != info.history.max_samples || info.authority != authority_) {
+        auto copy = std::make_shared<FrameInfo>(info);
+        copy->ttl_ns = ttl;
+        copy->history = limits;
+        copy->authority = std::string(authority_);
+        n.info = std::move(copy);
+        if (op.kind == FrameKind::kDynamic && !n.history.empty()) Trim(n.history, limits);
+      }
+      n.modified_revision = revision_;
+    }
+    FrameNode& n = nodes_.Mutable(id);
+    if (op.kind == FrameKind::kStatic) {
+      n.X_PC = op.poses[0].X_PC;
+    } else {
+      for (std::size_t i = 0; i < op.poses.size(); ++i) {
+        FRAMETREE_RETURN_IF_ERROR(InsertSample(n, *op.poses[i].stamp_ns, op.poses[i].X_PC,
+                                               FieldName{field.op, static_cast<int>(i)}));
+      }
+    }
+    if (!op.poses.empty() || kind == ChangeKind::kCreated) n.last_arrival_ns = commit_time_;
+    Record(op.name, kind);
+    return absl::OkStatus();
+  }
+
+  absl::Status ApplyMove(MoveFrame& op, const FieldName& field) {
+    FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+    const FrameId id = Find(op.name);
+    if (id == kNoFrame) {
+      return absl::NotFoundError(
+          absl::StrCat(field.str(), ".name: frame '", op.name, "' to move does not exist"));
+    }
+    FrameNode& n = nodes_.Mutable(id);
+    const auto moved = [&](const RigidTransform& X_PC) {
+      return op.side == MoveFrame::Side::kInParent ? op.delta * X_PC : X_PC * op.delta;
+    };
+    if (n.kind == FrameKind::kStatic) {
+      n.X_PC = moved(n.X_PC);
+    } else {
+      if (n.history.empty()) {
+        return absl::FailedPreconditionError(
+            absl::StrCat(field.str(), ": dynamic frame '", op.name, "' has no sample to move"));
+      }
+      if (!op.stamp_ns.has_value()) op.stamp_ns = commit_time_;
+      const RigidTransform X_new = moved(n.history.pose(n.history.size() - 1));
+      FRAMETREE_RETURN_IF_ERROR(InsertSample(n, *op.stamp_ns, X_new, field));
+    }
+    n.info = InfoWithAuthority(n.info);
+    n.modified_revision = revision_;
+    n.last_arrival_ns = commit_time_;
+    Record(op.name, ChangeKind::kUpdated);
+    return absl::OkStatus();
+  }
+
+  absl::Status ApplyDelete(const DeleteFrame& op, const FieldName& field) {
+    FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+    const FrameId id = Find(op.name);
+    if (id == kNoFrame) {
+      return absl::NotFoundError(
+          absl::StrCat(field.str(), ".name: frame '", op.name, "' to delete does not exist"));
+    }
+    const FrameNode& n = nodes_.Get(id);
+    if (n.child_count > 0 && !op.recursive) {
+      std::string example;
+      for (FrameId d : Descendants(id)) {
+        if (nodes_.Get(d).parent == id) {
+          example = NameOf(d);
+          break;
+        }
+      }
+      return absl::FailedPreconditionError(absl::StrCat(
+          field.str(), ": frame '", op.name, "' has ", n.child_count, " child frame(s) (e.g. '",
+          example, "'); set recursive to delete its subtree"));
+    }
+    DeleteSubtree(id);
+    return absl::OkStatus();
+  }
+
+  const Snapshot& base_;
+  const FrameTreeOptions& options_;
+  std::vector<FrameId>* free_ids_;
+  std::size_t taken_ids_ = 0;
+  std::vector<FrameId> freed_ids_;
+  PersistentTable<FrameNode>::Builder nodes_;
+  std::shared_ptr<const NameIndex> names_;
+  std::shared_ptr<NameIndex> owned_names_;
+  int32_t frame_count_;
+  int64_t revision_;
+  TimeNs commit_time_;
+  absl::string_view authority_;
+  bool expiry_;
+  std::vector<FrameChange> changes_;
+  absl::flat_hash_map<std::string, std::size_t> change_index_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// FrameTree: publication, retention, change feed.
+
+FrameTree::FrameTree(FrameTreeOptions options) : options_(std::move(options)) {
+  if (!options_.clock) options_.clock = [] { return absl::GetCurrentTimeNanos(); };
+  if (options_.retained_revisions < 1) options_.retained_revisions = 1;
+  auto empty = std::shared_ptr<Snapshot>(new Snapshot());
+  empty->names_ = std::make_shared<const NameIndex>();
+  std::lock_guard<std::mutex> lock(mu_);
+  current_ = empty;
+  retained_.push_back(std::move(empty));
+}
+
+std::shared_ptr<const Snapshot> FrameTree::snapshot() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return current_;
+}
+
+int64_t FrameTree::oldest_retained_revision() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return retained_.front()->revision();
+}
+
+absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTree::SnapshotAt(int64_t revision) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const int64_t current = current_->revision();
+  const int64_t oldest = retained_.front()->revision();
+  if (revision > current) {
+    return absl::OutOfRangeError(absl::StrCat(
+        "revision ", revision, " is not committed yet (the tree is at revision ", current, ")"));
+  }
+  if (revision < oldest) {
+    return absl::OutOfRangeError(
+        absl::StrCat("revision ", revision, " was compacted: only revisions ", oldest, " to ",
+                     current, " are retained (the last ", options_.retained_revisions, ")"));
+  }
+  return retained_[static_cast<std::size_t>(revision - oldest)];
+}
+
+absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> FrameTree::ChangesSince(
+    int64_t after_revision) const {
+  if (after_revision < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("after_revision must be >= 0, got ", after_revision));
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  const int64_t current = current_->revision();
+  const int64_t oldest = retained_.front()->revision();
+  if (after_revision > current) {
+    return absl::OutOfRangeError(absl::StrCat("revision ", after_revision,
+                                              " is not committed yet (the tree is at revision ",
+                                              current, ")"));
+  }
+  // The event of revision r lives in snapshot r; a restored tree's first snapshot has none.
+  const bool oldest_has_event = retained_.front()->event() != nullptr;
+  const int64_t first_event = oldest_has_event ? oldest : oldest + 1;
+  if (after_revision + 1 < first_event) {
+    return absl::OutOfRangeError(absl::StrCat("changes after revision ", after_revision,
+                                              " were compacted: the change feed holds "
+                                              "revisions ",
+                                              first_event, " to ", current, " (the last ",
+                                              options_.retained_revisions, ")"));
+  }
+  std::vector<std::shared_ptr<const ChangeEvent>> out;
+  for (int64_t r = after_revision + 1; r <= current; ++r) {
+    out.push_back(retained_[static_cast<std::size_t>(r - oldest)]->event());
+  }
+  return out;
+}
+
+int64_t FrameTree::AwaitRevisionAfter(int64_t after_revision, absl::Time deadline) const {
+  std::unique_lock<std::mutex> lock(mu_);
+  published_.wait_until(lock, absl::ToChronoTime(deadline),
+                        [&] { return current_->revision() > after_revision; });
+  return current_->revision();
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Publish(
+    std::shared_ptr<Snapshot> next) {
+  std::shared_ptr<const ChangeEvent> event = next->event();
+  std::vector<std::shared_ptr<const Snapshot>> dropped;  // destroyed outside the lock
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    current_ = next;
+    retained_.push_back(std::move(next));
+    while (retained_.size() > static_cast<std::size_t>(options_.retained_revisions)) {
+      dropped.push_back(std::move(retained_.front()));
+      retained_.pop_front();
+    }
+    published_revision_.store(current_->revision(), std::memory_order_release);
+  }
+  published_.notify_all();
+  return event;
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteBatch batch) {
+  std::shared_ptr<const Snapshot> base = StagedBaseLocked();
+  if (batch.ops.empty()) return absl::InvalidArgumentError("ops: the batch has no operations");
+  if (batch.expected_revision.has_value() && *batch.expected_revision != base->revision()) {
+    return absl::AbortedError(absl::StrCat("expected_revision ", *batch.expected_revision,
+                                           " does not match: the tree is at revision ",
+                                           base->revision()));
+  }
+  const TimeNs now = options_.clock();
+  const int64_t revision = base->revision() + 1;
+  auto event = std::make_shared<ChangeEvent>();
+  {
+    TreeWriter writer(*base, options_, &free_ids_, revision, now, batch.authority, false);
+    for (std::size_t i = 0; i < batch.ops.size(); ++i) {
+      FRAMETREE_RETURN_IF_ERROR(writer.Apply(batch.ops[i], i));
+    }
+    event->revision = revision;
+    event->commit_time_ns = now;
+    event->source = EventSource::kBatch;
+    event->authority = batch.authority;
+    event->changes = writer.TakeChanges();
+    event->batch = std::move(batch);
+    if (staged_.empty()) free_ids_before_staging_ = free_ids_;
+    staged_.push_back(writer.Finish(event));
+    return staged_.back()->event();
+  }
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiryLocked(TimeNs now_ns) {
+  std::shared_ptr<const Snapshot> base = StagedBaseLocked();
+  const int64_t revision = base->revision() + 1;
+  TreeWriter writer(*base, options_, &free_ids_, revision, now_ns, options_.expiry_authority, true);
+  auto event = std::make_shared<ChangeEvent>();
+  writer.Expire(now_ns, &event->batch.ops);
+  if (writer.empty()) return std::shared_ptr<const ChangeEvent>();
+  event->revision = revision;
+  event->commit_time_ns = now_ns;
+  event->source = EventSource::kExpiry;
+  event->authority = options_.expiry_authority;
+  event->batch.authority = options_.expiry_authority;
+  event->changes = writer.TakeChanges();
+  if (staged_.empty()) free_ids_before_staging_ = free_ids_;
+  staged_.push_back(writer.Finish(event));
+  return staged_.back()->event();
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Commit(WriteBatch batch) {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = StageLocked(std::move(batch));
+  if (event.ok()) PublishStagedLocked();
+  return event;
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::ExpireStale(TimeNs now_ns) {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = StageExpiryLocked(now_ns);
+  if (event.ok() && *event != nullptr) PublishStagedLocked();
+  return event;
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Stage(WriteBatch batch) {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  return StageLocked(std::move(batch));
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiry(TimeNs now_ns) {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  return StageExpiryLocked(now_ns);
+}
+
+std::shared_ptr<const Snapshot> FrameTree::StagedBaseLocked() const {
+  return staged_.empty() ? snapshot() : staged_.back();
+}
+
+std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  return StagedBaseLocked();
+}
+
+void FrameTree::PublishStagedLocked() {
+  std::vector<std::shared_ptr<Snapshot>> staged = std::move(staged_);
+  staged_.clear();
+  free_ids_before_staging_.clear();
+  for (std::shared_ptr<Snapshot>& next : staged) Publish(std::move(next)).IgnoreError();
+}
+
+void FrameTree::PublishStaged() {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  PublishStagedLocked();
+}
+
+void FrameTree::DiscardStaged() {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  if (staged_.empty()) return;
+  staged_.clear();
+  free_ids_ = std::move(free_ids_before_staging_);
+  free_ids_before_staging_.clear();
+}
+
+absl::Status FrameTree::Replay(const ChangeEvent& recorded) {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  std::shared_ptr<const Snapshot> base = snapshot();
+  if (recorded.revision != base->revision() + 1) {
+    return absl::FailedPreconditionError(absl::StrCat("cannot replay revision ", recorded.revision,
+                                                      ": the tree is at ", base->revision()));
+  }
+  auto event = std::make_shared<ChangeEvent>(recorded);
+  event->batch.expected_revision.reset();
+  const bool expiry = recorded.source == EventSource::kExpiry;
+  TreeWriter writer(*base, options_, &free_ids_, recorded.revision, recorded.commit_time_ns,
+                    recorded.authority, expiry);
+  for (std::size_t i = 0; i < event->batch.ops.size(); ++i) {
+    FRAMETREE_RETURN_IF_ERROR(writer.Apply(event->batch.ops[i], i));
+  }
+  event->changes = writer.TakeChanges();
+  FRAMETREE_RETURN_IF_ERROR(Publish(writer.Finish(event)).status());
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<FrameTree>> FrameTree::Restore(
+    FrameTreeOptions options, int64_t revision, TimeNs commit_time_ns,
+    const std::vector<FrameRecord>& frames) {
+  if (revision < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("revision must be >= 0, got ", revision));
+  }
+  auto tree = std::make_unique<FrameTree>(std::move(options));
+  std::lock_guard<std::mutex> write_lock(tree->write_mu_);
+  std::shared_ptr<const Snapshot> base = tree->snapshot();
+  TreeWriter writer(*base, tree->options_, &tree->free_ids_, revision, commit_time_ns, "", false);
+  // Parents first: repeatedly restore records whose parent exists.
+  absl::flat_hash_set<std::string> names;
+  for (const FrameRecord& r : frames) names.insert(r.name);
+  std::vector<const FrameRecord*> pending;
+  for (const FrameRecord& r : frames) pending.push_back(&r);
+  absl::flat_hash_set<std::string> done;
+  while (!pending.empty()) {
+    std::vector<const FrameRecord*> next;
+    for (const FrameRecord* r : pending) {
+      if (!r->parent.empty() && !done.contains(r->parent)) {
+        if (!names.contains(r->parent)) {
+          return absl::NotFoundError(absl::StrCat("parent '", r->parent, "' of frame '", r->name,
+                                                  "' is not among the records"));
+        }
+        next.push_back(r);
+        continue;
+      }
+      FRAMETREE_RETURN_IF_ERROR(writer.Restore(*r));
+      done.insert(r->name);
+    }
+    if (next.size() == pending.size()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("the records' parents form a cycle (e.g. frame '", next[0]->name, "')"));
+    }
+    pending = std::move(next);
+  }
+  writer.TakeChanges();
+  std::shared_ptr<Snapshot> snap = writer.Finish(nullptr);
+  {
+    std::lock_guard<std::mutex> lock(tree->mu_);
+    tree->current_ = snap;
+    tree->retained_.clear();
+    tree->retained_.push_back(snap);
+    tree->published_revision_.store(revision, std::memory_order_release);
+  }
+  return tree;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+bool PairWatch::Changed(const Snapshot& snapshot) {
+  absl::StatusOr<std::vector<FrameId>> edges = snapshot.PathEdges(target_, source_);
+  std::vector<std::pair<FrameId, int64_t>> signature;
+  if (edges.ok()) {
+    for (FrameId e : *edges) signature.emplace_back(e, snapshot.ModifiedRevision(e));
+    // The endpoints themselves (an empty path still depends on them existing).
+    signature.emplace_back(snapshot.Find(target_), -1);
+    signature.emplace_back(snapshot.Find(source_), -2);
+  }
+  const absl::StatusCode code = edges.status().code();
+  const bool changed = !seen_ || code != last_code_ || signature != signature_;
+  seen_ = true;
+  last_code_ = code;
+  signature_ = std::move(signature);
+  return changed;
+}
+
+}  // namespace frametree

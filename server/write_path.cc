@@ -1,0 +1,157 @@
+#include "server/write_path.h"
+
+#include <set>
+#include <string_view>
+#include <utility>
+#include <variant>
+
+#include "absl/strings/str_cat.h"
+
+namespace frametree::server {
+namespace {
+
+// Most writes one store transaction takes; more wait for the next group.
+constexpr size_t kMaxGroup = 1024;
+
+}  // namespace
+
+WritePath::WritePath(FrameTree* tree, store::Store* store, int max_frames,
+                     std::function<void()> on_published)
+    : tree_(tree), store_(store), max_frames_(max_frames), on_published_(std::move(on_published)) {
+  if (store_->durable()) committer_ = std::thread([this] { RunCommitter(); });
+}
+
+WritePath::~WritePath() {
+  {
+    absl::MutexLock lock(&mu_);
+    stopping_ = true;
+  }
+  if (committer_.joinable()) committer_.join();
+}
+
+absl::Status WritePath::CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const {
+  std::set<std::string_view> created;
+  for (const FrameOp& op : batch.ops) {
+    if (const auto* put = std::get_if<PutFrame>(&op); put != nullptr && !base.Contains(put->name)) {
+      created.insert(put->name);
+    }
+  }
+  const int64_t total = base.frame_count() + static_cast<int64_t>(created.size());
+  if (total > max_frames_) {
+    return absl::ResourceExhaustedError(absl::StrCat("the batch would bring the tree to ", total,
+                                                     " frames, more than the server's limit of ",
+                                                     max_frames_, " (--max_frames)"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> WritePath::Stage(Job& job) {
+  if (job.expiry) return tree_->StageExpiry(job.now_ns);
+  if (absl::Status s = CheckFrameLimit(job.batch, *tree_->staged_snapshot()); !s.ok()) return s;
+  return tree_->Stage(std::move(job.batch));
+}
+
+void WritePath::Submit(WriteBatch batch, Done done) {
+  Job job{false, 0, std::move(batch), std::move(done)};
+  if (!store_->durable()) {
+    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
+    {
+      absl::MutexLock lock(&inline_mu_);
+      event = Stage(job);
+      if (event.ok()) tree_->PublishStaged();
+    }
+    if (event.ok()) on_published_();
+    job.done(std::move(event));
+    return;
+  }
+  absl::MutexLock lock(&mu_);
+  ++submitted_;
+  queue_.push_back(std::move(job));
+}
+
+void WritePath::SubmitExpiry(TimeNs now_ns) {
+  if (!store_->durable()) {
+    bool published = false;
+    {
+      absl::MutexLock lock(&inline_mu_);
+      absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = tree_->StageExpiry(now_ns);
+      if (event.ok() && *event != nullptr) {
+        tree_->PublishStaged();
+        published = true;
+      }
+    }
+    if (published) on_published_();
+    return;
+  }
+  absl::MutexLock lock(&mu_);
+  ++submitted_;
+  queue_.push_back(Job{true, now_ns, {}, nullptr});
+}
+
+void WritePath::Flush() {
+  if (!store_->durable()) return;
+  absl::MutexLock lock(&mu_);
+  struct Arg {
+    WritePath* self;
+    int64_t target;
+  } arg{this, submitted_};
+  mu_.Await(absl::Condition(
+      +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->self->answered_ >= a->target; },
+      &arg));
+}
+
+void WritePath::RunCommitter() {
+  while (true) {
+    std::vector<Job> jobs;
+    {
+      absl::MutexLock lock(&mu_);
+      mu_.Await(absl::Condition(
+          +[](WritePath* self)
+               ABSL_NO_THREAD_SAFETY_ANALYSIS { return !self->queue_.empty() || self->stopping_; },
+          this));
+      if (queue_.empty()) return;  // stopping, and everything answered
+      while (!queue_.empty() && jobs.size() < kMaxGroup) {
+        jobs.push_back(std::move(queue_.front()));
+        queue_.pop_front();
+      }
+    }
+    CommitGroup(jobs);
+    absl::MutexLock lock(&mu_);
+    answered_ += static_cast<int64_t>(jobs.size());
+  }
+}
+
+void WritePath::CommitGroup(std::vector<Job>& jobs) {
+  std::vector<std::shared_ptr<const ChangeEvent>> events;
+  std::vector<std::shared_ptr<const Snapshot>> revisions;
+  std::vector<Job*> staged;
+  for (Job& job : jobs) {
+    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = Stage(job);
+    if (!event.ok()) {
+      if (job.done) job.done(event.status());  // nothing of it is anywhere: answer now
+      continue;
+    }
+    if (*event == nullptr) continue;  // an expiry that found nothing
+    events.push_back(*event);
+    revisions.push_back(tree_->staged_snapshot());
+    staged.push_back(&job);
+  }
+  if (events.empty()) return;
+  absl::Status durable = store_->Append(revisions);
+  if (durable.ok()) {
+    tree_->PublishStaged();
+    on_published_();
+  } else {
+    tree_->DiscardStaged();
+  }
+  for (size_t i = 0; i < staged.size(); ++i) {
+    if (!staged[i]->done) continue;
+    if (durable.ok()) {
+      staged[i]->done(events[i]);
+    } else {
+      staged[i]->done(durable);
+    }
+  }
+}
+
+}  // namespace frametree::server

@@ -1,0 +1,10 @@
+find_package(SQLite3 REQUIRED)
+
+# Durability: the store interface, the in-memory store and the embedded SQLite store. Knows
+# core types, not gRPC.
+add_library(frametree_store STATIC sqlite_store.cc)
+add_library(frametree::store ALIAS frametree_store)
+target_include_directories(frametree_store PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(frametree_store PUBLIC frametree::core SQLite::SQLite3 absl::status
+  absl::statusor absl::strings absl::span)
+frametree_target_options(frametree_store)

@@ -1,0 +1,474 @@
+#include "store/sqlite_store.h"
+
+#include <sqlite3.h>
+#include <sys/stat.h>
+#include <sys/statvfs.h>
+
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <set>
+#include <utility>
+#include <variant>
+
+#include "absl/strings/str_cat.h"
+#include "frametree/core/status_macros.h"
+
+namespace frametree::store {
+namespace {
+
+// A prepared statement, reset after each use.
+class Stmt {
+ public:
+  Stmt() = default;
+  Stmt(const Stmt&) = delete;
+  Stmt& operator=(const Stmt&) = delete;
+  ~Stmt() { sqlite3_finalize(stmt_); }
+  int Prepare(sqlite3* db, const char* sql) {
+    return sqlite3_prepare_v3(db, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt_, nullptr);
+  }
+  sqlite3_stmt* get() { return stmt_; }
+  Stmt& Text(int i, const std::string& s) {
+    sqlite3_bind_text(stmt_, i, s.data(), static_cast<int>(s.size()), SQLITE_TRANSIENT);
+    return *this;
+  }
+  Stmt& Int(int i, int64_t v) {
+    sqlite3_bind_int64(stmt_, i, v);
+    return *this;
+  }
+  Stmt& Real(int i, double v) {
+    sqlite3_bind_double(stmt_, i, v);
+    return *this;
+  }
+  Stmt& Null(int i) {
+    sqlite3_bind_null(stmt_, i);
+    return *this;
+  }
+  // Runs a statement that returns no rows; returns the SQLite result code.
+  int Run() {
+    const int rc = sqlite3_step(stmt_);
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+    return rc == SQLITE_DONE || rc == SQLITE_ROW ? SQLITE_OK : rc;
+  }
+
+ private:
+  sqlite3_stmt* stmt_ = nullptr;
+};
+
+constexpr const char* kSchema = R"sql(
+CREATE TABLE meta (
+  key TEXT PRIMARY KEY,
+  value INTEGER NOT NULL
+) WITHOUT ROWID;
+CREATE TABLE frames (
+  name TEXT PRIMARY KEY,
+  parent TEXT NOT NULL,
+  kind INTEGER NOT NULL,
+  ttl_ns INTEGER,
+  window_ns INTEGER NOT NULL,
+  max_samples INTEGER NOT NULL,
+  authority TEXT NOT NULL,
+  modified_revision INTEGER NOT NULL,
+  last_arrival_ns INTEGER NOT NULL
+) WITHOUT ROWID;
+CREATE TABLE samples (
+  frame TEXT NOT NULL,
+  stamp_ns INTEGER NOT NULL,
+  rw REAL NOT NULL, rx REAL NOT NULL, ry REAL NOT NULL, rz REAL NOT NULL,
+  dw REAL NOT NULL, dx REAL NOT NULL, dy REAL NOT NULL, dz REAL NOT NULL,
+  PRIMARY KEY (frame, stamp_ns)
+) WITHOUT ROWID;
+INSERT INTO meta VALUES ('revision', 0), ('commit_time_ns', 0);
+)sql";
+
+absl::Status Refuse(const std::string& path, absl::string_view why) {
+  return absl::FailedPreconditionError(
+      absl::StrCat("store '", path, "' is not usable: ", why,
+                   ". frametree will not modify it; move it away or pass another --store"));
+}
+
+// Checks what can be checked before SQLite opens the file: it is a regular file, not empty,
+// and starts with the SQLite header.
+absl::Status CheckExistingFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Refuse(path, "it cannot be read");
+  char header[100] = {};
+  in.read(header, sizeof(header));
+  const std::streamsize got = in.gcount();
+  if (got == 0) return Refuse(path, "the file is empty (truncated?)");
+  if (got < 16 || std::memcmp(header, "SQLite format 3", 16) != 0) {
+    return Refuse(path, "it is not a SQLite database (foreign file)");
+  }
+  if (got < static_cast<std::streamsize>(sizeof(header))) {
+    return Refuse(path, "the file is truncated (shorter than a SQLite header)");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
+  sqlite3_stmt* stmt = nullptr;
+  int rc = sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr);
+  if (rc != SQLITE_OK) return absl::UnavailableError(sqlite3_errmsg(db));
+  rc = sqlite3_step(stmt);
+  int64_t value = rc == SQLITE_ROW ? sqlite3_column_int64(stmt, 0) : 0;
+  std::string error = rc == SQLITE_ROW || rc == SQLITE_DONE ? "" : sqlite3_errmsg(db);
+  sqlite3_finalize(stmt);
+  if (!error.empty()) return absl::UnavailableError(error);
+  return value;
+}
+
+absl::StatusOr<std::string> QueryText(sqlite3* db, const char* sql) {
+  sqlite3_stmt* stmt = nullptr;
+  int rc = sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr);
+  if (rc != SQLITE_OK) return absl::UnavailableError(sqlite3_errmsg(db));
+  rc = sqlite3_step(stmt);
+  std::string value;
+  if (rc == SQLITE_ROW && sqlite3_column_text(stmt, 0) != nullptr) {
+    value = reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0));
+  }
+  std::string error = rc == SQLITE_ROW || rc == SQLITE_DONE ? "" : sqlite3_errmsg(db);
+  sqlite3_finalize(stmt);
+  if (!error.empty()) return absl::UnavailableError(error);
+  return value;
+}
+
+}  // namespace
+
+struct SqliteStore::Statements {
+  Stmt begin, commit, rollback;
+  Stmt set_meta;
+  Stmt upsert_frame, delete_frame;
+  Stmt put_sample, delete_samples, prune_window, prune_count;
+};
+
+absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path) {
+  struct stat st;
+  const bool exists = ::stat(path.c_str(), &st) == 0;
+  if (exists) {
+    if (!S_ISREG(st.st_mode)) return Refuse(path, "it is not a regular file");
+    FRAMETREE_RETURN_IF_ERROR(CheckExistingFile(path));
+  }
+  // A store on read-only storage is served read-only: reads work, writes fail (UNAVAILABLE).
+  // SQLite opens it as immutable, since its WAL index cannot be created there.
+  struct statvfs fs;
+  const bool read_only = exists && ::statvfs(path.c_str(), &fs) == 0 && (fs.f_flag & ST_RDONLY);
+  sqlite3* db = nullptr;
+  int rc = SQLITE_OK;
+  if (read_only) {
+    rc = sqlite3_open_v2(absl::StrCat("file:", path, "?immutable=1").c_str(), &db,
+                         SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr);
+  } else {
+    rc = sqlite3_open_v2(path.c_str(), &db,
+                         SQLITE_OPEN_READWRITE | (exists ? 0 : SQLITE_OPEN_CREATE), nullptr);
+  }
+  if (rc != SQLITE_OK) {
+    std::string message = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+    sqlite3_close(db);
+    return absl::UnavailableError(absl::StrCat("cannot open store '", path, "': ", message));
+  }
+  std::unique_ptr<SqliteStore> store(new SqliteStore(path, db));
+  store->read_only_ = read_only;
+  sqlite3_extended_result_codes(db, 1);
+  sqlite3_busy_timeout(db, 5000);
+  if (exists) {
+    absl::StatusOr<int64_t> app = QueryInt(db, "PRAGMA application_id");
+    if (!app.ok())
+      return Refuse(path, absl::StrCat("SQLite cannot read it: ", app.status().message()));
+    if (*app != kApplicationId) {
+      return Refuse(
+          path,
+          absl::StrCat("it is another application's SQLite database (application_id ", *app, ")"));
+    }
+    absl::StatusOr<int64_t> version = QueryInt(db, "PRAGMA user_version");
+    if (!version.ok()) return Refuse(path, version.status().message());
+    if (*version != kSchemaVersion) {
+      return Refuse(path, absl::StrCat("its schema version is ", *version, ", this server reads ",
+                                       kSchemaVersion));
+    }
+    absl::StatusOr<std::string> check = QueryText(db, "PRAGMA quick_check");
+    if (!check.ok() || *check != "ok") {
+      return Refuse(path,
+                    absl::StrCat("it is corrupt (",
+                                 check.ok() ? *check : std::string(check.status().message()), ")"));
+    }
+  } else {
+    FRAMETREE_RETURN_IF_ERROR(store->Exec("BEGIN"));
+    FRAMETREE_RETURN_IF_ERROR(store->Exec(kSchema));
+    FRAMETREE_RETURN_IF_ERROR(
+        store->Exec(absl::StrCat("PRAGMA application_id = ", kApplicationId).c_str()));
+    FRAMETREE_RETURN_IF_ERROR(
+        store->Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str()));
+    FRAMETREE_RETURN_IF_ERROR(store->Exec("COMMIT"));
+  }
+  if (read_only) return store;
+  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA journal_mode = WAL"));
+  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous = FULL"));
+  FRAMETREE_RETURN_IF_ERROR(store->Prepare());
+  return store;
+}
+
+SqliteStore::~SqliteStore() {
+  stmts_.reset();
+  sqlite3_close(db_);
+}
+
+absl::Status SqliteStore::Error(int rc, const char* what) const {
+  const std::string message =
+      absl::StrCat("store '", path_, "': ", what, ": ", sqlite3_errmsg(db_));
+  switch (rc & 0xff) {
+    case SQLITE_FULL:
+      return absl::ResourceExhaustedError(message);
+    case SQLITE_CORRUPT:
+    case SQLITE_NOTADB:
+      return absl::DataLossError(message);
+    default:  // SQLITE_READONLY, SQLITE_IOERR, SQLITE_CANTOPEN, SQLITE_BUSY, ...
+      return absl::UnavailableError(message);
+  }
+}
+
+absl::Status SqliteStore::Exec(const char* sql) {
+  char* error = nullptr;
+  const int rc = sqlite3_exec(db_, sql, nullptr, nullptr, &error);
+  sqlite3_free(error);
+  return rc == SQLITE_OK ? absl::OkStatus() : Error(rc, "executing SQL");
+}
+
+absl::Status SqliteStore::Prepare() {
+  stmts_ = std::make_unique<Statements>();
+  Statements& s = *stmts_;
+  struct Entry {
+    Stmt* stmt;
+    const char* sql;
+  };
+  for (const Entry& e : {
+           Entry{&s.begin, "BEGIN IMMEDIATE"},
+           Entry{&s.commit, "COMMIT"},
+           Entry{&s.rollback, "ROLLBACK"},
+           Entry{&s.set_meta, "UPDATE meta SET value = ?2 WHERE key = ?1"},
+           Entry{&s.upsert_frame,
+                 "INSERT OR REPLACE INTO frames VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)"},
+           Entry{&s.delete_frame, "DELETE FROM frames WHERE name = ?1"},
+           Entry{&s.put_sample,
+                 "INSERT OR REPLACE INTO samples VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"},
+           Entry{&s.delete_samples, "DELETE FROM samples WHERE frame = ?1"},
+           Entry{&s.prune_window, "DELETE FROM samples WHERE frame = ?1 AND stamp_ns < ?2"},
+           Entry{&s.prune_count,
+                 "DELETE FROM samples WHERE frame = ?1 AND stamp_ns < (SELECT stamp_ns FROM "
+                 "samples WHERE frame = ?1 ORDER BY stamp_ns DESC LIMIT 1 OFFSET ?2)"},
+       }) {
+    const int rc = e.stmt->Prepare(db_, e.sql);
+    if (rc != SQLITE_OK) return Error(rc, "preparing statements");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<PersistedState> SqliteStore::Load() {
+  PersistedState state;
+  FRAMETREE_ASSIGN_OR_RETURN(state.revision,
+                             QueryInt(db_, "SELECT value FROM meta WHERE key = 'revision'"));
+  FRAMETREE_ASSIGN_OR_RETURN(state.commit_time_ns,
+                             QueryInt(db_, "SELECT value FROM meta WHERE key = 'commit_time_ns'"));
+  std::map<std::string, size_t> index;
+  {
+    Stmt frames;
+    if (int rc = frames.Prepare(db_, "SELECT * FROM frames ORDER BY name"); rc != SQLITE_OK) {
+      return Error(rc, "reading frames");
+    }
+    int rc;
+    while ((rc = sqlite3_step(frames.get())) == SQLITE_ROW) {
+      sqlite3_stmt* q = frames.get();
+      FrameRecord r;
+      r.name = reinterpret_cast<const char*>(sqlite3_column_text(q, 0));
+      r.parent = reinterpret_cast<const char*>(sqlite3_column_text(q, 1));
+      r.kind = sqlite3_column_int(q, 2) == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
+      if (sqlite3_column_type(q, 3) != SQLITE_NULL) r.ttl_ns = sqlite3_column_int64(q, 3);
+      r.history.window_ns = sqlite3_column_int64(q, 4);
+      r.history.max_samples = sqlite3_column_int(q, 5);
+      r.authority = reinterpret_cast<const char*>(sqlite3_column_text(q, 6));
+      r.modified_revision = sqlite3_column_int64(q, 7);
+      r.last_arrival_ns = sqlite3_column_int64(q, 8);
+      index[r.name] = state.frames.size();
+      state.frames.push_back(std::move(r));
+    }
+    if (rc != SQLITE_DONE) return Error(rc, "reading frames");
+  }
+  Stmt samples;
+  if (int rc = samples.Prepare(db_, "SELECT * FROM samples ORDER BY frame, stamp_ns");
+      rc != SQLITE_OK) {
+    return Error(rc, "reading samples");
+  }
+  int rc;
+  while ((rc = sqlite3_step(samples.get())) == SQLITE_ROW) {
+    sqlite3_stmt* q = samples.get();
+    const std::string frame = reinterpret_cast<const char*>(sqlite3_column_text(q, 0));
+    auto it = index.find(frame);
+    if (it == index.end()) {
+      return absl::DataLossError(
+          absl::StrCat("store '", path_, "': samples of unknown frame '", frame, "'"));
+    }
+    const Quaternion real(sqlite3_column_double(q, 2), sqlite3_column_double(q, 3),
+                          sqlite3_column_double(q, 4), sqlite3_column_double(q, 5));
+    const Quaternion dual(sqlite3_column_double(q, 6), sqlite3_column_double(q, 7),
+                          sqlite3_column_double(q, 8), sqlite3_column_double(q, 9));
+    absl::StatusOr<RigidTransform> X =
+        RigidTransform::FromDualQuaternion(DualQuaternion(real, dual));
+    if (!X.ok()) {
+      return absl::DataLossError(
+          absl::StrCat("store '", path_, "': a sample of frame '", frame,
+                       "' is not a rigid transform: ", X.status().message()));
+    }
+    state.frames[it->second].samples.push_back(Sample{sqlite3_column_int64(q, 1), *X});
+  }
+  if (rc != SQLITE_DONE) return Error(rc, "reading samples");
+  return state;
+}
+
+absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) {
+  if (revisions.empty()) return absl::OkStatus();
+  if (read_only_) {
+    return absl::UnavailableError(
+        absl::StrCat("store '", path_,
+                     "' is on read-only storage: writes are refused; restart the server "
+                     "once the storage is writable"));
+  }
+  Statements& s = *stmts_;
+  if (int rc = s.begin.Run(); rc != SQLITE_OK) return Error(rc, "starting a transaction");
+  auto fail = [&](int rc, const char* what) {
+    absl::Status status = Error(rc, what);
+    s.rollback.Run();
+    return status;
+  };
+  auto put_sample = [&](const std::string& frame, TimeNs stamp, const RigidTransform& X) {
+    const DualQuaternion& q = X.dual_quaternion();
+    return s.put_sample.Text(1, frame)
+        .Int(2, stamp)
+        .Real(3, q.real().w())
+        .Real(4, q.real().x())
+        .Real(5, q.real().y())
+        .Real(6, q.real().z())
+        .Real(7, q.dual().w())
+        .Real(8, q.dual().x())
+        .Real(9, q.dual().y())
+        .Real(10, q.dual().z())
+        .Run();
+  };
+  std::set<std::string> touched;
+  for (const std::shared_ptr<const Snapshot>& revision : revisions) {
+    const ChangeEvent& event = *revision->event();
+    for (const FrameChange& change : event.changes) {
+      touched.insert(change.frame);
+      const bool gone = change.kind == ChangeKind::kDeleted || change.kind == ChangeKind::kExpired;
+      if (gone || change.kind == ChangeKind::kCreated || change.kind == ChangeKind::kReparented ||
+          change.kind == ChangeKind::kRetyped) {
+        if (int rc = s.delete_samples.Text(1, change.frame).Run(); rc != SQLITE_OK) {
+          return fail(rc, "deleting samples");
+        }
+      }
+      if (gone) {
+        if (int rc = s.delete_frame.Text(1, change.frame).Run(); rc != SQLITE_OK) {
+          return fail(rc, "deleting a frame");
+        }
+        continue;
+      }
+      // The samples this revision wrote: those its batch spelled out (at the stamps they were
+      // stored with) and, after a move, the sample the move produced (the newest).
+      bool moved = false;
+      for (const FrameOp& op : event.batch.ops) {
+        if (const auto* move = std::get_if<MoveFrame>(&op)) {
+          moved = moved || move->name == change.frame;
+          continue;
+        }
+        const auto* put = std::get_if<PutFrame>(&op);
+        if (put == nullptr || put->name != change.frame || put->kind != FrameKind::kDynamic) {
+          continue;
+        }
+        for (const PoseInput& pose : put->poses) {
+          if (int rc =
+                  put_sample(change.frame, pose.stamp_ns.value_or(event.commit_time_ns), pose.X_PC);
+              rc != SQLITE_OK) {
+            return fail(rc, "writing a sample");
+          }
+        }
+      }
+      if (moved) {
+        std::optional<Sample> newest = revision->NewestSample(change.frame);
+        if (newest && newest->stamp_ns != 0) {
+          if (int rc = put_sample(change.frame, newest->stamp_ns, newest->X_PC); rc != SQLITE_OK) {
+            return fail(rc, "writing a sample");
+          }
+        }
+      }
+    }
+  }
+  // Each touched frame as it stands after the last revision.
+  const Snapshot& after = *revisions.back();
+  for (const std::string& name : touched) {
+    absl::StatusOr<FrameRecord> record = after.GetFrame(name, /*with_samples=*/false);
+    if (!record.ok()) {  // deleted by a later revision of the group
+      if (int rc = s.delete_frame.Text(1, name).Run(); rc != SQLITE_OK) {
+        return fail(rc, "deleting a frame");
+      }
+      if (int rc = s.delete_samples.Text(1, name).Run(); rc != SQLITE_OK) {
+        return fail(rc, "deleting samples");
+      }
+      continue;
+    }
+    s.upsert_frame.Text(1, record->name)
+        .Text(2, record->parent)
+        .Int(3, record->kind == FrameKind::kStatic ? 0 : 1)
+        .Int(5, record->history.window_ns)
+        .Int(6, record->history.max_samples)
+        .Text(7, record->authority)
+        .Int(8, record->modified_revision)
+        .Int(9, record->last_arrival_ns);
+    if (record->ttl_ns) {
+      s.upsert_frame.Int(4, *record->ttl_ns);
+    } else {
+      s.upsert_frame.Null(4);
+    }
+    if (int rc = s.upsert_frame.Run(); rc != SQLITE_OK) return fail(rc, "writing a frame");
+    std::optional<Sample> newest = after.NewestSample(name);
+    if (record->kind == FrameKind::kStatic) {
+      if (int rc = s.delete_samples.Text(1, name).Run(); rc != SQLITE_OK) {
+        return fail(rc, "deleting samples");
+      }
+      if (int rc = put_sample(name, 0, newest->X_PC); rc != SQLITE_OK) {
+        return fail(rc, "writing a pose");
+      }
+      continue;
+    }
+    if (!newest) continue;
+    // The same pruning as the tree's: the window behind the newest stamp, and the count.
+    if (int rc =
+            s.prune_window.Text(1, name).Int(2, newest->stamp_ns - record->history.window_ns).Run();
+        rc != SQLITE_OK) {
+      return fail(rc, "pruning samples");
+    }
+    if (int rc = s.prune_count.Text(1, name).Int(2, record->history.max_samples - 1).Run();
+        rc != SQLITE_OK) {
+      return fail(rc, "pruning samples");
+    }
+  }
+  if (int rc = s.set_meta.Text(1, "revision").Int(2, after.revision()).Run(); rc != SQLITE_OK) {
+    return fail(rc, "writing the revision");
+  }
+  if (int rc = s.set_meta.Text(1, "commit_time_ns").Int(2, after.commit_time_ns()).Run();
+      rc != SQLITE_OK) {
+    return fail(rc, "writing the revision");
+  }
+  if (int rc = s.commit.Run(); rc != SQLITE_OK) return fail(rc, "committing");
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<Store>> OpenStore(const std::string& spec) {
+  if (spec == "memory") return std::make_unique<MemoryStore>();
+  if (spec.empty()) {
+    return absl::InvalidArgumentError("--store: empty; give 'memory' or a file path");
+  }
+  FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<SqliteStore> store, SqliteStore::Open(spec));
+  return store;
+}
+
+}  // namespace frametree::store

@@ -1,0 +1,62 @@
+// Durability of committed revisions. A Store knows core types only (no gRPC): the server
+// stages a batch on the frame tree, hands the resulting events to Append(), and publishes them
+// only once Append() returned OK, so an acknowledged write is durable and a failed one leaves
+// the tree equal to what is stored.
+//
+// A replicated backend (etcd is the planned one) implements the same interface; its own
+// change stream would feed the server through FrameTree::Replay.
+#ifndef FRAMETREE_STORE_STORE_H_
+#define FRAMETREE_STORE_STORE_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "frametree/core/frame_tree.h"
+
+namespace frametree::store {
+
+// What a store holds: the last committed revision and every frame as of that revision (for
+// FrameTree::Restore).
+struct PersistedState {
+  int64_t revision = 0;
+  TimeNs commit_time_ns = 0;
+  std::vector<FrameRecord> frames;
+};
+
+class Store {
+ public:
+  virtual ~Store() = default;
+  // The state to start from: revision 0 and no frames for a new store.
+  virtual absl::StatusOr<PersistedState> Load() = 0;
+  // Makes `revisions` (consecutive snapshots, oldest first, each with the event that made it)
+  // durable, all or none. Errors: UNAVAILABLE (I/O error, read-only storage),
+  // RESOURCE_EXHAUSTED (storage full); nothing of them is then stored.
+  virtual absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) = 0;
+  // True when Append costs I/O (the server then batches writers: group commit).
+  virtual bool durable() const = 0;
+  // For logs: "memory", "sqlite:/path".
+  virtual std::string Describe() const = 0;
+};
+
+// Keeps nothing: the tree lives and dies with the process.
+class MemoryStore final : public Store {
+ public:
+  absl::StatusOr<PersistedState> Load() override { return PersistedState{}; }
+  absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>>) override {
+    return absl::OkStatus();
+  }
+  bool durable() const override { return false; }
+  std::string Describe() const override { return "memory"; }
+};
+
+// "memory" -> MemoryStore; anything else is a SQLite file path (see sqlite_store.h).
+absl::StatusOr<std::unique_ptr<Store>> OpenStore(const std::string& spec);
+
+}  // namespace frametree::store
+
+#endif  // FRAMETREE_STORE_STORE_H_
