@@ -209,6 +209,8 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
   return store;
 }
 
+SqliteStore::SqliteStore(std::string path, sqlite3* db) : path_(std::move(path)), db_(db) {}
+
 SqliteStore::~SqliteStore() {
   stmts_.reset();
   sqlite3_close(db_);
@@ -369,6 +371,18 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
       if (gone) {
         if (int rc = s.delete_frame.Text(1, change.frame).Run(); rc != SQLITE_OK) {
           return fail(rc, "deleting a frame");
+        }
+        continue;
+      }
+      if (change.kind != ChangeKind::kUpdated) {
+        // A new history (created, re-parented, re-typed; a batch may even do that twice to
+        // one frame): store it whole, as the revision holds it.
+        absl::StatusOr<FrameRecord> record = revision->GetFrame(change.frame, true);
+        if (!record.ok() || record->kind != FrameKind::kDynamic) continue;
+        for (const Sample& sample : record->samples) {
+          if (int rc = put_sample(change.frame, sample.stamp_ns, sample.X_PC); rc != SQLITE_OK) {
+            return fail(rc, "writing a sample");
+          }
         }
         continue;
       }

@@ -54,7 +54,7 @@ class SqliteStore final : public Store {
   }
 
  private:
-  SqliteStore(std::string path, sqlite3* db) : path_(std::move(path)), db_(db) {}
+  SqliteStore(std::string path, sqlite3* db);
   absl::Status Prepare();
   absl::Status Exec(const char* sql);
   absl::Status Error(int rc, const char* what) const;

@@ -4,7 +4,7 @@ include(GoogleTest)
 # Each level of tests lives in its own folder: core (math), tree (frame tree), conformance
 # (the test-vector runner), service (in-process server over a real channel), e2e (the real
 # binaries), interop (a Python grpcio client), lint (Dockerfile and formatting).
-foreach(dir core tree conformance service client e2e interop lint)
+foreach(dir core tree conformance store service client e2e interop lint)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()

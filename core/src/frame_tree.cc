@@ -1000,6 +1000,8 @@ class TreeWriter {
       auto info = std::make_shared<FrameInfo>();
       info->name = op.name;
       info->authority = std::string(authority_);
+      // A static frame keeps the tree's default limits too, for when it becomes dynamic.
+      info->history = options_.default_history;
       if (op.kind == FrameKind::kDynamic) {
         info->history = op.history.value_or(options_.default_history);
         if (op.ttl_ns.has_value() && *op.ttl_ns > 0) info->ttl_ns = op.ttl_ns;

@@ -1,0 +1,273 @@
+// The SQLite store: schema checks on open, and a model-based test in which random operation
+// sequences go through the frame tree (the model) and the store, with the stored contents
+// compared to the tree after every step and after reopening the file.
+#include "store/sqlite_store.h"
+
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "gtest/gtest.h"
+
+namespace frametree::store {
+namespace {
+
+constexpr TimeNs kT0 = 1'700'000'000'000'000'000;
+
+std::string TempPath(const std::string& name) {
+  const std::string dir =
+      std::filesystem::temp_directory_path() / (absl::StrCat("frametree-store-test-", getpid()));
+  std::filesystem::create_directories(dir);
+  return dir + "/" + name;
+}
+
+void RemoveStore(const std::string& path) {
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
+}
+
+void SetUserVersion(const std::string& path, int version) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, (absl::StrCat("PRAGMA user_version = ", version)).c_str(), nullptr,
+                         nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+}
+
+TEST(SqliteStore, NewStoreIsEmptyAndReopens) {
+  const std::string path = TempPath("new.db");
+  RemoveStore(path);
+  {
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    EXPECT_EQ(state->revision, 0);
+    EXPECT_TRUE(state->frames.empty());
+  }
+  auto again = SqliteStore::Open(path);
+  EXPECT_TRUE(again.ok()) << again.status();
+  RemoveStore(path);
+}
+
+TEST(SqliteStore, RefusesAnotherSchemaVersionWithoutTouchingIt) {
+  const std::string path = TempPath("version.db");
+  RemoveStore(path);
+  { ASSERT_TRUE(SqliteStore::Open(path).ok()); }
+  SetUserVersion(path, SqliteStore::kSchemaVersion + 1);
+  const auto size = std::filesystem::file_size(path);
+  auto store = SqliteStore::Open(path);
+  ASSERT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(store.status().message().find("schema version is 2"), std::string::npos)
+      << store.status();
+  EXPECT_EQ(std::filesystem::file_size(path), size);
+  RemoveStore(path);
+}
+
+// ------------------------------------------------------------------------------ model test
+
+PutFrame Put(std::string name, std::string parent, FrameKind kind, std::vector<PoseInput> poses) {
+  PutFrame put;
+  put.name = std::move(name);
+  put.parent = std::move(parent);
+  put.kind = kind;
+  put.poses = std::move(poses);
+  return put;
+}
+
+WriteBatch Batch(FrameOp op) {
+  WriteBatch batch;
+  batch.ops.push_back(std::move(op));
+  return batch;
+}
+
+class Model {
+ public:
+  explicit Model(uint32_t seed) : rng_(seed) {}
+
+  WriteBatch RandomBatch(const Snapshot& snapshot) {
+    WriteBatch batch;
+    batch.authority = absl::StrCat("model", Uniform(0, 3));
+    const int ops = static_cast<int>(Uniform(1, 4));
+    std::vector<std::string> names;
+    const absl::StatusOr<std::vector<FrameRecord>> frames = snapshot.ListFrames();
+    for (const FrameRecord& r : *frames) names.push_back(r.name);
+    for (int i = 0; i < ops; ++i) {
+      const int kind = static_cast<int>(Uniform(0, 9));
+      const std::string name = absl::StrCat("f", Uniform(0, 11));
+      std::string parent;
+      if (!names.empty() && Uniform(0, 4) != 0) parent = names[Uniform(0, names.size() - 1)];
+      if (parent == name) parent.clear();
+      if (kind <= 2) {
+        batch.ops.push_back(
+            Put(name, parent, FrameKind::kStatic, {PoseInput{std::nullopt, RandomPose()}}));
+      } else if (kind <= 6) {
+        PutFrame put = Put(name, parent, FrameKind::kDynamic, {});
+        const int samples = static_cast<int>(Uniform(0, 4));
+        for (int s = 0; s < samples; ++s) {
+          // Mostly new stamps, some late, some exact repeats (corrections), some unstamped.
+          std::optional<TimeNs> stamp;
+          if (Uniform(0, 5) != 0) stamp = clock_ - static_cast<TimeNs>(Uniform(0, 3)) * 1'000'000;
+          put.poses.push_back(PoseInput{stamp, RandomPose()});
+        }
+        if (Uniform(0, 5) == 0) put.history = HistoryLimits{2'000'000, 3};
+        if (Uniform(0, 6) == 0) put.ttl_ns = 5'000'000'000;
+        batch.ops.push_back(std::move(put));
+      } else if (kind == 7 && !names.empty()) {
+        MoveFrame move;
+        move.name = names[Uniform(0, names.size() - 1)];
+        move.delta = RandomPose();
+        move.side = Uniform(0, 1) ? MoveFrame::Side::kInParent : MoveFrame::Side::kInFrame;
+        batch.ops.push_back(move);
+      } else if (!names.empty()) {
+        batch.ops.push_back(DeleteFrame{names[Uniform(0, names.size() - 1)], Uniform(0, 1) == 1});
+      }
+    }
+    if (batch.ops.empty()) batch.ops.push_back(Put("root0", "", FrameKind::kStatic, {PoseInput{}}));
+    return batch;
+  }
+
+  TimeNs Tick() { return clock_ += 1'000'000; }
+  TimeNs now() const { return clock_; }
+
+ private:
+  uint64_t Uniform(uint64_t lo, uint64_t hi) {
+    return std::uniform_int_distribution<uint64_t>(lo, hi)(rng_);
+  }
+  RigidTransform RandomPose() {
+    std::normal_distribution<double> n(0, 1);
+    return RigidTransform::FromRotationTranslation(Quaternion(n(rng_), n(rng_), n(rng_), n(rng_)),
+                                                   Vector3(n(rng_), n(rng_), n(rng_)));
+  }
+
+  std::mt19937 rng_;
+  TimeNs clock_ = kT0;
+};
+
+// Stored state == the tree's current snapshot: every field of every frame and every sample.
+void ExpectSameState(const PersistedState& stored, const Snapshot& tree, const std::string& when) {
+  SCOPED_TRACE(when);
+  EXPECT_EQ(stored.revision, tree.revision());
+  EXPECT_EQ(stored.commit_time_ns, tree.commit_time_ns());
+  std::map<std::string, FrameRecord> want;
+  absl::StatusOr<std::vector<FrameRecord>> frames = tree.ListFrames("", true);
+  ASSERT_TRUE(frames.ok());
+  for (FrameRecord& r : *frames) want[r.name] = std::move(r);
+  std::map<std::string, const FrameRecord*> got;
+  for (const FrameRecord& r : stored.frames) got[r.name] = &r;
+  ASSERT_EQ(got.size(), want.size());
+  for (const auto& [name, w] : want) {
+    ASSERT_TRUE(got.count(name)) << name;
+    const FrameRecord& g = *got[name];
+    EXPECT_EQ(g.parent, w.parent) << name;
+    EXPECT_EQ(g.kind, w.kind) << name;
+    EXPECT_EQ(g.ttl_ns, w.ttl_ns) << name;
+    EXPECT_EQ(g.history.window_ns, w.history.window_ns) << name;
+    EXPECT_EQ(g.history.max_samples, w.history.max_samples) << name;
+    EXPECT_EQ(g.authority, w.authority) << name;
+    EXPECT_EQ(g.modified_revision, w.modified_revision) << name;
+    EXPECT_EQ(g.last_arrival_ns, w.last_arrival_ns) << name;
+    auto stamps = [](const FrameRecord& r) {
+      std::string out;
+      for (const Sample& x : r.samples) absl::StrAppend(&out, x.stamp_ns - kT0, " ");
+      return out;
+    };
+    ASSERT_EQ(g.samples.size(), w.samples.size())
+        << name << ": stored stamps " << stamps(g) << ", tree " << stamps(w) << " (window "
+        << w.history.window_ns << ", max " << w.history.max_samples << ")";
+    for (size_t i = 0; i < w.samples.size(); ++i) {
+      EXPECT_EQ(g.samples[i].stamp_ns, w.samples[i].stamp_ns) << name << " sample " << i;
+      // Stored as the same 8 doubles and re-normalised on load: equal to round-off.
+      EXPECT_TRUE(g.samples[i].X_PC.IsApprox(w.samples[i].X_PC, 1e-14, 1e-14))
+          << name << " sample " << i;
+    }
+  }
+}
+
+TEST(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAndAfterReopen) {
+  const std::string path = TempPath("model.db");
+  RemoveStore(path);
+  Model model(424242);
+  FrameTreeOptions options;
+  options.clock = [&model] { return model.now(); };
+  options.default_history = HistoryLimits{4'000'000, 5};
+  FrameTree tree(options);
+  auto opened = SqliteStore::Open(path);
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  std::unique_ptr<SqliteStore> store = *std::move(opened);
+  int committed = 0;
+  for (int step = 0; step < 400; ++step) {
+    // One to three batches per store transaction (group commit), some of them rejected by the
+    // tree (cycles, unknown parents, ...), which must leave no trace.
+    std::vector<std::shared_ptr<const Snapshot>> group;
+    const int batches = 1 + step % 3;
+    for (int b = 0; b < batches; ++b) {
+      model.Tick();
+      auto event = tree.Stage(model.RandomBatch(*tree.staged_snapshot()));
+      if (event.ok()) group.push_back(tree.staged_snapshot());
+    }
+    if (step % 7 == 3) {
+      model.Tick();
+      auto expired = tree.StageExpiry(model.now() + 6'000'000'000);
+      if (expired.ok() && *expired != nullptr) group.push_back(tree.staged_snapshot());
+    }
+    ASSERT_TRUE(store->Append(group).ok());
+    tree.PublishStaged();
+    committed += static_cast<int>(group.size());
+    auto state = store->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    ExpectSameState(*state, *tree.snapshot(), absl::StrCat("step ", step));
+    if (HasFatalFailure()) return;
+    if (step % 50 == 49) {
+      store.reset();
+      auto reopened = SqliteStore::Open(path);
+      ASSERT_TRUE(reopened.ok()) << reopened.status();
+      store = *std::move(reopened);
+      auto state2 = store->Load();
+      ASSERT_TRUE(state2.ok());
+      ExpectSameState(*state2, *tree.snapshot(), absl::StrCat("after reopen at step ", step));
+      // A tree rebuilt from the store answers like the original.
+      auto restored =
+          FrameTree::Restore(options, state2->revision, state2->commit_time_ns, state2->frames);
+      ASSERT_TRUE(restored.ok()) << restored.status();
+      ExpectSameState(*state2, *(*restored)->snapshot(), "restored tree");
+    }
+  }
+  EXPECT_GT(committed, 300);
+  RemoveStore(path);
+}
+
+TEST(StoreModel, DiscardedStageLeavesTreeAndStoreAsBefore) {
+  const std::string path = TempPath("discard.db");
+  RemoveStore(path);
+  FrameTree tree;
+  auto store = SqliteStore::Open(path);
+  ASSERT_TRUE(store.ok());
+  ASSERT_TRUE(tree.Stage(Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}}))).ok());
+  ASSERT_TRUE((*store)->Append({tree.staged_snapshot()}).ok());
+  tree.PublishStaged();
+  ASSERT_TRUE(tree.Stage(Batch(Put("a", "world", FrameKind::kStatic, {PoseInput{}}))).ok());
+  EXPECT_EQ(tree.revision(), 1);  // staged, not visible
+  EXPECT_FALSE(tree.snapshot()->Contains("a"));
+  tree.DiscardStaged();  // as after a failed Append
+  EXPECT_EQ(tree.staged_snapshot()->revision(), 1);
+  auto event = tree.Commit(Batch(Put("b", "world", FrameKind::kStatic, {PoseInput{}})));
+  ASSERT_TRUE(event.ok());
+  EXPECT_EQ((*event)->revision, 2);
+  EXPECT_FALSE(tree.snapshot()->Contains("a"));
+  auto state = (*store)->Load();
+  ASSERT_TRUE(state.ok());
+  EXPECT_EQ(state->revision, 1);
+  EXPECT_EQ(state->frames.size(), 1u);
+  RemoveStore(path);
+}
+
+}  // namespace
+}  // namespace frametree::store
