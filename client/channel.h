@@ -16,6 +16,14 @@ struct ChannelOptions {
   absl::Duration keepalive_time = absl::Seconds(30);
   absl::Duration keepalive_timeout = absl::Seconds(10);
   int max_receive_message_bytes = 64 << 20;
+  // The channel's own reconnection backoff after a failed connection attempt: gRPC's defaults
+  // (1 s growing to 120 s) would leave a restarted server unreachable for minutes; calls made
+  // while the channel waits fail at once with UNAVAILABLE.
+  absl::Duration initial_reconnect_backoff = absl::Milliseconds(100);
+  absl::Duration max_reconnect_backoff = absl::Seconds(2);
+  // The least time one connection attempt (TCP + HTTP/2 handshake) is given. gRPC reads it
+  // from GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, so that argument is left at this, not at the backoff.
+  absl::Duration min_connect_timeout = absl::Seconds(20);
 };
 
 // A channel to "host:port" or "unix:/path" (plaintext).

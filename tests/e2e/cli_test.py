@@ -54,8 +54,9 @@ class CliTest(unittest.TestCase):
         cls.server = ServerProcess()
         cls.addr = cls.server.address
         code, out, err = cli("load", EXAMPLE_TREE, server=cls.addr)
-        assert code == 0, err
-        assert out == "loaded 5 frames: revision 1\n", out
+        if code != 0 or out != "loaded 5 frames: revision 1\n":
+            cls.server.__exit__()  # tearDownClass does not run when setUpClass fails
+            raise AssertionError(f"load failed ({code}): {out}{err}")
 
     @classmethod
     def tearDownClass(cls):
@@ -219,13 +220,57 @@ class PutTest(unittest.TestCase):
         ok(self, "delete", "probe", server=server.address)
 
 
+    def test_load_json_and_bad_files(self):
+        server = self.server
+        doc = {"frames": [  # children before parents: the CLI orders them
+            {"name": "tool", "parent": "arm", "translation": [0, 0, 0.1]},
+            {"name": "arm", "parent": "world", "translation": [1, 0, 0],
+             "axis_angle": {"axis": [0, 0, 1], "angle_deg": 90}},
+        ]}
+        with tempfile.TemporaryDirectory() as d:
+            path = os.path.join(d, "tree.json")
+            with open(path, "w") as f:
+                json.dump(doc, f)
+            self.assertEqual(ok(self, "load", path, server=server.address),
+                             "loaded 2 frames: revision 2\n")
+            j = json.loads(ok(self, "--json", "lookup", "world", "tool", server=server.address))
+            for got, want in zip(j["translation"], [1.0, 0.0, 0.1]):
+                self.assertAlmostEqual(got, want, delta=TOL)
+            bad = os.path.join(d, "bad.yaml")
+            for text, message in [
+                ("frames:\n  - name: x\n    parent: world\n    rpy_degs: [0, 0, 1]\n",
+                 "frames[0]: unknown key 'rpy_degs'"),
+                ("frames:\n  - name: x\n    quaternion: [1, 0, 0, 0]\n",
+                 "frames[0].quaternion: expected {w: .., x: .., y: .., z: ..}"),
+                ("frames: [\n", "YAML:"),
+            ]:
+                with open(bad, "w") as f:
+                    f.write(text)
+                code, out, err = cli("load", bad, server=server.address)
+                self.assertEqual(code, 5, err)
+                self.assertIn(message, err)
+
 
 class WatchTest(unittest.TestCase):
     """Each test has its own server: watch output depends on the revisions."""
 
+    def spawn(self, address, *args):
+        """Starts `frametree --server=ADDRESS watch ARGS`; killed by its pid if still running."""
+        p = subprocess.Popen([ft_e2e.CLI, f"--server={address}", "watch", *args],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+        def reap():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+            p.stdout.close()
+            p.stderr.close()
+
+        self.addCleanup(reap)
+        return p
+
     def watch(self, server, *args):
-        return subprocess.Popen([ft_e2e.CLI, f"--server={server.address}", "watch", *args],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        return self.spawn(server.address, *args)
 
     def test_watch_tree_one_line_per_event(self):
         with ServerProcess() as server:
@@ -274,8 +319,8 @@ class WatchTest(unittest.TestCase):
             self.assertGreaterEqual(time.monotonic() - start, 1.0)
             self.assertEqual(out, "revision 0 snapshot: (no frames)\n")
 
-    def test_watch_survives_a_server_restart(self):
-        # The server restarts on the same port with an empty tree: the watch cannot resume
+    def test_watch_stops_when_a_restarted_server_lost_its_history(self):
+        # The server restarts on the same port with an empty tree (--store=memory): the watch cannot resume
         # from revision 2 there (the revisions started over), so it stops with OUT_OF_RANGE
         # rather than print a history that is not the one it followed.
         with socket.socket() as s:
@@ -285,8 +330,7 @@ class WatchTest(unittest.TestCase):
         first = ServerProcess(listen=listen)
         try:
             ok(self, "put", "world", server=listen)
-            w = subprocess.Popen([ft_e2e.CLI, f"--server={listen}", "watch"],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            w = self.spawn(listen)
             printed = w.stdout.readline()  # the snapshot: the watch is running
             first.stop()
         finally:
@@ -299,6 +343,36 @@ class WatchTest(unittest.TestCase):
         self.assertEqual(printed + out, "revision 1 snapshot: created world (root: "
                                         "t=[0.000, 0.000, 0.000] rpy_deg=[0.000, 0.000, "
                                         "0.000])\n")
+
+    def test_watch_resumes_across_a_restart_with_a_durable_store(self):
+        # With the SQLite store the restarted server has the same history: the watch resumes
+        # after the last revision it printed, and prints the next one exactly once.
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        listen = f"127.0.0.1:{port}"
+        with tempfile.TemporaryDirectory() as d:
+            store = f"--store={os.path.join(d, 'ft.db')}"
+            first = ServerProcess(store, listen=listen)
+            try:
+                ok(self, "put", "world", server=listen)
+                w = self.spawn(listen, "--count=2")
+                printed = w.stdout.readline()
+                self.assertEqual(first.stop(), 0)
+            finally:
+                first.__exit__()
+            with ServerProcess(store, listen=listen) as second:
+                ok(self, "put", "a", "--parent=world", "--static", "--translation=0,1,0",
+                   server=listen)
+                out, err = w.communicate(timeout=60)
+                second.stop()
+        self.assertEqual(w.returncode, 0, err)
+        self.assertIn("reconnecting", err)
+        self.assertEqual(printed + out,
+                         "revision 1 snapshot: created world (root: t=[0.000, 0.000, 0.000] "
+                         "rpy_deg=[0.000, 0.000, 0.000])\n"
+                         "revision 2: created a (world: t=[0.000, 1.000, 0.000] "
+                         "rpy_deg=[0.000, 0.000, 0.000])\n")
 
 
 if __name__ == "__main__":
