@@ -659,8 +659,7 @@ class TreeWriter {
  public:
   TreeWriter(const Snapshot& base, const FrameTreeOptions& options, std::vector<FrameId>* free_ids,
              int64_t revision, TimeNs commit_time, absl::string_view authority, bool expiry)
-      : base_(base),
-        options_(options),
+      : options_(options),
         free_ids_(free_ids),
         nodes_(base.nodes_),
         names_(base.names_),
@@ -1129,7 +1128,6 @@ class TreeWriter {
     return absl::OkStatus();
   }
 
-  const Snapshot& base_;
   const FrameTreeOptions& options_;
   std::vector<FrameId>* free_ids_;
   std::size_t taken_ids_ = 0;

@@ -4,6 +4,7 @@ with UNAVAILABLE, let in-flight calls finish, and exit 0 within its --shutdown_g
 import os
 import signal
 import sys
+import tempfile
 import threading
 import time
 import unittest
@@ -92,6 +93,50 @@ class ShutdownUnderLoadTest(unittest.TestCase):
             self.assertEqual(len(watch_status), 2)
             for status, details in watch_status:
                 self.assertEqual(status, grpc.StatusCode.UNAVAILABLE, details)
+
+    def test_sigterm_under_load_loses_no_acknowledged_write(self):
+        with tempfile.TemporaryDirectory() as d:
+            db = os.path.join(d, "store.db")
+            acked = {}
+            with ServerProcess(f"--store={db}", "--shutdown_grace=2s") as server:
+                channel = grpc.insecure_channel(server.address)
+                stub = pb_grpc.FrameTreeStub(channel)
+                stub.PutFrames(pb.PutFramesRequest(operations=[
+                    pb.FrameOperation(upsert=pb.UpsertFrame(name="world"))]), timeout=10)
+                stop = threading.Event()
+                lock = threading.Lock()
+
+                def writer(i):
+                    x = 0
+                    while not stop.is_set():
+                        x += 1
+                        try:
+                            stub.PutFrames(pb.PutFramesRequest(
+                                operations=[put_op(f"w{i}", "world", x)]), timeout=5)
+                        except grpc.RpcError:
+                            return
+                        with lock:
+                            acked[i] = x
+
+                threads = [threading.Thread(target=writer, args=(i,)) for i in range(4)]
+                for t in threads:
+                    t.start()
+                time.sleep(1.0)
+                code = server.stop(signal.SIGTERM, timeout=15)
+                stop.set()
+                for t in threads:
+                    t.join(timeout=10)
+                channel.close()
+                self.assertEqual(code, 0, "".join(server.log))
+            self.assertTrue(acked)
+            with ServerProcess(f"--store={db}") as server:
+                stub = pb_grpc.FrameTreeStub(grpc.insecure_channel(server.address))
+                frames = {f.name: f.pose.translation.x
+                          for f in stub.ListFrames(pb.ListFramesRequest(), timeout=10).frames}
+                for i, x in acked.items():
+                    self.assertGreaterEqual(frames.get(f"w{i}", 0), x,
+                                            f"writer {i}: acknowledged write {x} lost")
+                self.assertEqual(server.stop(), 0)
 
 
 if __name__ == "__main__":
