@@ -266,6 +266,11 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
     ToProto(event, after->get(), out);
     if (root_.empty()) return true;
     absl::StatusOr<std::shared_ptr<const Snapshot>> before = tree_->SnapshotAt(event.revision - 1);
+    // A deleted frame is only in the revision before: without it, membership is unknown.
+    for (const FrameChange& change : event.changes) {
+      const bool gone = change.kind == ChangeKind::kDeleted || change.kind == ChangeKind::kExpired;
+      if (gone && !before.ok()) return false;
+    }
     auto* changes = out->mutable_changes();
     for (int i = changes->size() - 1; i >= 0; --i) {
       const std::string& name = changes->Get(i).frame().name();
@@ -350,12 +355,9 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
         return;  // inside the deadband: nothing to tell
       }
       ToProto(*result, event.mutable_value());
-      last_sent_ = result->X_TS;
-      last_error_ = false;
     } else {
       *event.mutable_error() = DetailOf(result.status());
       event.mutable_error()->set_revision(snapshot->revision());
-      last_error_ = true;
     }
     const absl::Time now = absl::Now();
     if (min_interval_ > absl::ZeroDuration() && now < last_write_time_ + min_interval_) {
@@ -376,6 +378,13 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
       return;
     }
     last_write_time_ = now;
+    // What the client has been told, for the deadband: set only when it is sent.
+    if (result.ok()) {
+      last_sent_ = result->X_TS;
+      last_error_ = false;
+    } else {
+      last_error_ = true;
+    }
     Write(event);
   }
 

@@ -1,5 +1,6 @@
 #include "server/write_path.h"
 
+#include <algorithm>
 #include <set>
 #include <string_view>
 #include <utility>
@@ -10,7 +11,9 @@
 namespace frametree::server {
 namespace {
 
-// Most writes one store transaction takes; more wait for the next group.
+// Most writes one store transaction takes; more wait for the next group. A group never exceeds
+// half the retained revisions, so a watcher that was caught up still finds every revision of
+// the group when it is woken after it.
 constexpr size_t kMaxGroup = 1024;
 
 }  // namespace
@@ -110,7 +113,9 @@ void WritePath::RunCommitter() {
                ABSL_NO_THREAD_SAFETY_ANALYSIS { return !self->queue_.empty() || self->stopping_; },
           this));
       if (queue_.empty()) return;  // stopping, and everything answered
-      while (!queue_.empty() && jobs.size() < kMaxGroup) {
+      const size_t max_group = std::clamp<size_t>(
+          static_cast<size_t>(tree_->options().retained_revisions) / 2, 1, kMaxGroup);
+      while (!queue_.empty() && jobs.size() < max_group) {
         jobs.push_back(std::move(queue_.front()));
         queue_.pop_front();
       }
@@ -125,10 +130,13 @@ void WritePath::CommitGroup(std::vector<Job>& jobs) {
   std::vector<std::shared_ptr<const ChangeEvent>> events;
   std::vector<std::shared_ptr<const Snapshot>> revisions;
   std::vector<Job*> staged;
+  // Jobs the tree refused. They were judged against the group's earlier jobs, so they are
+  // answered only once those are durable (if the store fails, with the store's error).
+  std::vector<std::pair<Job*, absl::Status>> refused;
   for (Job& job : jobs) {
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = Stage(job);
     if (!event.ok()) {
-      if (job.done) job.done(event.status());  // nothing of it is anywhere: answer now
+      refused.emplace_back(&job, event.status());
       continue;
     }
     if (*event == nullptr) continue;  // an expiry that found nothing
@@ -136,13 +144,15 @@ void WritePath::CommitGroup(std::vector<Job>& jobs) {
     revisions.push_back(tree_->staged_snapshot());
     staged.push_back(&job);
   }
-  if (events.empty()) return;
-  absl::Status durable = store_->Append(revisions);
-  if (durable.ok()) {
+  absl::Status durable = events.empty() ? absl::OkStatus() : store_->Append(revisions);
+  if (!events.empty() && durable.ok()) {
     tree_->PublishStaged();
     on_published_();
-  } else {
+  } else if (!events.empty()) {
     tree_->DiscardStaged();
+  }
+  for (auto& [job, status] : refused) {
+    if (job->done) job->done(durable.ok() || staged.empty() ? status : durable);
   }
   for (size_t i = 0; i < staged.size(); ++i) {
     if (!staged[i]->done) continue;

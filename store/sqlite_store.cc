@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 
+#include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -83,6 +84,12 @@ CREATE TABLE samples (
 INSERT INTO meta VALUES ('revision', 0), ('commit_time_ns', 0);
 )sql";
 
+int64_t SaturatingSub(int64_t a, int64_t b) {
+  int64_t out = 0;
+  if (__builtin_sub_overflow(a, b, &out)) return b > 0 ? INT64_MIN : INT64_MAX;
+  return out;
+}
+
 absl::Status Refuse(const std::string& path, absl::string_view why) {
   return absl::FailedPreconditionError(
       absl::StrCat("store '", path, "' is not usable: ", why,
@@ -149,6 +156,11 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
   if (exists) {
     if (!S_ISREG(st.st_mode)) return Refuse(path, "it is not a regular file");
     FRAMETREE_RETURN_IF_ERROR(CheckExistingFile(path));
+  } else {
+    // A new store is built under a temporary name and renamed into place once its schema is
+    // committed, so a crash while creating it never leaves a half-made file at `path`.
+    FRAMETREE_RETURN_IF_ERROR(CreateNew(path));
+    return Open(path);
   }
   // A store on read-only storage is served read-only: reads work, writes fail (UNAVAILABLE).
   // SQLite opens it as immutable, since its WAL index cannot be created there.
@@ -157,11 +169,17 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
   sqlite3* db = nullptr;
   int rc = SQLITE_OK;
   if (read_only) {
+    // Committed transactions may still be in the WAL, which an immutable open would not see.
+    struct stat wal;
+    if (::stat((path + "-wal").c_str(), &wal) == 0 && wal.st_size > 0) {
+      return Refuse(path,
+                    "it is on read-only storage with an unmerged write-ahead log beside it "
+                    "(open it once on writable storage)");
+    }
     rc = sqlite3_open_v2(absl::StrCat("file:", path, "?immutable=1").c_str(), &db,
                          SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr);
   } else {
-    rc = sqlite3_open_v2(path.c_str(), &db,
-                         SQLITE_OPEN_READWRITE | (exists ? 0 : SQLITE_OPEN_CREATE), nullptr);
+    rc = sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr);
   }
   if (rc != SQLITE_OK) {
     std::string message = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
@@ -193,14 +211,6 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
                     absl::StrCat("it is corrupt (",
                                  check.ok() ? *check : std::string(check.status().message()), ")"));
     }
-  } else {
-    FRAMETREE_RETURN_IF_ERROR(store->Exec("BEGIN"));
-    FRAMETREE_RETURN_IF_ERROR(store->Exec(kSchema));
-    FRAMETREE_RETURN_IF_ERROR(
-        store->Exec(absl::StrCat("PRAGMA application_id = ", kApplicationId).c_str()));
-    FRAMETREE_RETURN_IF_ERROR(
-        store->Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str()));
-    FRAMETREE_RETURN_IF_ERROR(store->Exec("COMMIT"));
   }
   if (read_only) return store;
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA journal_mode = WAL"));
@@ -211,10 +221,41 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
 
 SqliteStore::SqliteStore(std::string path, sqlite3* db) : path_(std::move(path)), db_(db) {}
 
-SqliteStore::~SqliteStore() {
+absl::Status SqliteStore::CreateNew(const std::string& path) {
+  const std::string tmp = path + ".creating";
+  for (const char* suffix : {"", "-wal", "-shm", "-journal"}) std::remove((tmp + suffix).c_str());
+  sqlite3* db = nullptr;
+  int rc = sqlite3_open_v2(tmp.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
+  if (rc != SQLITE_OK) {
+    std::string message = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+    sqlite3_close(db);
+    return absl::UnavailableError(absl::StrCat("cannot create store '", path, "': ", message));
+  }
+  SqliteStore store(tmp, db);  // closes the file when done
+  FRAMETREE_RETURN_IF_ERROR(store.Exec("PRAGMA synchronous = FULL"));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec("BEGIN"));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec(kSchema));
+  FRAMETREE_RETURN_IF_ERROR(
+      store.Exec(absl::StrCat("PRAGMA application_id = ", kApplicationId).c_str()));
+  FRAMETREE_RETURN_IF_ERROR(
+      store.Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str()));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec("COMMIT"));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec("PRAGMA journal_mode = WAL"));
+  store.Close();
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    return absl::UnavailableError(absl::StrCat("cannot create store '", path, "': rename from '",
+                                               tmp, "' failed: ", std::strerror(errno)));
+  }
+  return absl::OkStatus();
+}
+
+void SqliteStore::Close() {
   stmts_.reset();
   sqlite3_close(db_);
+  db_ = nullptr;
 }
+
+SqliteStore::~SqliteStore() { Close(); }
 
 absl::Status SqliteStore::Error(int rc, const char* what) const {
   const std::string message =
@@ -407,10 +448,14 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
         }
       }
       if (moved) {
-        std::optional<Sample> newest = revision->NewestSample(change.frame);
-        if (newest && newest->stamp_ns != 0) {
-          if (int rc = put_sample(change.frame, newest->stamp_ns, newest->X_PC); rc != SQLITE_OK) {
-            return fail(rc, "writing a sample");
+        // A move writes a sample at its own stamp, not always the newest: store the history
+        // as the revision holds it.
+        absl::StatusOr<FrameRecord> record = revision->GetFrame(change.frame, true);
+        if (record.ok() && record->kind == FrameKind::kDynamic) {
+          for (const Sample& sample : record->samples) {
+            if (int rc = put_sample(change.frame, sample.stamp_ns, sample.X_PC); rc != SQLITE_OK) {
+              return fail(rc, "writing a sample");
+            }
           }
         }
       }
@@ -455,8 +500,9 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
     }
     if (!newest) continue;
     // The same pruning as the tree's: the window behind the newest stamp, and the count.
-    if (int rc =
-            s.prune_window.Text(1, name).Int(2, newest->stamp_ns - record->history.window_ns).Run();
+    if (int rc = s.prune_window.Text(1, name)
+                     .Int(2, SaturatingSub(newest->stamp_ns, record->history.window_ns))
+                     .Run();
         rc != SQLITE_OK) {
       return fail(rc, "pruning samples");
     }

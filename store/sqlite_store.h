@@ -55,6 +55,8 @@ class SqliteStore final : public Store {
 
  private:
   SqliteStore(std::string path, sqlite3* db);
+  static absl::Status CreateNew(const std::string& path);
+  void Close();
   absl::Status Prepare();
   absl::Status Exec(const char* sql);
   absl::Status Error(int rc, const char* what) const;

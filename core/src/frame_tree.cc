@@ -1287,6 +1287,10 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiryLocked(
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Commit(WriteBatch batch) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
+  if (!staged_.empty()) {
+    return absl::FailedPreconditionError(
+        "Commit: revisions are staged; publish or discard them first");
+  }
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = StageLocked(std::move(batch));
   if (event.ok()) PublishStagedLocked();
   return event;
@@ -1294,6 +1298,10 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Commit(WriteBatch 
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::ExpireStale(TimeNs now_ns) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
+  if (!staged_.empty()) {
+    return absl::FailedPreconditionError(
+        "ExpireStale: revisions are staged; publish or discard them first");
+  }
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = StageExpiryLocked(now_ns);
   if (event.ok() && *event != nullptr) PublishStagedLocked();
   return event;
@@ -1340,6 +1348,10 @@ void FrameTree::DiscardStaged() {
 
 absl::Status FrameTree::Replay(const ChangeEvent& recorded) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
+  if (!staged_.empty()) {
+    return absl::FailedPreconditionError(
+        "Replay: revisions are staged; publish or discard them first");
+  }
   std::shared_ptr<const Snapshot> base = snapshot();
   if (recorded.revision != base->revision() + 1) {
     return absl::FailedPreconditionError(absl::StrCat("cannot replay revision ", recorded.revision,

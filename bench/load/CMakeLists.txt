@@ -1,0 +1,32 @@
+# frametree-load: the load generator and its echo baseline (bench/load/echo.proto).
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_program(FRAMETREE_GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+
+# Generated under gen/ at the proto's path from the source root: #include "bench/load/echo.pb.h".
+set(_gen ${CMAKE_CURRENT_BINARY_DIR}/gen)
+set(_stem ${_gen}/bench/load/echo)
+add_custom_command(
+  OUTPUT ${_stem}.pb.h ${_stem}.pb.cc ${_stem}.grpc.pb.h ${_stem}.grpc.pb.cc
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${_gen}
+  COMMAND protobuf::protoc
+    --cpp_out=${_gen} --grpc_out=${_gen}
+    --plugin=protoc-gen-grpc=${FRAMETREE_GRPC_CPP_PLUGIN}
+    -I ${PROJECT_SOURCE_DIR}
+    ${PROJECT_SOURCE_DIR}/bench/load/echo.proto
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/echo.proto protobuf::protoc
+  COMMENT "protoc bench/load/echo.proto"
+  VERBATIM)
+add_library(frametree_bench_echo_proto STATIC ${_stem}.pb.cc ${_stem}.grpc.pb.cc)
+target_include_directories(frametree_bench_echo_proto PUBLIC ${_gen})
+target_link_libraries(frametree_bench_echo_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+frametree_target_options(frametree_bench_echo_proto)
+
+add_executable(frametree-load load_main.cc)
+target_include_directories(frametree-load PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(frametree-load PRIVATE
+  frametree_bench_echo_proto frametree::proto gRPC::grpc++ nlohmann_json::nlohmann_json
+  absl::flags absl::flags_parse absl::strings absl::time)
+frametree_target_options(frametree-load)
+frametree_binary(frametree-load)

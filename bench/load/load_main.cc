@@ -1,0 +1,1088 @@
+// frametree-load: drives a running frametree-server with the workloads of BENCHMARKS.md and
+// measures, in the same run, an echo server (bench/load/echo.proto, started as a child process
+// with the server's gRPC settings) doing the same transport work. Every service figure is
+// reported beside its echo baseline, as a ratio, with p50/p99 latencies, as one JSON document.
+//
+//   frametree-load --target=127.0.0.1:PORT [--durable_target=127.0.0.1:PORT2] --out=FILE
+//
+// Roles (internal): --role=echo_server (the baseline server; prints "PORT n", exits on stdin
+// EOF) and --role=mixed_child (one client process of the mixed run; prints one JSON line).
+#include <fcntl.h>
+#include <grpcpp/grpcpp.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdint>
+#include <cstdio>
+#include <deque>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "absl/time/time.h"
+#include "bench/load/echo.grpc.pb.h"
+#include "frametree/v1/frametree.grpc.pb.h"
+
+ABSL_FLAG(std::string, role, "client", "client | echo_server | mixed_child (internal)");
+ABSL_FLAG(std::string, target, "", "frametree-server to drive (host:port), e.g. --store=memory");
+ABSL_FLAG(std::string, durable_target, "",
+          "Optional second frametree-server with a durable (SQLite) store: the durable-write "
+          "workloads run against --target and this one, side by side.");
+ABSL_FLAG(std::string, echo, "", "Use this running echo server instead of starting one.");
+ABSL_FLAG(std::string, out, "", "Write the JSON results here (default: stdout).");
+ABSL_FLAG(std::string, workloads, "lookup,batch,apply,put,watch,mixed,durable",
+          "Comma-separated workloads to run.");
+ABSL_FLAG(absl::Duration, duration, absl::Seconds(2), "Measured time of each run.");
+ABSL_FLAG(absl::Duration, warmup, absl::Milliseconds(300), "Unmeasured time before each run.");
+ABSL_FLAG(int, repeats, 3, "Alternating service/echo repeats of each paired run (median kept).");
+ABSL_FLAG(double, put_rate, 2000, "PutFrames calls/s of the target-rate run.");
+ABSL_FLAG(int, put_batch, 10, "Frame updates per PutFrames call of the target-rate run.");
+ABSL_FLAG(int, watch_streams, 100, "WatchTransform streams of the fan-out run.");
+ABSL_FLAG(double, watch_rate, 200, "Commits/s on the watched path during the fan-out run.");
+ABSL_FLAG(int, mixed_processes, 2, "Client processes of the mixed read/write run.");
+ABSL_FLAG(int, mixed_in_flight, 8, "Lookups in flight per mixed client process.");
+ABSL_FLAG(double, mixed_write_rate, 500, "PutFrames calls/s per mixed client process.");
+ABSL_FLAG(int, apply_points, 100000, "Points per Apply call.");
+ABSL_FLAG(int, batch_lookups, 1000, "Lookups per LookupBatch call.");
+// mixed_child only.
+ABSL_FLAG(std::string, mixed_kind, "service", "mixed_child: 'service' or 'echo'");
+ABSL_FLAG(int, mixed_index, 0, "mixed_child: this process's index (its own frames).");
+
+namespace {
+
+namespace fb = frametree::bench;
+namespace ft = frametree::v1;
+
+using Clock = std::chrono::steady_clock;
+using json = nlohmann::json;
+
+int64_t NowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
+      .count();
+}
+int64_t WallNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+void SleepUntilNs(int64_t t) {
+  std::this_thread::sleep_until(Clock::time_point(std::chrono::nanoseconds(t)));
+}
+
+constexpr int kChainDepth = 8;  // world <- link_1 <- ... <- link_8
+
+// ---------------------------------------------------------------------------------------------
+// Recording
+
+double Percentile(std::vector<int64_t>& v, double q) {
+  if (v.empty()) return 0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return static_cast<double>(v[k]);
+}
+
+// Latencies and counts of the calls that complete inside [begin, end) (or, with `by_start`,
+// that were started, i.e. scheduled, inside it: the open loop).
+class Recorder {
+ public:
+  Recorder(int64_t begin_ns, int64_t end_ns, bool by_start = false)
+      : begin_(begin_ns), end_(end_ns), by_start_(by_start) {}
+  void Record(int64_t start_ns, int64_t end_ns, const grpc::Status& status) {
+    const int64_t t = by_start_ ? start_ns : end_ns;
+    if (t < begin_ || t >= end_) return;
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!status.ok()) {
+      ++errors_;
+      if (first_error_.empty()) {
+        first_error_ = absl::StrCat(status.error_code(), ": ", status.error_message());
+      }
+      return;
+    }
+    latencies_.push_back(end_ns - start_ns);
+  }
+  int64_t end_ns() const { return end_; }
+  // calls/s, items/s (items_per_call each), p50/p99/max in µs, errors.
+  json Summary(double items_per_call = 1) {
+    std::lock_guard<std::mutex> lock(mu_);
+    const double seconds = static_cast<double>(end_ - begin_) * 1e-9;
+    json j;
+    j["calls"] = latencies_.size();
+    j["calls_per_s"] = static_cast<double>(latencies_.size()) / seconds;
+    j["items_per_s"] = static_cast<double>(latencies_.size()) * items_per_call / seconds;
+    j["p50_us"] = Percentile(latencies_, 0.50) * 1e-3;
+    j["p90_us"] = Percentile(latencies_, 0.90) * 1e-3;
+    j["p99_us"] = Percentile(latencies_, 0.99) * 1e-3;
+    j["max_us"] =
+        latencies_.empty()
+            ? 0.0
+            : static_cast<double>(*std::max_element(latencies_.begin(), latencies_.end())) * 1e-3;
+    j["errors"] = errors_;
+    if (!first_error_.empty()) j["first_error"] = first_error_;
+    return j;
+  }
+
+ private:
+  const int64_t begin_, end_;
+  const bool by_start_;
+  std::mutex mu_;
+  std::vector<int64_t> latencies_;
+  int64_t errors_ = 0;
+  std::string first_error_;
+};
+
+struct Window {
+  int64_t begin, end;
+};
+Window NextWindow() {
+  const int64_t begin = NowNs() + absl::ToInt64Nanoseconds(absl::GetFlag(FLAGS_warmup));
+  return {begin, begin + absl::ToInt64Nanoseconds(absl::GetFlag(FLAGS_duration))};
+}
+
+// Starts one call; calls `done` exactly once when it completes.
+using Issue = std::function<void(std::function<void(const grpc::Status&)>)>;
+
+// Keeps `in_flight` calls outstanding until the recorder's window ends (closed loop).
+class ClosedLoop {
+ public:
+  ClosedLoop(Issue issue, Recorder* recorder) : issue_(std::move(issue)), recorder_(recorder) {}
+  void Start(int in_flight) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      live_ += in_flight;
+    }
+    for (int i = 0; i < in_flight; ++i) Launch();
+  }
+  void Wait() {
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait(lock, [this] { return live_ == 0; });
+  }
+
+ private:
+  void Launch() {
+    const int64_t start = NowNs();
+    issue_([this, start](const grpc::Status& status) {
+      const int64_t now = NowNs();
+      recorder_->Record(start, now, status);
+      if (!status.ok()) failures_.fetch_add(1);
+      if (now < recorder_->end_ns() && failures_.load() < 1000) {
+        Launch();
+      } else {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (--live_ == 0) cv_.notify_all();
+      }
+    });
+  }
+  Issue issue_;
+  Recorder* recorder_;
+  std::atomic<int> failures_{0};
+  std::mutex mu_;
+  std::condition_variable cv_;
+  int live_ = 0;
+};
+
+json RunClosed(int in_flight, const Issue& issue, double items_per_call = 1) {
+  const Window w = NextWindow();
+  Recorder recorder(w.begin, w.end);
+  ClosedLoop loop(issue, &recorder);
+  loop.Start(in_flight);
+  loop.Wait();
+  json j = recorder.Summary(items_per_call);
+  j["in_flight"] = in_flight;
+  return j;
+}
+
+// Issues calls at `rate`/s (open loop); latency counts from the scheduled send time, so a
+// server that falls behind shows it. More than `max_outstanding` in flight: the call is skipped
+// and counted.
+json RunOpenLoop(double rate, const Issue& issue, int max_outstanding = 512,
+                 double items_per_call = 1) {
+  const Window w = NextWindow();
+  Recorder recorder(w.begin, w.end, /*by_start=*/true);
+  std::atomic<int> outstanding{0};
+  std::mutex mu;
+  std::condition_variable cv;
+  int64_t skipped = 0;
+  const int64_t t0 = NowNs();
+  const double period_ns = 1e9 / rate;
+  for (int64_t i = 0;; ++i) {
+    const int64_t due = t0 + static_cast<int64_t>(static_cast<double>(i) * period_ns);
+    if (due >= w.end) break;
+    SleepUntilNs(due);
+    if (outstanding.load() >= max_outstanding) {
+      if (due >= w.begin) ++skipped;
+      continue;
+    }
+    outstanding.fetch_add(1);
+    issue([&, due](const grpc::Status& status) {
+      recorder.Record(due, NowNs(), status);
+      std::lock_guard<std::mutex> lock(mu);
+      if (outstanding.fetch_sub(1) == 1) cv.notify_all();
+    });
+  }
+  {
+    std::unique_lock<std::mutex> lock(mu);
+    cv.wait(lock, [&] { return outstanding.load() == 0; });
+  }
+  json j = recorder.Summary(items_per_call);
+  j["target_calls_per_s"] = rate;
+  j["skipped"] = skipped;
+  return j;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Channels and calls
+
+std::shared_ptr<grpc::Channel> Connect(const std::string& address, int id) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(-1);
+  args.SetMaxSendMessageSize(-1);
+  // A distinct argument makes a distinct connection (gRPC shares subchannels otherwise).
+  args.SetInt("frametree.bench.connection", id);
+  auto channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  if (!channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(10))) {
+    std::fprintf(stderr, "frametree-load: cannot connect to %s\n", address.c_str());
+    std::exit(1);
+  }
+  return channel;
+}
+
+template <class Response>
+struct CallState {
+  grpc::ClientContext context;
+  Response response;
+};
+
+// A unary callback call of `method` with a shared request (alive for the whole run).
+template <class Stub, class Request, class Response>
+Issue UnaryIssue(Stub* stub,
+                 void (Stub::async_interface::*method)(grpc::ClientContext*, const Request*,
+                                                       Response*,
+                                                       std::function<void(grpc::Status)>),
+                 const Request* request) {
+  return [stub, method, request](std::function<void(const grpc::Status&)> done) {
+    auto* call = new CallState<Response>();
+    (stub->async()->*method)(&call->context, request, &call->response,
+                             [call, done = std::move(done)](grpc::Status status) {
+                               done(status);
+                               delete call;
+                             });
+  };
+}
+
+void SetIdentity(ft::TransformInput* pose, double x, double y, double z) {
+  auto* rt = pose->mutable_rotation_translation();
+  rt->mutable_rotation()->set_w(1);
+  rt->mutable_translation()->set_x(x);
+  rt->mutable_translation()->set_y(y);
+  rt->mutable_translation()->set_z(z);
+}
+
+// Upsert of a dynamic frame with one sample at the commit time.
+void AddSampleUpsert(ft::PutFramesRequest* request, const std::string& name,
+                     const std::string& parent, double x) {
+  ft::UpsertFrame* up = request->add_operations()->mutable_upsert();
+  up->set_name(name);
+  up->set_parent(parent);
+  up->set_kind(ft::FRAME_KIND_DYNAMIC);
+  ft::Sample* s = up->add_samples();
+  // A small rotation about z, so that composition does real work.
+  auto* rt = s->mutable_pose()->mutable_rotation_translation();
+  const double half = 0.05 + 1e-6 * x;
+  rt->mutable_rotation()->set_w(std::cos(half));
+  rt->mutable_rotation()->set_z(std::sin(half));
+  rt->mutable_translation()->set_x(x);
+  rt->mutable_translation()->set_y(0.1);
+  rt->mutable_translation()->set_z(0.2);
+}
+
+std::string Link(int i) { return absl::StrCat("link_", i); }
+
+void PutOrDie(ft::FrameTree::Stub* stub, const ft::PutFramesRequest& request) {
+  grpc::ClientContext context;
+  ft::PutFramesResponse response;
+  grpc::Status s = stub->PutFrames(&context, request, &response);
+  if (!s.ok()) {
+    std::fprintf(stderr, "frametree-load: setup PutFrames failed: %d %s\n", s.error_code(),
+                 s.error_message().c_str());
+    std::exit(1);
+  }
+}
+
+// The read tree: a static root "world" and a chain of dynamic frames link_1..link_8.
+void SetUpTree(ft::FrameTree::Stub* stub) {
+  ft::PutFramesRequest request;
+  ft::UpsertFrame* world = request.add_operations()->mutable_upsert();
+  world->set_name("world");
+  world->set_kind(ft::FRAME_KIND_STATIC);
+  SetIdentity(world->mutable_pose(), 0, 0, 0);
+  for (int i = 1; i <= kChainDepth; ++i) {
+    AddSampleUpsert(&request, Link(i), i == 1 ? "world" : Link(i - 1), 0.5 * i);
+  }
+  PutOrDie(stub, request);
+}
+
+ft::LookupRequest ChainLookup(int source, int target) {
+  ft::LookupRequest r;
+  r.set_target_frame(target == 0 ? "world" : Link(target));
+  r.set_source_frame(Link(source));
+  r.set_mode(ft::TIME_MODE_LATEST);
+  return r;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Child processes
+
+struct Child {
+  pid_t pid = -1;
+  FILE* out = nullptr;  // its stdout
+  int in = -1;          // its stdin (closing it ends the echo server)
+};
+
+Child Spawn(const std::vector<std::string>& args) {
+  int out_pipe[2], in_pipe[2];
+  if (pipe(out_pipe) != 0 || pipe(in_pipe) != 0) {
+    std::perror("pipe");
+    std::exit(1);
+  }
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, out_pipe[1], 1);
+  posix_spawn_file_actions_adddup2(&actions, in_pipe[0], 0);
+  posix_spawn_file_actions_addclose(&actions, out_pipe[0]);
+  posix_spawn_file_actions_addclose(&actions, in_pipe[1]);
+  std::vector<std::string> full = {"/proc/self/exe"};
+  full.insert(full.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& a : full) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  Child child;
+  if (posix_spawn(&child.pid, "/proc/self/exe", &actions, nullptr, argv.data(), environ) != 0) {
+    std::perror("posix_spawn");
+    std::exit(1);
+  }
+  posix_spawn_file_actions_destroy(&actions);
+  close(out_pipe[1]);
+  close(in_pipe[0]);
+  fcntl(in_pipe[1], F_SETFD, FD_CLOEXEC);
+  fcntl(out_pipe[0], F_SETFD, FD_CLOEXEC);
+  child.out = fdopen(out_pipe[0], "r");
+  child.in = in_pipe[1];
+  return child;
+}
+
+std::string ReadLine(FILE* f) {
+  std::string line;
+  for (int c = std::fgetc(f); c != EOF && c != '\n'; c = std::fgetc(f)) {
+    line.push_back(static_cast<char>(c));
+  }
+  return line;
+}
+
+void Reap(Child& child) {
+  if (child.in >= 0) close(child.in);
+  if (child.out != nullptr) std::fclose(child.out);
+  int status = 0;
+  waitpid(child.pid, &status, 0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The echo server (role echo_server): the server's gRPC settings, nothing else.
+
+class Subscriber;
+
+class Hub {
+ public:
+  void Add(Subscriber* s) {
+    std::lock_guard<std::mutex> lock(mu_);
+    subscribers_.insert(s);
+  }
+  void Remove(Subscriber* s) {
+    std::lock_guard<std::mutex> lock(mu_);
+    subscribers_.erase(s);
+  }
+  void Publish(int64_t sequence);
+
+ private:
+  std::mutex mu_;
+  std::set<Subscriber*> subscribers_;
+};
+
+class Subscriber final : public grpc::ServerWriteReactor<fb::Tick> {
+ public:
+  explicit Subscriber(Hub* hub) : hub_(hub) {
+    hub_->Add(this);
+    StartSendInitialMetadata();
+  }
+  void Push(int64_t sequence) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (finished_) return;
+      queue_.push_back(sequence);
+      if (writing_) return;
+      writing_ = true;
+      current_.set_sequence(queue_.front());
+      queue_.pop_front();
+    }
+    StartWrite(&current_);
+  }
+  void OnWriteDone(bool ok) override {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (!ok || queue_.empty()) {
+        writing_ = false;
+        return;
+      }
+      current_.set_sequence(queue_.front());
+      queue_.pop_front();
+    }
+    StartWrite(&current_);
+  }
+  void OnCancel() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (finished_) return;
+    finished_ = true;
+    Finish(grpc::Status::CANCELLED);
+  }
+  void OnDone() override {
+    hub_->Remove(this);
+    delete this;
+  }
+
+ private:
+  Hub* hub_;
+  std::mutex mu_;
+  std::deque<int64_t> queue_;
+  bool writing_ = false;
+  bool finished_ = false;
+  fb::Tick current_;
+};
+
+void Hub::Publish(int64_t sequence) {
+  std::lock_guard<std::mutex> lock(mu_);
+  for (Subscriber* s : subscribers_) s->Push(sequence);
+}
+
+class EchoService final : public fb::Echo::CallbackService {
+ public:
+  grpc::ServerUnaryReactor* Empty(grpc::CallbackServerContext* context, const fb::Empty*,
+                                  fb::Empty*) override {
+    grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+  grpc::ServerUnaryReactor* EchoDoubles(grpc::CallbackServerContext* context,
+                                        const fb::Doubles* request,
+                                        fb::Doubles* response) override {
+    *response->mutable_values() = request->values();
+    grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+  grpc::ServerWriteReactor<fb::Tick>* Subscribe(grpc::CallbackServerContext*,
+                                                const fb::Empty*) override {
+    return new Subscriber(&hub_);
+  }
+  grpc::ServerUnaryReactor* Publish(grpc::CallbackServerContext* context, const fb::Tick* request,
+                                    fb::Empty*) override {
+    hub_.Publish(request->sequence());
+    grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+
+ private:
+  Hub hub_;
+};
+
+int RunEchoServer() {
+  EchoService service;
+  grpc::ServerBuilder builder;
+  builder.RegisterService(&service);
+  // The same settings as frametree-server (server/server.cc, defaults of server_main.cc).
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 30000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder.SetMaxReceiveMessageSize(64 << 20);
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr) return 1;
+  std::printf("PORT %d\n", port);
+  std::fflush(stdout);
+  char buf[64];
+  while (read(0, buf, sizeof buf) > 0) {
+  }
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(200));
+  return 0;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Streams (WatchTransform and the echo fan-out)
+
+template <class Event>
+class StreamReader final : public grpc::ClientReadReactor<Event> {
+ public:
+  using KeyFn = int64_t (*)(const Event&);
+  explicit StreamReader(KeyFn key) : key_(key) { received_.reserve(4096); }
+  void Begin() {
+    this->StartRead(&event_);
+    this->StartCall();
+  }
+  void OnReadInitialMetadataDone(bool) override { ready_.store(true); }
+  void OnReadDone(bool ok) override {
+    if (!ok) return;
+    received_.push_back({key_(event_), NowNs()});
+    ready_.store(true);
+    this->StartRead(&event_);
+  }
+  void OnDone(const grpc::Status& status) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    status_ = status;
+    done_ = true;
+    cv_.notify_all();
+  }
+  void Await() {
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait(lock, [this] { return done_; });
+  }
+  grpc::ClientContext context;
+  bool ready() const { return ready_.load(); }
+  // (key, receive time), in order; read only after Await().
+  const std::vector<std::pair<int64_t, int64_t>>& received() const { return received_; }
+
+ private:
+  KeyFn key_;
+  Event event_;
+  std::atomic<bool> ready_{false};
+  std::vector<std::pair<int64_t, int64_t>> received_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool done_ = false;
+  grpc::Status status_;
+};
+
+// Fans `streams` readers over 4 connections, runs `publish(i)` (which returns the key of the
+// event it causes and records its send time) at `rate` for the window, then measures
+// publish-send → event-receive for every (stream, event).
+template <class Event>
+json RunFanOut(int streams, double rate, const std::function<void(StreamReader<Event>*, int)>& open,
+               typename StreamReader<Event>::KeyFn key,
+               const std::function<bool(int64_t i, int64_t* key, int64_t* commit_wall)>& publish) {
+  std::vector<std::unique_ptr<StreamReader<Event>>> readers;
+  for (int i = 0; i < streams; ++i) {
+    readers.push_back(std::make_unique<StreamReader<Event>>(key));
+    open(readers.back().get(), i);
+  }
+  const int64_t ready_deadline = NowNs() + 10'000'000'000;
+  for (auto& r : readers) {
+    while (!r->ready() && NowNs() < ready_deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  const int64_t wall_minus_steady = WallNs() - NowNs();
+  const Window w = NextWindow();
+  std::map<int64_t, std::pair<int64_t, int64_t>> sent;  // key -> (send steady, commit wall)
+  int64_t publish_errors = 0;
+  const double period_ns = 1e9 / rate;
+  const int64_t t0 = NowNs();
+  for (int64_t i = 0;; ++i) {
+    const int64_t due = t0 + static_cast<int64_t>(static_cast<double>(i) * period_ns);
+    if (due >= w.end) break;
+    SleepUntilNs(due);
+    const int64_t send = NowNs();
+    int64_t k = 0, commit_wall = 0;
+    if (!publish(i, &k, &commit_wall)) {
+      ++publish_errors;
+      continue;
+    }
+    if (send >= w.begin) sent[k] = {send, commit_wall};
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  for (auto& r : readers) r->context.TryCancel();
+  for (auto& r : readers) r->Await();
+  std::vector<int64_t> send_to_receive, commit_to_receive;
+  for (auto& r : readers) {
+    for (const auto& [k, received_ns] : r->received()) {
+      auto it = sent.find(k);
+      if (it == sent.end()) continue;
+      send_to_receive.push_back(received_ns - it->second.first);
+      if (it->second.second != 0) {
+        commit_to_receive.push_back(received_ns + wall_minus_steady - it->second.second);
+      }
+    }
+  }
+  json j;
+  j["streams"] = streams;
+  j["commits"] = sent.size();
+  j["commits_per_s"] = rate;
+  j["publish_errors"] = publish_errors;
+  const double expected = static_cast<double>(sent.size()) * streams;
+  j["delivered_fraction"] =
+      expected > 0 ? static_cast<double>(send_to_receive.size()) / expected : 0.0;
+  j["events_per_s"] =
+      static_cast<double>(send_to_receive.size()) / (static_cast<double>(w.end - w.begin) * 1e-9);
+  j["p50_us"] = Percentile(send_to_receive, 0.5) * 1e-3;
+  j["p90_us"] = Percentile(send_to_receive, 0.9) * 1e-3;
+  j["p99_us"] = Percentile(send_to_receive, 0.99) * 1e-3;
+  if (!commit_to_receive.empty()) {
+    j["commit_to_delivery_p50_us"] = Percentile(commit_to_receive, 0.5) * 1e-3;
+    j["commit_to_delivery_p99_us"] = Percentile(commit_to_receive, 0.99) * 1e-3;
+  }
+  return j;
+}
+
+int64_t WatchKey(const ft::WatchTransformEvent& e) {
+  return e.has_value() ? e.value().revision() : -1;
+}
+int64_t TickKey(const fb::Tick& t) { return t.sequence(); }
+
+// ---------------------------------------------------------------------------------------------
+// Workloads
+
+struct Env {
+  std::string target, durable_target, echo;
+  std::shared_ptr<grpc::Channel> service_channel, echo_channel;
+  std::unique_ptr<ft::FrameTree::Stub> service;
+  std::unique_ptr<fb::Echo::Stub> echo_stub;
+};
+
+json Ratio(const json& service, const json& baseline, const char* field) {
+  const double b = baseline.value(field, 0.0);
+  return b > 0 ? json(service.value(field, 0.0) / b) : json(nullptr);
+}
+
+// Runs the service and its echo baseline alternately --repeats times, so that a noisy
+// neighbour hits both alike. The ratio is the median of the repeats' own ratios (each compares
+// two runs a second apart); "service" and "echo" are each side's run with the median `field`.
+json Paired(const std::function<json()>& service, const std::function<json()>& echo,
+            const char* field, const std::string& baseline) {
+  std::vector<json> s, e;
+  std::vector<double> ratios;
+  for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
+    s.push_back(service());
+    e.push_back(echo());
+    const json ratio = Ratio(s.back(), e.back(), field);
+    if (ratio.is_number()) ratios.push_back(ratio.get<double>());
+  }
+  auto median = [field](std::vector<json> v) {
+    std::sort(v.begin(), v.end(), [field](const json& a, const json& b) {
+      return a.value(field, 0.0) < b.value(field, 0.0);
+    });
+    return v[v.size() / 2];
+  };
+  json each = ratios;
+  std::sort(ratios.begin(), ratios.end());
+  json ratio = ratios.empty() ? json(nullptr) : json(ratios[ratios.size() / 2]);
+  return {{"service", median(s)}, {"echo", median(e)}, {"baseline", baseline},
+          {"ratio_field", field}, {"ratio", ratio},    {"ratio_each_repeat", each},
+          {"repeats", s.size()}};
+}
+
+json LookupWorkload(Env& env) {
+  json rows = json::array();
+  const ft::LookupRequest request = ChainLookup(kChainDepth, 0);
+  const fb::Empty empty;
+  for (int in_flight : {1, 4, 16, 64}) {
+    json row = Paired(
+        [&] {
+          return RunClosed(in_flight,
+                           UnaryIssue(env.service.get(),
+                                      &ft::FrameTree::Stub::async_interface::Lookup, &request));
+        },
+        [&] {
+          return RunClosed(in_flight, UnaryIssue(env.echo_stub.get(),
+                                                 &fb::Echo::Stub::async_interface::Empty, &empty));
+        },
+        "calls_per_s", "Echo.Empty (empty message), same in flight, one connection");
+    row["in_flight"] = in_flight;
+    std::fprintf(stderr, "lookup in_flight=%d: %.0f/s vs echo %.0f/s\n", in_flight,
+                 row["service"]["calls_per_s"].get<double>(),
+                 row["echo"]["calls_per_s"].get<double>());
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+// LookupBatch of N lookups (items = lookups) beside an echo of N x 8 packed doubles both ways
+// (one dual quaternion's worth of payload per lookup).
+json BatchWorkload(Env& env) {
+  const int n = absl::GetFlag(FLAGS_batch_lookups);
+  ft::LookupBatchRequest request;
+  for (int i = 0; i < n; ++i) {
+    const int source = 1 + i % kChainDepth;
+    const int target = (i / kChainDepth) % 2 == 0 ? 0 : 1 + (i * 7 + 3) % kChainDepth;
+    *request.add_lookups() = ChainLookup(source, target == source ? 0 : target);
+  }
+  fb::Doubles doubles;
+  for (int i = 0; i < n * 8; ++i) doubles.add_values(0.001 * i);
+  json rows = json::array();
+  for (int in_flight : {1, 2}) {
+    json row = Paired(
+        [&] {
+          return RunClosed(in_flight,
+                           UnaryIssue(env.service.get(),
+                                      &ft::FrameTree::Stub::async_interface::LookupBatch, &request),
+                           n);
+        },
+        [&] {
+          return RunClosed(in_flight,
+                           UnaryIssue(env.echo_stub.get(),
+                                      &fb::Echo::Stub::async_interface::EchoDoubles, &doubles),
+                           n);
+        },
+        "items_per_s", absl::StrCat("Echo.EchoDoubles of ", n, " x 8 packed doubles both ways"));
+    row["lookups_per_call"] = n;
+    row["in_flight"] = in_flight;
+    std::fprintf(stderr, "batch in_flight=%d: %.0f lookups/s vs echo %.0f items/s\n", in_flight,
+                 row["service"]["items_per_s"].get<double>(),
+                 row["echo"]["items_per_s"].get<double>());
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+json ApplyWorkload(Env& env) {
+  const int n = absl::GetFlag(FLAGS_apply_points);
+  ft::ApplyRequest request;
+  *request.mutable_transform()->mutable_lookup() = ChainLookup(kChainDepth, 0);
+  fb::Doubles doubles;
+  for (int i = 0; i < 3 * n; ++i) {
+    const double v = std::sin(0.37 * i) * 10.0;
+    request.add_points(v);
+    doubles.add_values(v);
+  }
+  json rows = json::array();
+  for (int in_flight : {1, 2}) {
+    json row = Paired(
+        [&] {
+          return RunClosed(
+              in_flight,
+              UnaryIssue(env.service.get(), &ft::FrameTree::Stub::async_interface::Apply, &request),
+              n);
+        },
+        [&] {
+          return RunClosed(in_flight,
+                           UnaryIssue(env.echo_stub.get(),
+                                      &fb::Echo::Stub::async_interface::EchoDoubles, &doubles),
+                           n);
+        },
+        "items_per_s", absl::StrCat("Echo.EchoDoubles of the same ", 3 * n, " packed doubles"));
+    row["points_per_call"] = n;
+    row["in_flight"] = in_flight;
+    std::fprintf(stderr, "apply in_flight=%d: %.0f points/s vs echo %.0f/s\n", in_flight,
+                 row["service"]["items_per_s"].get<double>(),
+                 row["echo"]["items_per_s"].get<double>());
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+json PutWorkload(Env& env) {
+  const double rate = absl::GetFlag(FLAGS_put_rate);
+  const int batch = absl::GetFlag(FLAGS_put_batch);
+  ft::PutFramesRequest request;
+  for (int i = 0; i < batch; ++i) AddSampleUpsert(&request, absl::StrCat("put_", i), "world", i);
+  PutOrDie(env.service.get(), request);
+  const fb::Empty empty;
+  json row = Paired(
+      [&] {
+        return RunOpenLoop(rate,
+                           UnaryIssue(env.service.get(),
+                                      &ft::FrameTree::Stub::async_interface::PutFrames, &request),
+                           512, batch);
+      },
+      [&] {
+        return RunOpenLoop(
+            rate, UnaryIssue(env.echo_stub.get(), &fb::Echo::Stub::async_interface::Empty, &empty));
+      },
+      "p99_us", "Echo.Empty at the same target rate (ratio: p99 latency)");
+  row["frame_updates_per_call"] = batch;
+  row["target_calls_per_s"] = rate;
+  row["achieved_over_target"] = row["service"]["calls_per_s"].get<double>() / rate;
+  std::fprintf(stderr, "put at %.0f/s: achieved %.0f/s p99 %.0f us (echo p99 %.0f us)\n", rate,
+               row["service"]["calls_per_s"].get<double>(), row["service"]["p99_us"].get<double>(),
+               row["echo"]["p99_us"].get<double>());
+  return row;
+}
+
+json WatchWorkload(Env& env) {
+  const int streams = absl::GetFlag(FLAGS_watch_streams);
+  const double rate = absl::GetFlag(FLAGS_watch_rate);
+  std::vector<std::shared_ptr<grpc::Channel>> service_channels, echo_channels;
+  std::vector<std::unique_ptr<ft::FrameTree::Stub>> service_stubs;
+  std::vector<std::unique_ptr<fb::Echo::Stub>> echo_stubs;
+  for (int c = 0; c < 4; ++c) {
+    service_channels.push_back(Connect(env.target, 100 + c));
+    service_stubs.push_back(ft::FrameTree::NewStub(service_channels.back()));
+    echo_channels.push_back(Connect(env.echo, 100 + c));
+    echo_stubs.push_back(fb::Echo::NewStub(echo_channels.back()));
+  }
+  ft::WatchTransformRequest watch;
+  *watch.mutable_lookup() = ChainLookup(kChainDepth, 0);
+  json service = RunFanOut<ft::WatchTransformEvent>(
+      streams, rate,
+      [&](StreamReader<ft::WatchTransformEvent>* r, int i) {
+        service_stubs[i % 4]->async()->WatchTransform(&r->context, &watch, r);
+        r->Begin();
+      },
+      &WatchKey,
+      [&](int64_t i, int64_t* key, int64_t* commit_wall) {
+        ft::PutFramesRequest put;
+        AddSampleUpsert(&put, Link(kChainDepth / 2), Link(kChainDepth / 2 - 1),
+                        0.5 * (kChainDepth / 2) + 1e-4 * static_cast<double>(i + 1));
+        grpc::ClientContext context;
+        ft::PutFramesResponse response;
+        if (!env.service->PutFrames(&context, put, &response).ok()) return false;
+        *key = response.revision();
+        *commit_wall =
+            response.commit_time().seconds() * 1'000'000'000 + response.commit_time().nanos();
+        return true;
+      });
+  const fb::Empty empty;
+  json echo = RunFanOut<fb::Tick>(
+      streams, rate,
+      [&](StreamReader<fb::Tick>* r, int i) {
+        echo_stubs[i % 4]->async()->Subscribe(&r->context, &empty, r);
+        r->Begin();
+      },
+      &TickKey,
+      [&](int64_t i, int64_t* key, int64_t*) {
+        fb::Tick tick;
+        tick.set_sequence(i + 1);
+        grpc::ClientContext context;
+        fb::Empty response;
+        if (!env.echo_stub->Publish(&context, tick, &response).ok()) return false;
+        *key = i + 1;
+        return true;
+      });
+  std::fprintf(stderr, "watch x%d: p99 %.0f us (commit->delivery p99 %.0f us) vs echo %.0f us\n",
+               streams, service["p99_us"].get<double>(),
+               service.value("commit_to_delivery_p99_us", 0.0), echo["p99_us"].get<double>());
+  return {{"service", service},
+          {"echo", echo},
+          {"baseline", "Echo.Publish fanned out to as many Echo.Subscribe streams"},
+          {"ratio_field", "p99_us"},
+          {"ratio", Ratio(service, echo, "p99_us")}};
+}
+
+// One client process of the mixed run: lookups in flight plus paced writes of its own frame.
+int RunMixedChild() {
+  const std::string target = absl::GetFlag(FLAGS_target);
+  const bool echo = absl::GetFlag(FLAGS_mixed_kind) == "echo";
+  const int index = absl::GetFlag(FLAGS_mixed_index);
+  auto channel = Connect(target, 200 + index);
+  auto service = ft::FrameTree::NewStub(channel);
+  auto echo_stub = fb::Echo::NewStub(channel);
+  const ft::LookupRequest lookup = ChainLookup(kChainDepth, 0);
+  ft::PutFramesRequest put;
+  AddSampleUpsert(&put, absl::StrCat("mixed_", index), Link(kChainDepth), 1.0);
+  const fb::Empty empty;
+  if (!echo) PutOrDie(service.get(), put);
+  Issue read =
+      echo ? UnaryIssue(echo_stub.get(), &fb::Echo::Stub::async_interface::Empty, &empty)
+           : UnaryIssue(service.get(), &ft::FrameTree::Stub::async_interface::Lookup, &lookup);
+  Issue write =
+      echo ? read
+           : UnaryIssue(service.get(), &ft::FrameTree::Stub::async_interface::PutFrames, &put);
+  json writes;
+  std::thread writer([&] { writes = RunOpenLoop(absl::GetFlag(FLAGS_mixed_write_rate), write); });
+  json reads = RunClosed(absl::GetFlag(FLAGS_mixed_in_flight), read);
+  writer.join();
+  std::printf("%s\n", json({{"reads", reads}, {"writes", writes}}).dump().c_str());
+  return 0;
+}
+
+json MixedRun(const std::string& address, const std::string& kind) {
+  const int processes = absl::GetFlag(FLAGS_mixed_processes);
+  std::vector<Child> children;
+  for (int i = 0; i < processes; ++i) {
+    children.push_back(
+        Spawn({"--role=mixed_child", "--target=" + address, "--mixed_kind=" + kind,
+               absl::StrCat("--mixed_index=", i),
+               absl::StrCat("--mixed_in_flight=", absl::GetFlag(FLAGS_mixed_in_flight)),
+               absl::StrCat("--mixed_write_rate=", absl::GetFlag(FLAGS_mixed_write_rate)),
+               "--duration=" + absl::FormatDuration(absl::GetFlag(FLAGS_duration)),
+               "--warmup=" + absl::FormatDuration(absl::GetFlag(FLAGS_warmup))}));
+  }
+  double reads = 0, writes = 0, read_p99 = 0, write_p99 = 0, read_p50 = 0;
+  int64_t errors = 0;
+  json per_process = json::array();
+  for (Child& c : children) {
+    const std::string line = ReadLine(c.out);
+    Reap(c);
+    json j = json::parse(line, nullptr, false);
+    if (j.is_discarded()) {
+      std::fprintf(stderr, "frametree-load: mixed child printed '%s'\n", line.c_str());
+      continue;
+    }
+    per_process.push_back(j);
+    reads += j["reads"]["calls_per_s"].get<double>();
+    writes += j["writes"]["calls_per_s"].get<double>();
+    read_p50 = std::max(read_p50, j["reads"]["p50_us"].get<double>());
+    read_p99 = std::max(read_p99, j["reads"]["p99_us"].get<double>());
+    write_p99 = std::max(write_p99, j["writes"]["p99_us"].get<double>());
+    errors += j["reads"]["errors"].get<int64_t>() + j["writes"]["errors"].get<int64_t>();
+  }
+  return {{"processes", processes},
+          {"reads_per_s", reads},
+          {"writes_per_s", writes},
+          {"read_p50_us_max_over_processes", read_p50},
+          {"read_p99_us_max_over_processes", read_p99},
+          {"write_p99_us_max_over_processes", write_p99},
+          {"errors", errors},
+          {"per_process", per_process}};
+}
+
+json MixedWorkload(Env& env) {
+  json service = MixedRun(env.target, "service");
+  json echo = MixedRun(env.echo, "echo");
+  std::fprintf(stderr, "mixed: %.0f reads/s + %.0f writes/s vs echo %.0f + %.0f\n",
+               service["reads_per_s"].get<double>(), service["writes_per_s"].get<double>(),
+               echo["reads_per_s"].get<double>(), echo["writes_per_s"].get<double>());
+  return {{"in_flight_per_process", absl::GetFlag(FLAGS_mixed_in_flight)},
+          {"write_rate_per_process", absl::GetFlag(FLAGS_mixed_write_rate)},
+          {"service", service},
+          {"echo", echo},
+          {"baseline", "the same processes calling Echo.Empty for reads and writes"},
+          {"ratio_field", "reads_per_s"},
+          {"ratio", Ratio(service, echo, "reads_per_s")}};
+}
+
+// `writers` clients, each on its own connection with one call in flight, each PutFrames
+// carrying `batch` updates of the writer's own frames.
+json Writers(const std::string& address, int writers, int batch, const std::string& tag) {
+  std::vector<std::shared_ptr<grpc::Channel>> channels;
+  std::vector<std::unique_ptr<ft::FrameTree::Stub>> stubs;
+  std::vector<ft::PutFramesRequest> requests(writers);
+  for (int w = 0; w < writers; ++w) {
+    channels.push_back(Connect(address, 300 + w));
+    stubs.push_back(ft::FrameTree::NewStub(channels.back()));
+    for (int i = 0; i < batch; ++i) {
+      AddSampleUpsert(&requests[w], absl::StrCat(tag, "_w", w, "_f", i), "world", i);
+    }
+    PutOrDie(stubs.back().get(), requests[w]);
+  }
+  const Window win = NextWindow();
+  Recorder recorder(win.begin, win.end);
+  std::vector<std::unique_ptr<ClosedLoop>> loops;
+  for (int w = 0; w < writers; ++w) {
+    loops.push_back(std::make_unique<ClosedLoop>(
+        UnaryIssue(stubs[w].get(), &ft::FrameTree::Stub::async_interface::PutFrames, &requests[w]),
+        &recorder));
+  }
+  for (auto& l : loops) l->Start(1);
+  for (auto& l : loops) l->Wait();
+  json j = recorder.Summary(batch);
+  j["writers"] = writers;
+  j["frame_updates_per_call"] = batch;
+  return j;
+}
+
+json DurableWorkload(Env& env) {
+  json rows = json::array();
+  struct Case {
+    int writers, batch;
+    const char* tag;
+  };
+  for (const Case& c : {Case{4, 100, "dur_b"}, Case{16, 1, "dur_s"}}) {
+    json row = {{"writers", c.writers}, {"frame_updates_per_call", c.batch}};
+    row["memory"] = Writers(env.target, c.writers, c.batch, c.tag);
+    if (!env.durable_target.empty()) {
+      row["durable"] = Writers(env.durable_target, c.writers, c.batch, c.tag);
+      row["durable_over_memory"] = Ratio(row["durable"], row["memory"], "items_per_s");
+    }
+    std::fprintf(stderr, "writers=%d batch=%d: memory %.0f updates/s, durable %.0f (p99 %.0f us)\n",
+                 c.writers, c.batch, row["memory"]["items_per_s"].get<double>(),
+                 row.contains("durable") ? row["durable"]["items_per_s"].get<double>() : 0.0,
+                 row.contains("durable") ? row["durable"]["p99_us"].get<double>() : 0.0);
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+int RunClient() {
+  Env env;
+  env.target = absl::GetFlag(FLAGS_target);
+  env.durable_target = absl::GetFlag(FLAGS_durable_target);
+  if (env.target.empty()) {
+    std::fprintf(stderr, "frametree-load: --target=HOST:PORT is required\n");
+    return 2;
+  }
+  Child echo_child;
+  env.echo = absl::GetFlag(FLAGS_echo);
+  if (env.echo.empty()) {
+    echo_child = Spawn({"--role=echo_server"});
+    const std::string line = ReadLine(echo_child.out);
+    int port = 0;
+    if (std::sscanf(line.c_str(), "PORT %d", &port) != 1 || port <= 0) {
+      std::fprintf(stderr, "frametree-load: echo server did not start ('%s')\n", line.c_str());
+      return 1;
+    }
+    env.echo = absl::StrCat("127.0.0.1:", port);
+  }
+  env.service_channel = Connect(env.target, 0);
+  env.echo_channel = Connect(env.echo, 0);
+  env.service = ft::FrameTree::NewStub(env.service_channel);
+  env.echo_stub = fb::Echo::NewStub(env.echo_channel);
+  SetUpTree(env.service.get());
+  if (!env.durable_target.empty()) {
+    auto durable = ft::FrameTree::NewStub(Connect(env.durable_target, 0));
+    SetUpTree(durable.get());
+  }
+
+  json out;
+  out["tool"] = "frametree-load";
+  out["target"] = env.target;
+  out["durable_target"] = env.durable_target;
+  out["duration_s"] = absl::ToDoubleSeconds(absl::GetFlag(FLAGS_duration));
+  out["chain_depth"] = kChainDepth;
+  std::set<std::string> workloads;
+  for (absl::string_view w : absl::StrSplit(absl::GetFlag(FLAGS_workloads), ',')) {
+    workloads.insert(std::string(w));
+  }
+  const std::pair<const char*, json (*)(Env&)> all[] = {
+      {"lookup", &LookupWorkload},  {"batch", &BatchWorkload}, {"apply", &ApplyWorkload},
+      {"put", &PutWorkload},        {"watch", &WatchWorkload}, {"mixed", &MixedWorkload},
+      {"durable", &DurableWorkload}};
+  for (const auto& [name, run] : all) {
+    if (workloads.count(name) != 0) out[name] = run(env);
+  }
+  if (echo_child.pid > 0) Reap(echo_child);
+
+  const std::string path = absl::GetFlag(FLAGS_out);
+  if (path.empty()) {
+    std::printf("%s\n", out.dump(2).c_str());
+  } else {
+    std::ofstream(path) << out.dump(2) << "\n";
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::ParseCommandLine(argc, argv);
+  const std::string role = absl::GetFlag(FLAGS_role);
+  if (role == "echo_server") return RunEchoServer();
+  if (role == "mixed_child") return RunMixedChild();
+  return RunClient();
+}

@@ -1,0 +1,336 @@
+#!/usr/bin/env python3
+"""Merges one scripts/bench run into bench/results/latest.json and a markdown table.
+
+Inputs: frametree-load's JSON, core_bench's and tree_bench's Google Benchmark JSON, the text of
+`tree_bench --memory`, and a few facts about the machine. Every target of the issues is listed,
+met or not; a figure that could not be measured in this run says so instead of a number.
+Only the Python standard library is used.
+"""
+import argparse
+import json
+import re
+import sys
+
+
+def load_json(path):
+    if not path:
+        return None
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def bench_rows(doc):
+    """Google Benchmark JSON -> {name: row}, keeping only the fields the report uses."""
+    rows = {}
+    if not doc:
+        return rows
+    for b in doc.get("benchmarks", []):
+        if b.get("run_type", "iteration") != "iteration":
+            continue
+        row = {k: b[k] for k in ("name", "real_time", "cpu_time", "time_unit",
+                                 "items_per_second", "iterations") if k in b}
+        for k, v in b.items():
+            if k.endswith("_per_s"):
+                row[k] = v
+        rows[b["name"]] = row
+    return rows
+
+
+def find(rows, pattern):
+    """The first benchmark whose name matches the regex `pattern`."""
+    rx = re.compile(pattern)
+    for name, row in rows.items():
+        if rx.search(name):
+            return row
+    return None
+
+
+def rate(row):
+    """Items per second of a benchmark row (or 1/cpu time when it counts no items)."""
+    if row is None:
+        return None
+    if row.get("items_per_second"):
+        return row["items_per_second"]
+    scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[row.get("time_unit", "ns")]
+    return 1.0 / (row["cpu_time"] * scale)
+
+
+def fmt(x, digits=3):
+    if x is None:
+        return "not measured"
+    if isinstance(x, str):
+        return x
+    if abs(x) >= 1e6:
+        return f"{x / 1e6:.2f}M"
+    if abs(x) >= 1e4:
+        return f"{x / 1e3:.1f}k"
+    if abs(x) >= 100:
+        return f"{x:.0f}"
+    return f"{x:.{digits}g}"
+
+
+class Targets:
+    def __init__(self):
+        self.rows = []
+
+    def add(self, area, target, measured, baseline, value, limit, kind, note=""):
+        """kind: 'max' (value <= limit), 'min' (value >= limit), or None (reported only)."""
+        if value is None:
+            met = None
+        elif kind == "max":
+            met = value <= limit
+        elif kind == "min":
+            met = value >= limit
+        else:
+            met = None
+        self.rows.append({"area": area, "target": target, "measured": measured,
+                          "baseline": baseline, "value": value, "limit": limit,
+                          "kind": kind, "met": met, "note": note})
+
+
+def core_targets(t, rows):
+    area = "core (core_bench)"
+    if not rows:
+        for name in ("compose <= 1.2x Eigen Quaterniond+Vector3d time",
+                     "apply 1e6 points >= 0.9x Isometry3d points/s",
+                     "one-point apply <= 2x Isometry3d time"):
+            t.add(area, name, None, None, None, None, None, "core_bench did not run")
+        return
+    ours, eig = find(rows, r"^BM_Compose_DualQuaternion$"), find(rows, r"^BM_Compose_EigenQuaternionVector$")
+    v = rate(eig) / rate(ours) if ours and eig else None
+    t.add(area, "compose <= 1.2x Eigen Quaterniond+Vector3d time",
+          f"{fmt(rate(ours))} composes/s", f"{fmt(rate(eig))}/s", v, 1.2, "max")
+    # Against the fastest of core_bench's Isometry3d forms (the strictest baseline).
+    ours = find(rows, r"^BM_ApplyPoints1e6_DualQuaternion")
+    variants = [r for n, r in rows.items() if n.startswith("BM_ApplyPoints1e6_EigenIsometry")]
+    best = max(variants, key=rate) if variants else None
+    v = rate(ours) / rate(best) if ours and best else None
+    note = ""
+    if best is not None and ours is not None:
+        note = "baseline: " + best["name"].replace("BM_ApplyPoints1e6_", "") + "; " + ", ".join(
+            f"{r['name'].replace('BM_ApplyPoints1e6_', '')} {rate(ours) / rate(r):.2f}x"
+            for r in variants if r is not best)
+    t.add(area, "apply 1e6 points >= 0.9x Isometry3d points/s",
+          f"{fmt(rate(ours))} points/s", f"{fmt(rate(best))}/s" if best else None, v, 0.9, "min",
+          note)
+    ours, eig = find(rows, r"^BM_ApplyPoint_DualQuaternion$"), find(rows, r"^BM_ApplyPoint_EigenIsometry$")
+    v = rate(eig) / rate(ours) if ours and eig else None
+    t.add(area, "one-point apply <= 2x Isometry3d time",
+          f"{fmt(rate(ours))} points/s", f"{fmt(rate(eig))}/s", v, 2.0, "max")
+
+
+def tree_targets(t, rows, memory):
+    area = "tree (tree_bench)"
+    why = "" if rows else "tree_bench not built/run (needs libtf2-dev)"
+    for depth in (16, 64):
+        ours = find(rows, rf"^BM_Latest_LeafToRoot_FrameTree/{depth}$")
+        tf2 = find(rows, rf"^BM_Latest_LeafToRoot_Tf2/{depth}$")
+        v = rate(tf2) / rate(ours) if ours and tf2 else None
+        t.add(area, f"latest lookup <= 0.2x tf2 time, depth {depth}",
+              f"{fmt(rate(ours))} lookups/s" if ours else None,
+              f"{fmt(rate(tf2))}/s" if tf2 else None, v, 0.2, "max", why)
+    ours = find(rows, r"^BM_Interp_LeafToRoot_FrameTree<.*ScLerp>/16$")
+    tf2 = find(rows, r"^BM_Interp_LeafToRoot_Tf2/16$")
+    v = rate(tf2) / rate(ours) if ours and tf2 else None
+    t.add(area, "interpolated ScLERP lookup <= 1.0x tf2 slerp+lerp time, depth 16",
+          f"{fmt(rate(ours))} lookups/s" if ours else None,
+          f"{fmt(rate(tf2))}/s" if tf2 else None, v, 1.0, "max", why)
+    ours, tf2 = find(rows, r"^BM_InsertOne_FrameTree$"), find(rows, r"^BM_InsertOne_Tf2$")
+    v = rate(tf2) / rate(ours) if ours and tf2 else None
+    t.add(area, "insert <= 0.5x tf2 time",
+          f"{fmt(rate(ours))} inserts/s" if ours else None,
+          f"{fmt(rate(tf2))}/s" if tf2 else None, v, 0.5, "max", why)
+    one = find(rows, r"^BM_ReadersWithWriter_FrameTree/.*threads:1")
+    two = find(rows, r"^BM_ReadersWithWriter_FrameTree/.*threads:2")
+    v = rate(two) / rate(one) if one and two else None
+    note = why
+    if two is not None and "writer_batches_per_s" in two:
+        note = f"writer committed {two['writer_batches_per_s']:.0f} batches/s during the 2-reader run"
+    t.add(area, "2 readers >= 1.7x one reader's lookups/s, writer at 1,000 batches/s",
+          f"{fmt(rate(two))} lookups/s (2 readers)" if two else None,
+          f"{fmt(rate(one))}/s (1 reader)" if one else None, v, 1.7, "min", note)
+    mem = None
+    for m in memory:
+        if m["what"].startswith("frametree") and "default" in m["what"]:
+            mem = m
+            break
+    if mem is None and memory:
+        mem = next((m for m in memory if m["what"].startswith("frametree")), None)
+    tf2m = next((m for m in memory if m["what"].startswith("tf2")), None)
+    mnote = f"({mem['what']})" if mem else "tree_bench --memory did not run"
+    if tf2m:
+        mnote += f"; tf2: {tf2m['bytes_per_sample']:.1f} B/sample, {tf2m['bytes_per_frame']:.1f} B/frame"
+    t.add(area, "memory <= 100 B/sample at 10,000 frames x 100 samples",
+          f"{mem['bytes_per_sample']:.1f} B/sample" if mem else None, None,
+          mem["bytes_per_sample"] if mem else None, 100, "max", mnote)
+    t.add(area, "memory <= 300 B/frame at 10,000 frames x 100 samples",
+          f"{mem['bytes_per_frame']:.1f} B/frame" if mem else None, None,
+          mem["bytes_per_frame"] if mem else None, 300, "max", mnote)
+
+
+def load_targets(t, load, durable_note):
+    area = "service (frametree-load)"
+    if not load:
+        t.add(area, "frametree-load", None, None, None, None, None, "frametree-load did not run")
+        return
+    for row in load.get("lookup", []):
+        s, e = row["service"], row["echo"]
+        t.add(area, f"unary Lookup >= 0.8x echo req/s, {row['in_flight']} in flight",
+              f"{fmt(s['calls_per_s'])} req/s (p50 {fmt(s['p50_us'])} us, p99 {fmt(s['p99_us'])} us)",
+              f"{fmt(e['calls_per_s'])} req/s (p50 {fmt(e['p50_us'])}, p99 {fmt(e['p99_us'])})",
+              row["ratio"], 0.8, "min",
+              "each repeat: " + ", ".join(f"{r:.2f}" for r in row["ratio_each_repeat"] if r))
+    batches = load.get("batch", [])
+    if batches:
+        best = max(batches, key=lambda r: r["service"]["items_per_s"])
+        s, e = best["service"], best["echo"]
+        t.add(area, "LookupBatch of 1,000 >= 1,000,000 lookups/s on one connection",
+              f"{fmt(s['items_per_s'])} lookups/s ({best['in_flight']} in flight, p50 {fmt(s['p50_us'])} us, p99 {fmt(s['p99_us'])} us)",
+              f"echo of 8 doubles/lookup: {fmt(e['items_per_s'])} items/s ({best['ratio']:.2f}x)",
+              s["items_per_s"], 1e6, "min",
+              "; ".join(f"{r['in_flight']} in flight: {fmt(r['service']['items_per_s'])}/s"
+                        for r in batches))
+    for row in load.get("apply", []):
+        s, e = row["service"], row["echo"]
+        t.add(area, f"Apply 100,000 points >= 0.7x echo points/s, {row['in_flight']} in flight",
+              f"{fmt(s['items_per_s'])} points/s (p50 {fmt(s['p50_us'])} us, p99 {fmt(s['p99_us'])} us)",
+              f"{fmt(e['items_per_s'])} points/s (p50 {fmt(e['p50_us'])}, p99 {fmt(e['p99_us'])})",
+              row["ratio"], 0.7, "min")
+    w = load.get("watch")
+    if w:
+        s, e = w["service"], w["echo"]
+        t.add(area, f"WatchTransform, {s['streams']} streams: p99 commit-to-delivery <= 2 ms",
+              f"send-to-receive p99 {fmt(s['p99_us'])} us (p50 {fmt(s['p50_us'])}); "
+              f"commit_time-to-receive p99 {fmt(s.get('commit_to_delivery_p99_us'))} us; "
+              f"delivered {s['delivered_fraction']:.3f} of {s['commits']} commits x {s['streams']}",
+              f"echo fan-out p99 {fmt(e['p99_us'])} us (p50 {fmt(e['p50_us'])})",
+              s["p99_us"] / 1000.0, 2.0, "max",
+              f"judged on client send-to-receive (includes the write's own round trip), ms; "
+              f"{s['commits_per_s']:.0f} commits/s")
+    p = load.get("put")
+    if p:
+        s, e = p["service"], p["echo"]
+        t.add(area, f"PutFrames at {p['target_calls_per_s']:.0f} calls/s x {p['frame_updates_per_call']} updates (reported)",
+              f"{fmt(s['calls_per_s'])} calls/s achieved, p50 {fmt(s['p50_us'])} us, p99 {fmt(s['p99_us'])} us",
+              f"echo at the same rate: p50 {fmt(e['p50_us'])}, p99 {fmt(e['p99_us'])} us",
+              p["ratio"], None, None, "value: p99 / echo p99")
+    m = load.get("mixed")
+    if m:
+        s, e = m["service"], m["echo"]
+        t.add(area, f"mixed read/write, {s['processes']} client processes (reported)",
+              f"{fmt(s['reads_per_s'])} lookups/s + {fmt(s['writes_per_s'])} writes/s; read p99 {fmt(s['read_p99_us_max_over_processes'])} us, write p99 {fmt(s['write_p99_us_max_over_processes'])} us",
+              f"echo: {fmt(e['reads_per_s'])} + {fmt(e['writes_per_s'])} calls/s",
+              m["ratio"], None, None, "value: lookups/s / echo reads/s")
+    area = "store (frametree-load durable)"
+    dur = {(r["writers"], r["frame_updates_per_call"]): r for r in load.get("durable", [])}
+    b, one = dur.get((4, 100)), dur.get((16, 1))
+
+    def durable(r, field):
+        return r["durable"][field] if r and "durable" in r else None
+
+    def mem(r):
+        if not r:
+            return None
+        return f"--store=memory: {fmt(r['memory']['items_per_s'])}/s, p99 {fmt(r['memory']['p99_us'])} us"
+
+    t.add(area, ">= 200,000 durable frame updates/s, batches of 100 from 4 writers",
+          f"{fmt(durable(b, 'items_per_s'))} updates/s, p99 {fmt(durable(b, 'p99_us'))} us" if durable(b, 'items_per_s') is not None else None,
+          mem(b), durable(b, "items_per_s"), 200000, "min", durable_note)
+    t.add(area, ">= 20,000 durable single-frame PutFrames/s from 16 writers",
+          f"{fmt(durable(one, 'calls_per_s'))} calls/s" if durable(one, 'calls_per_s') is not None else None,
+          mem(one), durable(one, "calls_per_s"), 20000, "min", durable_note)
+    t.add(area, "p99 write latency <= 5 ms under that load (16 writers)",
+          f"p99 {fmt(durable(one, 'p99_us'))} us" if durable(one, 'p99_us') is not None else None,
+          mem(one), durable(one, "p99_us") / 1000.0 if durable(one, "p99_us") is not None else None,
+          5.0, "max", durable_note)
+
+
+def parse_memory(text):
+    out = []
+    rx = re.compile(r"^(.*?)\s+heap\s+([\d.]+) MB:\s+([\d.]+) B/sample,\s+(-?[\d.]+) B/frame")
+    for line in (text or "").splitlines():
+        m = rx.match(line.strip())
+        if m:
+            out.append({"what": m.group(1).strip(), "heap_mb": float(m.group(2)),
+                        "bytes_per_sample": float(m.group(3)),
+                        "bytes_per_frame": float(m.group(4))})
+    return out
+
+
+def markdown(meta, targets, load):
+    lines = [f"Machine: {meta['machine']}  ",
+             f"Date: {meta['date']}  ",
+             f"Commit: {meta['commit']}  ",
+             f"Command: `{meta['command']}` ({meta['elapsed']})",
+             "",
+             "| Area | Target | Measured | Baseline, same run | Value | Met |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for r in targets:
+        met = {True: "yes", False: "**no**", None: "n/a"}[r["met"]]
+        if r["value"] is None and r["kind"] is not None:
+            met = "not measured"
+        measured = r["measured"] or "not measured"
+        baseline = r["baseline"] or ""
+        note = f" ({r['note']})" if r["note"] else ""
+        value = "" if r["value"] is None else f"{r['value']:.3g}"
+        lines.append(f"| {r['area']} | {r['target']} | {measured}{note} | {baseline} | {value} | {met} |")
+    return "\n".join(lines) + "\n"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--load")
+    ap.add_argument("--core")
+    ap.add_argument("--tree")
+    ap.add_argument("--tree-memory")
+    ap.add_argument("--durable-note", default="")
+    ap.add_argument("--machine", required=True)
+    ap.add_argument("--date", required=True)
+    ap.add_argument("--commit", required=True)
+    ap.add_argument("--command", default="scripts/bench")
+    ap.add_argument("--elapsed", default="")
+    ap.add_argument("--out-json", required=True)
+    ap.add_argument("--out-md", required=True)
+    a = ap.parse_args()
+
+    load = load_json(a.load)
+    core = bench_rows(load_json(a.core))
+    tree = bench_rows(load_json(a.tree))
+    memory_text = ""
+    if a.tree_memory:
+        try:
+            with open(a.tree_memory) as f:
+                memory_text = f.read()
+        except OSError:
+            pass
+    memory = parse_memory(memory_text)
+
+    t = Targets()
+    load_targets(t, load, a.durable_note)
+    core_targets(t, core)
+    tree_targets(t, tree, memory)
+    meta = {"machine": a.machine, "date": a.date, "commit": a.commit, "command": a.command,
+            "elapsed": a.elapsed}
+    if load:
+        for row in load.get("mixed", {}).get("service", {}), load.get("mixed", {}).get("echo", {}):
+            row.pop("per_process", None)
+    doc = {"meta": meta, "targets": t.rows, "load": load, "core_bench": list(core.values()),
+           "tree_bench": list(tree.values()), "tree_memory": memory}
+    with open(a.out_json, "w") as f:
+        json.dump(doc, f, indent=1)
+        f.write("\n")
+    md = markdown(meta, t.rows, load)
+    with open(a.out_md, "w") as f:
+        f.write(md)
+    sys.stdout.write(md)
+    met = sum(1 for r in t.rows if r["met"] is True)
+    missed = sum(1 for r in t.rows if r["met"] is False)
+    unmeasured = sum(1 for r in t.rows if r["value"] is None and r["kind"] is not None)
+    print(f"\ntargets: {met} met, {missed} missed, {unmeasured} not measured")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,543 @@
+// tree_bench: the frame tree beside tf2::BufferCore (Debian's libtf2-dev), same workloads.
+//
+//   tree_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+//   tree_bench --memory   (heap bytes per sample and per frame at 10,000 frames x 100 samples,
+//                          measured with glibc's mallinfo2, then exits)
+//
+// Workloads: a root "world" with two chains a1..aD and b1..bD (D = 1, 4, 16, 64), every edge
+// dynamic with 20 stamps 10 ms apart. Leaf-to-root is world <- aD (D edges), leaf-to-leaf is
+// bD <- aD (2D edges). "Latest": frametree LATEST vs tf2 lookupTransform(.., ros::Time(0));
+// "Interp": a time between two stamps; "TimeTravel": aD at t1, bD at t2, through world.
+#include <malloc.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "benchmark/benchmark.h"
+#include "frametree/core/frame_tree.h"
+#include "frametree/core/quaternion.h"
+#include "frametree/core/rigid_transform.h"
+#include "tree_bench_tf2.h"
+
+namespace frametree {
+namespace {
+
+constexpr int kStamps = 20;
+constexpr TimeNs kStep = 10'000'000;                         // 10 ms
+constexpr TimeNs kT0 = 1'000'000'000'000;                    // 1000 s
+constexpr TimeNs kInterpTime = kT0 + 9 * kStep + 3'000'000;  // between stamps 9 and 10
+
+using Pose = tf2_baseline::Pose;
+
+Pose RandomPose(std::mt19937_64& rng) {
+  std::normal_distribution<double> n(0, 1);
+  Pose p;
+  p.qw = n(rng);
+  p.qx = n(rng);
+  p.qy = n(rng);
+  p.qz = n(rng);
+  p.tx = n(rng);
+  p.ty = n(rng);
+  p.tz = n(rng);
+  const double norm = std::sqrt(p.qw * p.qw + p.qx * p.qx + p.qy * p.qy + p.qz * p.qz);
+  p.qw /= norm;
+  p.qx /= norm;
+  p.qy /= norm;
+  p.qz /= norm;
+  return p;
+}
+
+RigidTransform ToRigid(const Pose& p) {
+  return RigidTransform::FromRotationTranslation(Quaternion(p.qw, p.qx, p.qy, p.qz),
+                                                 Vector3(p.tx, p.ty, p.tz));
+}
+
+std::string Name(char branch, int i) {
+  return i == 0 ? "world" : absl::StrCat(std::string(1, branch), i);
+}
+
+void Check(bool ok) {
+  if (!ok) std::abort();  // a benchmark of failing lookups would measure the wrong thing
+}
+
+// Both libraries loaded with the same two chains.
+struct Chains {
+  explicit Chains(int depth) : depth(depth), tf2(10.0) {
+    std::mt19937_64 rng(20240611);
+    WriteBatch batch;
+    PutFrame world;
+    world.name = "world";
+    world.poses.push_back(PoseInput{std::nullopt, RigidTransform::Identity()});
+    batch.ops.push_back(world);
+    for (char branch : {'a', 'b'}) {
+      for (int i = 1; i <= depth; ++i) {
+        PutFrame f;
+        f.name = Name(branch, i);
+        f.parent = Name(branch, i - 1);
+        f.kind = FrameKind::kDynamic;
+        for (int s = 0; s < kStamps; ++s) {
+          const Pose p = RandomPose(rng);
+          const TimeNs t = kT0 + s * kStep;
+          f.poses.push_back(PoseInput{t, ToRigid(p)});
+          Check(tf2.Set(f.parent, f.name, t, p));
+        }
+        batch.ops.push_back(std::move(f));
+      }
+    }
+    if (!tree.Commit(std::move(batch)).ok()) std::abort();
+    leaf_a = Name('a', depth);
+    leaf_b = Name('b', depth);
+  }
+  int depth;
+  FrameTree tree;
+  tf2_baseline::Buffer tf2;
+  std::string leaf_a, leaf_b;
+};
+
+// ---- lookups ----
+
+void BM_Latest_LeafToRoot_FrameTree(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  auto snap = c.tree.snapshot();
+  for (auto _ : state) {
+    auto r = snap->Lookup("world", c.leaf_a, LookupTime::Latest());
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+}
+void BM_Latest_LeafToRoot_FrameTreeById(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  auto snap = c.tree.snapshot();
+  const FrameId t = snap->Find("world"), s = snap->Find(c.leaf_a);
+  for (auto _ : state) {
+    auto r = snap->Lookup(t, s, LookupTime::Latest());
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+}
+void BM_Latest_LeafToRoot_Tf2(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    Pose r;
+    Check(c.tf2.Lookup("world", c.leaf_a, 0, &r));
+    benchmark::DoNotOptimize(r);
+  }
+}
+void BM_Latest_LeafToLeaf_FrameTree(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  auto snap = c.tree.snapshot();
+  for (auto _ : state) {
+    auto r = snap->Lookup(c.leaf_b, c.leaf_a, LookupTime::Latest());
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+}
+void BM_Latest_LeafToLeaf_Tf2(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    Pose r;
+    Check(c.tf2.Lookup(c.leaf_b, c.leaf_a, 0, &r));
+    benchmark::DoNotOptimize(r);
+  }
+}
+void BM_LatestCommon_LeafToRoot_FrameTree(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  auto snap = c.tree.snapshot();
+  for (auto _ : state) {
+    auto r = snap->Lookup("world", c.leaf_a, LookupTime::LatestCommon());
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+}
+
+template <Interpolation kMethod>
+void BM_Interp_LeafToRoot_FrameTree(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  auto snap = c.tree.snapshot();
+  for (auto _ : state) {
+    auto r = snap->Lookup("world", c.leaf_a, LookupTime::At(kInterpTime), LookupOptions{kMethod});
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+}
+void BM_Interp_LeafToRoot_Tf2(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    Pose r;
+    Check(c.tf2.Lookup("world", c.leaf_a, kInterpTime, &r));
+    benchmark::DoNotOptimize(r);
+  }
+}
+template <Interpolation kMethod>
+void BM_Interp_LeafToLeaf_FrameTree(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  auto snap = c.tree.snapshot();
+  for (auto _ : state) {
+    auto r = snap->Lookup(c.leaf_b, c.leaf_a, LookupTime::At(kInterpTime), LookupOptions{kMethod});
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+}
+void BM_Interp_LeafToLeaf_Tf2(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    Pose r;
+    Check(c.tf2.Lookup(c.leaf_b, c.leaf_a, kInterpTime, &r));
+    benchmark::DoNotOptimize(r);
+  }
+}
+
+constexpr TimeNs kTravelT1 = kT0 + 4 * kStep + 1'000'000;
+constexpr TimeNs kTravelT2 = kT0 + 15 * kStep + 7'000'000;
+
+void BM_TimeTravel_FrameTree(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  auto snap = c.tree.snapshot();
+  for (auto _ : state) {
+    auto r = snap->LookupTimeTravel(c.leaf_b, LookupTime::At(kTravelT1), c.leaf_a,
+                                    LookupTime::At(kTravelT2), "world",
+                                    LookupOptions{Interpolation::kSlerpLerp});
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+}
+void BM_TimeTravel_Tf2(benchmark::State& state) {
+  Chains c(static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    Pose r;
+    Check(c.tf2.LookupTimeTravel(c.leaf_b, kTravelT1, c.leaf_a, kTravelT2, "world", &r));
+    benchmark::DoNotOptimize(r);
+  }
+}
+
+// ---- inserts ----
+
+// One sample per iteration onto the leaf of a depth-16 chain, stamps 1 ms apart (after 10 s
+// of them both sides are trimming their 10 s window).
+void BM_InsertOne_FrameTree(benchmark::State& state) {
+  Chains c(16);
+  std::mt19937_64 rng(7);
+  const RigidTransform X = ToRigid(RandomPose(rng));
+  TimeNs t = kT0 + kStamps * kStep;
+  for (auto _ : state) {
+    WriteBatch b;
+    PutFrame f;
+    f.name = c.leaf_a;
+    f.parent = Name('a', 15);
+    f.kind = FrameKind::kDynamic;
+    f.poses.push_back(PoseInput{t, X});
+    b.ops.push_back(std::move(f));
+    t += 1'000'000;
+    Check(c.tree.Commit(std::move(b)).ok());
+  }
+}
+void BM_InsertOne_Tf2(benchmark::State& state) {
+  Chains c(16);
+  std::mt19937_64 rng(7);
+  const Pose p = RandomPose(rng);
+  TimeNs t = kT0 + kStamps * kStep;
+  const int m = c.tf2.Prepare(Name('a', 15), c.leaf_a, p);
+  for (auto _ : state) {
+    Check(c.tf2.SetPrepared(m, t));
+    t += 1'000'000;
+  }
+}
+// The same, building the message for every call (as a publisher does; the frametree side
+// builds its PutFrame every iteration too).
+void BM_InsertOne_Tf2BuildMessage(benchmark::State& state) {
+  Chains c(16);
+  std::mt19937_64 rng(7);
+  const Pose p = RandomPose(rng);
+  TimeNs t = kT0 + kStamps * kStep;
+  const std::string parent = Name('a', 15);
+  for (auto _ : state) {
+    Check(c.tf2.Set(parent, c.leaf_a, t, p));
+    t += 1'000'000;
+  }
+}
+// A publisher's tick: one sample for each of the 64 edges of a chain, as one batch (tf2: 64
+// setTransform calls). Reported per sample.
+void BM_InsertTick64_FrameTree(benchmark::State& state) {
+  Chains c(64);
+  std::mt19937_64 rng(7);
+  const RigidTransform X = ToRigid(RandomPose(rng));
+  TimeNs t = kT0 + kStamps * kStep;
+  for (auto _ : state) {
+    WriteBatch b;
+    b.ops.reserve(64);
+    for (int i = 1; i <= 64; ++i) {
+      PutFrame f;
+      f.name = Name('a', i);
+      f.parent = Name('a', i - 1);
+      f.kind = FrameKind::kDynamic;
+      f.poses.push_back(PoseInput{t, X});
+      b.ops.push_back(std::move(f));
+    }
+    t += 1'000'000;
+    Check(c.tree.Commit(std::move(b)).ok());
+  }
+  state.SetItemsProcessed(state.iterations() * 64);
+}
+void BM_InsertTick64_Tf2(benchmark::State& state) {
+  Chains c(64);
+  std::mt19937_64 rng(7);
+  const Pose p = RandomPose(rng);
+  TimeNs t = kT0 + kStamps * kStep;
+  std::vector<int> msgs;
+  for (int i = 1; i <= 64; ++i) msgs.push_back(c.tf2.Prepare(Name('a', i - 1), Name('a', i), p));
+  for (auto _ : state) {
+    for (int m : msgs) Check(c.tf2.SetPrepared(m, t));
+    t += 1'000'000;
+  }
+  state.SetItemsProcessed(state.iterations() * 64);
+}
+
+// ---- readers while a writer commits 1,000 batches/s ----
+
+// A writer thread: every 1 ms, one batch with a new sample on each edge of chain a.
+class BackgroundWriter {
+ public:
+  template <typename Fn>
+  explicit BackgroundWriter(Fn write) {
+    thread_ = std::thread([this, write]() mutable {
+      auto next = std::chrono::steady_clock::now();
+      int64_t k = 0;
+      while (!stop_.load(std::memory_order_relaxed)) {
+        write(k++);
+        next += std::chrono::milliseconds(1);
+        std::this_thread::sleep_until(next);
+      }
+      batches_ = k;
+    });
+  }
+  int64_t Stop() {
+    stop_.store(true);
+    thread_.join();
+    return batches_;
+  }
+
+ private:
+  std::atomic<bool> stop_{false};
+  int64_t batches_ = 0;
+  std::thread thread_;
+};
+
+std::unique_ptr<Chains> g_chains;
+std::unique_ptr<BackgroundWriter> g_writer;
+std::chrono::steady_clock::time_point g_start;
+
+void StartWriter(bool frametree_side) {
+  g_chains = std::make_unique<Chains>(16);
+  Chains* c = g_chains.get();
+  std::mt19937_64 rng(11);
+  const Pose p = RandomPose(rng);
+  const RigidTransform X = ToRigid(p);
+  g_start = std::chrono::steady_clock::now();
+  g_writer = std::make_unique<BackgroundWriter>([c, p, X, frametree_side](int64_t k) {
+    const TimeNs t = kT0 + kStamps * kStep + k * 1'000'000;
+    if (frametree_side) {
+      WriteBatch b;
+      for (int i = 1; i <= 16; ++i) {
+        PutFrame f;
+        f.name = Name('a', i);
+        f.parent = Name('a', i - 1);
+        f.kind = FrameKind::kDynamic;
+        f.poses.push_back(PoseInput{t, X});
+        b.ops.push_back(std::move(f));
+      }
+      Check(c->tree.Commit(std::move(b)).ok());
+    } else {
+      for (int i = 1; i <= 16; ++i) Check(c->tf2.Set(Name('a', i - 1), Name('a', i), t, p));
+    }
+  });
+}
+
+void StopWriter(benchmark::State& state) {
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - g_start).count();
+  state.counters["writer_batches_per_s"] = static_cast<double>(g_writer->Stop()) / seconds;
+  g_writer.reset();
+  g_chains.reset();
+}
+
+void BM_ReadersWithWriter_FrameTree(benchmark::State& state) {
+  if (state.thread_index() == 0) StartWriter(true);
+  std::unique_ptr<SnapshotReader> reader;
+  for (auto _ : state) {
+    if (!reader) reader = std::make_unique<SnapshotReader>(g_chains->tree);
+    auto r = reader->Get().Lookup("world", g_chains->leaf_a, LookupTime::Latest());
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+  reader.reset();
+  state.SetItemsProcessed(state.iterations());
+  if (state.thread_index() == 0) StopWriter(state);
+}
+// Same, taking FrameTree::snapshot() (a shared_ptr copy under a short lock) for every lookup,
+// as a server that does not keep a per-thread reader would.
+void BM_ReadersWithWriter_FrameTreeSnapshotEach(benchmark::State& state) {
+  if (state.thread_index() == 0) StartWriter(true);
+  for (auto _ : state) {
+    auto r = g_chains->tree.snapshot()->Lookup("world", g_chains->leaf_a, LookupTime::Latest());
+    Check(r.ok());
+    benchmark::DoNotOptimize(r);
+  }
+  state.SetItemsProcessed(state.iterations());
+  if (state.thread_index() == 0) StopWriter(state);
+}
+void BM_ReadersWithWriter_Tf2(benchmark::State& state) {
+  if (state.thread_index() == 0) StartWriter(false);
+  for (auto _ : state) {
+    Pose r;
+    Check(g_chains->tf2.Lookup("world", g_chains->leaf_a, 0, &r));
+    benchmark::DoNotOptimize(r);
+  }
+  state.SetItemsProcessed(state.iterations());
+  if (state.thread_index() == 0) StopWriter(state);
+}
+
+#define DEPTHS Arg(1)->Arg(4)->Arg(16)->Arg(64)
+BENCHMARK(BM_Latest_LeafToRoot_FrameTree)->DEPTHS;
+BENCHMARK(BM_Latest_LeafToRoot_FrameTreeById)->DEPTHS;
+BENCHMARK(BM_Latest_LeafToRoot_Tf2)->DEPTHS;
+BENCHMARK(BM_Latest_LeafToLeaf_FrameTree)->DEPTHS;
+BENCHMARK(BM_Latest_LeafToLeaf_Tf2)->DEPTHS;
+BENCHMARK(BM_LatestCommon_LeafToRoot_FrameTree)->DEPTHS;
+BENCHMARK_TEMPLATE(BM_Interp_LeafToRoot_FrameTree, Interpolation::kScLerp)->DEPTHS;
+BENCHMARK_TEMPLATE(BM_Interp_LeafToRoot_FrameTree, Interpolation::kSlerpLerp)->DEPTHS;
+BENCHMARK(BM_Interp_LeafToRoot_Tf2)->DEPTHS;
+BENCHMARK_TEMPLATE(BM_Interp_LeafToLeaf_FrameTree, Interpolation::kScLerp)->DEPTHS;
+BENCHMARK_TEMPLATE(BM_Interp_LeafToLeaf_FrameTree, Interpolation::kSlerpLerp)->DEPTHS;
+BENCHMARK(BM_Interp_LeafToLeaf_Tf2)->DEPTHS;
+BENCHMARK(BM_TimeTravel_FrameTree)->DEPTHS;
+BENCHMARK(BM_TimeTravel_Tf2)->DEPTHS;
+BENCHMARK(BM_InsertOne_FrameTree);
+BENCHMARK(BM_InsertOne_Tf2);
+BENCHMARK(BM_InsertOne_Tf2BuildMessage);
+BENCHMARK(BM_InsertTick64_FrameTree);
+BENCHMARK(BM_InsertTick64_Tf2);
+BENCHMARK(BM_ReadersWithWriter_FrameTree)->Threads(1)->Threads(2)->UseRealTime();
+BENCHMARK(BM_ReadersWithWriter_FrameTreeSnapshotEach)->Threads(1)->Threads(2)->UseRealTime();
+BENCHMARK(BM_ReadersWithWriter_Tf2)->Threads(1)->Threads(2)->UseRealTime();
+
+// ---- memory ----
+
+size_t HeapInUse() {
+  const struct mallinfo2 mi = mallinfo2();
+  return mi.uordblks + mi.hblkhd;
+}
+
+constexpr int kMemFrames = 10'000;
+constexpr int kMemSamples = 100;
+
+// Frames: 100 chains ("robots") of 100 under "world"; samples arrive in ticks, one per frame
+// per tick, in batches of `per_batch` frames (10,000: the whole fleet in one batch; 100: one
+// batch per robot, as its publisher would send it). Returns heap bytes after `samples` ticks.
+// With `settle`, one more one-sample batch follows, so the newest retained event is small.
+size_t FrameTreeHeap(int samples, int32_t retained, int per_batch, bool settle = false) {
+  const size_t before = HeapInUse();
+  FrameTreeOptions options;
+  options.retained_revisions = retained;
+  auto tree = std::make_unique<FrameTree>(options);
+  std::mt19937_64 rng(5);
+  const RigidTransform X = ToRigid(RandomPose(rng));
+  {
+    WriteBatch b;
+    PutFrame w;
+    w.name = "world";
+    w.poses.push_back(PoseInput{std::nullopt, RigidTransform::Identity()});
+    b.ops.push_back(w);
+    Check(tree->Commit(std::move(b)).ok());
+  }
+  for (int s = 0; s < samples; ++s) {
+    for (int first = 0; first < kMemFrames; first += per_batch) {
+      WriteBatch b;
+      b.ops.reserve(per_batch);
+      for (int i = first; i < first + per_batch; ++i) {
+        PutFrame f;
+        f.name = absl::StrCat("robot", i / 100, "/link", i % 100);
+        f.parent = i % 100 == 0 ? "world" : absl::StrCat("robot", i / 100, "/link", i % 100 - 1);
+        f.kind = FrameKind::kDynamic;
+        f.poses.push_back(PoseInput{kT0 + s * kStep, X});
+        b.ops.push_back(std::move(f));
+      }
+      Check(tree->Commit(std::move(b)).ok());
+    }
+  }
+  if (settle) {
+    WriteBatch b;
+    PutFrame f;
+    f.name = "robot0/link0";
+    f.parent = "world";
+    f.kind = FrameKind::kDynamic;
+    f.poses.push_back(PoseInput{kT0 + samples * kStep, X});
+    b.ops.push_back(std::move(f));
+    Check(tree->Commit(std::move(b)).ok());
+  }
+  const size_t after = HeapInUse();
+  tree.reset();
+  return after - before;
+}
+
+size_t Tf2Heap(int samples) {
+  const size_t before = HeapInUse();
+  auto buffer = std::make_unique<tf2_baseline::Buffer>(10.0);
+  std::mt19937_64 rng(5);
+  const Pose p = RandomPose(rng);
+  for (int s = 0; s < samples; ++s) {
+    for (int i = 0; i < kMemFrames; ++i) {
+      const std::string name = absl::StrCat("robot", i / 100, "/link", i % 100);
+      const std::string parent =
+          i % 100 == 0 ? "world" : absl::StrCat("robot", i / 100, "/link", i % 100 - 1);
+      Check(buffer->Set(parent, name, kT0 + s * kStep, p));
+    }
+  }
+  const size_t after = HeapInUse();
+  buffer.reset();
+  return after - before;
+}
+
+void Report(const char* what, size_t one, size_t full) {
+  const double per_sample =
+      static_cast<double>(full - one) / (static_cast<double>(kMemFrames) * (kMemSamples - 1));
+  const double per_frame = static_cast<double>(one) / kMemFrames - per_sample;
+  std::printf("%-50s heap %8.1f MB: %6.1f B/sample, %7.1f B/frame beyond its samples\n", what,
+              static_cast<double>(full) / 1e6, per_sample, per_frame);
+}
+
+int RunMemory() {
+  std::printf("memory at %d frames x %d samples (glibc mallinfo2 heap in use, deltas)\n",
+              kMemFrames, kMemSamples);
+  Report("frametree, K=64 (default), 100-frame batches", FrameTreeHeap(1, 64, 100),
+         FrameTreeHeap(kMemSamples, 64, 100));
+  Report("frametree, K=64 (default), 10,000-frame batches", FrameTreeHeap(1, 64, kMemFrames),
+         FrameTreeHeap(kMemSamples, 64, kMemFrames));
+  Report("frametree, K=1, 10,000-frame batches", FrameTreeHeap(1, 1, kMemFrames),
+         FrameTreeHeap(kMemSamples, 1, kMemFrames));
+  Report("frametree, K=1, 10,000-frame batches, settled", FrameTreeHeap(1, 1, kMemFrames, true),
+         FrameTreeHeap(kMemSamples, 1, kMemFrames, true));
+  Report("tf2::BufferCore", Tf2Heap(1), Tf2Heap(kMemSamples));
+  return 0;
+}
+
+}  // namespace
+}  // namespace frametree
+
+int main(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--memory") == 0) return frametree::RunMemory();
+  }
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
