@@ -647,33 +647,34 @@ int Watch(const std::vector<std::string>& args) {
     options.watch = watch_options;
     const std::string target = args[0];
     const std::string source = args[1];
-    watch = (*client)->WatchTransform(target, source, options, [&](const TransformEvent& e) {
-      if (as_json) {
-        json j;
-        if (e.value.ok()) {
-          j = TransformJson(e.value->X_TS, false);
-          j["time"] = e.value->time_ns ? json(FormatTime(*e.value->time_ns)) : json();
-        } else {
-          j["error"] = {{"code", StatusCodeName(e.value.status().code())},
-                        {"message", std::string(e.value.status().message())}};
-        }
-        j["target"] = target;
-        j["source"] = source;
-        j["revision"] = e.revision;
-        PrintJson(j);
-      } else if (e.value.ok()) {
-        const RigidTransform X = e.value->X_TS.Canonicalized();
-        std::printf("revision %lld X_%s_%s t=%s q=%s\n", static_cast<long long>(e.revision),
-                    target.c_str(), source.c_str(), Vec(X.translation()).c_str(),
-                    Quat(X.rotation()).c_str());
-      } else {
-        std::printf("revision %lld X_%s_%s error %s: %s\n", static_cast<long long>(e.revision),
-                    target.c_str(), source.c_str(), StatusCodeName(e.value.status().code()),
-                    std::string(e.value.status().message()).c_str());
-      }
-      std::fflush(stdout);
-      return max_events == 0 || ++events < max_events;
-    });
+    watch = (*client)->WatchTransform(
+        target, source, options, [&, target, source](const TransformEvent& e) {
+          if (as_json) {
+            json j;
+            if (e.value.ok()) {
+              j = TransformJson(e.value->X_TS, false);
+              j["time"] = e.value->time_ns ? json(FormatTime(*e.value->time_ns)) : json();
+            } else {
+              j["error"] = {{"code", StatusCodeName(e.value.status().code())},
+                            {"message", std::string(e.value.status().message())}};
+            }
+            j["target"] = target;
+            j["source"] = source;
+            j["revision"] = e.revision;
+            PrintJson(j);
+          } else if (e.value.ok()) {
+            const RigidTransform X = e.value->X_TS.Canonicalized();
+            std::printf("revision %lld X_%s_%s t=%s q=%s\n", static_cast<long long>(e.revision),
+                        target.c_str(), source.c_str(), Vec(X.translation()).c_str(),
+                        Quat(X.rotation()).c_str());
+          } else {
+            std::printf("revision %lld X_%s_%s error %s: %s\n", static_cast<long long>(e.revision),
+                        target.c_str(), source.c_str(), StatusCodeName(e.value.status().code()),
+                        std::string(e.value.status().message()).c_str());
+          }
+          std::fflush(stdout);
+          return max_events == 0 || ++events < max_events;
+        });
   }
   absl::Status status = watch->Wait();
   // Running for --duration and stopping then is what was asked: success.

@@ -149,7 +149,8 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   bool done_ ABSL_GUARDED_BY(mu_) = false;
 
  private:
-  void FinishNow(const grpc::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+  // By value: `status` may be the deferred *finish_wanted_, which is reset here.
+  void FinishNow(grpc::Status status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     finish_wanted_.reset();
     final_ok_ = status.ok() || status.error_code() == grpc::StatusCode::CANCELLED;
     this->Finish(status);
