@@ -373,6 +373,20 @@ absl::Status TooMany(absl::string_view field, int count, int limit) {
                     detail);
 }
 
+// The fields PutFramesRequest and DeleteFramesRequest share: authority and compare-and-set.
+template <typename Request>
+absl::StatusOr<WriteBatch> BatchHeader(const Request& request) {
+  FRAMETREE_RETURN_IF_ERROR(CheckAuthority(request.authority(), "authority"));
+  WriteBatch batch;
+  batch.authority = request.authority();
+  if (request.has_expected_revision()) {
+    FRAMETREE_RETURN_IF_ERROR(
+        CheckRevision(request.expected_revision().value(), "expected_revision"));
+    batch.expected_revision = request.expected_revision().value();
+  }
+  return batch;
+}
+
 }  // namespace
 
 absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
@@ -383,14 +397,7 @@ absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
   if (request.operations_size() > limits.max_batch_operations) {
     return TooMany("operations", request.operations_size(), limits.max_batch_operations);
   }
-  FRAMETREE_RETURN_IF_ERROR(CheckAuthority(request.authority(), "authority"));
-  WriteBatch batch;
-  batch.authority = request.authority();
-  if (request.has_expected_revision()) {
-    FRAMETREE_RETURN_IF_ERROR(
-        CheckRevision(request.expected_revision().value(), "expected_revision"));
-    batch.expected_revision = request.expected_revision().value();
-  }
+  FRAMETREE_ASSIGN_OR_RETURN(WriteBatch batch, BatchHeader(request));
   // A frame may be upserted or deleted once per batch (two would be ambiguous); moves compose
   // in order, on the value left by the operations before them.
   std::set<std::string, std::less<>> written;
@@ -442,14 +449,7 @@ absl::StatusOr<WriteBatch> FromProto(const v1::DeleteFramesRequest& request,
   if (request.names_size() > limits.max_batch_operations) {
     return TooMany("names", request.names_size(), limits.max_batch_operations);
   }
-  FRAMETREE_RETURN_IF_ERROR(CheckAuthority(request.authority(), "authority"));
-  WriteBatch batch;
-  batch.authority = request.authority();
-  if (request.has_expected_revision()) {
-    FRAMETREE_RETURN_IF_ERROR(
-        CheckRevision(request.expected_revision().value(), "expected_revision"));
-    batch.expected_revision = request.expected_revision().value();
-  }
+  FRAMETREE_ASSIGN_OR_RETURN(WriteBatch batch, BatchHeader(request));
   std::set<std::string, std::less<>> seen;
   for (int i = 0; i < request.names_size(); ++i) {
     const std::string field = absl::StrCat("names[", i, "]");
