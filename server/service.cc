@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "frametree/core/frame_name.h"
 #include "frametree/core/packed_points.h"
 #include "frametree/core/status_macros.h"
@@ -113,9 +114,10 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   }
 
  protected:
-  // Registers with the hub, or finishes with the hub's refusal. Call last in a constructor.
-  void Register() {
-    absl::Status status = hub_->Add(this);
+  // With `start` OK (the request was valid), registers with the hub and sends what there is;
+  // otherwise, or when the hub refuses, finishes with that error. Call last in a constructor.
+  void RegisterOrFinish(const absl::Status& start) {
+    absl::Status status = start.ok() ? hub_->Add(this) : start;
     if (!status.ok()) {
       absl::MutexLock lock(&mu_);
       FinishLocked(ToGrpcStatus(status));
@@ -183,13 +185,7 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
   TreeWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
               const v1::WatchTreeRequest& request)
       : StreamingWatcher(service, hub, Method::kWatchTree), tree_(tree), root_(request.root()) {
-    absl::Status status = Start(request);
-    if (!status.ok()) {
-      absl::MutexLock lock(&mu_);
-      FinishLocked(ToGrpcStatus(status));
-      return;
-    }
-    Register();
+    RegisterOrFinish(Start(request));
   }
 
  private:
@@ -305,13 +301,7 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
       : StreamingWatcher(service, hub, Method::kWatchTransform),
         tree_(tree),
         pair_(request.lookup().target_frame(), request.lookup().source_frame()) {
-    absl::Status status = Start(request);
-    if (!status.ok()) {
-      absl::MutexLock lock(&mu_);
-      FinishLocked(ToGrpcStatus(status));
-      return;
-    }
-    Register();
+    RegisterOrFinish(Start(request));
   }
 
  private:
@@ -459,7 +449,11 @@ FrameTreeService::~FrameTreeService() {
   writes_.reset();  // answers what is queued, then stops its thread
 }
 
-void FrameTreeService::BeginShutdown() { hub_->ShutdownAll(); }
+void FrameTreeService::BeginShutdown(absl::Time deadline) {
+  hub_->ShutdownAll();
+  // Let the UNAVAILABLE statuses reach the clients before the transports close.
+  while (hub_->count() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(2));
+}
 
 void FrameTreeService::Count(Method method, bool ok) {
   calls_[static_cast<int>(method)].fetch_add(1, std::memory_order_relaxed);

@@ -65,8 +65,9 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
       FrameTreeOptions tree_options, ServiceOptions options, std::unique_ptr<store::Store> store);
   ~FrameTreeService() override;
 
-  // Ends every watch stream with UNAVAILABLE ("server shutting down") and refuses new ones.
-  void BeginShutdown();
+  // Ends every watch stream with UNAVAILABLE ("server shutting down") and refuses new ones;
+  // returns once their status has gone out (OnDone ran) or `deadline` passed.
+  void BeginShutdown(absl::Time deadline);
   // Waits until every write submitted so far is answered (durable or failed).
   void FlushWrites() { writes_->Flush(); }
   const store::Store& store() const { return *store_; }
