@@ -40,4 +40,4 @@ STOPSIGNAL SIGTERM
 HEALTHCHECK --interval=10s --timeout=3s --start-period=5s --retries=3 \
     CMD ["frametree", "health"]
 ENTRYPOINT ["frametree-server"]
-CMD ["--listen=0.0.0.0:50051", "--store=/var/lib/frametree/frametree.db"]
+CMD ["--listen=0.0.0.0:50051", "--insecure", "--store=/var/lib/frametree/frametree.db"]

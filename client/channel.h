@@ -7,9 +7,26 @@
 #include <memory>
 #include <string>
 
+#include "absl/status/statusor.h"
 #include "absl/time/time.h"
 
 namespace frametree::client {
+
+// TLS to the server, as PEM text (LoadTls reads files). With `root_certs` empty, the system's
+// CA certificates are trusted. A client certificate and key are for mTLS.
+struct TlsOptions {
+  bool enabled = false;
+  std::string root_certs;
+  std::string cert_chain;
+  std::string private_key;
+  // Expect this name in the server's certificate instead of the address's host.
+  std::string server_name;
+};
+
+// TLS options from files ("" = not given): NOT_FOUND naming the file if one cannot be read,
+// INVALID_ARGUMENT if only one of cert/key is given.
+absl::StatusOr<TlsOptions> LoadTls(const std::string& ca_file, const std::string& cert_file,
+                                   const std::string& key_file);
 
 struct ChannelOptions {
   // Keepalive pings keep long watch streams honest across idle NATs and half-open peers.
@@ -24,9 +41,10 @@ struct ChannelOptions {
   // The least time one connection attempt (TCP + HTTP/2 handshake) is given. gRPC reads it
   // from GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, so that argument is left at this, not at the backoff.
   absl::Duration min_connect_timeout = absl::Seconds(20);
+  TlsOptions tls;
 };
 
-// A channel to "host:port" or "unix:/path" (plaintext).
+// A channel to "host:port" or "unix:/path": TLS when options.tls.enabled, else plaintext.
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
                                            const ChannelOptions& options = {});
 

@@ -33,10 +33,11 @@
 
 namespace {
 
-std::string DefaultServer() {
-  const char* env = std::getenv("FRAMETREE_SERVER");
-  return env != nullptr && *env != '\0' ? env : "127.0.0.1:50051";
+std::string Env(const char* name, const char* fallback = "") {
+  const char* env = std::getenv(name);
+  return env != nullptr && *env != '\0' ? env : fallback;
 }
+std::string DefaultServer() { return Env("FRAMETREE_SERVER", "127.0.0.1:50051"); }
 
 }  // namespace
 
@@ -44,6 +45,20 @@ std::string DefaultServer() {
 ABSL_FLAG(std::string, server, DefaultServer(),
           "Server address: HOST:PORT or unix:/path (default: $FRAMETREE_SERVER, else "
           "127.0.0.1:50051).");
+ABSL_FLAG(std::string, ca, Env("FRAMETREE_CA"),
+          "TLS: PEM CA certificate(s) to verify the server with (default: $FRAMETREE_CA). "
+          "Giving --ca, --cert or --tls turns TLS on.");
+ABSL_FLAG(std::string, cert, Env("FRAMETREE_CERT"),
+          "mTLS: PEM client certificate chain (default: $FRAMETREE_CERT); needs --key.");
+ABSL_FLAG(std::string, key, Env("FRAMETREE_KEY"),
+          "mTLS: PEM private key of --cert (default: $FRAMETREE_KEY).");
+ABSL_FLAG(bool, tls, false, "TLS, trusting the system's CA certificates (without --ca).");
+ABSL_FLAG(std::string, tls_server_name, Env("FRAMETREE_TLS_SERVER_NAME"),
+          "TLS: the name to expect in the server's certificate (default: "
+          "$FRAMETREE_TLS_SERVER_NAME, else the host of --server).");
+ABSL_FLAG(std::string, token_file, Env("FRAMETREE_TOKEN_FILE"),
+          "A file holding the bearer token to send (default: $FRAMETREE_TOKEN_FILE; the token "
+          "itself may also come from $FRAMETREE_TOKEN). Never give a token on the command line.");
 ABSL_FLAG(absl::Duration, timeout, absl::Seconds(5),
           "Deadline of each call, retries of reads included (watch: see --duration).");
 ABSL_FLAG(bool, json, false, "Print one JSON object per result or event, for scripts.");
@@ -108,6 +123,27 @@ absl::StatusOr<std::unique_ptr<Client>> Connect() {
   ClientOptions options;
   options.default_timeout = absl::GetFlag(FLAGS_timeout);
   options.authority = absl::GetFlag(FLAGS_authority);
+  const std::string ca = absl::GetFlag(FLAGS_ca), cert = absl::GetFlag(FLAGS_cert),
+                    key = absl::GetFlag(FLAGS_key);
+  if (absl::GetFlag(FLAGS_tls) || !ca.empty() || !cert.empty() || !key.empty()) {
+    absl::StatusOr<client::TlsOptions> tls = client::LoadTls(ca, cert, key);
+    if (!tls.ok()) return tls.status();
+    options.channel.tls = *std::move(tls);
+    options.channel.tls.server_name = absl::GetFlag(FLAGS_tls_server_name);
+  }
+  if (const std::string file = absl::GetFlag(FLAGS_token_file); !file.empty()) {
+    std::ifstream in(file);
+    if (!in) {
+      return absl::InvalidArgumentError(absl::StrCat("--token_file: cannot read '", file, "'"));
+    }
+    std::getline(in, options.token);
+    options.token = std::string(absl::StripAsciiWhitespace(options.token));
+    if (options.token.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("--token_file: '", file, "' is empty"));
+    }
+  } else {
+    options.token = Env("FRAMETREE_TOKEN");
+  }
   return Client::Connect(absl::GetFlag(FLAGS_server), options);
 }
 

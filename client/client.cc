@@ -291,8 +291,10 @@ absl::Duration Jittered(absl::Duration base, double jitter) {
   return base * spread(rng);
 }
 
-void SetDeadline(grpc::ClientContext& context, absl::Time deadline) {
+// Every call's context: its deadline and the bearer token, if any.
+void Prepare(grpc::ClientContext& context, absl::Time deadline, const std::string& token) {
   if (deadline != absl::InfiniteFuture()) context.set_deadline(absl::ToChronoTime(deadline));
+  if (!token.empty()) context.AddMetadata("authorization", absl::StrCat("Bearer ", token));
 }
 
 absl::StatusOr<TreeEvent> FromProto(const v1::WatchTreeEvent& in) {
@@ -342,7 +344,7 @@ absl::Status Client::Call(const CallOptions& call, bool retry,
   absl::Duration backoff = policy.initial_backoff;
   for (int n = 1;; ++n) {
     grpc::ClientContext context;
-    SetDeadline(context, deadline);
+    Prepare(context, deadline, options_.token);
     const grpc::Status status = attempt(context);
     if (status.ok()) return absl::OkStatus();
     absl::Status error = FromGrpcStatus(status);
@@ -643,6 +645,7 @@ struct LoopState {
   absl::CondVar* wake;
   bool* cancelled;
   grpc::ClientContext** context;
+  const std::string* token;
 };
 
 absl::Status RunWatchLoop(const LoopState& st, const WatchOptions& options, absl::Time deadline,
@@ -652,7 +655,7 @@ absl::Status RunWatchLoop(const LoopState& st, const WatchOptions& options, absl
   int failures = 0;
   while (true) {
     grpc::ClientContext context;
-    SetDeadline(context, deadline);
+    Prepare(context, deadline, *st.token);
     {
       absl::MutexLock lock(st.mu);
       if (*st.cancelled) return absl::CancelledError("watch cancelled");
@@ -769,8 +772,9 @@ std::unique_ptr<Watch> Client::WatchTree(const WatchTreeOptions& options,
       }
       return out;
     };
-    st->final_status = RunWatchLoop(LoopState{&st->mu, &st->wake, &st->cancelled, &st->context},
-                                    options.watch, deadline, stream);
+    st->final_status =
+        RunWatchLoop(LoopState{&st->mu, &st->wake, &st->cancelled, &st->context, &options_.token},
+                     options.watch, deadline, stream);
   });
   return watch;
 }
@@ -836,8 +840,9 @@ std::unique_ptr<Watch> Client::WatchTransform(const std::string& target, const s
       }
       return Ended(reader->Finish(), progressed);
     };
-    st->final_status = RunWatchLoop(LoopState{&st->mu, &st->wake, &st->cancelled, &st->context},
-                                    options.watch, deadline, stream);
+    st->final_status =
+        RunWatchLoop(LoopState{&st->mu, &st->wake, &st->cancelled, &st->context, &options_.token},
+                     options.watch, deadline, stream);
   });
   return watch;
 }

@@ -86,7 +86,10 @@ struct ClientOptions {
   absl::Duration default_timeout = absl::Seconds(10);
   RetryPolicy retry;
   // Recorded as the authority of writes (tf2's authority), unless a write names its own.
+  // (A server with an auth file records the credential's name instead.)
   std::string authority;
+  // A bearer token, sent as `authorization: Bearer <token>` with every call ("" = none).
+  std::string token;
 };
 
 // Per-call settings. At most one of timeout and deadline; neither: the client's default. The

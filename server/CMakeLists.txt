@@ -1,8 +1,10 @@
 find_package(gRPC CONFIG REQUIRED)
+find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (libcrypto, which gRPC links too)
 
 # The service, its wire <-> core conversions and the server assembly; linked by the binary and
 # by the service tests.
 add_library(frametree_server_lib STATIC
+  auth.cc
   convert.cc
   errors.cc
   log.cc
@@ -13,8 +15,8 @@ add_library(frametree::server ALIAS frametree_server_lib)
 target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_server_lib PUBLIC
   frametree::core frametree::store frametree::proto
-  gRPC::grpc++ gRPC::grpc++_reflection
-  absl::status absl::statusor absl::strings absl::time absl::synchronization)
+  gRPC::grpc++ gRPC::grpc++_reflection OpenSSL::Crypto
+  absl::flat_hash_map absl::status absl::statusor absl::strings absl::time absl::synchronization)
 frametree_target_options(frametree_server_lib)
 
 add_executable(frametree-server server_main.cc)

@@ -2,14 +2,21 @@
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/impl/server_builder_option.h>
+#include <grpcpp/security/server_credentials.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
+#include <fstream>
+#include <sstream>
 
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "frametree/core/status_macros.h"
 #include "server/log.h"
 
 namespace frametree::server {
@@ -40,20 +47,141 @@ absl::Status ValidateListenAddress(absl::string_view address) {
   return absl::OkStatus();
 }
 
+bool IsLocalAddress(absl::string_view address) {
+  if (absl::StartsWith(address, "unix:") || absl::StartsWith(address, "unix-abstract:")) {
+    return true;
+  }
+  const size_t colon = address.rfind(':');
+  absl::string_view host = colon == absl::string_view::npos ? address : address.substr(0, colon);
+  return absl::StartsWith(host, "127.") || host == "[::1]" || host == "localhost";
+}
+
+namespace {
+
+// Removes gRPC's reflection plugin from one builder (it is registered for every builder).
+class WithoutReflection final : public grpc::ServerBuilderOption {
+ public:
+  void UpdateArguments(grpc::ChannelArguments* /*args*/) override {}
+  void UpdatePlugins(std::vector<std::unique_ptr<grpc::ServerBuilderPlugin>>* plugins) override {
+    plugins->erase(std::remove_if(plugins->begin(), plugins->end(),
+                                  [](const std::unique_ptr<grpc::ServerBuilderPlugin>& plugin) {
+                                    return plugin->name() == "proto_server_reflection";
+                                  }),
+                   plugins->end());
+  }
+};
+
+absl::StatusOr<std::string> ReadPem(const std::string& path, absl::string_view flag) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::FailedPreconditionError(absl::StrCat(flag, ": cannot read '", path, "'"));
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Checks the PEM files with OpenSSL so that a bad file is named at start (gRPC only says that
+// the port could not be added).
+absl::Status CheckTlsFiles(const TlsOptions& tls, const std::string& cert, const std::string& key,
+                           const std::string& ca) {
+  auto fail = [](absl::string_view flag, const std::string& path, absl::string_view why) {
+    return absl::FailedPreconditionError(absl::StrCat(flag, ": '", path, "' ", why));
+  };
+  std::unique_ptr<BIO, decltype(&BIO_free)> cert_bio(
+      BIO_new_mem_buf(cert.data(), static_cast<int>(cert.size())), &BIO_free);
+  std::unique_ptr<X509, decltype(&X509_free)> x509(
+      PEM_read_bio_X509(cert_bio.get(), nullptr, nullptr, nullptr), &X509_free);
+  if (x509 == nullptr) return fail("--tls_cert", tls.cert_file, "holds no PEM certificate");
+  std::unique_ptr<BIO, decltype(&BIO_free)> key_bio(
+      BIO_new_mem_buf(key.data(), static_cast<int>(key.size())), &BIO_free);
+  std::unique_ptr<EVP_PKEY, decltype(&EVP_PKEY_free)> pkey(
+      PEM_read_bio_PrivateKey(key_bio.get(), nullptr, nullptr, nullptr), &EVP_PKEY_free);
+  if (pkey == nullptr) {
+    return fail("--tls_key", tls.key_file, "holds no PEM private key (or it is encrypted)");
+  }
+  if (X509_check_private_key(x509.get(), pkey.get()) != 1) {
+    return fail("--tls_key", tls.key_file,
+                absl::StrCat("does not match the certificate in ", tls.cert_file));
+  }
+  if (X509_cmp_current_time(X509_get0_notAfter(x509.get())) < 0) {
+    return fail("--tls_cert", tls.cert_file, "has expired");
+  }
+  if (!tls.client_ca_file.empty()) {
+    std::unique_ptr<BIO, decltype(&BIO_free)> ca_bio(
+        BIO_new_mem_buf(ca.data(), static_cast<int>(ca.size())), &BIO_free);
+    std::unique_ptr<X509, decltype(&X509_free)> ca_cert(
+        PEM_read_bio_X509(ca_bio.get(), nullptr, nullptr, nullptr), &X509_free);
+    if (ca_cert == nullptr) {
+      return fail("--tls_client_ca", tls.client_ca_file, "holds no PEM certificate");
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeCredentials(
+    const ServerOptions& options) {
+  const TlsOptions& tls = options.tls;
+  if (!tls.enabled()) {
+    if (!tls.client_ca_file.empty()) {
+      return absl::InvalidArgumentError("--tls_client_ca needs --tls_cert and --tls_key");
+    }
+    if (!IsLocalAddress(options.listen_address) && !options.insecure) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "--listen=", options.listen_address,
+          " is not loopback or a unix socket: serve TLS (--tls_cert, --tls_key) or pass "
+          "--insecure to serve plaintext there anyway"));
+    }
+    if (!IsLocalAddress(options.listen_address)) {
+      LogWarning("serving PLAINTEXT on ", options.listen_address,
+                 " (--insecure): anyone on the network can read and, without --auth_file, "
+                 "change the tree");
+    }
+    return grpc::InsecureServerCredentials();
+  }
+  if (tls.cert_file.empty() || tls.key_file.empty()) {
+    return absl::InvalidArgumentError("TLS needs both --tls_cert and --tls_key");
+  }
+  FRAMETREE_ASSIGN_OR_RETURN(std::string cert, ReadPem(tls.cert_file, "--tls_cert"));
+  FRAMETREE_ASSIGN_OR_RETURN(std::string key, ReadPem(tls.key_file, "--tls_key"));
+  std::string ca;
+  if (!tls.client_ca_file.empty()) {
+    FRAMETREE_ASSIGN_OR_RETURN(ca, ReadPem(tls.client_ca_file, "--tls_client_ca"));
+  }
+  FRAMETREE_RETURN_IF_ERROR(CheckTlsFiles(tls, cert, key, ca));
+  grpc::SslServerCredentialsOptions ssl(
+      ca.empty() ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                 : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+  ssl.pem_root_certs = ca;
+  ssl.pem_key_cert_pairs.push_back({key, cert});
+  return grpc::SslServerCredentials(ssl);
+}
+
+}  // namespace
+
 absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& options) {
   if (absl::Status s = ValidateListenAddress(options.listen_address); !s.ok()) return s;
+  FRAMETREE_ASSIGN_OR_RETURN(std::shared_ptr<grpc::ServerCredentials> credentials,
+                             MakeCredentials(options));
+  FRAMETREE_ASSIGN_OR_RETURN(std::shared_ptr<Authorizer> authorizer,
+                             Authorizer::Create(options.auth));
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
 
   absl::StatusOr<std::unique_ptr<store::Store>> store = store::OpenStore(options.store);
   if (!store.ok()) return store.status();
+  ServiceOptions service_options = options.service;
+  service_options.auth = authorizer;
   absl::StatusOr<std::unique_ptr<FrameTreeService>> service =
-      FrameTreeService::Create(options.tree, options.service, *std::move(store));
+      FrameTreeService::Create(options.tree, service_options, *std::move(store));
   if (!service.ok()) return service.status();
   std::unique_ptr<Server> server(new Server());
+  server->authorizer_ = std::move(authorizer);
   server->service_ = *std::move(service);
   grpc::ServerBuilder builder;
+  const bool reflection =
+      options.reflection == ReflectionMode::kOn ||
+      (options.reflection == ReflectionMode::kAuto && !server->authorizer_->enabled());
+  if (!reflection) builder.SetOption(std::make_unique<WithoutReflection>());
   builder.RegisterService(server->service_.get());
   // gRPC turns SO_REUSEPORT on by default: a second server on the same port would bind
   // silently and take half the connections. Refuse instead.
@@ -66,8 +194,7 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
   builder.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
-  builder.AddListeningPort(options.listen_address, grpc::InsecureServerCredentials(),
-                           &server->port_);
+  builder.AddListeningPort(options.listen_address, credentials, &server->port_);
   server->server_ = builder.BuildAndStart();
   if (server->server_ == nullptr) {
     return absl::UnavailableError(absl::StrCat("cannot listen on '", options.listen_address,

@@ -11,9 +11,25 @@
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
 #include "frametree/core/frame_tree.h"
+#include "server/auth.h"
 #include "server/service.h"
 
 namespace frametree::server {
+
+// TLS for the listening port: a certificate chain and key (PEM files); with a client CA,
+// clients must present a certificate it signed (mTLS).
+struct TlsOptions {
+  std::string cert_file;
+  std::string key_file;
+  std::string client_ca_file;
+  bool enabled() const { return !cert_file.empty() || !key_file.empty(); }
+};
+
+enum class ReflectionMode {
+  kAuto,  // on without an auth file, off with one
+  kOn,    // on (open to every caller, like the health service)
+  kOff,
+};
 
 struct ServerOptions {
   // "host:port" (IPv4, [IPv6] or a name) or "unix:/path/to/socket".
@@ -28,7 +44,16 @@ struct ServerOptions {
   // The frame tree (history limits, retained revisions, clock) and the service's limits.
   FrameTreeOptions tree;
   ServiceOptions service;
+  TlsOptions tls;
+  // Plaintext on an address other than loopback or a unix socket is refused unless this is set.
+  bool insecure = false;
+  // Tokens and certificate identities with roles (server/auth.h). Replaces service.auth.
+  AuthOptions auth;
+  ReflectionMode reflection = ReflectionMode::kAuto;
 };
+
+// True for unix sockets, 127.0.0.0/8, [::1] and localhost.
+bool IsLocalAddress(absl::string_view address);
 
 // Checks an address the way the server will use it; returns INVALID_ARGUMENT naming the flag.
 absl::Status ValidateListenAddress(absl::string_view address);
@@ -45,6 +70,7 @@ class Server {
   int port() const { return port_; }
   grpc::Server& grpc_server() { return *server_; }
   FrameTreeService& service() { return *service_; }
+  Authorizer& authorizer() { return *authorizer_; }
 
   // Marks health NOT_SERVING, ends watch streams with UNAVAILABLE, then stops: in-flight
   // calls get until `grace` to finish, then are cancelled; every write accepted by then is
@@ -55,6 +81,7 @@ class Server {
 
  private:
   Server() = default;
+  std::shared_ptr<Authorizer> authorizer_;
   std::unique_ptr<FrameTreeService> service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;

@@ -46,6 +46,21 @@ ABSL_FLAG(std::string, store, "frametree.db",
           "missing; every acknowledged write is on disk), or 'memory' (lost on exit).");
 ABSL_FLAG(absl::Duration, keepalive_timeout, absl::Seconds(10),
           "A connection whose keepalive ping is not answered within this is closed.");
+ABSL_FLAG(std::string, tls_cert, "", "PEM certificate chain to serve TLS with (needs --tls_key).");
+ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls_cert.");
+ABSL_FLAG(std::string, tls_client_ca, "",
+          "PEM CA certificate(s): clients must present a certificate signed by one (mTLS).");
+ABSL_FLAG(bool, insecure, false,
+          "Allow plaintext on an address other than loopback or a unix socket (logged as a "
+          "warning). Without it such a --listen needs --tls_cert/--tls_key.");
+ABSL_FLAG(std::string, auth_file, "",
+          "Tokens and certificate identities with roles and frame prefixes, one per line "
+          "(README: Security); reloaded on SIGHUP. Empty: every caller may do everything.");
+ABSL_FLAG(bool, read_outside_prefix, false,
+          "Let credentials limited to frame prefixes read (look up, list, watch) frames "
+          "outside them too; writes stay limited.");
+ABSL_FLAG(std::string, reflection, "auto",
+          "gRPC server reflection: on, off, or auto (on without --auth_file, off with it).");
 
 namespace {
 
@@ -92,6 +107,28 @@ int Run() {
     LogError(s.message());
     return 2;
   }
+  options.tls.cert_file = absl::GetFlag(FLAGS_tls_cert);
+  options.tls.key_file = absl::GetFlag(FLAGS_tls_key);
+  options.tls.client_ca_file = absl::GetFlag(FLAGS_tls_client_ca);
+  options.insecure = absl::GetFlag(FLAGS_insecure);
+  options.auth.file = absl::GetFlag(FLAGS_auth_file);
+  options.auth.read_outside_prefix = absl::GetFlag(FLAGS_read_outside_prefix);
+  if (!options.tls.enabled() && !options.insecure &&
+      !frametree::server::IsLocalAddress(options.listen_address)) {
+    LogError("--listen=", options.listen_address,
+             " is not loopback or a unix socket: serve TLS (--tls_cert, --tls_key) or pass "
+             "--insecure to serve plaintext there anyway");
+    return 2;
+  }
+  const std::string reflection = absl::GetFlag(FLAGS_reflection);
+  if (reflection == "on") {
+    options.reflection = frametree::server::ReflectionMode::kOn;
+  } else if (reflection == "off") {
+    options.reflection = frametree::server::ReflectionMode::kOff;
+  } else if (reflection != "auto") {
+    LogError("--reflection must be on, off or auto, got '", reflection, "'");
+    return 2;
+  }
 
   auto server = frametree::server::Server::Start(options);
   if (!server.ok()) {
@@ -100,21 +137,38 @@ int Run() {
   }
   LogInfo("store: ", (*server)->service().store().Describe(), ", revision ",
           (*server)->service().tree().revision());
+  LogInfo("auth: ", (*server)->authorizer().Summary());
   LogInfo("frametree-server listening on ", options.listen_address,
-          (*server)->port() != 0 ? absl::StrCat(" (port ", (*server)->port(), ")") : "");
+          (*server)->port() != 0 ? absl::StrCat(" (port ", (*server)->port(), ")") : "",
+          options.tls.enabled() ? (options.tls.client_ca_file.empty() ? " with TLS" : " with mTLS")
+                                : " in plaintext");
 
-  // The signal thread: SIGTERM/SIGINT stop the server gracefully. Signals are blocked in every
-  // thread (see main), so only sigwait() sees them; Shutdown() is never called from a handler.
+  // The signal thread: SIGTERM/SIGINT stop the server gracefully; SIGHUP reloads the auth
+  // file (connections and calls in flight are kept). Signals are blocked in every thread (see
+  // main), so only sigwait() sees them; Shutdown() is never called from a handler.
   std::thread signals([&server] {
     sigset_t set;
     sigemptyset(&set);
     sigaddset(&set, SIGTERM);
     sigaddset(&set, SIGINT);
-    int sig = 0;
-    sigwait(&set, &sig);
-    LogInfo("received ", sig == SIGTERM ? "SIGTERM" : "SIGINT", ": shutting down (grace ",
-            absl::FormatDuration(absl::GetFlag(FLAGS_shutdown_grace)), ")");
-    (*server)->Shutdown(absl::GetFlag(FLAGS_shutdown_grace));
+    sigaddset(&set, SIGHUP);
+    while (true) {
+      int sig = 0;
+      sigwait(&set, &sig);
+      if (sig == SIGHUP) {
+        if (absl::Status s = (*server)->authorizer().Reload(); s.ok()) {
+          LogInfo("SIGHUP: auth reloaded: ", (*server)->authorizer().Summary());
+        } else {
+          LogError("SIGHUP: auth file not reloaded, the previous one stays in force: ",
+                   s.message());
+        }
+        continue;
+      }
+      LogInfo("received ", sig == SIGTERM ? "SIGTERM" : "SIGINT", ": shutting down (grace ",
+              absl::FormatDuration(absl::GetFlag(FLAGS_shutdown_grace)), ")");
+      (*server)->Shutdown(absl::GetFlag(FLAGS_shutdown_grace));
+      return;
+    }
   });
   (*server)->Wait();
   signals.join();
@@ -130,6 +184,7 @@ int main(int argc, char** argv) {
   sigemptyset(&set);
   sigaddset(&set, SIGTERM);
   sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
 
   // --help lists this program's own flags (abseil's default filter matches on the binary name).

@@ -180,12 +180,89 @@ bool InSubtree(const Snapshot& snapshot, absl::string_view name, absl::string_vi
   return false;
 }
 
+// The frames a batch writes must all be the caller's; per-frame history limits need admin.
+absl::Status CheckWrites(const Caller& caller, const WriteBatch& batch, bool delete_request) {
+  if (!caller.authenticated()) return absl::OkStatus();
+  for (size_t i = 0; i < batch.ops.size(); ++i) {
+    const FrameOp& op = batch.ops[i];
+    if (delete_request) {
+      FRAMETREE_RETURN_IF_ERROR(
+          caller.CheckWrite(std::get<DeleteFrame>(op).name, absl::StrCat("names[", i, "]")));
+    } else if (const auto* put = std::get_if<PutFrame>(&op)) {
+      const std::string field = absl::StrCat("operations[", i, "].upsert");
+      FRAMETREE_RETURN_IF_ERROR(caller.CheckWrite(put->name, absl::StrCat(field, ".name")));
+      if (put->history.has_value()) {
+        FRAMETREE_RETURN_IF_ERROR(caller.Require(
+            Role::kAdmin, absl::StrCat("setting history limits (", field, ".history_window / ",
+                                       field, ".max_samples) of frame '", put->name, "'")));
+      }
+    } else if (const auto* move = std::get_if<MoveFrame>(&op)) {
+      FRAMETREE_RETURN_IF_ERROR(
+          caller.CheckWrite(move->name, absl::StrCat("operations[", i, "].move.name")));
+    } else {
+      FRAMETREE_RETURN_IF_ERROR(caller.CheckWrite(std::get<DeleteFrame>(op).name,
+                                                  absl::StrCat("operations[", i, "].delete.name")));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// A recursive delete by a caller limited to prefixes must not reach frames outside them. The
+// subtree is known only on the revision the batch applies to, so this runs in the write path.
+WritePath::Check SubtreeCheck(const Caller& caller, const WriteBatch& batch) {
+  if (!caller.authenticated()) return nullptr;
+  std::vector<std::string> roots;
+  for (const FrameOp& op : batch.ops) {
+    if (const auto* del = std::get_if<DeleteFrame>(&op); del != nullptr && del->recursive) {
+      roots.push_back(del->name);
+    }
+  }
+  if (roots.empty()) return nullptr;
+  return [caller, roots = std::move(roots)](const Snapshot& base) -> absl::Status {
+    for (const std::string& root : roots) {
+      absl::StatusOr<std::vector<FrameRecord>> subtree = base.ListFrames(root);
+      if (!subtree.ok()) continue;  // an unknown frame: the batch itself reports it
+      for (const FrameRecord& frame : *subtree) {
+        if (!caller.MayWrite(frame.name)) {
+          return caller.CheckWrite(frame.name, absl::StrCat("recursive delete of '", root, "'"));
+        }
+      }
+    }
+    return absl::OkStatus();
+  };
+}
+
+// The frames a lookup names (target, source, fixed) must be readable by the caller.
+absl::Status CheckLookup(const Caller& caller, const v1::LookupRequest& lookup,
+                         absl::string_view field) {
+  if (!caller.authenticated()) return absl::OkStatus();
+  const std::string prefix = field.empty() ? "" : absl::StrCat(field, ".");
+  FRAMETREE_RETURN_IF_ERROR(
+      caller.CheckRead(lookup.target_frame(), absl::StrCat(prefix, "target_frame")));
+  FRAMETREE_RETURN_IF_ERROR(
+      caller.CheckRead(lookup.source_frame(), absl::StrCat(prefix, "source_frame")));
+  if (!lookup.fixed_frame().empty()) {
+    FRAMETREE_RETURN_IF_ERROR(
+        caller.CheckRead(lookup.fixed_frame(), absl::StrCat(prefix, "fixed_frame")));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckTerm(const Caller& caller, const v1::ComposeTerm& term, absl::string_view field) {
+  if (term.term_case() != v1::ComposeTerm::kLookup) return absl::OkStatus();
+  return CheckLookup(caller, term.lookup(), absl::StrCat(field, ".lookup"));
+}
+
 class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
  public:
   TreeWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
-              const v1::WatchTreeRequest& request)
-      : StreamingWatcher(service, hub, Method::kWatchTree), tree_(tree), root_(request.root()) {
-    RegisterOrFinish(Start(request));
+              const v1::WatchTreeRequest& request, const absl::StatusOr<Caller>& caller)
+      : StreamingWatcher(service, hub, Method::kWatchTree),
+        tree_(tree),
+        root_(request.root()),
+        caller_(caller.ok() ? *caller : Caller()) {
+    // Without a caller the stream ends at once with the authorization error.
+    RegisterOrFinish(caller.ok() ? Start(request) : caller.status());
   }
 
  private:
@@ -204,6 +281,7 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
       *first_.mutable_commit_time() = ToTimestamp(snapshot->commit_time_ns());
       first_.set_snapshot(true);
       for (const FrameRecord& frame : frames) {
+        if (!caller_.MayRead(frame.name)) continue;
         v1::FrameChange* change = first_.add_changes();
         change->set_kind(v1::FrameChange::KIND_CREATED);
         ToProto(frame, change->mutable_frame());
@@ -247,7 +325,7 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
           FinishLocked(FellBehind());
           return;
         }
-        if (root_.empty() || out.changes_size() > 0) {
+        if ((root_.empty() && !caller_.authenticated()) || out.changes_size() > 0) {
           Write(out);
           return;
         }
@@ -261,6 +339,12 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
     absl::StatusOr<std::shared_ptr<const Snapshot>> after = tree_->SnapshotAt(event.revision);
     if (!after.ok()) return false;
     ToProto(event, after->get(), out);
+    if (caller_.authenticated()) {
+      auto* changes = out->mutable_changes();
+      for (int i = changes->size() - 1; i >= 0; --i) {
+        if (!caller_.MayRead(changes->Get(i).frame().name())) changes->DeleteSubrange(i, 1);
+      }
+    }
     if (root_.empty()) return true;
     absl::StatusOr<std::shared_ptr<const Snapshot>> before = tree_->SnapshotAt(event.revision - 1);
     // A deleted frame is only in the revision before: without it, membership is unknown.
@@ -289,6 +373,7 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
 
   FrameTree* const tree_;
   const std::string root_;
+  const Caller caller_;
   int64_t last_sent_ ABSL_GUARDED_BY(mu_) = 0;
   bool has_first_ ABSL_GUARDED_BY(mu_) = false;
   v1::WatchTreeEvent first_ ABSL_GUARDED_BY(mu_);
@@ -297,16 +382,17 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
 class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> {
  public:
   TransformWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
-                   const v1::WatchTransformRequest& request)
+                   const v1::WatchTransformRequest& request, const absl::StatusOr<Caller>& caller)
       : StreamingWatcher(service, hub, Method::kWatchTransform),
         tree_(tree),
         pair_(request.lookup().target_frame(), request.lookup().source_frame()) {
-    RegisterOrFinish(Start(request));
+    RegisterOrFinish(caller.ok() ? Start(request, *caller) : caller.status());
   }
 
  private:
-  absl::Status Start(const v1::WatchTransformRequest& request) {
+  absl::Status Start(const v1::WatchTransformRequest& request, const Caller& caller) {
     if (!request.has_lookup()) return InvalidField("lookup", "", "required");
+    FRAMETREE_RETURN_IF_ERROR(CheckLookup(caller, request.lookup(), "lookup"));
     FRAMETREE_ASSIGN_OR_RETURN(spec_, FromProto(request.lookup(), "lookup"));
     if (!spec_.fixed_frame.empty()) {
       return InvalidField("lookup.fixed_frame", "", "time travel cannot be watched");
@@ -455,6 +541,43 @@ void FrameTreeService::BeginShutdown(absl::Time deadline) {
   while (hub_->count() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(2));
 }
 
+absl::string_view MethodName(Method method) {
+  static constexpr absl::string_view kNames[] = {
+      "PutFrames", "DeleteFrames", "ListFrames", "GetFrame",       "Lookup",  "LookupBatch",
+      "Compose",   "Apply",        "WatchTree",  "WatchTransform", "GetStats"};
+  static_assert(std::size(kNames) == static_cast<size_t>(Method::kCount));
+  return kNames[static_cast<int>(method)];
+}
+
+Role RequiredRole(Method method) {
+  switch (method) {
+    case Method::kPutFrames:
+    case Method::kDeleteFrames:
+      return Role::kWrite;
+    case Method::kGetStats:
+      return Role::kAdmin;
+    case Method::kListFrames:
+    case Method::kGetFrame:
+    case Method::kLookup:
+    case Method::kLookupBatch:
+    case Method::kCompose:
+    case Method::kApply:
+    case Method::kWatchTree:
+    case Method::kWatchTransform:
+    case Method::kCount:
+      break;
+  }
+  return Role::kRead;
+}
+
+absl::StatusOr<Caller> FrameTreeService::Authorize(const grpc::CallbackServerContext& context,
+                                                   Method method) const {
+  if (options_.auth == nullptr) return Caller();
+  FRAMETREE_ASSIGN_OR_RETURN(Caller caller, options_.auth->Authenticate(context));
+  FRAMETREE_RETURN_IF_ERROR(caller.Require(RequiredRole(method), MethodName(method)));
+  return caller;
+}
+
 void FrameTreeService::Count(Method method, bool ok) {
   calls_[static_cast<int>(method)].fetch_add(1, std::memory_order_relaxed);
   if (!ok) errors_[static_cast<int>(method)].fetch_add(1, std::memory_order_relaxed);
@@ -490,34 +613,54 @@ void FrameTreeService::SweepExpired() {
 grpc::ServerUnaryReactor* FrameTreeService::PutFrames(grpc::CallbackServerContext* context,
                                                       const v1::PutFramesRequest* request,
                                                       v1::PutFramesResponse* response) {
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kPutFrames);
+  if (!caller.ok()) return Finish(context, Method::kPutFrames, caller.status());
   absl::StatusOr<WriteBatch> batch = FromProto(*request, options_.limits);
   if (!batch.ok()) return Finish(context, Method::kPutFrames, batch.status());
+  if (absl::Status s = CheckWrites(*caller, *batch, false); !s.ok()) {
+    return Finish(context, Method::kPutFrames, s);
+  }
+  if (caller->authenticated()) batch->authority = caller->name();
+  WritePath::Check check = SubtreeCheck(*caller, *batch);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  writes_->Submit(*std::move(batch), [this, reactor, response](auto event) {
-    if (event.ok()) {
-      response->set_revision((*event)->revision);
-      *response->mutable_commit_time() = ToTimestamp((*event)->commit_time_ns);
-    }
-    FinishWrite(reactor, Method::kPutFrames, event.status());
-  });
+  writes_->Submit(
+      *std::move(batch),
+      [this, reactor, response](auto event) {
+        if (event.ok()) {
+          response->set_revision((*event)->revision);
+          *response->mutable_commit_time() = ToTimestamp((*event)->commit_time_ns);
+        }
+        FinishWrite(reactor, Method::kPutFrames, event.status());
+      },
+      std::move(check));
   return reactor;
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::DeleteFrames(grpc::CallbackServerContext* context,
                                                          const v1::DeleteFramesRequest* request,
                                                          v1::DeleteFramesResponse* response) {
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kDeleteFrames);
+  if (!caller.ok()) return Finish(context, Method::kDeleteFrames, caller.status());
   absl::StatusOr<WriteBatch> batch = FromProto(*request, options_.limits);
   if (!batch.ok()) return Finish(context, Method::kDeleteFrames, batch.status());
+  if (absl::Status s = CheckWrites(*caller, *batch, true); !s.ok()) {
+    return Finish(context, Method::kDeleteFrames, s);
+  }
+  if (caller->authenticated()) batch->authority = caller->name();
+  WritePath::Check check = SubtreeCheck(*caller, *batch);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  writes_->Submit(*std::move(batch), [this, reactor, response](auto event) {
-    if (event.ok()) {
-      response->set_revision((*event)->revision);
-      for (const FrameChange& change : (*event)->changes) {
-        if (change.kind == ChangeKind::kDeleted) response->add_deleted(change.frame);
-      }
-    }
-    FinishWrite(reactor, Method::kDeleteFrames, event.status());
-  });
+  writes_->Submit(
+      *std::move(batch),
+      [this, reactor, response](auto event) {
+        if (event.ok()) {
+          response->set_revision((*event)->revision);
+          for (const FrameChange& change : (*event)->changes) {
+            if (change.kind == ChangeKind::kDeleted) response->add_deleted(change.frame);
+          }
+        }
+        FinishWrite(reactor, Method::kDeleteFrames, event.status());
+      },
+      std::move(check));
   return reactor;
 }
 
@@ -536,6 +679,8 @@ void FrameTreeService::FinishWrite(grpc::ServerUnaryReactor* reactor, Method met
 grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerContext* context,
                                                        const v1::ListFramesRequest* request,
                                                        v1::ListFramesResponse* response) {
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kListFrames);
+  if (!caller.ok()) return Finish(context, Method::kListFrames, caller.status());
   if (!request->root().empty()) {
     if (absl::Status s = ValidateFrameName(request->root(), "root"); !s.ok()) {
       return Finish(context, Method::kListFrames, s);
@@ -547,14 +692,22 @@ grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerConte
   if (!frames.ok()) return Finish(context, Method::kListFrames, frames.status());
   SortParentsFirst(*frames);
   response->set_revision((*snapshot)->revision());
-  for (const FrameRecord& frame : *frames) ToProto(frame, response->add_frames());
+  // A caller limited to prefixes sees only the frames it may read.
+  for (const FrameRecord& frame : *frames) {
+    if (caller->MayRead(frame.name)) ToProto(frame, response->add_frames());
+  }
   return Finish(context, Method::kListFrames, absl::OkStatus());
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext* context,
                                                      const v1::GetFrameRequest* request,
                                                      v1::GetFrameResponse* response) {
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kGetFrame);
+  if (!caller.ok()) return Finish(context, Method::kGetFrame, caller.status());
   if (absl::Status s = ValidateFrameName(request->name(), "name"); !s.ok()) {
+    return Finish(context, Method::kGetFrame, s);
+  }
+  if (absl::Status s = caller->CheckRead(request->name(), "name"); !s.ok()) {
     return Finish(context, Method::kGetFrame, s);
   }
   absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
@@ -569,8 +722,13 @@ grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* FrameTreeService::Lookup(grpc::CallbackServerContext* context,
                                                    const v1::LookupRequest* request,
                                                    v1::LookupResponse* response) {
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kLookup);
+  if (!caller.ok()) return Finish(context, Method::kLookup, caller.status());
   absl::StatusOr<LookupSpec> spec = FromProto(*request, "");
   if (!spec.ok()) return Finish(context, Method::kLookup, spec.status());
+  if (absl::Status s = CheckLookup(*caller, *request, ""); !s.ok()) {
+    return Finish(context, Method::kLookup, s);
+  }
   absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
   if (!snapshot.ok()) return Finish(context, Method::kLookup, snapshot.status());
   absl::StatusOr<LookupResult> result = RunLookup(**snapshot, *spec);
@@ -582,6 +740,8 @@ grpc::ServerUnaryReactor* FrameTreeService::Lookup(grpc::CallbackServerContext* 
 grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerContext* context,
                                                         const v1::LookupBatchRequest* request,
                                                         v1::LookupBatchResponse* response) {
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kLookupBatch);
+  if (!caller.ok()) return Finish(context, Method::kLookupBatch, caller.status());
   if (request->lookups_size() > options_.limits.max_lookups_per_batch) {
     return Finish(context, Method::kLookupBatch,
                   absl::ResourceExhaustedError(absl::StrCat(
@@ -596,6 +756,14 @@ grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerCont
     v1::LookupResult* out = response->add_results();
     absl::StatusOr<LookupSpec> spec =
         FromProto(request->lookups(i), absl::StrCat("lookups[", i, "]"));
+    if (spec.ok()) {
+      // A lookup the caller may not make is that entry's error, like any other.
+      if (absl::Status s =
+              CheckLookup(*caller, request->lookups(i), absl::StrCat("lookups[", i, "]"));
+          !s.ok()) {
+        spec = s;
+      }
+    }
     absl::StatusOr<LookupResult> result =
         spec.ok() ? RunLookup(**snapshot, *spec) : absl::StatusOr<LookupResult>(spec.status());
     if (result.ok()) {
@@ -632,6 +800,8 @@ absl::StatusOr<RigidTransform> FrameTreeService::EvaluateTerm(const Snapshot& sn
 grpc::ServerUnaryReactor* FrameTreeService::Compose(grpc::CallbackServerContext* context,
                                                     const v1::ComposeRequest* request,
                                                     v1::ComposeResponse* response) {
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kCompose);
+  if (!caller.ok()) return Finish(context, Method::kCompose, caller.status());
   if (request->terms_size() == 0) {
     return Finish(context, Method::kCompose,
                   InvalidField("terms", "", "empty: nothing to compose"));
@@ -641,6 +811,12 @@ grpc::ServerUnaryReactor* FrameTreeService::Compose(grpc::CallbackServerContext*
                   absl::ResourceExhaustedError(absl::StrCat("terms: ", request->terms_size(),
                                                             " entries, more than the limit of ",
                                                             options_.limits.max_compose_terms)));
+  }
+  for (int i = 0; i < request->terms_size(); ++i) {
+    if (absl::Status s = CheckTerm(*caller, request->terms(i), absl::StrCat("terms[", i, "]"));
+        !s.ok()) {
+      return Finish(context, Method::kCompose, s);
+    }
   }
   absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
   if (!snapshot.ok()) return Finish(context, Method::kCompose, snapshot.status());
@@ -660,7 +836,12 @@ grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* c
                                                   const v1::ApplyRequest* request,
                                                   v1::ApplyResponse* response) {
   auto fail = [&](const absl::Status& s) { return Finish(context, Method::kApply, s); };
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kApply);
+  if (!caller.ok()) return fail(caller.status());
   if (!request->has_transform()) return fail(InvalidField("transform", "", "required"));
+  if (absl::Status s = CheckTerm(*caller, request->transform(), "transform"); !s.ok()) {
+    return fail(s);
+  }
   if (request->points_size() % 3 != 0) {
     return fail(InvalidField(
         "points", "",
@@ -708,18 +889,23 @@ grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* c
 }
 
 grpc::ServerWriteReactor<v1::WatchTreeEvent>* FrameTreeService::WatchTree(
-    grpc::CallbackServerContext* /*context*/, const v1::WatchTreeRequest* request) {
-  return new TreeWatcher(this, tree_.get(), hub_.get(), *request);
+    grpc::CallbackServerContext* context, const v1::WatchTreeRequest* request) {
+  return new TreeWatcher(this, tree_.get(), hub_.get(), *request,
+                         Authorize(*context, Method::kWatchTree));
 }
 
 grpc::ServerWriteReactor<v1::WatchTransformEvent>* FrameTreeService::WatchTransform(
-    grpc::CallbackServerContext* /*context*/, const v1::WatchTransformRequest* request) {
-  return new TransformWatcher(this, tree_.get(), hub_.get(), *request);
+    grpc::CallbackServerContext* context, const v1::WatchTransformRequest* request) {
+  return new TransformWatcher(this, tree_.get(), hub_.get(), *request,
+                              Authorize(*context, Method::kWatchTransform));
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext* context,
                                                      const v1::GetStatsRequest* /*request*/,
                                                      v1::GetStatsResponse* response) {
+  if (absl::StatusOr<Caller> caller = Authorize(*context, Method::kGetStats); !caller.ok()) {
+    return Finish(context, Method::kGetStats, caller.status());
+  }
   std::shared_ptr<const Snapshot> snapshot = tree_->snapshot();
   response->set_revision(snapshot->revision());
   response->set_frames(snapshot->frame_count());
@@ -733,15 +919,11 @@ grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext
   response->set_retained_revisions(snapshot->revision() - tree_->oldest_retained_revision() + 1);
   response->set_watchers(hub_->count());
   *response->mutable_start_time() = ToTimestamp(absl::ToUnixNanos(start_time_));
-  static constexpr const char* kNames[] = {"PutFrames", "DeleteFrames",   "ListFrames", "GetFrame",
-                                           "Lookup",    "LookupBatch",    "Compose",    "Apply",
-                                           "WatchTree", "WatchTransform", "GetStats"};
-  static_assert(std::size(kNames) == static_cast<size_t>(Method::kCount));
   // This call counts itself, so a client sees at least one GetStats call.
   Count(Method::kGetStats, true);
   for (int i = 0; i < static_cast<int>(Method::kCount); ++i) {
     v1::MethodStats* m = response->add_methods();
-    m->set_method(kNames[i]);
+    m->set_method(std::string(MethodName(static_cast<Method>(i))));
     m->set_calls(calls_[i].load(std::memory_order_relaxed));
     m->set_errors(errors_[i].load(std::memory_order_relaxed));
   }

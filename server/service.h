@@ -23,6 +23,7 @@
 #include "absl/time/time.h"
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.grpc.pb.h"
+#include "server/auth.h"
 #include "server/convert.h"
 #include "server/write_path.h"
 #include "store/store.h"
@@ -37,6 +38,8 @@ struct ServiceOptions {
   int max_watchers = 1'000;
   // How often frames whose time-to-live ran out are deleted (0: never, for tests).
   absl::Duration ttl_sweep_interval = absl::Milliseconds(100);
+  // Who may call what (server/auth.h); nullptr: every caller may do everything.
+  std::shared_ptr<const Authorizer> auth;
 };
 
 // The RPC methods, for per-method statistics.
@@ -54,6 +57,11 @@ enum class Method : int {
   kGetStats,
   kCount,
 };
+
+// The method's name as in the proto ("PutFrames").
+absl::string_view MethodName(Method method);
+// The least role that may call `method`.
+Role RequiredRole(Method method);
 
 class WatchHub;
 
@@ -108,6 +116,11 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
 
   // Counts a finished call of `method` (errors when !ok).
   void Count(Method method, bool ok);
+
+  // The one check at the top of every handler: who calls (UNAUTHENTICATED if nobody known)
+  // and whether their role may call `method` (PERMISSION_DENIED). Frame-level checks follow
+  // in each handler, once the request's frames are known.
+  absl::StatusOr<Caller> Authorize(const grpc::CallbackServerContext& context, Method method) const;
 
  private:
   grpc::ServerUnaryReactor* Finish(grpc::CallbackServerContext* context, Method method,

@@ -50,12 +50,16 @@ absl::Status WritePath::CheckFrameLimit(const WriteBatch& batch, const Snapshot&
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> WritePath::Stage(Job& job) {
   if (job.expiry) return tree_->StageExpiry(job.now_ns);
-  if (absl::Status s = CheckFrameLimit(job.batch, *tree_->staged_snapshot()); !s.ok()) return s;
+  std::shared_ptr<const Snapshot> base = tree_->staged_snapshot();
+  if (job.check) {
+    if (absl::Status s = job.check(*base); !s.ok()) return s;
+  }
+  if (absl::Status s = CheckFrameLimit(job.batch, *base); !s.ok()) return s;
   return tree_->Stage(std::move(job.batch));
 }
 
-void WritePath::Submit(WriteBatch batch, Done done) {
-  Job job{false, 0, std::move(batch), std::move(done)};
+void WritePath::Submit(WriteBatch batch, Done done, Check check) {
+  Job job{false, 0, std::move(batch), std::move(done), std::move(check)};
   if (!store_->durable()) {
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
     {
@@ -88,7 +92,7 @@ void WritePath::SubmitExpiry(TimeNs now_ns) {
   }
   absl::MutexLock lock(&mu_);
   ++submitted_;
-  queue_.push_back(Job{true, now_ns, {}, nullptr});
+  queue_.push_back(Job{true, now_ns, {}, nullptr, nullptr});
 }
 
 void WritePath::Flush() {

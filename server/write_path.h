@@ -27,14 +27,18 @@ namespace frametree::server {
 class WritePath {
  public:
   using Done = std::function<void(absl::StatusOr<std::shared_ptr<const ChangeEvent>>)>;
+  // Runs on the revision a batch is staged on, just before it is staged; an error refuses the
+  // batch (e.g. a recursive delete reaching frames its caller may not write).
+  using Check = std::function<absl::Status(const Snapshot& base)>;
 
   // `on_published` runs after each group of revisions is published (wakes the watchers).
   WritePath(FrameTree* tree, store::Store* store, int max_frames,
             std::function<void()> on_published);
   ~WritePath();  // drains the queue, then stops the committer
 
-  // Commits `batch`; `done` gets the event, or the error (nothing applied).
-  void Submit(WriteBatch batch, Done done);
+  // Commits `batch`; `done` gets the event, or the error (nothing applied). `check`, if
+  // given, must pass on the revision the batch applies to.
+  void Submit(WriteBatch batch, Done done, Check check = nullptr);
   // Deletes the frames whose time-to-live ran out, as a revision of its own (if any).
   void SubmitExpiry(TimeNs now_ns);
   // Blocks until everything submitted so far is answered (shutdown: flush the store).
@@ -46,6 +50,7 @@ class WritePath {
     TimeNs now_ns = 0;
     WriteBatch batch;
     Done done;
+    Check check;
   };
   absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const;
   // Stages one job; returns its event, or nullptr for an expiry with nothing to expire.

@@ -29,7 +29,14 @@ class ServerProcess:
         self.log = []
         self.port = None
         if wait:
-            self._wait_listening()
+            try:
+                self._wait_listening()
+            except BaseException:
+                # The constructor failed, so no `with` block will end the process: end it here.
+                self.proc.kill()
+                self.proc.wait()
+                self.proc.stderr.close()
+                raise
 
     def _wait_listening(self, timeout=20.0):
         deadline = time.monotonic() + timeout

@@ -1,4 +1,6 @@
 add_executable(service_tests
+  auth_test.cc
+  auth_service_test.cc
   health_service_test.cc
   frametree_service_test.cc)
 target_link_libraries(service_tests PRIVATE frametree::server GTest::gtest_main)
