@@ -29,6 +29,7 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -48,7 +49,7 @@ ABSL_FLAG(std::string, durable_target, "",
           "workloads run against --target and this one, side by side.");
 ABSL_FLAG(std::string, echo, "", "Use this running echo server instead of starting one.");
 ABSL_FLAG(std::string, out, "", "Write the JSON results here (default: stdout).");
-ABSL_FLAG(std::string, workloads, "lookup,batch,apply,put,watch,mixed,durable",
+ABSL_FLAG(std::string, workloads, "lookup,batch,apply,put,watch,mixed,durable,tls",
           "Comma-separated workloads to run.");
 ABSL_FLAG(absl::Duration, duration, absl::Seconds(2), "Measured time of each run.");
 ABSL_FLAG(absl::Duration, warmup, absl::Milliseconds(300), "Unmeasured time before each run.");
@@ -64,6 +65,12 @@ ABSL_FLAG(int, apply_points, 100000, "Points per Apply call.");
 ABSL_FLAG(int, batch_lookups, 1000, "Lookups per LookupBatch call.");
 // mixed_child only.
 ABSL_FLAG(std::string, mixed_kind, "service", "mixed_child: 'service' or 'echo'");
+ABSL_FLAG(std::string, tls_target, "",
+          "A TLS frametree-server (--store=memory) for the 'tls' workload: its unary Lookup "
+          "against --target's plaintext Lookup.");
+ABSL_FLAG(std::string, tls_ca, "", "PEM CA that signed --tls_target's certificate.");
+ABSL_FLAG(std::string, tls_server_name, "localhost",
+          "The name in --tls_target's certificate.");
 ABSL_FLAG(int, mixed_index, 0, "mixed_child: this process's index (its own frames).");
 
 namespace {
@@ -250,13 +257,17 @@ json RunOpenLoop(double rate, const Issue& issue, int max_outstanding = 512,
 // ---------------------------------------------------------------------------------------------
 // Channels and calls
 
-std::shared_ptr<grpc::Channel> Connect(const std::string& address, int id) {
+std::shared_ptr<grpc::Channel> Connect(
+    const std::string& address, int id,
+    std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials(),
+    const std::string& server_name = "") {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(-1);
   args.SetMaxSendMessageSize(-1);
   // A distinct argument makes a distinct connection (gRPC shares subchannels otherwise).
   args.SetInt("frametree.bench.connection", id);
-  auto channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  if (!server_name.empty()) args.SetSslTargetNameOverride(server_name);
+  auto channel = grpc::CreateCustomChannel(address, credentials, args);
   if (!channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(10))) {
     std::fprintf(stderr, "frametree-load: cannot connect to %s\n", address.c_str());
     std::exit(1);
@@ -659,7 +670,8 @@ int64_t TickKey(const fb::Tick& t) { return t.sequence(); }
 // Workloads
 
 struct Env {
-  std::string target, durable_target, echo;
+  std::string target, durable_target, echo, tls_target;
+  std::unique_ptr<ft::FrameTree::Stub> tls_service;
   std::shared_ptr<grpc::Channel> service_channel, echo_channel;
   std::unique_ptr<ft::FrameTree::Stub> service;
   std::unique_ptr<fb::Echo::Stub> echo_stub;
@@ -1019,6 +1031,34 @@ json DurableWorkload(Env& env) {
   return rows;
 }
 
+// Unary Lookup over TLS beside the same Lookup in plaintext (both servers --store=memory, the
+// same tree), alternately, at the same concurrency on one connection each.
+json TlsWorkload(Env& env) {
+  json rows = json::array();
+  if (env.tls_service == nullptr) return rows;
+  const ft::LookupRequest request = ChainLookup(kChainDepth, 0);
+  for (int in_flight : {1, 16, 64}) {
+    json row = Paired(
+        [&] {
+          return RunClosed(in_flight,
+                           UnaryIssue(env.tls_service.get(),
+                                      &ft::FrameTree::Stub::async_interface::Lookup, &request));
+        },
+        [&] {
+          return RunClosed(in_flight,
+                           UnaryIssue(env.service.get(),
+                                      &ft::FrameTree::Stub::async_interface::Lookup, &request));
+        },
+        "calls_per_s", "plaintext Lookup on --target (same build, --store=memory), same in flight");
+    row["in_flight"] = in_flight;
+    std::fprintf(stderr, "tls lookup in_flight=%d: %.0f/s vs plaintext %.0f/s\n", in_flight,
+                 row["service"]["calls_per_s"].get<double>(),
+                 row["echo"]["calls_per_s"].get<double>());
+    rows.push_back(row);
+  }
+  return rows;
+}
+
 int RunClient() {
   Env env;
   env.target = absl::GetFlag(FLAGS_target);
@@ -1044,6 +1084,17 @@ int RunClient() {
   env.service = ft::FrameTree::NewStub(env.service_channel);
   env.echo_stub = fb::Echo::NewStub(env.echo_channel);
   SetUpTree(env.service.get());
+  env.tls_target = absl::GetFlag(FLAGS_tls_target);
+  if (!env.tls_target.empty()) {
+    std::ifstream ca_file(absl::GetFlag(FLAGS_tls_ca));
+    std::stringstream ca;
+    ca << ca_file.rdbuf();
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = ca.str();
+    env.tls_service = ft::FrameTree::NewStub(Connect(env.tls_target, 0, grpc::SslCredentials(ssl),
+                                                     absl::GetFlag(FLAGS_tls_server_name)));
+    SetUpTree(env.tls_service.get());
+  }
   if (!env.durable_target.empty()) {
     auto durable = ft::FrameTree::NewStub(Connect(env.durable_target, 0));
     SetUpTree(durable.get());
@@ -1062,7 +1113,7 @@ int RunClient() {
   const std::pair<const char*, json (*)(Env&)> all[] = {
       {"lookup", &LookupWorkload},  {"batch", &BatchWorkload}, {"apply", &ApplyWorkload},
       {"put", &PutWorkload},        {"watch", &WatchWorkload}, {"mixed", &MixedWorkload},
-      {"durable", &DurableWorkload}};
+      {"durable", &DurableWorkload}, {"tls", &TlsWorkload}};
   for (const auto& [name, run] : all) {
     if (workloads.count(name) != 0) out[name] = run(env);
   }

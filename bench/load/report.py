@@ -224,6 +224,18 @@ def load_targets(t, load, durable_note):
               f"{fmt(s['reads_per_s'])} lookups/s + {fmt(s['writes_per_s'])} writes/s; read p99 {fmt(s['read_p99_us_max_over_processes'])} us, write p99 {fmt(s['write_p99_us_max_over_processes'])} us",
               f"echo: {fmt(e['reads_per_s'])} + {fmt(e['writes_per_s'])} calls/s",
               m["ratio"], None, None, "value: lookups/s / echo reads/s")
+    tls = load.get("tls", [])
+    if not tls:
+        t.add("security (frametree-load tls)", "TLS unary Lookup >= 0.7x plaintext req/s",
+              None, None, None, None, None, "no TLS server in this run")
+    for row in tls:
+        s, e = row["service"], row["echo"]
+        t.add("security (frametree-load tls)",
+              f"TLS unary Lookup >= 0.7x plaintext req/s, {row['in_flight']} in flight",
+              f"{fmt(s['calls_per_s'])} req/s over TLS (p50 {fmt(s['p50_us'])} us, p99 {fmt(s['p99_us'])} us)",
+              f"plaintext: {fmt(e['calls_per_s'])} req/s (p50 {fmt(e['p50_us'])}, p99 {fmt(e['p99_us'])})",
+              row["ratio"], 0.7, "min",
+              "each repeat: " + ", ".join(f"{r:.2f}" for r in row["ratio_each_repeat"] if r))
     area = "store (frametree-load durable)"
     dur = {(r["writers"], r["frame_updates_per_call"]): r for r in load.get("durable", [])}
     b, one = dur.get((4, 100)), dur.get((16, 1))
