@@ -25,7 +25,7 @@ FUZZ_PKGS=(
   clang libclang-rt-14-dev
 )
 CONTAINER_PKGS=(
-  podman buildah fuse-overlayfs slirp4netns uidmap mmdebstrap runc
+  podman buildah fuse-overlayfs slirp4netns uidmap mmdebstrap runc openssl
 )
 
 want=()

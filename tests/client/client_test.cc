@@ -9,6 +9,8 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cstdio>
+#include <fstream>
 #include <numbers>
 #include <thread>
 #include <vector>
@@ -16,6 +18,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 #include "gtest/gtest.h"
+#include "server/auth.h"
 #include "server/server.h"
 #include "tests/client/tcp_proxy.h"
 
@@ -317,6 +320,43 @@ TEST(ClientDeadlineTest, WatchEndsAtItsDeadline) {
   EXPECT_LT(took, absl::Seconds(3));
   ASSERT_EQ(events.events().size(), 1u);  // the snapshot of the empty tree
   EXPECT_TRUE(events.events()[0].snapshot);
+}
+
+// ClientOptions::token goes with every call, unary and streaming, as a bearer token.
+TEST(ClientAuthTest, TokenIsSentWithEveryCall) {
+  const std::string auth_file =
+      absl::StrCat(::testing::TempDir(), "/frametree-client-auth-", getpid(), ".txt");
+  {
+    std::ofstream out(auth_file);
+    out << "sha256:" << server::Sha256Hex("client-test-token") << " tester write\n";
+  }
+  server::ServerOptions options;
+  options.listen_address = "127.0.0.1:0";
+  options.auth.file = auth_file;
+  auto server = server::Server::Start(options);
+  ASSERT_TRUE(server.ok()) << server.status();
+  ClientOptions with_token;
+  with_token.token = "client-test-token";
+  auto client = ClientFor((*server)->port(), with_token);
+  auto anonymous = ClientFor((*server)->port());
+  const auto denied = anonymous->PutStatic("world", "", RigidTransform::Identity());
+  EXPECT_EQ(denied.status().code(), absl::StatusCode::kUnauthenticated) << denied.status();
+  Feed(*client, 1, 2);
+  const auto frames = client->ListFrames();
+  ASSERT_TRUE(frames.ok()) << frames.status();
+  ASSERT_EQ(frames->frames.size(), 2u);
+  EXPECT_EQ(frames->frames[1].authority, "tester");  // the credential's name
+  Collector<TreeEvent> events;
+  auto watch = client->WatchTree({}, [&](const TreeEvent& e) { return events.Add(e); });
+  ASSERT_TRUE(events.WaitForCount(1));
+  EXPECT_TRUE(events.events()[0].snapshot);
+  watch->Cancel();
+  EXPECT_EQ(watch->Wait().code(), absl::StatusCode::kCancelled);
+  Collector<TreeEvent> refused;
+  auto no_token = anonymous->WatchTree({}, [&](const TreeEvent& e) { return refused.Add(e); });
+  EXPECT_EQ(no_token->Wait().code(), absl::StatusCode::kUnauthenticated);
+  EXPECT_TRUE(refused.events().empty());
+  std::remove(auth_file.c_str());
 }
 
 TEST(ClientWatchTest, CancelEndsTheWatch) {
