@@ -69,8 +69,7 @@ ABSL_FLAG(std::string, tls_target, "",
           "A TLS frametree-server (--store=memory) for the 'tls' workload: its unary Lookup "
           "against --target's plaintext Lookup.");
 ABSL_FLAG(std::string, tls_ca, "", "PEM CA that signed --tls_target's certificate.");
-ABSL_FLAG(std::string, tls_server_name, "localhost",
-          "The name in --tls_target's certificate.");
+ABSL_FLAG(std::string, tls_server_name, "localhost", "The name in --tls_target's certificate.");
 ABSL_FLAG(int, mixed_index, 0, "mixed_child: this process's index (its own frames).");
 
 namespace {
@@ -1111,8 +1110,8 @@ int RunClient() {
     workloads.insert(std::string(w));
   }
   const std::pair<const char*, json (*)(Env&)> all[] = {
-      {"lookup", &LookupWorkload},  {"batch", &BatchWorkload}, {"apply", &ApplyWorkload},
-      {"put", &PutWorkload},        {"watch", &WatchWorkload}, {"mixed", &MixedWorkload},
+      {"lookup", &LookupWorkload},   {"batch", &BatchWorkload}, {"apply", &ApplyWorkload},
+      {"put", &PutWorkload},         {"watch", &WatchWorkload}, {"mixed", &MixedWorkload},
       {"durable", &DurableWorkload}, {"tls", &TlsWorkload}};
   for (const auto& [name, run] : all) {
     if (workloads.count(name) != 0) out[name] = run(env);
