@@ -9,6 +9,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "google/protobuf/util/message_differencer.h"
 #include "server/auth.h"
 #include "service_test_util.h"
 
@@ -55,10 +56,10 @@ class AuthServiceTest : public ServiceFixture {
   void SetUp() override {
     auth_file_ = absl::StrCat(::testing::TempDir(), "/frametree-auth-", getpid(), ".txt");
     WriteAuthFile(AuthFileText());
-    server::ServerOptions options;
-    options.auth.file = auth_file_;
-    options.auth.read_outside_prefix = read_outside_prefix_;
-    StartServer(options);
+    // A durable store, so that "nothing changed" covers what is on disk too.
+    store_file_ = absl::StrCat(::testing::TempDir(), "/frametree-auth-", getpid(), ".db");
+    std::remove(store_file_.c_str());
+    StartServer(Options());
     // world ─ robot1/base ─ robot1/arm (dynamic) ; world ─ robot2/base
     v1::PutFramesRequest put;
     *put.add_operations() = Root("world");
@@ -68,7 +69,21 @@ class AuthServiceTest : public ServiceFixture {
     v1::PutFramesResponse response;
     ASSERT_TRUE(Put(put, "tok-admin", &response).ok());
   }
-  void TearDown() override { std::remove(auth_file_.c_str()); }
+  void TearDown() override {
+    server_.reset();
+    std::remove(auth_file_.c_str());
+    for (const char* suffix : {"", "-wal", "-shm"}) {
+      std::remove(absl::StrCat(store_file_, suffix).c_str());
+    }
+  }
+
+  server::ServerOptions Options() const {
+    server::ServerOptions options;
+    options.store = store_file_;
+    options.auth.file = auth_file_;
+    options.auth.read_outside_prefix = read_outside_prefix_;
+    return options;
+  }
 
   void WriteAuthFile(const std::string& text) {
     std::ofstream out(auth_file_, std::ios::trunc);
@@ -88,14 +103,23 @@ class AuthServiceTest : public ServiceFixture {
   }
 
   // The whole tree as the admin sees it, with its revision.
-  std::string TreeDump() {
+  v1::ListFramesResponse TreeDump() {
     grpc::ClientContext context;
     Authorize(context, "tok-admin");
     v1::ListFramesRequest request;
     v1::ListFramesResponse response;
     grpc::Status status = stub_->ListFrames(&context, request, &response);
     EXPECT_TRUE(status.ok()) << status.error_message();
-    return response.DebugString();
+    return response;
+  }
+
+  // Equal trees: MessageDifferencer compares doubles by value (the store may give back -0 as
+  // 0, which DebugString would tell apart).
+  static bool Same(const v1::ListFramesResponse& a, const v1::ListFramesResponse& b) {
+    google::protobuf::util::MessageDifferencer differencer;
+    differencer.set_message_field_comparison(
+        google::protobuf::util::MessageDifferencer::EQUIVALENT);
+    return differencer.Compare(a, b);
   }
 
   // One RPC, as `token`, on a frame inside robot1/ or outside it (robot2/ or world). Returns
@@ -225,8 +249,9 @@ class AuthServiceTest : public ServiceFixture {
 
   bool read_outside_prefix_ = false;
   std::string auth_file_;
+  std::string store_file_;
   int counter_ = 0;
-  std::string before_;
+  v1::ListFramesResponse before_;
   std::vector<std::string> listed_;
 };
 
@@ -265,7 +290,7 @@ TEST_F(AuthServiceTest, EveryRpcEveryCallerInsideAndOutsideThePrefix) {
               << status.error_message();
         }
         if (expected != StatusCode::OK) {
-          EXPECT_EQ(TreeDump(), before_) << "a refused call changed the tree";
+          EXPECT_TRUE(Same(TreeDump(), before_)) << "a refused call changed the tree";
         }
         if (status.ok() && who.limited && (method == "ListFrames" || method == "WatchTree")) {
           EXPECT_FALSE(listed_.empty());
@@ -278,6 +303,12 @@ TEST_F(AuthServiceTest, EveryRpcEveryCallerInsideAndOutsideThePrefix) {
     }
   }
   EXPECT_EQ(checked, 11 * 7 * 2);
+  // What is stored is what was served: a server restarted on the file has the same tree.
+  const v1::ListFramesResponse served = TreeDump();
+  StartServer(Options());
+  const v1::ListFramesResponse stored = TreeDump();
+  EXPECT_TRUE(Same(stored, served)) << stored.DebugString() << "\nserved:\n"
+                                    << served.DebugString();
 }
 
 class AuthReadOutsidePrefixTest : public AuthServiceTest {
@@ -337,7 +368,7 @@ TEST_F(AuthServiceTest, RecursiveDeleteMayNotReachAnotherPrefix) {
   *put.add_operations() = Static("robot2/tool", "robot1/arm", Translation(0, 0, 0));
   v1::PutFramesResponse response;
   ASSERT_TRUE(Put(put, "tok-writer", &response).ok());
-  const std::string before = TreeDump();
+  const v1::ListFramesResponse before = TreeDump();
   grpc::ClientContext context;
   Authorize(context, "tok-r1-writer");
   v1::DeleteFramesRequest del;
@@ -347,14 +378,14 @@ TEST_F(AuthServiceTest, RecursiveDeleteMayNotReachAnotherPrefix) {
   EXPECT_GRPC_ERROR(stub_->DeleteFrames(&context, del, &deleted), StatusCode::PERMISSION_DENIED,
                     "recursive delete of 'robot1/base': 'robot1_writer' (role write, frames "
                     "robot1/) may not write frame 'robot2/tool'");
-  EXPECT_EQ(TreeDump(), before);
+  EXPECT_TRUE(Same(TreeDump(), before));
   // The same through PutFrames' delete operation.
   v1::PutFramesRequest put_delete;
   put_delete.add_operations()->mutable_delete_()->set_name("robot1/arm");
   put_delete.mutable_operations(0)->mutable_delete_()->set_recursive(true);
   EXPECT_EQ(Put(put_delete, "tok-r1-writer", &response).error_code(),
             StatusCode::PERMISSION_DENIED);
-  EXPECT_EQ(TreeDump(), before);
+  EXPECT_TRUE(Same(TreeDump(), before));
   // Without robot2's frame in it, the subtree is robot1's to delete.
   grpc::ClientContext context2;
   Authorize(context2, "tok-writer");
