@@ -86,13 +86,18 @@ absl::Status CheckTlsFiles(const TlsOptions& tls, const std::string& cert, const
   auto fail = [](absl::string_view flag, const std::string& path, absl::string_view why) {
     return absl::FailedPreconditionError(absl::StrCat(flag, ": '", path, "' ", why));
   };
-  std::unique_ptr<BIO, decltype(&BIO_free)> cert_bio(
-      BIO_new_mem_buf(cert.data(), static_cast<int>(cert.size())), &BIO_free);
-  std::unique_ptr<X509, decltype(&X509_free)> x509(
-      PEM_read_bio_X509(cert_bio.get(), nullptr, nullptr, nullptr), &X509_free);
+  using Bio = std::unique_ptr<BIO, decltype(&BIO_free)>;
+  auto bio = [](const std::string& pem) {
+    return Bio(BIO_new_mem_buf(pem.data(), static_cast<int>(pem.size())), &BIO_free);
+  };
+  auto certificate = [&bio](const std::string& pem) {
+    Bio in = bio(pem);
+    return std::unique_ptr<X509, decltype(&X509_free)>(
+        PEM_read_bio_X509(in.get(), nullptr, nullptr, nullptr), &X509_free);
+  };
+  auto x509 = certificate(cert);
   if (x509 == nullptr) return fail("--tls_cert", tls.cert_file, "holds no PEM certificate");
-  std::unique_ptr<BIO, decltype(&BIO_free)> key_bio(
-      BIO_new_mem_buf(key.data(), static_cast<int>(key.size())), &BIO_free);
+  Bio key_bio = bio(key);
   std::unique_ptr<EVP_PKEY, decltype(&EVP_PKEY_free)> pkey(
       PEM_read_bio_PrivateKey(key_bio.get(), nullptr, nullptr, nullptr), &EVP_PKEY_free);
   if (pkey == nullptr) {
@@ -105,14 +110,8 @@ absl::Status CheckTlsFiles(const TlsOptions& tls, const std::string& cert, const
   if (X509_cmp_current_time(X509_get0_notAfter(x509.get())) < 0) {
     return fail("--tls_cert", tls.cert_file, "has expired");
   }
-  if (!tls.client_ca_file.empty()) {
-    std::unique_ptr<BIO, decltype(&BIO_free)> ca_bio(
-        BIO_new_mem_buf(ca.data(), static_cast<int>(ca.size())), &BIO_free);
-    std::unique_ptr<X509, decltype(&X509_free)> ca_cert(
-        PEM_read_bio_X509(ca_bio.get(), nullptr, nullptr, nullptr), &X509_free);
-    if (ca_cert == nullptr) {
-      return fail("--tls_client_ca", tls.client_ca_file, "holds no PEM certificate");
-    }
+  if (!tls.client_ca_file.empty() && certificate(ca) == nullptr) {
+    return fail("--tls_client_ca", tls.client_ca_file, "holds no PEM certificate");
   }
   return absl::OkStatus();
 }
