@@ -21,7 +21,10 @@ constexpr size_t kMaxGroup = 1024;
 WritePath::WritePath(FrameTree* tree, store::Store* store, int max_frames,
                      std::function<void()> on_published)
     : tree_(tree), store_(store), max_frames_(max_frames), on_published_(std::move(on_published)) {
-  if (store_->durable()) committer_ = std::thread([this] { RunCommitter(); });
+  if (store_->durable()) {
+    committer_ = std::thread([this] { RunCommitter(); });
+    responder_ = std::thread([this] { RunResponder(); });
+  }
 }
 
 WritePath::~WritePath() {
@@ -30,6 +33,11 @@ WritePath::~WritePath() {
     stopping_ = true;
   }
   if (committer_.joinable()) committer_.join();
+  {
+    absl::MutexLock lock(&answers_mu_);
+    committer_done_ = true;
+  }
+  if (responder_.joinable()) responder_.join();
 }
 
 absl::Status WritePath::CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const {
@@ -120,13 +128,36 @@ void WritePath::RunCommitter() {
         queue_.pop_front();
       }
     }
-    CommitGroup(jobs);
-    absl::MutexLock lock(&mu_);
-    answered_ += static_cast<int64_t>(jobs.size());
+    std::vector<Answer> answers = CommitGroup(jobs);
+    absl::MutexLock lock(&answers_mu_);
+    answers_.emplace_back(std::move(answers), static_cast<int64_t>(jobs.size()));
   }
 }
 
-void WritePath::CommitGroup(std::vector<Job>& jobs) {
+void WritePath::RunResponder() {
+  while (true) {
+    std::deque<std::pair<std::vector<Answer>, int64_t>> groups;
+    {
+      absl::MutexLock lock(&answers_mu_);
+      answers_mu_.Await(absl::Condition(
+          +[](WritePath* self) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+            return !self->answers_.empty() || self->committer_done_;
+          },
+          this));
+      if (answers_.empty()) return;  // the committer has stopped, and everything is answered
+      groups.swap(answers_);
+    }
+    int64_t jobs = 0;
+    for (auto& [answers, count] : groups) {
+      for (Answer& a : answers) a.done(std::move(a.result));
+      jobs += count;
+    }
+    absl::MutexLock lock(&mu_);
+    answered_ += jobs;
+  }
+}
+
+std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<Job>& jobs) {
   std::vector<std::shared_ptr<const ChangeEvent>> events;
   std::vector<std::shared_ptr<const Snapshot>> revisions;
   std::vector<Job*> staged;
@@ -151,17 +182,22 @@ void WritePath::CommitGroup(std::vector<Job>& jobs) {
   } else if (!events.empty()) {
     tree_->DiscardStaged();
   }
+  std::vector<Answer> answers;
+  answers.reserve(jobs.size());
   for (auto& [job, status] : refused) {
-    if (job->done) job->done(durable.ok() || staged.empty() ? status : durable);
+    if (job->done) {
+      answers.push_back({std::move(job->done), durable.ok() || staged.empty() ? status : durable});
+    }
   }
   for (size_t i = 0; i < staged.size(); ++i) {
     if (!staged[i]->done) continue;
     if (durable.ok()) {
-      staged[i]->done(events[i]);
+      answers.push_back({std::move(staged[i]->done), events[i]});
     } else {
-      staged[i]->done(durable);
+      answers.push_back({std::move(staged[i]->done), durable});
     }
   }
+  return answers;
 }
 
 }  // namespace frametree::server

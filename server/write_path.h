@@ -3,7 +3,9 @@
 //
 // With a durable store a single committer thread takes every write queued meanwhile, stages
 // them one after another on the tree, makes them durable in one store transaction (group
-// commit: concurrent writers share one fsync), then publishes them and answers each caller.
+// commit: concurrent writers share one fsync), then publishes them and hands the answers to a
+// responder thread, which calls each caller's callback (finishing a gRPC call costs tens of
+// microseconds; the committer meanwhile starts the next group).
 // A store failure discards the staged revisions: the served tree stays equal to the stored one.
 // With the memory store a write commits inline. Callers are answered through a callback, never
 // blocked: gRPC reactions may submit here.
@@ -50,8 +52,15 @@ class WritePath {
   absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const;
   // Stages one job; returns its event, or nullptr for an expiry with nothing to expire.
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(Job& job);
+  // A caller's answer, made by the committer and delivered by the responder.
+  struct Answer {
+    Done done;
+    absl::StatusOr<std::shared_ptr<const ChangeEvent>> result;
+  };
   void RunCommitter();
-  void CommitGroup(std::vector<Job>& jobs);
+  void RunResponder();
+  // Commits a group; returns the answers of its jobs (those that have a callback).
+  std::vector<Answer> CommitGroup(std::vector<Job>& jobs);
 
   FrameTree* const tree_;
   store::Store* const store_;
@@ -66,6 +75,12 @@ class WritePath {
   int64_t answered_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::thread committer_;
+
+  absl::Mutex answers_mu_;
+  // Groups of answers, oldest first; the count is that of the jobs they stand for.
+  std::deque<std::pair<std::vector<Answer>, int64_t>> answers_ ABSL_GUARDED_BY(answers_mu_);
+  bool committer_done_ ABSL_GUARDED_BY(answers_mu_) = false;
+  std::thread responder_;
 };
 
 }  // namespace frametree::server

@@ -8,10 +8,10 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
-#include <map>
-#include <set>
+#include <algorithm>
+#include <optional>
 #include <utility>
-#include <variant>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "frametree/core/status_macros.h"
@@ -30,8 +30,9 @@ class Stmt {
     return sqlite3_prepare_v3(db, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt_, nullptr);
   }
   sqlite3_stmt* get() { return stmt_; }
-  Stmt& Text(int i, const std::string& s) {
-    sqlite3_bind_text(stmt_, i, s.data(), static_cast<int>(s.size()), SQLITE_TRANSIENT);
+  // The text must outlive the statement's next Run() (it is not copied).
+  Stmt& Text(int i, absl::string_view s) {
+    sqlite3_bind_text(stmt_, i, s.data(), static_cast<int>(s.size()), SQLITE_STATIC);
     return *this;
   }
   Stmt& Int(int i, int64_t v) {
@@ -58,11 +59,10 @@ class Stmt {
   sqlite3_stmt* stmt_ = nullptr;
 };
 
-constexpr const char* kSchema = R"sql(
-CREATE TABLE meta (
-  key TEXT PRIMARY KEY,
-  value INTEGER NOT NULL
-) WITHOUT ROWID;
+// Schema version 2: one row per frame, holding the frame's newest sample (a static frame's
+// pose at stamp 0; NULLs for a dynamic frame without a sample). Version 1 kept every sample
+// of the history window in a `samples` table; Open migrates such a file (see MigrateFromV1).
+constexpr const char* kFramesTable = R"sql(
 CREATE TABLE frames (
   name TEXT PRIMARY KEY,
   parent TEXT NOT NULL,
@@ -72,23 +72,36 @@ CREATE TABLE frames (
   max_samples INTEGER NOT NULL,
   authority TEXT NOT NULL,
   modified_revision INTEGER NOT NULL,
-  last_arrival_ns INTEGER NOT NULL
+  last_arrival_ns INTEGER NOT NULL,
+  stamp_ns INTEGER,
+  rw REAL, rx REAL, ry REAL, rz REAL,
+  dw REAL, dx REAL, dy REAL, dz REAL
 ) WITHOUT ROWID;
-CREATE TABLE samples (
-  frame TEXT NOT NULL,
-  stamp_ns INTEGER NOT NULL,
-  rw REAL NOT NULL, rx REAL NOT NULL, ry REAL NOT NULL, rz REAL NOT NULL,
-  dw REAL NOT NULL, dx REAL NOT NULL, dy REAL NOT NULL, dz REAL NOT NULL,
-  PRIMARY KEY (frame, stamp_ns)
+)sql";
+
+constexpr const char* kMetaTable = R"sql(
+CREATE TABLE meta (
+  key TEXT PRIMARY KEY,
+  value INTEGER NOT NULL
 ) WITHOUT ROWID;
 INSERT INTO meta VALUES ('revision', 0), ('commit_time_ns', 0);
 )sql";
 
-int64_t SaturatingSub(int64_t a, int64_t b) {
-  int64_t out = 0;
-  if (__builtin_sub_overflow(a, b, &out)) return b > 0 ? INT64_MIN : INT64_MAX;
-  return out;
-}
+// Version 1 -> 2, in one transaction: each frame keeps its newest sample.
+constexpr const char* kMigrateFromV1 = R"sql(
+ALTER TABLE frames RENAME TO frames_v1;
+)sql";
+constexpr const char* kMigrateFromV1Copy = R"sql(
+INSERT INTO frames
+SELECT f.name, f.parent, f.kind, f.ttl_ns, f.window_ns, f.max_samples, f.authority,
+       f.modified_revision, f.last_arrival_ns,
+       s.stamp_ns, s.rw, s.rx, s.ry, s.rz, s.dw, s.dx, s.dy, s.dz
+FROM frames_v1 AS f
+LEFT JOIN samples AS s ON s.frame = f.name AND s.stamp_ns =
+  (SELECT MAX(stamp_ns) FROM samples WHERE frame = f.name);
+DROP TABLE frames_v1;
+DROP TABLE samples;
+)sql";
 
 absl::Status Refuse(const std::string& path, absl::string_view why) {
   return absl::FailedPreconditionError(
@@ -147,7 +160,6 @@ struct SqliteStore::Statements {
   Stmt begin, commit, rollback;
   Stmt set_meta;
   Stmt upsert_frame, delete_frame;
-  Stmt put_sample, delete_samples, prune_window, prune_count;
 };
 
 absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path) {
@@ -187,6 +199,7 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
     return absl::UnavailableError(absl::StrCat("cannot open store '", path, "': ", message));
   }
   std::unique_ptr<SqliteStore> store(new SqliteStore(path, db));
+  bool needs_migration = false;
   store->read_only_ = read_only;
   sqlite3_extended_result_codes(db, 1);
   sqlite3_busy_timeout(db, 5000);
@@ -201,10 +214,16 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
     }
     absl::StatusOr<int64_t> version = QueryInt(db, "PRAGMA user_version");
     if (!version.ok()) return Refuse(path, version.status().message());
-    if (*version != kSchemaVersion) {
+    if (*version != kSchemaVersion && *version != 1) {
       return Refuse(path, absl::StrCat("its schema version is ", *version, ", this server reads ",
-                                       kSchemaVersion));
+                                       kSchemaVersion, " (and migrates 1)"));
     }
+    if (*version == 1 && read_only) {
+      return Refuse(path,
+                    "its schema version is 1, which this server migrates to 2, but it is on "
+                    "read-only storage (open it once on writable storage)");
+    }
+    needs_migration = *version == 1;
     absl::StatusOr<std::string> check = QueryText(db, "PRAGMA quick_check");
     if (!check.ok() || *check != "ok") {
       return Refuse(path,
@@ -215,6 +234,9 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
   if (read_only) return store;
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA journal_mode = WAL"));
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous = FULL"));
+  // Every frame's row stays in memory: an Append then reads no page from disk.
+  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA cache_size = -65536"));
+  if (needs_migration) FRAMETREE_RETURN_IF_ERROR(store->MigrateFromV1());
   FRAMETREE_RETURN_IF_ERROR(store->Prepare());
   return store;
 }
@@ -234,7 +256,8 @@ absl::Status SqliteStore::CreateNew(const std::string& path) {
   SqliteStore store(tmp, db);  // closes the file when done
   FRAMETREE_RETURN_IF_ERROR(store.Exec("PRAGMA synchronous = FULL"));
   FRAMETREE_RETURN_IF_ERROR(store.Exec("BEGIN"));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec(kSchema));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec(kMetaTable));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec(kFramesTable));
   FRAMETREE_RETURN_IF_ERROR(
       store.Exec(absl::StrCat("PRAGMA application_id = ", kApplicationId).c_str()));
   FRAMETREE_RETURN_IF_ERROR(
@@ -278,6 +301,21 @@ absl::Status SqliteStore::Exec(const char* sql) {
   return rc == SQLITE_OK ? absl::OkStatus() : Error(rc, "executing SQL");
 }
 
+absl::Status SqliteStore::MigrateFromV1() {
+  FRAMETREE_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE"));
+  absl::Status status = Exec(kMigrateFromV1);
+  if (status.ok()) status = Exec(kFramesTable);
+  if (status.ok()) status = Exec(kMigrateFromV1Copy);
+  if (status.ok()) status = Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str());
+  if (status.ok()) status = Exec("COMMIT");
+  if (!status.ok()) {
+    Exec("ROLLBACK").IgnoreError();
+    return absl::Status(status.code(), absl::StrCat("migrating from schema version 1: ",
+                                                    status.message()));
+  }
+  return absl::OkStatus();
+}
+
 absl::Status SqliteStore::Prepare() {
   stmts_ = std::make_unique<Statements>();
   Statements& s = *stmts_;
@@ -291,15 +329,9 @@ absl::Status SqliteStore::Prepare() {
            Entry{&s.rollback, "ROLLBACK"},
            Entry{&s.set_meta, "UPDATE meta SET value = ?2 WHERE key = ?1"},
            Entry{&s.upsert_frame,
-                 "INSERT OR REPLACE INTO frames VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)"},
+                 "INSERT OR REPLACE INTO frames VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, "
+                 "?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18)"},
            Entry{&s.delete_frame, "DELETE FROM frames WHERE name = ?1"},
-           Entry{&s.put_sample,
-                 "INSERT OR REPLACE INTO samples VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"},
-           Entry{&s.delete_samples, "DELETE FROM samples WHERE frame = ?1"},
-           Entry{&s.prune_window, "DELETE FROM samples WHERE frame = ?1 AND stamp_ns < ?2"},
-           Entry{&s.prune_count,
-                 "DELETE FROM samples WHERE frame = ?1 AND stamp_ns < (SELECT stamp_ns FROM "
-                 "samples WHERE frame = ?1 ORDER BY stamp_ns DESC LIMIT 1 OFFSET ?2)"},
        }) {
     const int rc = e.stmt->Prepare(db_, e.sql);
     if (rc != SQLITE_OK) return Error(rc, "preparing statements");
@@ -313,58 +345,43 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'revision'"));
   FRAMETREE_ASSIGN_OR_RETURN(state.commit_time_ns,
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'commit_time_ns'"));
-  std::map<std::string, size_t> index;
-  {
-    Stmt frames;
-    if (int rc = frames.Prepare(db_, "SELECT * FROM frames ORDER BY name"); rc != SQLITE_OK) {
-      return Error(rc, "reading frames");
-    }
-    int rc;
-    while ((rc = sqlite3_step(frames.get())) == SQLITE_ROW) {
-      sqlite3_stmt* q = frames.get();
-      FrameRecord r;
-      r.name = reinterpret_cast<const char*>(sqlite3_column_text(q, 0));
-      r.parent = reinterpret_cast<const char*>(sqlite3_column_text(q, 1));
-      r.kind = sqlite3_column_int(q, 2) == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
-      if (sqlite3_column_type(q, 3) != SQLITE_NULL) r.ttl_ns = sqlite3_column_int64(q, 3);
-      r.history.window_ns = sqlite3_column_int64(q, 4);
-      r.history.max_samples = sqlite3_column_int(q, 5);
-      r.authority = reinterpret_cast<const char*>(sqlite3_column_text(q, 6));
-      r.modified_revision = sqlite3_column_int64(q, 7);
-      r.last_arrival_ns = sqlite3_column_int64(q, 8);
-      index[r.name] = state.frames.size();
-      state.frames.push_back(std::move(r));
-    }
-    if (rc != SQLITE_DONE) return Error(rc, "reading frames");
-  }
-  Stmt samples;
-  if (int rc = samples.Prepare(db_, "SELECT * FROM samples ORDER BY frame, stamp_ns");
-      rc != SQLITE_OK) {
-    return Error(rc, "reading samples");
+  Stmt frames;
+  if (int rc = frames.Prepare(db_, "SELECT * FROM frames ORDER BY name"); rc != SQLITE_OK) {
+    return Error(rc, "reading frames");
   }
   int rc;
-  while ((rc = sqlite3_step(samples.get())) == SQLITE_ROW) {
-    sqlite3_stmt* q = samples.get();
-    const std::string frame = reinterpret_cast<const char*>(sqlite3_column_text(q, 0));
-    auto it = index.find(frame);
-    if (it == index.end()) {
+  while ((rc = sqlite3_step(frames.get())) == SQLITE_ROW) {
+    sqlite3_stmt* q = frames.get();
+    FrameRecord r;
+    r.name = reinterpret_cast<const char*>(sqlite3_column_text(q, 0));
+    r.parent = reinterpret_cast<const char*>(sqlite3_column_text(q, 1));
+    r.kind = sqlite3_column_int(q, 2) == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
+    if (sqlite3_column_type(q, 3) != SQLITE_NULL) r.ttl_ns = sqlite3_column_int64(q, 3);
+    r.history.window_ns = sqlite3_column_int64(q, 4);
+    r.history.max_samples = sqlite3_column_int(q, 5);
+    r.authority = reinterpret_cast<const char*>(sqlite3_column_text(q, 6));
+    r.modified_revision = sqlite3_column_int64(q, 7);
+    r.last_arrival_ns = sqlite3_column_int64(q, 8);
+    if (sqlite3_column_type(q, 9) != SQLITE_NULL) {
+      const Quaternion real(sqlite3_column_double(q, 10), sqlite3_column_double(q, 11),
+                            sqlite3_column_double(q, 12), sqlite3_column_double(q, 13));
+      const Quaternion dual(sqlite3_column_double(q, 14), sqlite3_column_double(q, 15),
+                            sqlite3_column_double(q, 16), sqlite3_column_double(q, 17));
+      absl::StatusOr<RigidTransform> X =
+          RigidTransform::FromDualQuaternion(DualQuaternion(real, dual));
+      if (!X.ok()) {
+        return absl::DataLossError(
+            absl::StrCat("store '", path_, "': the pose of frame '", r.name,
+                         "' is not a rigid transform: ", X.status().message()));
+      }
+      r.samples.push_back(Sample{sqlite3_column_int64(q, 9), *X});
+    } else if (r.kind == FrameKind::kStatic) {
       return absl::DataLossError(
-          absl::StrCat("store '", path_, "': samples of unknown frame '", frame, "'"));
+          absl::StrCat("store '", path_, "': static frame '", r.name, "' has no pose"));
     }
-    const Quaternion real(sqlite3_column_double(q, 2), sqlite3_column_double(q, 3),
-                          sqlite3_column_double(q, 4), sqlite3_column_double(q, 5));
-    const Quaternion dual(sqlite3_column_double(q, 6), sqlite3_column_double(q, 7),
-                          sqlite3_column_double(q, 8), sqlite3_column_double(q, 9));
-    absl::StatusOr<RigidTransform> X =
-        RigidTransform::FromDualQuaternion(DualQuaternion(real, dual));
-    if (!X.ok()) {
-      return absl::DataLossError(
-          absl::StrCat("store '", path_, "': a sample of frame '", frame,
-                       "' is not a rigid transform: ", X.status().message()));
-    }
-    state.frames[it->second].samples.push_back(Sample{sqlite3_column_int64(q, 1), *X});
+    state.frames.push_back(std::move(r));
   }
-  if (rc != SQLITE_DONE) return Error(rc, "reading samples");
+  if (rc != SQLITE_DONE) return Error(rc, "reading frames");
   return state;
 }
 
@@ -383,98 +400,25 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
     s.rollback.Run();
     return status;
   };
-  auto put_sample = [&](const std::string& frame, TimeNs stamp, const RigidTransform& X) {
-    const DualQuaternion& q = X.dual_quaternion();
-    return s.put_sample.Text(1, frame)
-        .Int(2, stamp)
-        .Real(3, q.real().w())
-        .Real(4, q.real().x())
-        .Real(5, q.real().y())
-        .Real(6, q.real().z())
-        .Real(7, q.dual().w())
-        .Real(8, q.dual().x())
-        .Real(9, q.dual().y())
-        .Real(10, q.dual().z())
-        .Run();
-  };
-  std::set<std::string> touched;
+  // Each frame a revision of the group changed, as it stands after the last revision, with its
+  // newest sample (or its row deleted).
+  std::vector<absl::string_view> touched;
   for (const std::shared_ptr<const Snapshot>& revision : revisions) {
-    const ChangeEvent& event = *revision->event();
-    for (const FrameChange& change : event.changes) {
-      touched.insert(change.frame);
-      const bool gone = change.kind == ChangeKind::kDeleted || change.kind == ChangeKind::kExpired;
-      if (gone || change.kind == ChangeKind::kCreated || change.kind == ChangeKind::kReparented ||
-          change.kind == ChangeKind::kRetyped) {
-        if (int rc = s.delete_samples.Text(1, change.frame).Run(); rc != SQLITE_OK) {
-          return fail(rc, "deleting samples");
-        }
-      }
-      if (gone) {
-        if (int rc = s.delete_frame.Text(1, change.frame).Run(); rc != SQLITE_OK) {
-          return fail(rc, "deleting a frame");
-        }
-        continue;
-      }
-      if (change.kind != ChangeKind::kUpdated) {
-        // A new history (created, re-parented, re-typed; a batch may even do that twice to
-        // one frame): store it whole, as the revision holds it.
-        absl::StatusOr<FrameRecord> record = revision->GetFrame(change.frame, true);
-        if (!record.ok() || record->kind != FrameKind::kDynamic) continue;
-        for (const Sample& sample : record->samples) {
-          if (int rc = put_sample(change.frame, sample.stamp_ns, sample.X_PC); rc != SQLITE_OK) {
-            return fail(rc, "writing a sample");
-          }
-        }
-        continue;
-      }
-      // The samples this revision wrote: those its batch spelled out (at the stamps they were
-      // stored with) and, after a move, the sample the move produced (the newest).
-      bool moved = false;
-      for (const FrameOp& op : event.batch.ops) {
-        if (const auto* move = std::get_if<MoveFrame>(&op)) {
-          moved = moved || move->name == change.frame;
-          continue;
-        }
-        const auto* put = std::get_if<PutFrame>(&op);
-        if (put == nullptr || put->name != change.frame || put->kind != FrameKind::kDynamic) {
-          continue;
-        }
-        for (const PoseInput& pose : put->poses) {
-          if (int rc =
-                  put_sample(change.frame, pose.stamp_ns.value_or(event.commit_time_ns), pose.X_PC);
-              rc != SQLITE_OK) {
-            return fail(rc, "writing a sample");
-          }
-        }
-      }
-      if (moved) {
-        // A move writes a sample at its own stamp, not always the newest: store the history
-        // as the revision holds it.
-        absl::StatusOr<FrameRecord> record = revision->GetFrame(change.frame, true);
-        if (record.ok() && record->kind == FrameKind::kDynamic) {
-          for (const Sample& sample : record->samples) {
-            if (int rc = put_sample(change.frame, sample.stamp_ns, sample.X_PC); rc != SQLITE_OK) {
-              return fail(rc, "writing a sample");
-            }
-          }
-        }
-      }
-    }
+    for (const FrameChange& change : revision->event()->changes) touched.push_back(change.frame);
   }
-  // Each touched frame as it stands after the last revision.
+  std::sort(touched.begin(), touched.end());
+  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
   const Snapshot& after = *revisions.back();
-  for (const std::string& name : touched) {
+  for (absl::string_view name : touched) {
     absl::StatusOr<FrameRecord> record = after.GetFrame(name, /*with_samples=*/false);
-    if (!record.ok()) {  // deleted by a later revision of the group
+    if (!record.ok()) {  // deleted or expired
       if (int rc = s.delete_frame.Text(1, name).Run(); rc != SQLITE_OK) {
         return fail(rc, "deleting a frame");
       }
-      if (int rc = s.delete_samples.Text(1, name).Run(); rc != SQLITE_OK) {
-        return fail(rc, "deleting samples");
-      }
       continue;
     }
-    s.upsert_frame.Text(1, record->name)
+    Stmt& up = s.upsert_frame;
+    up.Text(1, record->name)
         .Text(2, record->parent)
         .Int(3, record->kind == FrameKind::kStatic ? 0 : 1)
         .Int(5, record->history.window_ns)
@@ -483,33 +427,24 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
         .Int(8, record->modified_revision)
         .Int(9, record->last_arrival_ns);
     if (record->ttl_ns) {
-      s.upsert_frame.Int(4, *record->ttl_ns);
+      up.Int(4, *record->ttl_ns);
     } else {
-      s.upsert_frame.Null(4);
+      up.Null(4);
     }
-    if (int rc = s.upsert_frame.Run(); rc != SQLITE_OK) return fail(rc, "writing a frame");
-    std::optional<Sample> newest = after.NewestSample(name);
-    if (record->kind == FrameKind::kStatic) {
-      if (int rc = s.delete_samples.Text(1, name).Run(); rc != SQLITE_OK) {
-        return fail(rc, "deleting samples");
-      }
-      if (int rc = put_sample(name, 0, newest->X_PC); rc != SQLITE_OK) {
-        return fail(rc, "writing a pose");
-      }
-      continue;
+    // Unbound parameters are NULL (Run clears the bindings): a dynamic frame without a sample.
+    if (std::optional<Sample> newest = after.NewestSample(name)) {
+      const DualQuaternion& q = newest->X_PC.dual_quaternion();
+      up.Int(10, newest->stamp_ns)
+          .Real(11, q.real().w())
+          .Real(12, q.real().x())
+          .Real(13, q.real().y())
+          .Real(14, q.real().z())
+          .Real(15, q.dual().w())
+          .Real(16, q.dual().x())
+          .Real(17, q.dual().y())
+          .Real(18, q.dual().z());
     }
-    if (!newest) continue;
-    // The same pruning as the tree's: the window behind the newest stamp, and the count.
-    if (int rc = s.prune_window.Text(1, name)
-                     .Int(2, SaturatingSub(newest->stamp_ns, record->history.window_ns))
-                     .Run();
-        rc != SQLITE_OK) {
-      return fail(rc, "pruning samples");
-    }
-    if (int rc = s.prune_count.Text(1, name).Int(2, record->history.max_samples - 1).Run();
-        rc != SQLITE_OK) {
-      return fail(rc, "pruning samples");
-    }
+    if (int rc = up.Run(); rc != SQLITE_OK) return fail(rc, "writing a frame");
   }
   if (int rc = s.set_meta.Text(1, "revision").Int(2, after.revision()).Run(); rc != SQLITE_OK) {
     return fail(rc, "writing the revision");

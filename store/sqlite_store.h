@@ -1,15 +1,20 @@
 // The embedded default store: one SQLite file.
 //
-// What is kept (schema version 1, checked on open; the file's application_id marks it as a
-// frametree store):
-//   meta     the last committed revision and its commit time;
-//   frames   every frame: name, parent, kind, time-to-live, history limits, authority, the
-//            revision that last changed it and its last arrival time;
-//   samples  a static frame's pose; for a dynamic frame, every sample a batch wrote or a move
-//            produced, pruned as the tree prunes (history window and sample count).
+// What is kept (schema version 2, checked on open; the file's application_id marks it as a
+// frametree store): one row per frame, and the last committed revision and its commit time
+// (`meta`). A frame's row holds its name, parent, kind, time-to-live, history limits, authority,
+// the revision that last changed it, its last arrival time, and its newest sample: a static
+// frame's pose, a dynamic frame's newest (highest-stamped) sample. That is what a restarted
+// server restores, so every acknowledged revision's frames and newest poses survive.
 // Not kept: revisions before the last one (at_revision and WatchTree resume only from the
-// last committed revision after a restart), and history samples beyond what the window
-// retains.
+// last committed revision after a restart), and a dynamic frame's older samples (its history
+// starts again from the newest sample after a restart). Keeping one row per frame makes a
+// transaction touch one B-tree entry per changed frame (a batch's frames share pages when
+// their names share a prefix), not one per sample plus pruning deletes: see BENCHMARKS.md.
+//
+// Schema version 1 (every sample of the history window, in a `samples` table) is migrated to
+// version 2 on open, in one transaction (each frame keeps its newest sample); other versions
+// are refused.
 //
 // On read-only storage the file is opened read-only: the tree is served, writes fail with
 // UNAVAILABLE. Storage that fills up fails writes with RESOURCE_EXHAUSTED (nothing of them is
@@ -34,15 +39,15 @@ namespace frametree::store {
 
 class SqliteStore final : public Store {
  public:
-  // Schema version stored in the file (PRAGMA user_version); a file with another version is
-  // refused (a future version will migrate it).
-  static constexpr int kSchemaVersion = 1;
+  // Schema version stored in the file (PRAGMA user_version). Version 1 is migrated on open;
+  // a file with another version is refused.
+  static constexpr int kSchemaVersion = 2;
   // PRAGMA application_id of frametree stores ("FTre").
   static constexpr int kApplicationId = 0x46547265;
 
   // Opens or creates the store at `path`. Refuses (FAILED_PRECONDITION, with the reason and
   // the path) a file that is not a frametree store: not SQLite, empty or truncated, corrupt,
-  // another application's database, or another schema version. Never modifies such a file.
+  // another application's database, or a schema version other than 1 or 2. Never modifies such a file.
   static absl::StatusOr<std::unique_ptr<SqliteStore>> Open(const std::string& path);
   ~SqliteStore() override;
 
@@ -56,6 +61,7 @@ class SqliteStore final : public Store {
  private:
   SqliteStore(std::string path, sqlite3* db);
   static absl::Status CreateNew(const std::string& path);
+  absl::Status MigrateFromV1();
   void Close();
   absl::Status Prepare();
   absl::Status Exec(const char* sql);

@@ -65,9 +65,85 @@ TEST(SqliteStore, RefusesAnotherSchemaVersionWithoutTouchingIt) {
   const auto size = std::filesystem::file_size(path);
   auto store = SqliteStore::Open(path);
   ASSERT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition);
-  EXPECT_NE(store.status().message().find("schema version is 2"), std::string::npos)
+  EXPECT_NE(store.status().message().find(
+                absl::StrCat("schema version is ", SqliteStore::kSchemaVersion + 1)),
+            std::string::npos)
       << store.status();
   EXPECT_EQ(std::filesystem::file_size(path), size);
+  RemoveStore(path);
+}
+
+// A file written by schema version 1 (every sample of the history window in a `samples`
+// table) is migrated on open: each frame keeps its fields and its newest sample.
+TEST(SqliteStore, MigratesSchemaVersion1KeepingEachFramesNewestSample) {
+  const std::string path = TempPath("v1.db");
+  RemoveStore(path);
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    const std::string sql = absl::StrCat(R"sql(
+      CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL) WITHOUT ROWID;
+      CREATE TABLE frames (name TEXT PRIMARY KEY, parent TEXT NOT NULL, kind INTEGER NOT NULL,
+        ttl_ns INTEGER, window_ns INTEGER NOT NULL, max_samples INTEGER NOT NULL,
+        authority TEXT NOT NULL, modified_revision INTEGER NOT NULL,
+        last_arrival_ns INTEGER NOT NULL) WITHOUT ROWID;
+      CREATE TABLE samples (frame TEXT NOT NULL, stamp_ns INTEGER NOT NULL,
+        rw REAL NOT NULL, rx REAL NOT NULL, ry REAL NOT NULL, rz REAL NOT NULL,
+        dw REAL NOT NULL, dx REAL NOT NULL, dy REAL NOT NULL, dz REAL NOT NULL,
+        PRIMARY KEY (frame, stamp_ns)) WITHOUT ROWID;
+      INSERT INTO meta VALUES ('revision', 7), ('commit_time_ns', 123);
+      INSERT INTO frames VALUES ('world', '', 0, NULL, 10, 1000, 'a', 1, 100),
+        ('arm', 'world', 1, 5000, 10000, 3, 'b', 7, 120),
+        ('idle', 'world', 1, NULL, 10, 1000, 'c', 2, 101);
+      INSERT INTO samples VALUES ('world', 0, 1, 0, 0, 0, 0, 0, 0, 0),
+        ('arm', 30, 1, 0, 0, 0, 0, 2, 0, 0),
+        ('arm', 10, 1, 0, 0, 0, 0, 0.5, 0, 0),
+        ('arm', 20, 1, 0, 0, 0, 0, 1, 0, 0);
+      PRAGMA application_id = )sql",
+                                         SqliteStore::kApplicationId, "; PRAGMA user_version = 1;");
+    ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK)
+        << sqlite3_errmsg(db);
+    sqlite3_close(db);
+  }
+  for (int open = 0; open < 2; ++open) {  // migrates, then opens the migrated file
+    SCOPED_TRACE(open == 0 ? "first open (migration)" : "second open");
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    EXPECT_EQ(state->revision, 7);
+    EXPECT_EQ(state->commit_time_ns, 123);
+    ASSERT_EQ(state->frames.size(), 3u);
+    const FrameRecord& arm = state->frames[0];  // sorted by name
+    EXPECT_EQ(arm.name, "arm");
+    EXPECT_EQ(arm.parent, "world");
+    EXPECT_EQ(arm.kind, FrameKind::kDynamic);
+    EXPECT_EQ(arm.ttl_ns, 5000);
+    EXPECT_EQ(arm.history.window_ns, 10000);
+    EXPECT_EQ(arm.history.max_samples, 3);
+    EXPECT_EQ(arm.authority, "b");
+    EXPECT_EQ(arm.modified_revision, 7);
+    EXPECT_EQ(arm.last_arrival_ns, 120);
+    ASSERT_EQ(arm.samples.size(), 1u);
+    EXPECT_EQ(arm.samples[0].stamp_ns, 30);
+    // dual (0, 2, 0, 0) = ½ t r with r = 1: t = (4, 0, 0).
+    EXPECT_TRUE(arm.samples[0].X_PC.IsApprox(
+        RigidTransform::FromRotationTranslation(Quaternion(1, 0, 0, 0), Vector3(4, 0, 0)), 1e-15,
+        1e-15));
+    EXPECT_EQ(state->frames[1].name, "idle");
+    EXPECT_TRUE(state->frames[1].samples.empty());
+    EXPECT_EQ(state->frames[2].name, "world");
+    ASSERT_EQ(state->frames[2].samples.size(), 1u);
+    EXPECT_EQ(state->frames[2].samples[0].stamp_ns, 0);
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &stmt, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int(stmt, 0), SqliteStore::kSchemaVersion);
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
   RemoveStore(path);
 }
 
@@ -151,15 +227,25 @@ class Model {
   TimeNs clock_ = kT0;
 };
 
-// Stored state == the tree's current snapshot: every field of every frame and every sample.
-void ExpectSameState(const PersistedState& stored, const Snapshot& tree, const std::string& when) {
+// Stored state == the tree's current snapshot: every field of every frame, and its newest
+// sample (the store keeps only that one; with `all_samples`, every sample must match, as for
+// a tree restored from the store).
+void ExpectSameState(const PersistedState& stored, const Snapshot& tree, const std::string& when,
+                     bool all_samples = false) {
   SCOPED_TRACE(when);
   EXPECT_EQ(stored.revision, tree.revision());
   EXPECT_EQ(stored.commit_time_ns, tree.commit_time_ns());
   std::map<std::string, FrameRecord> want;
   absl::StatusOr<std::vector<FrameRecord>> frames = tree.ListFrames("", true);
   ASSERT_TRUE(frames.ok());
-  for (FrameRecord& r : *frames) want[r.name] = std::move(r);
+  for (FrameRecord& r : *frames) {
+    if (!all_samples && !r.samples.empty()) {
+      const std::optional<Sample> newest = tree.NewestSample(r.name);
+      ASSERT_TRUE(newest.has_value()) << r.name;
+      r.samples = {*newest};
+    }
+    want[r.name] = std::move(r);
+  }
   std::map<std::string, const FrameRecord*> got;
   for (const FrameRecord& r : stored.frames) got[r.name] = &r;
   ASSERT_EQ(got.size(), want.size());
@@ -237,7 +323,7 @@ TEST(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAndAfterReopen) {
       auto restored =
           FrameTree::Restore(options, state2->revision, state2->commit_time_ns, state2->frames);
       ASSERT_TRUE(restored.ok()) << restored.status();
-      ExpectSameState(*state2, *(*restored)->snapshot(), "restored tree");
+      ExpectSameState(*state2, *(*restored)->snapshot(), "restored tree", /*all_samples=*/true);
     }
   }
   EXPECT_GT(committed, 300);
