@@ -465,17 +465,24 @@ absl::StatusOr<WriteBatch> FromProto(const v1::DeleteFramesRequest& request,
 // ----------------------------------------------------------------------------- reads
 
 absl::StatusOr<LookupSpec> FromProto(const v1::LookupRequest& request, absl::string_view field) {
-  const std::string prefix = field.empty() ? "" : absl::StrCat(field, ".");
+  // Field names are built only for an error (LookupBatch converts thousands of valid lookups).
+  auto field_of = [field](absl::string_view leaf) {
+    return field.empty() ? std::string(leaf) : absl::StrCat(field, ".", leaf);
+  };
+  auto check_name = [&field_of](absl::string_view name, absl::string_view leaf) {
+    absl::Status s = ValidateFrameName(name, leaf);
+    return s.ok() ? s : CheckName(name, field_of(leaf));
+  };
   LookupSpec spec;
-  FRAMETREE_RETURN_IF_ERROR(
-      CheckName(request.target_frame(), absl::StrCat(prefix, "target_frame")));
-  FRAMETREE_RETURN_IF_ERROR(
-      CheckName(request.source_frame(), absl::StrCat(prefix, "source_frame")));
+  FRAMETREE_RETURN_IF_ERROR(check_name(request.target_frame(), "target_frame"));
+  FRAMETREE_RETURN_IF_ERROR(check_name(request.source_frame(), "source_frame"));
   spec.target = request.target_frame();
   spec.source = request.source_frame();
-  FRAMETREE_ASSIGN_OR_RETURN(LookupTime::Mode mode,
-                             ModeFromProto(request.mode(), absl::StrCat(prefix, "mode")));
+  absl::StatusOr<LookupTime::Mode> parsed_mode = ModeFromProto(request.mode(), "mode");
+  if (!parsed_mode.ok()) return ModeFromProto(request.mode(), field_of("mode")).status();
+  const LookupTime::Mode mode = *parsed_mode;
   spec.time.mode = mode;
+  const std::string prefix = field.empty() ? "" : absl::StrCat(field, ".");
   if (mode == LookupTime::Mode::kAt) {
     if (!request.has_time()) {
       return InvalidField(absl::StrCat(prefix, "time"), "", "required with TIME_MODE_AT");
@@ -503,12 +510,16 @@ absl::StatusOr<LookupSpec> FromProto(const v1::LookupRequest& request, absl::str
     return InvalidField(absl::StrCat(prefix, "source_time"), "",
                         "set without fixed_frame (time travel needs both)");
   }
-  FRAMETREE_ASSIGN_OR_RETURN(
-      spec.options.interpolation,
-      InterpolationFromProto(request.interpolation(), absl::StrCat(prefix, "interpolation")));
+  absl::StatusOr<Interpolation> interpolation =
+      InterpolationFromProto(request.interpolation(), "interpolation");
+  if (!interpolation.ok()) {
+    return InterpolationFromProto(request.interpolation(), field_of("interpolation")).status();
+  }
+  spec.options.interpolation = *interpolation;
   spec.options.want_path = request.include_path();
-  FRAMETREE_RETURN_IF_ERROR(
-      CheckRevision(request.at_revision(), absl::StrCat(prefix, "at_revision")));
+  if (request.at_revision() < 0) {
+    FRAMETREE_RETURN_IF_ERROR(CheckRevision(request.at_revision(), field_of("at_revision")));
+  }
   return spec;
 }
 

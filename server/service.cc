@@ -434,6 +434,7 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
       writes_(std::make_unique<WritePath>(tree_.get(), store_.get(), options.max_frames,
                                           [this] { hub_->NotifyAll(); })),
       start_time_(absl::Now()) {
+  SetMessageAllocatorFor_LookupBatch(&batch_allocator_);
   if (options_.ttl_sweep_interval > absl::ZeroDuration()) {
     sweeper_ = std::thread([this] {
       while (!stop_sweeper_.WaitForNotificationWithTimeout(options_.ttl_sweep_interval)) {

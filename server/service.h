@@ -23,6 +23,7 @@
 #include "absl/time/time.h"
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.grpc.pb.h"
+#include "server/arena_allocator.h"
 #include "server/convert.h"
 #include "server/write_path.h"
 #include "store/store.h"
@@ -133,6 +134,10 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
   std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> errors_{};
   absl::Notification stop_sweeper_;
   std::thread sweeper_;
+  // LookupBatch's request and response live on one arena per call: 1 MiB first blocks
+  // (a batch of 1,000 lookups needs about 0.6 MiB), up to 8 kept for reuse.
+  ArenaMessageAllocator<v1::LookupBatchRequest, v1::LookupBatchResponse> batch_allocator_{1 << 20,
+                                                                                          8};
 };
 
 }  // namespace frametree::server

@@ -4,11 +4,11 @@
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
-#include <algorithm>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -310,8 +310,8 @@ absl::Status SqliteStore::MigrateFromV1() {
   if (status.ok()) status = Exec("COMMIT");
   if (!status.ok()) {
     Exec("ROLLBACK").IgnoreError();
-    return absl::Status(status.code(), absl::StrCat("migrating from schema version 1: ",
-                                                    status.message()));
+    return absl::Status(status.code(),
+                        absl::StrCat("migrating from schema version 1: ", status.message()));
   }
   return absl::OkStatus();
 }

@@ -47,7 +47,8 @@ class SqliteStore final : public Store {
 
   // Opens or creates the store at `path`. Refuses (FAILED_PRECONDITION, with the reason and
   // the path) a file that is not a frametree store: not SQLite, empty or truncated, corrupt,
-  // another application's database, or a schema version other than 1 or 2. Never modifies such a file.
+  // another application's database, or a schema version other than 1 or 2. Never modifies such a
+  // file.
   static absl::StatusOr<std::unique_ptr<SqliteStore>> Open(const std::string& path);
   ~SqliteStore() override;
 
