@@ -3,6 +3,8 @@
 #include <grpcpp/alarm.h>
 
 #include <cmath>
+#include <map>
+#include <memory>
 #include <optional>
 #include <set>
 #include <string>
@@ -28,6 +30,48 @@ class Watcher {
   virtual void Poke() = 0;
   // Ends the stream with `status` (server shutdown).
   virtual void Stop(const grpc::Status& status) = 0;
+};
+
+// The lookups of the WatchTransform streams at the newest revision, one per distinct request:
+// 100 streams watching the same pair share one lookup and one event per commit.
+class SharedLookups {
+ public:
+  struct Entry {
+    absl::StatusOr<LookupResult> result;
+    v1::WatchTransformEvent event;  // what a stream sends for `result`
+  };
+  // The entry of `key` (a serialized LookupRequest) at `snapshot`, computed by the first
+  // caller for that revision.
+  std::shared_ptr<const Entry> Get(const Snapshot& snapshot, const std::string& key,
+                                   const LookupSpec& spec) {
+    {
+      absl::MutexLock lock(&mu_);
+      if (revision_ == snapshot.revision()) {
+        auto it = entries_.find(key);
+        if (it != entries_.end()) return it->second;
+      }
+    }
+    auto entry = std::make_shared<Entry>();
+    entry->result = RunLookup(snapshot, spec);
+    if (entry->result.ok()) {
+      ToProto(*entry->result, entry->event.mutable_value());
+    } else {
+      *entry->event.mutable_error() = DetailOf(entry->result.status());
+      entry->event.mutable_error()->set_revision(snapshot.revision());
+    }
+    absl::MutexLock lock(&mu_);
+    if (snapshot.revision() > revision_) {
+      revision_ = snapshot.revision();
+      entries_.clear();
+    }
+    if (snapshot.revision() == revision_) entries_.emplace(key, entry);
+    return entry;
+  }
+
+ private:
+  absl::Mutex mu_;
+  int64_t revision_ ABSL_GUARDED_BY(mu_) = -1;
+  std::map<std::string, std::shared_ptr<const Entry>> entries_ ABSL_GUARDED_BY(mu_);
 };
 
 // The registry of live watch streams. Lock order: hub, then a watcher's own lock; a watcher
@@ -66,8 +110,10 @@ class WatchHub {
     absl::MutexLock lock(&mu_);
     return static_cast<int>(watchers_.size());
   }
+  SharedLookups* lookups() { return &lookups_; }
 
  private:
+  SharedLookups lookups_;
   absl::Mutex mu_;
   std::set<Watcher*> watchers_ ABSL_GUARDED_BY(mu_);
   bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
@@ -132,8 +178,8 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   // Called once from OnDone: false if a pending callback (a timer) will delete the reactor.
   virtual bool ReadyToDelete() { return true; }
 
-  void Write(const Event& event) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    event_ = event;
+  void Write(Event event) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    event_ = std::move(event);
     writing_ = true;
     this->StartWrite(&event_);
   }
@@ -300,6 +346,8 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
                    const v1::WatchTransformRequest& request)
       : StreamingWatcher(service, hub, Method::kWatchTransform),
         tree_(tree),
+        lookups_(hub->lookups()),
+        key_(request.lookup().SerializeAsString()),
         pair_(request.lookup().target_frame(), request.lookup().source_frame()) {
     RegisterOrFinish(Start(request));
   }
@@ -336,19 +384,13 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
     if (snapshot->revision() == seen_revision_) return;
     seen_revision_ = snapshot->revision();
     if (!pair_.Changed(*snapshot)) return;
-    v1::WatchTransformEvent event;
-    absl::StatusOr<LookupResult> result = RunLookup(*snapshot, spec_);
-    if (result.ok()) {
-      if (last_sent_ && !last_error_ &&
-          last_sent_->RotationAngleTo(result->X_TS) <= deadband_angle_ &&
-          last_sent_->TranslationDistanceTo(result->X_TS) <= deadband_distance_ &&
-          (deadband_angle_ > 0 || deadband_distance_ > 0)) {
-        return;  // inside the deadband: nothing to tell
-      }
-      ToProto(*result, event.mutable_value());
-    } else {
-      *event.mutable_error() = DetailOf(result.status());
-      event.mutable_error()->set_revision(snapshot->revision());
+    std::shared_ptr<const SharedLookups::Entry> entry = lookups_->Get(*snapshot, key_, spec_);
+    const absl::StatusOr<LookupResult>& result = entry->result;
+    if (result.ok() && last_sent_ && !last_error_ &&
+        last_sent_->RotationAngleTo(result->X_TS) <= deadband_angle_ &&
+        last_sent_->TranslationDistanceTo(result->X_TS) <= deadband_distance_ &&
+        (deadband_angle_ > 0 || deadband_distance_ > 0)) {
+      return;  // inside the deadband: nothing to tell
     }
     const absl::Time now = absl::Now();
     if (min_interval_ > absl::ZeroDuration() && now < last_write_time_ + min_interval_) {
@@ -376,7 +418,7 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
     } else {
       last_error_ = true;
     }
-    Write(event);
+    Write(entry->event);
   }
 
   bool ReadyToDelete() override {
@@ -387,6 +429,8 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
   }
 
   FrameTree* const tree_;
+  SharedLookups* const lookups_;
+  const std::string key_;  // the serialized lookup request: streams sharing it share lookups
   LookupSpec spec_;
   bool on_done_called_ ABSL_GUARDED_BY(mu_) = false;
   PairWatch pair_ ABSL_GUARDED_BY(mu_);

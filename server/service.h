@@ -113,7 +113,7 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
  private:
   grpc::ServerUnaryReactor* Finish(grpc::CallbackServerContext* context, Method method,
                                    const absl::Status& status);
-  // Answers a write submitted to the write path (from the committer thread, or inline).
+  // Answers a write submitted to the write path (from its responder thread, or inline).
   void FinishWrite(grpc::ServerUnaryReactor* reactor, Method method, const absl::Status& status);
   // The snapshot at `revision` (0: the newest).
   absl::StatusOr<std::shared_ptr<const Snapshot>> SnapshotFor(int64_t revision) const;

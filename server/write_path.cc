@@ -128,15 +128,18 @@ void WritePath::RunCommitter() {
         queue_.pop_front();
       }
     }
-    std::vector<Answer> answers = CommitGroup(jobs);
+    bool published = false;
+    std::vector<Answer> answers = CommitGroup(jobs, &published);
     absl::MutexLock lock(&answers_mu_);
     answers_.emplace_back(std::move(answers), static_cast<int64_t>(jobs.size()));
+    published_ = published_ || published;
   }
 }
 
 void WritePath::RunResponder() {
   while (true) {
     std::deque<std::pair<std::vector<Answer>, int64_t>> groups;
+    bool published = false;
     {
       absl::MutexLock lock(&answers_mu_);
       answers_mu_.Await(absl::Condition(
@@ -146,7 +149,12 @@ void WritePath::RunResponder() {
           this));
       if (answers_.empty()) return;  // the committer has stopped, and everything is answered
       groups.swap(answers_);
+      published = published_;
+      published_ = false;
     }
+    // Wakes the watchers once for every group published since the last wake-up (off the
+    // committer thread: a fan-out to many streams takes a while), then answers the writers.
+    if (published) on_published_();
     int64_t jobs = 0;
     for (auto& [answers, count] : groups) {
       for (Answer& a : answers) a.done(std::move(a.result));
@@ -157,7 +165,7 @@ void WritePath::RunResponder() {
   }
 }
 
-std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<Job>& jobs) {
+std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<Job>& jobs, bool* published) {
   std::vector<std::shared_ptr<const ChangeEvent>> events;
   std::vector<std::shared_ptr<const Snapshot>> revisions;
   std::vector<Job*> staged;
@@ -177,8 +185,8 @@ std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<Job>& jobs) {
   }
   absl::Status durable = events.empty() ? absl::OkStatus() : store_->Append(revisions);
   if (!events.empty() && durable.ok()) {
-    tree_->PublishStaged();
-    on_published_();
+    tree_->PublishStaged();  // the watchers are woken by the responder, before it answers
+    *published = true;
   } else if (!events.empty()) {
     tree_->DiscardStaged();
   }

@@ -30,7 +30,9 @@ class WritePath {
  public:
   using Done = std::function<void(absl::StatusOr<std::shared_ptr<const ChangeEvent>>)>;
 
-  // `on_published` runs after each group of revisions is published (wakes the watchers).
+  // `on_published` runs after revisions are published (wakes the watchers): inline with the
+  // memory store; with a durable store on the responder thread, once for the groups published
+  // since its last call, before their writers are answered.
   WritePath(FrameTree* tree, store::Store* store, int max_frames,
             std::function<void()> on_published);
   ~WritePath();  // drains the queue, then stops the committer
@@ -59,8 +61,9 @@ class WritePath {
   };
   void RunCommitter();
   void RunResponder();
-  // Commits a group; returns the answers of its jobs (those that have a callback).
-  std::vector<Answer> CommitGroup(std::vector<Job>& jobs);
+  // Commits a group; returns the answers of its jobs (those that have a callback) and sets
+  // `*published` if it published a revision.
+  std::vector<Answer> CommitGroup(std::vector<Job>& jobs, bool* published);
 
   FrameTree* const tree_;
   store::Store* const store_;
@@ -80,6 +83,8 @@ class WritePath {
   // Groups of answers, oldest first; the count is that of the jobs they stand for.
   std::deque<std::pair<std::vector<Answer>, int64_t>> answers_ ABSL_GUARDED_BY(answers_mu_);
   bool committer_done_ ABSL_GUARDED_BY(answers_mu_) = false;
+  // A group was published since the responder last woke the watchers.
+  bool published_ ABSL_GUARDED_BY(answers_mu_) = false;
   std::thread responder_;
 };
 
