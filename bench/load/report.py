@@ -202,14 +202,20 @@ def load_targets(t, load, durable_note):
     w = load.get("watch")
     if w:
         s, e = w["service"], w["echo"]
+        # The figure is commit-to-delivery: from the revision's commit time (in the
+        # PutFrames response, the server's clock) to each stream's receipt (the same host's
+        # clock). Send-to-receive (from the writer's send) is an upper bound, kept beside it.
+        if s.get("commit_to_delivery_p99_us") is not None:
+            judged, judged_on = s["commit_to_delivery_p99_us"], "commit_time-to-receive p99"
+        else:
+            judged, judged_on = s["p99_us"], "client send-to-receive p99 (no commit times)"
         t.add(area, f"WatchTransform, {s['streams']} streams: p99 commit-to-delivery <= 2 ms",
               f"send-to-receive p99 {fmt(s['p99_us'])} us (p50 {fmt(s['p50_us'])}); "
               f"commit_time-to-receive p99 {fmt(s.get('commit_to_delivery_p99_us'))} us; "
               f"delivered {s['delivered_fraction']:.3f} of {s['commits']} commits x {s['streams']}",
               f"echo fan-out p99 {fmt(e['p99_us'])} us (p50 {fmt(e['p50_us'])})",
-              s["p99_us"] / 1000.0, 2.0, "max",
-              f"judged on client send-to-receive (includes the write's own round trip), ms; "
-              f"{s['commits_per_s']:.0f} commits/s")
+              judged / 1000.0, 2.0, "max",
+              f"judged on {judged_on}, ms; {s['commits_per_s']:.0f} commits/s")
     p = load.get("put")
     if p:
         s, e = p["service"], p["echo"]
