@@ -189,9 +189,11 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
                     "(open it once on writable storage)");
     }
     rc = sqlite3_open_v2(absl::StrCat("file:", path, "?immutable=1").c_str(), &db,
-                         SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr);
+                         SQLITE_OPEN_READONLY | SQLITE_OPEN_URI | SQLITE_OPEN_NOMUTEX, nullptr);
   } else {
-    rc = sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr);
+    // One thread at a time uses the connection (Load before the committer starts, then only
+    // the committer): no per-call mutex (SQLite's multi-thread mode).
+    rc = sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr);
   }
   if (rc != SQLITE_OK) {
     std::string message = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
