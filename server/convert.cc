@@ -166,32 +166,37 @@ absl::StatusOr<Quaternion> RotationFromProto(const v1::Quaternion& q, absl::stri
 absl::StatusOr<RigidTransform> FromProto(const v1::TransformInput& in, absl::string_view field) {
   switch (in.form_case()) {
     case v1::TransformInput::kRotationTranslation: {
-      const std::string base = absl::StrCat(field, ".rotation_translation");
-      if (!in.rotation_translation().has_rotation()) {
-        return InvalidField(absl::StrCat(base, ".rotation"), "",
-                            "unset; the identity rotation is w=1, x=y=z=0");
+      // Field names are built only for an error (a batch converts thousands of valid poses):
+      // a failed check is repeated with its field's name.
+      auto base = [field](absl::string_view leaf) {
+        return absl::StrCat(field, ".rotation_translation", leaf);
+      };
+      const v1::RotationTranslation& rt = in.rotation_translation();
+      if (!rt.has_rotation()) {
+        return InvalidField(base(".rotation"), "", "unset; the identity rotation is w=1, x=y=z=0");
       }
-      FRAMETREE_ASSIGN_OR_RETURN(
-          Quaternion r,
-          RotationFromProto(in.rotation_translation().rotation(), absl::StrCat(base, ".rotation")));
-      FRAMETREE_ASSIGN_OR_RETURN(Vector3 t, FromProto(in.rotation_translation().translation(),
-                                                      absl::StrCat(base, ".translation")));
-      return RigidTransform::FromUnitRotationTranslation(r, t);
+      absl::StatusOr<Quaternion> r = RotationFromProto(rt.rotation(), "");
+      if (!r.ok()) return RotationFromProto(rt.rotation(), base(".rotation")).status();
+      absl::StatusOr<Vector3> t = FromProto(rt.translation(), "");
+      if (!t.ok()) return FromProto(rt.translation(), base(".translation")).status();
+      return RigidTransform::FromUnitRotationTranslation(*r, *t);
     }
     case v1::TransformInput::kDualQuaternion: {
-      const std::string base = absl::StrCat(field, ".dual_quaternion");
+      auto base = [field](absl::string_view leaf = "") {
+        return absl::StrCat(field, ".dual_quaternion", leaf);
+      };
       const v1::Quaternion& r = in.dual_quaternion().real();
       const v1::Quaternion& d = in.dual_quaternion().dual();
       if (!AllFinite({r.w(), r.x(), r.y(), r.z(), d.w(), d.x(), d.y(), d.z()})) {
-        return InvalidField(base, "", "has a NaN or infinite component");
+        return InvalidField(base(), "", "has a NaN or infinite component");
       }
       if (r.w() == 0 && r.x() == 0 && r.y() == 0 && r.z() == 0) {
-        return InvalidField(absl::StrCat(base, ".real"), "",
+        return InvalidField(base(".real"), "",
                             "is all zeros (unset); the identity is real w=1, dual 0");
       }
       absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(DualQuaternion(
           Quaternion(r.w(), r.x(), r.y(), r.z()), Quaternion(d.w(), d.x(), d.y(), d.z())));
-      if (!X.ok()) return InvalidField(base, "", X.status().message());
+      if (!X.ok()) return InvalidField(base(), "", X.status().message());
       return X;
     }
     case v1::TransformInput::FORM_NOT_SET:
@@ -226,13 +231,19 @@ void ToProto(const RigidTransform& X, v1::Transform* out) {
 
 namespace {
 
-absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, const std::string& field) {
+// `op_field` names the operation ("operations[3]"); the upsert's field names are built from it
+// only for an error.
+absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, absl::string_view op_field) {
+  auto F = [op_field](absl::string_view leaf = "") {
+    return absl::StrCat(op_field, ".upsert", leaf);
+  };
   PutFrame out;
   out.name = in.name();
-  FRAMETREE_RETURN_IF_ERROR(CheckName(in.name(), absl::StrCat(field, ".name")));
-  if (!in.parent().empty()) {
-    FRAMETREE_RETURN_IF_ERROR(
-        InFrame(CheckName(in.parent(), absl::StrCat(field, ".parent")), in.name()));
+  if (!ValidateFrameName(in.name(), "").ok()) {
+    FRAMETREE_RETURN_IF_ERROR(CheckName(in.name(), F(".name")));
+  }
+  if (!in.parent().empty() && !ValidateFrameName(in.parent(), "").ok()) {
+    FRAMETREE_RETURN_IF_ERROR(InFrame(CheckName(in.parent(), F(".parent")), in.name()));
   }
   out.parent = in.parent();
   const bool has_pose = in.has_pose();
@@ -250,75 +261,75 @@ absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, const std::s
         break;
       }
       if (has_pose == has_samples) {
-        return InvalidField(absl::StrCat(field, ".kind"), in.name(),
+        return InvalidField(F(".kind"), in.name(),
                             "unspecified: set kind, or give either pose (static) or samples "
                             "(dynamic)");
       }
       out.kind = has_pose ? FrameKind::kStatic : FrameKind::kDynamic;
       break;
     default:
-      return InvalidField(absl::StrCat(field, ".kind"), in.name(),
+      return InvalidField(F(".kind"), in.name(),
                           absl::StrCat("unknown FrameKind value ", static_cast<int>(in.kind())));
   }
   if (out.kind == FrameKind::kStatic) {
     if (has_samples) {
-      return InvalidField(absl::StrCat(field, ".samples"), in.name(),
-                          "a static frame takes `pose`, not samples");
+      return InvalidField(F(".samples"), in.name(), "a static frame takes `pose`, not samples");
     }
     if (!has_pose && !in.parent().empty()) {
-      return InvalidField(absl::StrCat(field, ".pose"), in.name(),
-                          "a static frame needs its pose X_parent_frame");
+      return InvalidField(F(".pose"), in.name(), "a static frame needs its pose X_parent_frame");
     }
     if (in.has_time_to_live() || in.has_history_window() || in.max_samples() != 0) {
-      return InvalidField(field, in.name(),
+      return InvalidField(F(), in.name(),
                           "time_to_live, history_window and max_samples apply to dynamic frames");
     }
     if (!has_pose) {  // a root: its pose means nothing, the identity is stored
       out.poses.push_back(PoseInput{std::nullopt, RigidTransform::Identity()});
       return out;
     }
-    absl::StatusOr<RigidTransform> X_PC = FromProto(in.pose(), absl::StrCat(field, ".pose"));
+    absl::StatusOr<RigidTransform> X_PC = FromProto(in.pose(), "");
+    if (!X_PC.ok()) X_PC = FromProto(in.pose(), F(".pose"));
     if (!X_PC.ok()) return InFrame(X_PC.status(), in.name());
     out.poses.push_back(PoseInput{std::nullopt, *X_PC});
     return out;
   }
   if (has_pose) {
-    return InvalidField(absl::StrCat(field, ".pose"), in.name(),
+    return InvalidField(F(".pose"), in.name(),
                         "a dynamic frame takes stamped `samples`, not `pose`");
   }
   out.poses.reserve(in.samples_size());
   for (int i = 0; i < in.samples_size(); ++i) {
-    const std::string sample_field = absl::StrCat(field, ".samples[", i, "]");
+    auto sample_field = [&F, i](absl::string_view leaf) {
+      return absl::StrCat(F(".samples["), i, "]", leaf);
+    };
     const v1::Sample& sample = in.samples(i);
     PoseInput pose;
     if (sample.has_stamp()) {
-      absl::StatusOr<TimeNs> stamp =
-          FromProto(sample.stamp(), absl::StrCat(sample_field, ".stamp"));
+      absl::StatusOr<TimeNs> stamp = FromProto(sample.stamp(), "");
+      if (!stamp.ok()) stamp = FromProto(sample.stamp(), sample_field(".stamp"));
       if (!stamp.ok()) return InFrame(stamp.status(), in.name());
       pose.stamp_ns = *stamp;
     }
-    absl::StatusOr<RigidTransform> X_PC =
-        FromProto(sample.pose(), absl::StrCat(sample_field, ".pose"));
+    absl::StatusOr<RigidTransform> X_PC = FromProto(sample.pose(), "");
+    if (!X_PC.ok()) X_PC = FromProto(sample.pose(), sample_field(".pose"));
     if (!X_PC.ok()) return InFrame(X_PC.status(), in.name());
     pose.X_PC = *X_PC;
     out.poses.push_back(pose);
   }
   if (in.has_time_to_live()) {
-    absl::StatusOr<TimeNs> ttl = FromProto(in.time_to_live(), absl::StrCat(field, ".time_to_live"));
+    absl::StatusOr<TimeNs> ttl = FromProto(in.time_to_live(), F(".time_to_live"));
     if (!ttl.ok()) return InFrame(ttl.status(), in.name());
     out.ttl_ns = *ttl;
   }
   if (in.max_samples() < 0) {
-    return InvalidField(absl::StrCat(field, ".max_samples"), in.name(), "must not be negative");
+    return InvalidField(F(".max_samples"), in.name(), "must not be negative");
   }
   if (in.has_history_window() || in.max_samples() > 0) {
     HistoryLimits limits;  // the unset one of the two takes the tree's default
     if (in.has_history_window()) {
-      absl::StatusOr<TimeNs> window =
-          FromProto(in.history_window(), absl::StrCat(field, ".history_window"));
+      absl::StatusOr<TimeNs> window = FromProto(in.history_window(), F(".history_window"));
       if (!window.ok()) return InFrame(window.status(), in.name());
       if (*window <= 0) {
-        return InvalidField(absl::StrCat(field, ".history_window"), in.name(), "must be > 0");
+        return InvalidField(F(".history_window"), in.name(), "must be > 0");
       }
       limits.window_ns = *window;
     }
@@ -400,10 +411,13 @@ absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
   FRAMETREE_ASSIGN_OR_RETURN(WriteBatch batch, BatchHeader(request));
   // A frame may be upserted or deleted once per batch (two would be ambiguous); moves compose
   // in order, on the value left by the operations before them.
-  std::set<std::string, std::less<>> written;
-  auto once = [&written](const std::string& name, const std::string& field) -> absl::Status {
+  // Views of the request's names; the field name is built only for an error.
+  std::set<absl::string_view> written;
+  auto once = [&written](absl::string_view name, const std::string& op_field,
+                         absl::string_view leaf) -> absl::Status {
     if (!written.insert(name).second) {
-      return InvalidField(field, name, "the same frame is upserted or deleted twice in one batch");
+      return InvalidField(absl::StrCat(op_field, leaf), name,
+                          "the same frame is upserted or deleted twice in one batch");
     }
     return absl::OkStatus();
   };
@@ -417,9 +431,8 @@ absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
           return TooMany(absl::StrCat(field, ".upsert.samples"), op.upsert().samples_size(),
                          limits.max_samples_per_frame_op);
         }
-        FRAMETREE_ASSIGN_OR_RETURN(PutFrame put,
-                                   UpsertFromProto(op.upsert(), absl::StrCat(field, ".upsert")));
-        FRAMETREE_RETURN_IF_ERROR(once(put.name, absl::StrCat(field, ".upsert.name")));
+        FRAMETREE_ASSIGN_OR_RETURN(PutFrame put, UpsertFromProto(op.upsert(), field));
+        FRAMETREE_RETURN_IF_ERROR(once(op.upsert().name(), field, ".upsert.name"));
         batch.ops.push_back(std::move(put));
         break;
       }
@@ -432,7 +445,7 @@ absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
       case v1::FrameOperation::kDelete: {
         const std::string name_field = absl::StrCat(field, ".delete.name");
         FRAMETREE_RETURN_IF_ERROR(CheckName(op.delete_().name(), name_field));
-        FRAMETREE_RETURN_IF_ERROR(once(op.delete_().name(), name_field));
+        FRAMETREE_RETURN_IF_ERROR(once(op.delete_().name(), field, ".delete.name"));
         batch.ops.push_back(DeleteFrame{op.delete_().name(), op.delete_().recursive()});
         break;
       }
