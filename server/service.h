@@ -23,6 +23,7 @@
 #include "absl/time/time.h"
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.grpc.pb.h"
+#include "server/arena_allocator.h"
 #include "server/auth.h"
 #include "server/convert.h"
 #include "server/write_path.h"
@@ -125,7 +126,7 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
  private:
   grpc::ServerUnaryReactor* Finish(grpc::CallbackServerContext* context, Method method,
                                    const absl::Status& status);
-  // Answers a write submitted to the write path (from the committer thread, or inline).
+  // Answers a write submitted to the write path (from its responder thread, or inline).
   void FinishWrite(grpc::ServerUnaryReactor* reactor, Method method, const absl::Status& status);
   // The snapshot at `revision` (0: the newest).
   absl::StatusOr<std::shared_ptr<const Snapshot>> SnapshotFor(int64_t revision) const;
@@ -146,6 +147,10 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
   std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> errors_{};
   absl::Notification stop_sweeper_;
   std::thread sweeper_;
+  // LookupBatch's request and response live on one arena per call: 1 MiB first blocks
+  // (a batch of 1,000 lookups needs about 0.6 MiB), up to 8 kept for reuse.
+  ArenaMessageAllocator<v1::LookupBatchRequest, v1::LookupBatchResponse> batch_allocator_{1 << 20,
+                                                                                          8};
 };
 
 }  // namespace frametree::server
