@@ -44,3 +44,12 @@ frametree_target_options(frametree_proto)
 # The .proto files, for the Python interop tests (grpc_tools.protoc at test time).
 set(FRAMETREE_PROTO_IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} ${FRAMETREE_GRPC_PROTO_DIR}
   CACHE INTERNAL "import path of frametree's protos")
+
+# etcd v3.4's API subset (proto/etcd/, packages etcdserverpb and mvccpb), for the etcd store.
+set(_generated)
+frametree_proto_generate(${CMAKE_CURRENT_SOURCE_DIR} etcd/kv.proto etcd/rpc.proto)
+add_library(frametree_etcd_proto STATIC ${_generated})
+add_library(frametree::etcd_proto ALIAS frametree_etcd_proto)
+target_link_libraries(frametree_etcd_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+target_include_directories(frametree_etcd_proto PUBLIC ${_out})
+frametree_target_options(frametree_etcd_proto)

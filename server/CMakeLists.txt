@@ -12,7 +12,7 @@ add_library(frametree_server_lib STATIC
 add_library(frametree::server ALIAS frametree_server_lib)
 target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_server_lib PUBLIC
-  frametree::core frametree::store frametree::proto
+  frametree::core frametree::store frametree::store_etcd frametree::proto
   gRPC::grpc++ gRPC::grpc++_reflection
   absl::status absl::statusor absl::strings absl::time absl::synchronization)
 frametree_target_options(frametree_server_lib)

@@ -11,6 +11,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "server/log.h"
+#include "store/etcd_store.h"
 
 namespace frametree::server {
 
@@ -46,7 +47,7 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
 
-  absl::StatusOr<std::unique_ptr<store::Store>> store = store::OpenStore(options.store);
+  absl::StatusOr<std::unique_ptr<store::Store>> store = store::OpenAnyStore(options.store);
   if (!store.ok()) return store.status();
   absl::StatusOr<std::unique_ptr<FrameTreeService>> service =
       FrameTreeService::Create(options.tree, options.service, *std::move(store));
@@ -74,13 +75,32 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
                                                "' (address in use, not local, or not permitted)"));
   }
   if (absl::StartsWith(options.listen_address, "unix:")) server->port_ = 0;
-  server->server_->GetHealthCheckService()->SetServingStatus(true);
+  auto* replicated = dynamic_cast<const store::ReplicatedStore*>(&server->service_->store());
+  if (replicated == nullptr) {
+    server->server_->GetHealthCheckService()->SetServingStatus(true);
+    return server;
+  }
+  // A replica serves (health SERVING) only while it follows the change stream and has caught up.
+  server->server_->GetHealthCheckService()->SetServingStatus(false);
+  Server* s = server.get();
+  s->health_thread_ = std::thread([s, replicated] {
+    bool serving = false;
+    while (!s->stop_health_.WaitForNotificationWithTimeout(absl::Milliseconds(50))) {
+      const bool now = replicated->caught_up();
+      if (now != serving) {
+        serving = now;
+        s->server_->GetHealthCheckService()->SetServingStatus(serving);
+      }
+    }
+  });
   return server;
 }
 
 void Server::Shutdown(absl::Duration grace) {
   if (shut_down_ || server_ == nullptr) return;
   shut_down_ = true;
+  stop_health_.Notify();
+  if (health_thread_.joinable()) health_thread_.join();
   server_->GetHealthCheckService()->SetServingStatus(false);
   service_->BeginShutdown(absl::Now() + std::min(grace, absl::Seconds(1)));
   server_->Shutdown(std::chrono::system_clock::now() +

@@ -7,8 +7,10 @@
 
 #include <memory>
 #include <string>
+#include <thread>
 
 #include "absl/status/statusor.h"
+#include "absl/synchronization/notification.h"
 #include "absl/time/time.h"
 #include "frametree/core/frame_tree.h"
 #include "server/service.h"
@@ -23,7 +25,8 @@ struct ServerOptions {
   // HTTP/2 keepalive pings on idle connections, so half-open peers of long watches go away.
   absl::Duration keepalive_time = absl::Seconds(30);
   absl::Duration keepalive_timeout = absl::Seconds(10);
-  // Where revisions are kept: "memory", or the path of the SQLite store file.
+  // Where revisions are kept: "memory", the path of the SQLite store file, or
+  // "etcd://HOST:PORT,.../PREFIX" (a replica of a tree kept in etcd, see store/etcd_store.h).
   std::string store = "memory";
   // The frame tree (history limits, retained revisions, clock) and the service's limits.
   FrameTreeOptions tree;
@@ -59,6 +62,8 @@ class Server {
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
   bool shut_down_ = false;
+  absl::Notification stop_health_;  // replicated store: ends health_thread_
+  std::thread health_thread_;
 };
 
 }  // namespace frametree::server

@@ -43,7 +43,9 @@ ABSL_FLAG(int, max_watchers, 1000,
           "Most concurrent WatchTree + WatchTransform streams; more fail with RESOURCE_EXHAUSTED.");
 ABSL_FLAG(std::string, store, "frametree.db",
           "Where committed revisions are kept: PATH of the embedded SQLite store (created if "
-          "missing; every acknowledged write is on disk), or 'memory' (lost on exit).");
+          "missing; every acknowledged write is on disk), 'memory' (lost on exit), or "
+          "etcd://HOST:PORT[,HOST:PORT...]/PREFIX: a replica of a tree kept in an etcd v3 "
+          "cluster under PREFIX (see README, Replicas on etcd).");
 ABSL_FLAG(absl::Duration, keepalive_timeout, absl::Seconds(10),
           "A connection whose keepalive ping is not answered within this is closed.");
 

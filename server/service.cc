@@ -472,6 +472,10 @@ absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTreeService::SnapshotFor(
     int64_t revision) const {
   if (revision < 0) return InvalidField("at_revision", "", "must be >= 0 (0 = the newest)");
   if (revision == 0) return tree_->snapshot();
+  if (revision > tree_->revision() && dynamic_cast<const store::ReplicatedStore*>(store_.get())) {
+    // A replica: a revision another replica committed may still be on its way here.
+    tree_->AwaitRevisionAfter(revision - 1, absl::Now() + options_.replica_read_wait);
+  }
   absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = tree_->SnapshotAt(revision);
   if (!snapshot.ok()) {
     v1::ErrorDetail detail;

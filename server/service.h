@@ -37,6 +37,9 @@ struct ServiceOptions {
   int max_watchers = 1'000;
   // How often frames whose time-to-live ran out are deleted (0: never, for tests).
   absl::Duration ttl_sweep_interval = absl::Milliseconds(100);
+  // Replicated store: how long a read naming an at_revision this replica has not applied yet
+  // waits for it (then OUT_OF_RANGE).
+  absl::Duration replica_read_wait = absl::Seconds(2);
 };
 
 // The RPC methods, for per-method statistics.

@@ -21,6 +21,12 @@ constexpr size_t kMaxGroup = 1024;
 WritePath::WritePath(FrameTree* tree, store::Store* store, int max_frames,
                      std::function<void()> on_published)
     : tree_(tree), store_(store), max_frames_(max_frames), on_published_(std::move(on_published)) {
+  // A replicated store commits remotely and feeds the tree from its change stream itself.
+  replicated_ = dynamic_cast<store::ReplicatedStore*>(store_);
+  if (replicated_ != nullptr) {
+    replicated_->Start(tree_, max_frames_, on_published_).IgnoreError();
+    return;
+  }
   if (store_->durable()) committer_ = std::thread([this] { RunCommitter(); });
 }
 
@@ -29,6 +35,7 @@ WritePath::~WritePath() {
     absl::MutexLock lock(&mu_);
     stopping_ = true;
   }
+  if (replicated_ != nullptr) replicated_->Stop();
   if (committer_.joinable()) committer_.join();
 }
 
@@ -55,6 +62,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> WritePath::Stage(Job& job) {
 }
 
 void WritePath::Submit(WriteBatch batch, Done done) {
+  if (replicated_ != nullptr) return replicated_->Submit(std::move(batch), std::move(done));
   Job job{false, 0, std::move(batch), std::move(done)};
   if (!store_->durable()) {
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
@@ -73,6 +81,7 @@ void WritePath::Submit(WriteBatch batch, Done done) {
 }
 
 void WritePath::SubmitExpiry(TimeNs now_ns) {
+  if (replicated_ != nullptr) return replicated_->SubmitExpiry(now_ns);
   if (!store_->durable()) {
     bool published = false;
     {
@@ -92,6 +101,7 @@ void WritePath::SubmitExpiry(TimeNs now_ns) {
 }
 
 void WritePath::Flush() {
+  if (replicated_ != nullptr) return replicated_->Flush();
   if (!store_->durable()) return;
   absl::MutexLock lock(&mu_);
   struct Arg {

@@ -55,6 +55,7 @@ class WritePath {
 
   FrameTree* const tree_;
   store::Store* const store_;
+  store::ReplicatedStore* replicated_ = nullptr;  // set when store_ is one (etcd)
   const int max_frames_;
   const std::function<void()> on_published_;
 

@@ -8,3 +8,12 @@ target_include_directories(frametree_store PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_store PUBLIC frametree::core SQLite::SQLite3 absl::status
   absl::statusor absl::strings absl::span)
 frametree_target_options(frametree_store)
+
+# The replicated store on etcd v3 (etcd_store.h): core + etcd's API subset + gRPC. The server
+# links it; frametree::store itself stays free of gRPC and protobuf.
+add_library(frametree_store_etcd STATIC etcd_store.cc)
+add_library(frametree::store_etcd ALIAS frametree_store_etcd)
+target_include_directories(frametree_store_etcd PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(frametree_store_etcd PUBLIC frametree::store frametree::etcd_proto
+  absl::status absl::statusor absl::strings absl::synchronization absl::time)
+frametree_target_options(frametree_store_etcd)

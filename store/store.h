@@ -3,12 +3,13 @@
 // only once Append() returned OK, so an acknowledged write is durable and a failed one leaves
 // the tree equal to what is stored.
 //
-// A replicated backend (etcd is the planned one) implements the same interface; its own
-// change stream would feed the server through FrameTree::Replay.
+// A replicated backend (etcd, ReplicatedStore below) commits remotely instead, and its own
+// change stream feeds the tree through FrameTree::Replay.
 #ifndef FRAMETREE_STORE_STORE_H_
 #define FRAMETREE_STORE_STORE_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -54,7 +55,35 @@ class MemoryStore final : public Store {
   std::string Describe() const override { return "memory"; }
 };
 
-// "memory" -> MemoryStore; anything else is a SQLite file path (see sqlite_store.h).
+// A replicated store (etcd, see etcd_store.h): a write commits remotely, and the tree is fed
+// only by the store's own change stream, every replica's writes alike. The server builds the
+// tree from Load(), then hands it to Start(); Append is not used.
+class ReplicatedStore : public Store {
+ public:
+  using Done = std::function<void(absl::StatusOr<std::shared_ptr<const ChangeEvent>>)>;
+  absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>>) override {
+    return absl::FailedPreconditionError("a replicated store commits through Submit");
+  }
+  bool durable() const override { return true; }
+  // Follows the change stream from where Load() left off, applying each revision to `tree`
+  // (the tree Load()'s state was restored into); `on_applied` runs after each one.
+  virtual absl::Status Start(FrameTree* tree, int max_frames, std::function<void()> on_applied) = 0;
+  // Commits `batch` remotely; `done` gets its event once this replica's tree has applied it
+  // (read-your-writes), or the error (nothing applied). Never blocks the caller.
+  virtual void Submit(WriteBatch batch, Done done) = 0;
+  // Deletes the frames whose time-to-live ran out (whichever replica gets there first).
+  virtual void SubmitExpiry(TimeNs now_ns) = 0;
+  // Blocks until everything submitted so far is answered.
+  virtual void Flush() = 0;
+  // Ends the change stream and the committer (answers what is queued with UNAVAILABLE).
+  virtual void Stop() = 0;
+  // True while the replica follows the stream and has applied everything committed before it
+  // (re)connected; health is NOT_SERVING otherwise.
+  virtual bool caught_up() const = 0;
+};
+
+// "memory" -> MemoryStore; anything else is a SQLite file path (see sqlite_store.h). The etcd
+// store ("etcd://...") lives in its own library: store::OpenAnyStore in etcd_store.h.
 absl::StatusOr<std::unique_ptr<Store>> OpenStore(const std::string& spec);
 
 }  // namespace frametree::store

@@ -1180,7 +1180,20 @@ absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTree::SnapshotAt(int64_t re
         absl::StrCat("revision ", revision, " was compacted: only revisions ", oldest, " to ",
                      current, " are retained (the last ", options_.retained_revisions, ")"));
   }
-  return retained_[static_cast<std::size_t>(revision - oldest)];
+  return retained_[RetainedIndexLocked(revision)];
+}
+
+std::size_t FrameTree::RetainedIndexLocked(int64_t revision) const {
+  // Revisions are consecutive unless events were replayed at larger revisions (a replicated
+  // store's numbering): then the snapshot in effect at `revision` is the last one <= it.
+  const int64_t oldest = retained_.front()->revision();
+  if (retained_.back()->revision() - oldest + 1 == static_cast<int64_t>(retained_.size())) {
+    return static_cast<std::size_t>(revision - oldest);
+  }
+  auto it = std::upper_bound(
+      retained_.begin(), retained_.end(), revision,
+      [](int64_t r, const std::shared_ptr<const Snapshot>& s) { return r < s->revision(); });
+  return static_cast<std::size_t>(it - retained_.begin()) - 1;
 }
 
 absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> FrameTree::ChangesSince(
@@ -1208,8 +1221,10 @@ absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> FrameTree::Chang
                                               options_.retained_revisions, ")"));
   }
   std::vector<std::shared_ptr<const ChangeEvent>> out;
-  for (int64_t r = after_revision + 1; r <= current; ++r) {
-    out.push_back(retained_[static_cast<std::size_t>(r - oldest)]->event());
+  if (after_revision == current) return out;
+  for (std::size_t i = after_revision < oldest ? 0 : RetainedIndexLocked(after_revision) + 1;
+       i < retained_.size(); ++i) {
+    if (retained_[i]->event() != nullptr) out.push_back(retained_[i]->event());
   }
   return out;
 }
@@ -1346,14 +1361,15 @@ void FrameTree::DiscardStaged() {
   free_ids_before_staging_.clear();
 }
 
-absl::Status FrameTree::Replay(const ChangeEvent& recorded) {
+absl::Status FrameTree::Replay(const ChangeEvent& recorded, bool allow_gap) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
   if (!staged_.empty()) {
     return absl::FailedPreconditionError(
         "Replay: revisions are staged; publish or discard them first");
   }
   std::shared_ptr<const Snapshot> base = snapshot();
-  if (recorded.revision != base->revision() + 1) {
+  if (recorded.revision <= base->revision() ||
+      (!allow_gap && recorded.revision != base->revision() + 1)) {
     return absl::FailedPreconditionError(absl::StrCat("cannot replay revision ", recorded.revision,
                                                       ": the tree is at ", base->revision()));
   }
@@ -1416,6 +1432,26 @@ absl::StatusOr<std::unique_ptr<FrameTree>> FrameTree::Restore(
     tree->published_revision_.store(revision, std::memory_order_release);
   }
   return tree;
+}
+
+absl::Status FrameTree::Reset(int64_t revision, TimeNs commit_time_ns,
+                              const std::vector<FrameRecord>& frames) {
+  FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<FrameTree> fresh,
+                             Restore(options_, revision, commit_time_ns, frames));
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  if (!staged_.empty()) {
+    return absl::FailedPreconditionError(
+        "Reset: revisions are staged; publish or discard them first");
+  }
+  free_ids_ = std::move(fresh->free_ids_);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    current_ = fresh->current_;
+    retained_ = std::move(fresh->retained_);
+    published_revision_.store(revision, std::memory_order_release);
+  }
+  published_.notify_all();
+  return absl::OkStatus();
 }
 
 // ---------------------------------------------------------------------------------------------

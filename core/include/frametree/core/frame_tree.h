@@ -158,9 +158,18 @@ class FrameTree {
   std::shared_ptr<const Snapshot> staged_snapshot() const;
   void PublishStaged();
   void DiscardStaged();
-  // Re-applies a persisted event (precondition for success: event.revision == revision() + 1)
-  // with its recorded commit time, ignoring expected_revision. FAILED_PRECONDITION on a gap.
-  absl::Status Replay(const ChangeEvent& event);
+  // Re-applies a persisted event (precondition for success: event.revision == revision() + 1,
+  // or any event.revision > revision() with `allow_gap`) with its recorded commit time,
+  // ignoring expected_revision. FAILED_PRECONDITION on a gap (without allow_gap) or an old
+  // revision. Gaps come from a replicated store whose revisions are not consecutive (etcd's):
+  // SnapshotAt(r) then answers the last snapshot at or before r, and ChangesSince skips the
+  // numbers no event has.
+  absl::Status Replay(const ChangeEvent& event, bool allow_gap = false);
+  // Replaces the whole tree in place by Restore's result (a replica reloading its store):
+  // older revisions are no longer readable; watchers behind `revision` get OUT_OF_RANGE from
+  // ChangesSince. FAILED_PRECONDITION while revisions are staged.
+  absl::Status Reset(int64_t revision, TimeNs commit_time_ns,
+                     const std::vector<FrameRecord>& frames);
   // A tree whose current revision is `revision`, holding `frames` (any order; parents are
   // resolved by name). Older revisions are not readable. INVALID_ARGUMENT / NOT_FOUND /
   // FAILED_PRECONDITION for inconsistent records.
@@ -192,6 +201,9 @@ class FrameTree {
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
   void PublishStagedLocked();
   std::shared_ptr<const Snapshot> StagedBaseLocked() const;
+  // Requires mu_: the index in retained_ of the snapshot in effect at `revision` (which must be
+  // within the retained range).
+  std::size_t RetainedIndexLocked(int64_t revision) const;
 
   // std::mutex rather than absl::Mutex: ThreadSanitizer understands it with an uninstrumented
   // system Abseil.

@@ -1,0 +1,989 @@
+#include "store/etcd_store.h"
+
+#include <grpcpp/grpcpp.h>
+
+#include <atomic>
+#include <cstring>
+#include <deque>
+#include <map>
+#include <random>
+#include <set>
+#include <thread>
+#include <utility>
+#include <variant>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
+#include "etcd/rpc.grpc.pb.h"
+#include "frametree/core/status_macros.h"
+
+namespace frametree::store {
+namespace {
+
+// ---- byte encoding ----------------------------------------------------------------------------
+
+constexpr uint8_t kFormatVersion = 1;
+
+class Writer {
+ public:
+  void U8(uint8_t v) { out_.push_back(static_cast<char>(v)); }
+  void I64(int64_t v) {
+    char b[8];
+    std::memcpy(b, &v, 8);
+    out_.append(b, 8);
+  }
+  void F64(double v) {
+    char b[8];
+    std::memcpy(b, &v, 8);
+    out_.append(b, 8);
+  }
+  void Str(const std::string& s) {
+    I64(static_cast<int64_t>(s.size()));
+    out_.append(s);
+  }
+  void OptI64(const std::optional<int64_t>& v) {
+    U8(v.has_value() ? 1 : 0);
+    if (v) I64(*v);
+  }
+  void X(const RigidTransform& X) {
+    const DualQuaternion& q = X.dual_quaternion();
+    for (double d : {q.real().w(), q.real().x(), q.real().y(), q.real().z(), q.dual().w(),
+                     q.dual().x(), q.dual().y(), q.dual().z()}) {
+      F64(d);
+    }
+  }
+  std::string Take() { return std::move(out_); }
+
+ private:
+  std::string out_;
+};
+
+class Reader {
+ public:
+  explicit Reader(const std::string& in) : in_(in) {}
+  bool ok() const { return ok_; }
+  bool done() const { return pos_ == in_.size(); }
+  uint8_t U8() {
+    if (!Need(1)) return 0;
+    return static_cast<uint8_t>(in_[pos_++]);
+  }
+  int64_t I64() {
+    if (!Need(8)) return 0;
+    int64_t v;
+    std::memcpy(&v, in_.data() + pos_, 8);
+    pos_ += 8;
+    return v;
+  }
+  double F64() {
+    if (!Need(8)) return 0;
+    double v;
+    std::memcpy(&v, in_.data() + pos_, 8);
+    pos_ += 8;
+    return v;
+  }
+  std::string Str() {
+    const int64_t n = I64();
+    if (n < 0 || !Need(static_cast<size_t>(n))) {
+      ok_ = false;
+      return "";
+    }
+    std::string s = in_.substr(pos_, static_cast<size_t>(n));
+    pos_ += static_cast<size_t>(n);
+    return s;
+  }
+  std::optional<int64_t> OptI64() {
+    if (U8() == 0) return std::nullopt;
+    return I64();
+  }
+  RigidTransform X() {
+    double d[8];
+    for (double& v : d) v = F64();
+    absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
+        DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
+    if (!X.ok()) {
+      ok_ = false;
+      return RigidTransform::Identity();
+    }
+    return *X;
+  }
+
+ private:
+  bool Need(size_t n) {
+    if (!ok_ || in_.size() - pos_ < n) {
+      ok_ = false;
+      return false;
+    }
+    return true;
+  }
+  const std::string& in_;
+  size_t pos_ = 0;
+  bool ok_ = true;
+};
+
+void WriteOp(Writer& w, const FrameOp& op) {
+  if (const auto* put = std::get_if<PutFrame>(&op)) {
+    w.U8(0);
+    w.Str(put->name);
+    w.Str(put->parent);
+    w.U8(static_cast<uint8_t>(put->kind));
+    w.I64(static_cast<int64_t>(put->poses.size()));
+    for (const PoseInput& p : put->poses) {
+      w.OptI64(p.stamp_ns);
+      w.X(p.X_PC);
+    }
+    w.OptI64(put->ttl_ns);
+    w.U8(put->history.has_value() ? 1 : 0);
+    if (put->history) {
+      w.I64(put->history->window_ns);
+      w.I64(put->history->max_samples);
+    }
+  } else if (const auto* move = std::get_if<MoveFrame>(&op)) {
+    w.U8(1);
+    w.Str(move->name);
+    w.X(move->delta);
+    w.U8(static_cast<uint8_t>(move->side));
+    w.OptI64(move->stamp_ns);
+  } else {
+    const auto& del = std::get<DeleteFrame>(op);
+    w.U8(2);
+    w.Str(del.name);
+    w.U8(del.recursive ? 1 : 0);
+  }
+}
+
+bool ReadOp(Reader& r, FrameOp* op) {
+  switch (r.U8()) {
+    case 0: {
+      PutFrame put;
+      put.name = r.Str();
+      put.parent = r.Str();
+      put.kind = r.U8() == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
+      const int64_t n = r.I64();
+      if (n < 0 || n > (int64_t{1} << 28)) return false;
+      for (int64_t i = 0; i < n && r.ok(); ++i) {
+        PoseInput p;
+        p.stamp_ns = r.OptI64();
+        p.X_PC = r.X();
+        put.poses.push_back(p);
+      }
+      put.ttl_ns = r.OptI64();
+      if (r.U8() != 0) {
+        HistoryLimits h;
+        h.window_ns = r.I64();
+        h.max_samples = static_cast<int32_t>(r.I64());
+        put.history = h;
+      }
+      *op = std::move(put);
+      return r.ok();
+    }
+    case 1: {
+      MoveFrame move;
+      move.name = r.Str();
+      move.delta = r.X();
+      move.side = r.U8() == 0 ? MoveFrame::Side::kInParent : MoveFrame::Side::kInFrame;
+      move.stamp_ns = r.OptI64();
+      *op = std::move(move);
+      return r.ok();
+    }
+    case 2: {
+      DeleteFrame del;
+      del.name = r.Str();
+      del.recursive = r.U8() != 0;
+      *op = std::move(del);
+      return r.ok();
+    }
+    default:
+      return false;
+  }
+}
+
+// ---- etcd keys --------------------------------------------------------------------------------
+
+// The end of the range of keys that start with `prefix` (etcd's prefix convention).
+std::string PrefixEnd(std::string prefix) {
+  while (!prefix.empty()) {
+    if (static_cast<unsigned char>(prefix.back()) < 0xff) {
+      prefix.back() = static_cast<char>(static_cast<unsigned char>(prefix.back()) + 1);
+      return prefix;
+    }
+    prefix.pop_back();
+  }
+  return std::string(1, '\0');
+}
+
+absl::Status FromGrpc(const grpc::Status& s, absl::string_view what) {
+  const auto code = static_cast<absl::StatusCode>(s.error_code());
+  return absl::Status(code == absl::StatusCode::kOk ? absl::StatusCode::kUnknown : code,
+                      absl::StrCat("etcd ", what, ": ", s.error_message()));
+}
+
+bool OutcomeUnknown(const grpc::Status& s) {
+  return s.error_code() == grpc::StatusCode::UNAVAILABLE ||
+         s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
+         s.error_code() == grpc::StatusCode::CANCELLED ||
+         s.error_code() == grpc::StatusCode::UNKNOWN ||
+         s.error_code() == grpc::StatusCode::INTERNAL;
+}
+
+// ---- the store --------------------------------------------------------------------------------
+
+class EtcdStore final : public ReplicatedStore {
+ public:
+  explicit EtcdStore(EtcdOptions options) : options_(std::move(options)) {
+    guard_key_ = options_.prefix + "/guard";
+    frame_prefix_ = options_.prefix + "/f/";
+    grpc::ChannelArguments args;
+    args.SetMaxReceiveMessageSize(512 << 20);
+    args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+    args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
+    args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+    for (const std::string& e : options_.endpoints) {
+      auto channel = grpc::CreateCustomChannel(e, grpc::InsecureChannelCredentials(), args);
+      channels_.push_back(channel);
+      kv_.push_back(etcdserverpb::KV::NewStub(channel));
+      watch_.push_back(etcdserverpb::Watch::NewStub(channel));
+      maintenance_.push_back(etcdserverpb::Maintenance::NewStub(channel));
+    }
+    std::random_device rd;
+    replica_id_ = absl::StrCat(absl::Hex((uint64_t{rd()} << 32) | rd(), absl::kZeroPad16));
+  }
+  ~EtcdStore() override { Stop(); }
+
+  absl::Status Connect() {
+    absl::Status last;
+    for (size_t i = 0; i < kv_.size(); ++i) {
+      grpc::ClientContext ctx;
+      ctx.set_deadline(absl::ToChronoTime(absl::Now() + options_.request_timeout));
+      etcdserverpb::StatusResponse resp;
+      grpc::Status s = maintenance_[i]->Status(&ctx, etcdserverpb::StatusRequest(), &resp);
+      if (s.ok()) {
+        current_.store(i);
+        return absl::OkStatus();
+      }
+      last = FromGrpc(s, absl::StrCat("status of ", options_.endpoints[i]));
+    }
+    return absl::UnavailableError(absl::StrCat("no etcd endpoint of '", Describe(),
+                                               "' answers: ", last.message()));
+  }
+
+  absl::StatusOr<PersistedState> Load() override {
+    FRAMETREE_ASSIGN_OR_RETURN(Loaded loaded, RangeAll());
+    absl::MutexLock lock(&mu_);
+    guard_revision_ = loaded.state.revision;
+    watch_from_ = loaded.header_revision + 1;
+    return std::move(loaded.state);
+  }
+
+  std::string Describe() const override {
+    return absl::StrCat("etcd://", absl::StrJoin(options_.endpoints, ","), options_.prefix);
+  }
+
+  absl::Status Start(FrameTree* tree, int max_frames, std::function<void()> on_applied) override {
+    tree_ = tree;
+    max_frames_ = max_frames;
+    on_applied_ = std::move(on_applied);
+    follower_ = std::thread([this] { RunFollower(); });
+    committer_ = std::thread([this] { RunCommitter(); });
+    return absl::OkStatus();
+  }
+
+  void Submit(WriteBatch batch, Done done) override {
+    {
+      absl::MutexLock lock(&mu_);
+      if (!stopping_) {
+        ++submitted_;
+        queue_.push_back(Job{false, 0, std::move(batch), std::move(done)});
+        return;
+      }
+    }
+    done(absl::UnavailableError("server shutting down"));
+  }
+
+  void SubmitExpiry(TimeNs now_ns) override {
+    absl::MutexLock lock(&mu_);
+    if (stopping_ || expiry_queued_) return;
+    expiry_queued_ = true;
+    ++submitted_;
+    queue_.push_back(Job{true, now_ns, {}, nullptr});
+  }
+
+  void Flush() override {
+    absl::MutexLock lock(&mu_);
+    struct Arg {
+      EtcdStore* self;
+      int64_t target;
+    } arg{this, submitted_};
+    mu_.Await(absl::Condition(
+        +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->self->answered_ >= a->target; },
+        &arg));
+  }
+
+  void Stop() override {
+    {
+      absl::MutexLock lock(&mu_);
+      if (stopping_) return;
+      stopping_ = true;
+      if (watch_ctx_ != nullptr) watch_ctx_->TryCancel();
+    }
+    if (committer_.joinable()) committer_.join();
+    if (follower_.joinable()) follower_.join();
+  }
+
+  bool caught_up() const override {
+    absl::MutexLock lock(&mu_);
+    return caught_up_;
+  }
+
+ private:
+  struct Job {
+    bool expiry = false;
+    TimeNs now_ns = 0;
+    WriteBatch batch;
+    Done done;
+  };
+  struct Loaded {
+    PersistedState state;
+    int64_t header_revision = 0;
+  };
+
+  size_t Index() const { return current_.load() % kv_.size(); }
+  void Rotate() { current_.fetch_add(1); }
+  void SetDeadline(grpc::ClientContext* ctx) const {
+    ctx->set_deadline(absl::ToChronoTime(absl::Now() + options_.request_timeout));
+  }
+
+  // A consistent (linearizable) Range of the whole prefix at one revision, trying each
+  // endpoint.
+  absl::StatusOr<Loaded> RangeAll() {
+    absl::Status last = absl::UnavailableError("no endpoint");
+    for (size_t attempt = 0; attempt < 2 * kv_.size(); ++attempt) {
+      const size_t i = Index();
+      grpc::ClientContext ctx;
+      SetDeadline(&ctx);
+      etcdserverpb::RangeRequest req;
+      req.set_key(options_.prefix + "/");
+      req.set_range_end(PrefixEnd(options_.prefix + "/"));
+      etcdserverpb::RangeResponse resp;
+      grpc::Status s = kv_[i]->Range(&ctx, req, &resp);
+      if (!s.ok()) {
+        last = FromGrpc(s, absl::StrCat("range at ", options_.endpoints[i]));
+        Rotate();
+        continue;
+      }
+      Loaded out;
+      out.header_revision = resp.header().revision();
+      for (const mvccpb::KeyValue& kv : resp.kvs()) {
+        if (kv.key() == guard_key_) {
+          FRAMETREE_ASSIGN_OR_RETURN(GuardValue g, DecodeGuardValue(kv.value()));
+          out.state.revision = kv.mod_revision();
+          out.state.commit_time_ns = g.event.commit_time_ns;
+        } else if (absl::StartsWith(kv.key(), frame_prefix_)) {
+          FRAMETREE_ASSIGN_OR_RETURN(
+              FrameRecord r, DecodeFrameValue(kv.key().substr(frame_prefix_.size()), kv.value()));
+          r.modified_revision = kv.mod_revision();
+          out.state.frames.push_back(std::move(r));
+        }
+      }
+      return out;
+    }
+    return absl::UnavailableError(
+        absl::StrCat("cannot load '", Describe(), "': ", last.message()));
+  }
+
+  // ---- the follower: applies the guard key's changes in order ------------------------------
+
+  void RunFollower() {
+    while (true) {
+      {
+        absl::MutexLock lock(&mu_);
+        if (stopping_) return;
+      }
+      absl::Status s = WatchOnce();
+      {
+        absl::MutexLock lock(&mu_);
+        caught_up_ = false;
+        if (stopping_) return;
+      }
+      if (absl::IsOutOfRange(s)) {  // compacted past us: reload
+        if (absl::Status r = Reload(); !r.ok()) {
+          absl::SleepFor(absl::Milliseconds(200));
+        }
+        continue;
+      }
+      Rotate();
+      absl::SleepFor(absl::Milliseconds(100));
+    }
+  }
+
+  absl::Status Reload() {
+    FRAMETREE_ASSIGN_OR_RETURN(Loaded loaded, RangeAll());
+    absl::MutexLock apply(&apply_mu_);
+    FRAMETREE_RETURN_IF_ERROR(
+        tree_->Reset(loaded.state.revision, loaded.state.commit_time_ns, loaded.state.frames));
+    {
+      absl::MutexLock lock(&mu_);
+      guard_revision_ = loaded.state.revision;
+      watch_from_ = loaded.header_revision + 1;
+      ++reloads_;
+    }
+    if (on_applied_) on_applied_();
+    return absl::OkStatus();
+  }
+
+  // One watch stream until it ends: OUT_OF_RANGE when compaction overtook it.
+  absl::Status WatchOnce() {
+    const size_t i = Index();
+    grpc::ClientContext ctx;
+    ctx.AddMetadata("hasleader", "true");
+    int64_t from;
+    {
+      absl::MutexLock lock(&mu_);
+      if (stopping_) return absl::CancelledError("stopping");
+      watch_ctx_ = &ctx;
+      from = watch_from_;
+    }
+    struct Clear {
+      EtcdStore* self;
+      ~Clear() {
+        absl::MutexLock lock(&self->mu_);
+        self->watch_ctx_ = nullptr;
+      }
+    } clear{this};
+    auto stream = watch_[i]->Watch(&ctx);
+    etcdserverpb::WatchRequest req;
+    req.mutable_create_request()->set_key(guard_key_);
+    req.mutable_create_request()->set_start_revision(from);
+    if (!stream->Write(req)) return FromGrpc(stream->Finish(), "watch");
+    etcdserverpb::WatchResponse resp;
+    int64_t catch_up_to = -1;
+    while (stream->Read(&resp)) {
+      if (resp.compact_revision() != 0) {
+        ctx.TryCancel();
+        return absl::OutOfRangeError(
+            absl::StrCat("compacted at ", resp.compact_revision(), ", watching from ", from));
+      }
+      if (resp.canceled()) {
+        ctx.TryCancel();
+        return absl::UnavailableError(absl::StrCat("watch canceled: ", resp.cancel_reason()));
+      }
+      if (resp.created()) {
+        // Caught up once the guard's current mod_revision is applied.
+        absl::StatusOr<int64_t> now = GuardModRevision();
+        if (!now.ok()) {
+          ctx.TryCancel();
+          return now.status();
+        }
+        catch_up_to = *now;
+      }
+      for (const mvccpb::Event& e : resp.events()) {
+        if (absl::Status s = ApplyEvent(e); !s.ok()) {
+          ctx.TryCancel();
+          return s;
+        }
+      }
+      if (catch_up_to >= 0) {
+        absl::MutexLock lock(&mu_);
+        if (guard_revision_ >= catch_up_to) caught_up_ = true;
+      }
+    }
+    return FromGrpc(stream->Finish(), "watch ended");
+  }
+
+  absl::StatusOr<int64_t> GuardModRevision() {
+    grpc::ClientContext ctx;
+    SetDeadline(&ctx);
+    etcdserverpb::RangeRequest req;
+    req.set_key(guard_key_);
+    req.set_keys_only(true);
+    etcdserverpb::RangeResponse resp;
+    grpc::Status s = kv_[Index()]->Range(&ctx, req, &resp);
+    if (!s.ok()) return FromGrpc(s, "range of the guard");
+    return resp.kvs().empty() ? 0 : resp.kvs(0).mod_revision();
+  }
+
+  absl::Status ApplyEvent(const mvccpb::Event& e) {
+    const int64_t rev = e.kv().mod_revision();
+    if (e.type() == mvccpb::Event::DELETE) {
+      // Someone deleted the guard (the prefix was wiped): start over from what is there.
+      absl::MutexLock lock(&mu_);
+      watch_from_ = rev;
+      return absl::OutOfRangeError("the guard key was deleted");
+    }
+    {
+      absl::MutexLock lock(&mu_);
+      if (rev <= guard_revision_) {
+        watch_from_ = std::max(watch_from_, rev + 1);
+        return absl::OkStatus();  // already applied (a reconnect overlap)
+      }
+    }
+    FRAMETREE_ASSIGN_OR_RETURN(GuardValue g, DecodeGuardValue(e.kv().value()));
+    bool applied = false;
+    if (!g.fence) {
+      g.event.revision = rev;
+      absl::MutexLock apply(&apply_mu_);
+      if (absl::Status s = tree_->Replay(g.event, /*allow_gap=*/true); !s.ok()) {
+        // Cannot happen while every writer validates before committing; reload rather than
+        // diverge.
+        absl::MutexLock lock(&mu_);
+        watch_from_ = rev;
+        return absl::OutOfRangeError(absl::StrCat("replaying revision ", rev, ": ", s.message()));
+      }
+      applied = true;
+    }
+    {
+      absl::MutexLock lock(&mu_);
+      guard_revision_ = rev;
+      watch_from_ = rev + 1;
+      recent_[g.write_id] = rev;
+      recent_order_.push_back(g.write_id);
+      while (recent_order_.size() > 4096) {
+        recent_.erase(recent_order_.front());
+        recent_order_.pop_front();
+      }
+    }
+    if (applied && on_applied_) on_applied_();
+    return absl::OkStatus();
+  }
+
+  // Waits (bounded) until the follower has applied guard revision `rev`.
+  bool AwaitGuard(int64_t rev, absl::Time deadline) {
+    absl::MutexLock lock(&mu_);
+    struct Arg {
+      EtcdStore* self;
+      int64_t rev;
+    } arg{this, rev};
+    return mu_.AwaitWithDeadline(
+        absl::Condition(
+            +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+              return a->self->guard_revision_ >= a->rev || a->self->stopping_;
+            },
+            &arg),
+        deadline) &&
+           guard_revision_ >= rev;
+  }
+
+  // ---- the committer ----------------------------------------------------------------------
+
+  void RunCommitter() {
+    while (true) {
+      Job job;
+      {
+        absl::MutexLock lock(&mu_);
+        mu_.Await(absl::Condition(
+            +[](EtcdStore* self)
+                 ABSL_NO_THREAD_SAFETY_ANALYSIS { return !self->queue_.empty() || self->stopping_; },
+            this));
+        if (queue_.empty()) return;
+        job = std::move(queue_.front());
+        queue_.pop_front();
+        if (job.expiry) expiry_queued_ = false;
+      }
+      bool stopping;
+      {
+        absl::MutexLock lock(&mu_);
+        stopping = stopping_;
+      }
+      absl::StatusOr<std::shared_ptr<const ChangeEvent>> result =
+          stopping ? absl::UnavailableError("server shutting down") : Commit(job);
+      if (job.done) job.done(std::move(result));
+      absl::MutexLock lock(&mu_);
+      ++answered_;
+    }
+  }
+
+  absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const {
+    int64_t created = 0;
+    std::set<std::string> seen;
+    for (const FrameOp& op : batch.ops) {
+      if (const auto* put = std::get_if<PutFrame>(&op);
+          put != nullptr && !base.Contains(put->name) && seen.insert(put->name).second) {
+        ++created;
+      }
+    }
+    const int64_t total = base.frame_count() + created;
+    if (total > max_frames_) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "the batch would bring the tree to ", total, " frames, more than the server's limit of ",
+          max_frames_, " (--max_frames)"));
+    }
+    return absl::OkStatus();
+  }
+
+  // Stages the job on the applied tree, builds its Txn, and forgets the staged revision.
+  // Returns the Txn (nullopt: an expiry with nothing to expire) and the guard revision it
+  // compares against.
+  absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> BuildTxn(const Job& job,
+                                                                   const std::string& write_id,
+                                                                   int64_t* guard) {
+    absl::MutexLock apply(&apply_mu_);
+    {
+      absl::MutexLock lock(&mu_);
+      *guard = guard_revision_;
+    }
+    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
+    if (job.expiry) {
+      event = tree_->StageExpiry(job.now_ns);
+    } else {
+      FRAMETREE_RETURN_IF_ERROR(CheckFrameLimit(job.batch, *tree_->snapshot()));
+      event = tree_->Stage(job.batch);
+    }
+    if (!event.ok()) return event.status();
+    if (*event == nullptr) return std::optional<etcdserverpb::TxnRequest>();
+    std::shared_ptr<const Snapshot> after = tree_->staged_snapshot();
+    tree_->DiscardStaged();
+    etcdserverpb::TxnRequest txn;
+    etcdserverpb::Compare* cmp = txn.add_compare();
+    cmp->set_result(etcdserverpb::Compare::EQUAL);
+    cmp->set_target(etcdserverpb::Compare::MOD);
+    cmp->set_key(guard_key_);
+    cmp->set_mod_revision(*guard);
+    etcdserverpb::PutRequest* guard_put = txn.add_success()->mutable_request_put();
+    guard_put->set_key(guard_key_);
+    guard_put->set_value(EncodeBatchValue(**event, write_id));
+    std::set<std::string> done;
+    for (const FrameChange& change : (*event)->changes) {
+      if (!done.insert(change.frame).second) continue;
+      absl::StatusOr<FrameRecord> record = after->GetFrame(change.frame, /*with_samples=*/false);
+      if (!record.ok()) {
+        txn.add_success()->mutable_request_delete_range()->set_key(frame_prefix_ + change.frame);
+      } else {
+        etcdserverpb::PutRequest* put = txn.add_success()->mutable_request_put();
+        put->set_key(frame_prefix_ + change.frame);
+        put->set_value(EncodeFrameValue(*record, after->NewestSample(change.frame)));
+      }
+    }
+    txn.add_failure()->mutable_request_range()->set_key(guard_key_);
+    if (txn.success_size() > options_.max_txn_ops) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "the batch changes ", txn.success_size() - 1,
+          " frames; the etcd store writes one key per changed frame plus one, and etcd allows ",
+          options_.max_txn_ops, " operations per transaction (--max-txn-ops): split the batch"));
+    }
+    const int64_t bytes = static_cast<int64_t>(txn.ByteSizeLong());
+    if (bytes + 512 > options_.max_request_bytes) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "the batch needs an etcd transaction of ", bytes, " bytes; etcd accepts at most ",
+          options_.max_request_bytes, " bytes per request (--max-request-bytes): split the batch"));
+    }
+    return std::optional<etcdserverpb::TxnRequest>(std::move(txn));
+  }
+
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> EventAt(int64_t rev) {
+    absl::StatusOr<std::shared_ptr<const Snapshot>> snap = tree_->SnapshotAt(rev);
+    if (snap.ok() && (*snap)->revision() == rev && (*snap)->event() != nullptr) {
+      return (*snap)->event();
+    }
+    // Applied, but already out of the retained window, or a reload replaced it: answer with
+    // the revision alone.
+    auto event = std::make_shared<ChangeEvent>();
+    event->revision = rev;
+    return std::shared_ptr<const ChangeEvent>(std::move(event));
+  }
+
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(const Job& job) {
+    const absl::Time deadline = absl::Now() + options_.write_timeout;
+    const std::string write_id = absl::StrCat(replica_id_, ":", ++write_seq_);
+    absl::Status last = absl::UnavailableError("not attempted");
+    while (absl::Now() < deadline) {
+      {
+        absl::MutexLock lock(&mu_);
+        if (stopping_) return absl::UnavailableError("server shutting down");
+      }
+      int64_t guard = 0;
+      absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> txn = BuildTxn(job, write_id, &guard);
+      if (!txn.ok()) {
+        // A compare-and-set against a revision this replica has not applied yet: wait for it.
+        if (absl::IsAborted(txn.status()) && job.batch.expected_revision &&
+            *job.batch.expected_revision > guard && AwaitGuard(*job.batch.expected_revision,
+                                                               absl::Now() + absl::Seconds(2))) {
+          continue;
+        }
+        return txn.status();
+      }
+      if (!txn->has_value()) return std::shared_ptr<const ChangeEvent>();
+      grpc::ClientContext ctx;
+      SetDeadline(&ctx);
+      etcdserverpb::TxnResponse resp;
+      grpc::Status s = kv_[Index()]->Txn(&ctx, **txn, &resp);
+      if (s.ok() && resp.succeeded()) {
+        const int64_t rev = resp.header().revision();
+        if (!AwaitGuard(rev, deadline)) {
+          return absl::DeadlineExceededError(absl::StrCat(
+              "committed at revision ", rev, " but this replica has not applied it yet"));
+        }
+        return EventAt(rev);
+      }
+      if (s.ok()) {
+        // The guard moved: another replica committed first. Catch up, then stage again (a
+        // compare-and-set then fails with ABORTED against the newer revision).
+        int64_t moved = guard + 1;
+        if (resp.responses_size() > 0 && resp.responses(0).response_range().kvs_size() > 0) {
+          moved = resp.responses(0).response_range().kvs(0).mod_revision();
+        }
+        if (job.expiry) return std::shared_ptr<const ChangeEvent>();
+        AwaitGuard(moved, std::min(deadline, absl::Now() + absl::Seconds(5)));
+        continue;
+      }
+      if (absl::StatusCode(s.error_code()) == absl::StatusCode::kInvalidArgument ||
+          absl::StatusCode(s.error_code()) == absl::StatusCode::kResourceExhausted) {
+        return FromGrpc(s, "txn");  // e.g. etcd's own, smaller limits
+      }
+      last = FromGrpc(s, "txn");
+      if (!OutcomeUnknown(s)) return last;
+      Rotate();
+      // The Txn may or may not have committed: resolve it against the guard key.
+      absl::StatusOr<std::optional<int64_t>> resolved = Resolve(write_id, guard, deadline);
+      if (!resolved.ok()) return resolved.status();
+      if (resolved->has_value()) {
+        if (!AwaitGuard(**resolved, deadline)) {
+          return absl::DeadlineExceededError(
+              absl::StrCat("committed at revision ", **resolved,
+                           " but this replica has not applied it yet"));
+        }
+        return EventAt(**resolved);
+      }
+      // Proven not committed: try again (staged afresh on the newer tree).
+    }
+    return absl::UnavailableError(absl::StrCat(
+        "the write did not commit within ", absl::FormatDuration(options_.write_timeout), ": ",
+        last.message()));
+  }
+
+  // After a Txn with an unknown outcome (compare guard == `guard`): the revision it committed
+  // at, or nullopt if it provably never will.
+  absl::StatusOr<std::optional<int64_t>> Resolve(const std::string& write_id, int64_t guard,
+                                                 absl::Time deadline) {
+    absl::Status last;
+    while (absl::Now() < deadline) {
+      {
+        absl::MutexLock lock(&mu_);
+        if (stopping_) break;
+        if (auto it = recent_.find(write_id); it != recent_.end()) return std::optional(it->second);
+        if (guard_revision_ > guard) {
+          // The guard moved past the write's compare; the follower has applied the first
+          // change after it, and that was not this write: it can never commit.
+          return std::optional<int64_t>();
+        }
+      }
+      etcdserverpb::TxnRequest fence;
+      etcdserverpb::Compare* cmp = fence.add_compare();
+      cmp->set_result(etcdserverpb::Compare::EQUAL);
+      cmp->set_target(etcdserverpb::Compare::MOD);
+      cmp->set_key(guard_key_);
+      cmp->set_mod_revision(guard);
+      etcdserverpb::PutRequest* put = fence.add_success()->mutable_request_put();
+      put->set_key(guard_key_);
+      put->set_value(EncodeFenceValue(write_id + "/fence"));
+      fence.add_failure()->mutable_request_range()->set_key(guard_key_);
+      grpc::ClientContext ctx;
+      SetDeadline(&ctx);
+      etcdserverpb::TxnResponse resp;
+      grpc::Status s = kv_[Index()]->Txn(&ctx, fence, &resp);
+      if (!s.ok()) {
+        last = FromGrpc(s, "fence txn");
+        Rotate();
+        absl::SleepFor(absl::Milliseconds(100));
+        continue;
+      }
+      const int64_t moved =
+          resp.succeeded()
+              ? resp.header().revision()
+              : (resp.responses_size() > 0 && resp.responses(0).response_range().kvs_size() > 0
+                     ? resp.responses(0).response_range().kvs(0).mod_revision()
+                     : guard + 1);
+      // Either way the follower decides once it has applied `moved`.
+      AwaitGuard(moved, deadline);
+    }
+    return absl::UnavailableError(absl::StrCat(
+        "etcd unreachable: whether the write committed is unknown (", last.message(), ")"));
+  }
+
+  const EtcdOptions options_;
+  std::string guard_key_;
+  std::string frame_prefix_;
+  std::string replica_id_;
+  std::vector<std::shared_ptr<grpc::Channel>> channels_;
+  std::vector<std::unique_ptr<etcdserverpb::KV::Stub>> kv_;
+  std::vector<std::unique_ptr<etcdserverpb::Watch::Stub>> watch_;
+  std::vector<std::unique_ptr<etcdserverpb::Maintenance::Stub>> maintenance_;
+  std::atomic<size_t> current_{0};
+
+  FrameTree* tree_ = nullptr;
+  int max_frames_ = 1'000'000;
+  std::function<void()> on_applied_;
+  int64_t write_seq_ = 0;  // committer thread only
+
+  absl::Mutex apply_mu_;  // the follower's Replay/Reset vs the committer's Stage/Discard
+
+  mutable absl::Mutex mu_;
+  int64_t guard_revision_ ABSL_GUARDED_BY(mu_) = 0;  // the last guard revision applied
+  int64_t watch_from_ ABSL_GUARDED_BY(mu_) = 1;
+  bool caught_up_ ABSL_GUARDED_BY(mu_) = false;
+  int64_t reloads_ ABSL_GUARDED_BY(mu_) = 0;
+  std::map<std::string, int64_t> recent_ ABSL_GUARDED_BY(mu_);  // write id -> revision
+  std::deque<std::string> recent_order_ ABSL_GUARDED_BY(mu_);
+  grpc::ClientContext* watch_ctx_ ABSL_GUARDED_BY(mu_) = nullptr;
+  std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);
+  bool expiry_queued_ ABSL_GUARDED_BY(mu_) = false;
+  int64_t submitted_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t answered_ ABSL_GUARDED_BY(mu_) = 0;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread follower_;
+  std::thread committer_;
+};
+
+}  // namespace
+
+std::string EncodeBatchValue(const ChangeEvent& event, const std::string& write_id) {
+  Writer w;
+  w.U8('B');
+  w.U8(kFormatVersion);
+  w.Str(write_id);
+  w.I64(event.commit_time_ns);
+  w.U8(static_cast<uint8_t>(event.source));
+  w.Str(event.authority);
+  w.Str(event.batch.authority);
+  w.I64(static_cast<int64_t>(event.batch.ops.size()));
+  for (const FrameOp& op : event.batch.ops) WriteOp(w, op);
+  return w.Take();
+}
+
+std::string EncodeFenceValue(const std::string& write_id) {
+  Writer w;
+  w.U8('F');
+  w.U8(kFormatVersion);
+  w.Str(write_id);
+  return w.Take();
+}
+
+absl::StatusOr<GuardValue> DecodeGuardValue(const std::string& bytes) {
+  Reader r(bytes);
+  GuardValue g;
+  const uint8_t tag = r.U8();
+  const uint8_t version = r.U8();
+  if (!r.ok() || (tag != 'B' && tag != 'F') || version != kFormatVersion) {
+    return absl::DataLossError(
+        "etcd store: the guard key does not hold a frametree batch of format version 1 (another "
+        "application's key, or a newer frametree?)");
+  }
+  g.fence = tag == 'F';
+  g.write_id = r.Str();
+  if (!g.fence) {
+    g.event.commit_time_ns = r.I64();
+    g.event.source = r.U8() == 0 ? EventSource::kBatch : EventSource::kExpiry;
+    g.event.authority = r.Str();
+    g.event.batch.authority = r.Str();
+    const int64_t n = r.I64();
+    if (n < 0 || n > (int64_t{1} << 28)) return absl::DataLossError("etcd store: bad op count");
+    for (int64_t i = 0; i < n && r.ok(); ++i) {
+      FrameOp op;
+      if (!ReadOp(r, &op)) break;
+      g.event.batch.ops.push_back(std::move(op));
+    }
+  }
+  if (!r.ok() || !r.done()) return absl::DataLossError("etcd store: a truncated guard value");
+  return g;
+}
+
+std::string EncodeFrameValue(const FrameRecord& record, const std::optional<Sample>& newest) {
+  Writer w;
+  w.U8('R');
+  w.U8(kFormatVersion);
+  w.Str(record.parent);
+  w.U8(static_cast<uint8_t>(record.kind));
+  w.OptI64(record.ttl_ns);
+  w.I64(record.history.window_ns);
+  w.I64(record.history.max_samples);
+  w.Str(record.authority);
+  w.I64(record.last_arrival_ns);
+  w.U8(newest.has_value() ? 1 : 0);
+  if (newest) {
+    w.I64(newest->stamp_ns);
+    w.X(newest->X_PC);
+  }
+  return w.Take();
+}
+
+absl::StatusOr<FrameRecord> DecodeFrameValue(const std::string& name, const std::string& bytes) {
+  Reader r(bytes);
+  FrameRecord rec;
+  rec.name = name;
+  if (r.U8() != 'R' || r.U8() != kFormatVersion || !r.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("etcd store: the key of frame '", name, "' is not a frametree record"));
+  }
+  rec.parent = r.Str();
+  rec.kind = r.U8() == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
+  rec.ttl_ns = r.OptI64();
+  rec.history.window_ns = r.I64();
+  rec.history.max_samples = static_cast<int32_t>(r.I64());
+  rec.authority = r.Str();
+  rec.last_arrival_ns = r.I64();
+  if (r.U8() != 0) {
+    Sample s;
+    s.stamp_ns = r.I64();
+    s.X_PC = r.X();
+    rec.samples.push_back(s);
+  }
+  if (!r.ok() || !r.done()) {
+    return absl::DataLossError(absl::StrCat("etcd store: the record of frame '", name,
+                                            "' is truncated or corrupt"));
+  }
+  return rec;
+}
+
+absl::StatusOr<EtcdOptions> ParseEtcdSpec(const std::string& spec) {
+  constexpr absl::string_view kScheme = "etcd://";
+  if (!absl::StartsWith(spec, kScheme)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--store: '", spec, "' does not start with etcd://"));
+  }
+  absl::string_view rest = absl::string_view(spec).substr(kScheme.size());
+  EtcdOptions options;
+  const size_t slash = rest.find('/');
+  absl::string_view hosts = rest.substr(0, slash);
+  if (slash != absl::string_view::npos) {
+    std::string prefix(rest.substr(slash));
+    while (prefix.size() > 1 && prefix.back() == '/') prefix.pop_back();
+    if (prefix == "/") {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--store: '", spec, "' has an empty key prefix (e.g. etcd://127.0.0.1:2379/frametree)"));
+    }
+    options.prefix = prefix;
+  }
+  for (absl::string_view h : absl::StrSplit(hosts, ',', absl::SkipEmpty())) {
+    const size_t colon = h.rfind(':');
+    uint32_t port = 0;
+    if (colon == absl::string_view::npos || colon == 0 ||
+        !absl::SimpleAtoi(h.substr(colon + 1), &port) || port == 0 || port > 65535) {
+      return absl::InvalidArgumentError(absl::StrCat("--store: etcd endpoint '", h, "' in '", spec,
+                                                     "' is not HOST:PORT (e.g. 127.0.0.1:2379)"));
+    }
+    options.endpoints.emplace_back(h);
+  }
+  if (options.endpoints.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--store: '", spec, "' names no etcd endpoint (e.g. etcd://127.0.0.1:2379/frametree)"));
+  }
+  return options;
+}
+
+absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions& options) {
+  auto store = std::make_unique<EtcdStore>(options);
+  FRAMETREE_RETURN_IF_ERROR(store->Connect());
+  return std::unique_ptr<ReplicatedStore>(std::move(store));
+}
+
+absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec) {
+  if (!absl::StartsWith(spec, "etcd://")) return OpenStore(spec);
+  FRAMETREE_ASSIGN_OR_RETURN(EtcdOptions options, ParseEtcdSpec(spec));
+  FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<ReplicatedStore> store, OpenEtcdStore(options));
+  return std::unique_ptr<Store>(std::move(store));
+}
+
+}  // namespace frametree::store
