@@ -267,8 +267,8 @@ class EtcdStore final : public ReplicatedStore {
       }
       last = FromGrpc(s, absl::StrCat("status of ", options_.endpoints[i]));
     }
-    return absl::UnavailableError(absl::StrCat("no etcd endpoint of '", Describe(),
-                                               "' answers: ", last.message()));
+    return absl::UnavailableError(
+        absl::StrCat("no etcd endpoint of '", Describe(), "' answers: ", last.message()));
   }
 
   absl::StatusOr<PersistedState> Load() override {
@@ -338,6 +338,10 @@ class EtcdStore final : public ReplicatedStore {
     absl::MutexLock lock(&mu_);
     return caught_up_;
   }
+  int64_t reloads() const {
+    absl::MutexLock lock(&mu_);
+    return reloads_;
+  }
 
  private:
   struct Job {
@@ -355,6 +359,9 @@ class EtcdStore final : public ReplicatedStore {
   void Rotate() { current_.fetch_add(1); }
   void SetDeadline(grpc::ClientContext* ctx) const {
     ctx->set_deadline(absl::ToChronoTime(absl::Now() + options_.request_timeout));
+  }
+  void SetTxnDeadline(grpc::ClientContext* ctx) const {
+    ctx->set_deadline(absl::ToChronoTime(absl::Now() + options_.txn_timeout));
   }
 
   // A consistent (linearizable) Range of the whole prefix at one revision, trying each
@@ -391,8 +398,7 @@ class EtcdStore final : public ReplicatedStore {
       }
       return out;
     }
-    return absl::UnavailableError(
-        absl::StrCat("cannot load '", Describe(), "': ", last.message()));
+    return absl::UnavailableError(absl::StrCat("cannot load '", Describe(), "': ", last.message()));
   }
 
   // ---- the follower: applies the guard key's changes in order ------------------------------
@@ -423,13 +429,16 @@ class EtcdStore final : public ReplicatedStore {
   absl::Status Reload() {
     FRAMETREE_ASSIGN_OR_RETURN(Loaded loaded, RangeAll());
     absl::MutexLock apply(&apply_mu_);
+    {
+      absl::MutexLock lock(&mu_);
+      ++reloads_;  // counted before the tree shows the reloaded revision
+    }
     FRAMETREE_RETURN_IF_ERROR(
         tree_->Reset(loaded.state.revision, loaded.state.commit_time_ns, loaded.state.frames));
     {
       absl::MutexLock lock(&mu_);
       guard_revision_ = loaded.state.revision;
       watch_from_ = loaded.header_revision + 1;
-      ++reloads_;
     }
     if (on_applied_) on_applied_();
     return absl::OkStatus();
@@ -557,13 +566,13 @@ class EtcdStore final : public ReplicatedStore {
       EtcdStore* self;
       int64_t rev;
     } arg{this, rev};
-    return mu_.AwaitWithDeadline(
-        absl::Condition(
-            +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS {
-              return a->self->guard_revision_ >= a->rev || a->self->stopping_;
-            },
-            &arg),
-        deadline) &&
+    return mu_.AwaitWithDeadline(absl::Condition(
+                                     +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+                                       return a->self->guard_revision_ >= a->rev ||
+                                              a->self->stopping_;
+                                     },
+                                     &arg),
+                                 deadline) &&
            guard_revision_ >= rev;
   }
 
@@ -575,8 +584,9 @@ class EtcdStore final : public ReplicatedStore {
       {
         absl::MutexLock lock(&mu_);
         mu_.Await(absl::Condition(
-            +[](EtcdStore* self)
-                 ABSL_NO_THREAD_SAFETY_ANALYSIS { return !self->queue_.empty() || self->stopping_; },
+            +[](EtcdStore* self) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+              return !self->queue_.empty() || self->stopping_;
+            },
             this));
         if (queue_.empty()) return;
         job = std::move(queue_.front());
@@ -607,9 +617,9 @@ class EtcdStore final : public ReplicatedStore {
     }
     const int64_t total = base.frame_count() + created;
     if (total > max_frames_) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "the batch would bring the tree to ", total, " frames, more than the server's limit of ",
-          max_frames_, " (--max_frames)"));
+      return absl::ResourceExhaustedError(absl::StrCat("the batch would bring the tree to ", total,
+                                                       " frames, more than the server's limit of ",
+                                                       max_frames_, " (--max_frames)"));
     }
     return absl::OkStatus();
   }
@@ -699,15 +709,15 @@ class EtcdStore final : public ReplicatedStore {
       if (!txn.ok()) {
         // A compare-and-set against a revision this replica has not applied yet: wait for it.
         if (absl::IsAborted(txn.status()) && job.batch.expected_revision &&
-            *job.batch.expected_revision > guard && AwaitGuard(*job.batch.expected_revision,
-                                                               absl::Now() + absl::Seconds(2))) {
+            *job.batch.expected_revision > guard &&
+            AwaitGuard(*job.batch.expected_revision, absl::Now() + absl::Seconds(2))) {
           continue;
         }
         return txn.status();
       }
       if (!txn->has_value()) return std::shared_ptr<const ChangeEvent>();
       grpc::ClientContext ctx;
-      SetDeadline(&ctx);
+      SetTxnDeadline(&ctx);
       etcdserverpb::TxnResponse resp;
       grpc::Status s = kv_[Index()]->Txn(&ctx, **txn, &resp);
       if (s.ok() && resp.succeeded()) {
@@ -741,17 +751,16 @@ class EtcdStore final : public ReplicatedStore {
       if (!resolved.ok()) return resolved.status();
       if (resolved->has_value()) {
         if (!AwaitGuard(**resolved, deadline)) {
-          return absl::DeadlineExceededError(
-              absl::StrCat("committed at revision ", **resolved,
-                           " but this replica has not applied it yet"));
+          return absl::DeadlineExceededError(absl::StrCat(
+              "committed at revision ", **resolved, " but this replica has not applied it yet"));
         }
         return EventAt(**resolved);
       }
       // Proven not committed: try again (staged afresh on the newer tree).
     }
-    return absl::UnavailableError(absl::StrCat(
-        "the write did not commit within ", absl::FormatDuration(options_.write_timeout), ": ",
-        last.message()));
+    return absl::UnavailableError(absl::StrCat("the write did not commit within ",
+                                               absl::FormatDuration(options_.write_timeout), ": ",
+                                               last.message()));
   }
 
   // After a Txn with an unknown outcome (compare guard == `guard`): the revision it committed
@@ -781,7 +790,7 @@ class EtcdStore final : public ReplicatedStore {
       put->set_value(EncodeFenceValue(write_id + "/fence"));
       fence.add_failure()->mutable_request_range()->set_key(guard_key_);
       grpc::ClientContext ctx;
-      SetDeadline(&ctx);
+      SetTxnDeadline(&ctx);
       etcdserverpb::TxnResponse resp;
       grpc::Status s = kv_[Index()]->Txn(&ctx, fence, &resp);
       if (!s.ok()) {
@@ -931,8 +940,8 @@ absl::StatusOr<FrameRecord> DecodeFrameValue(const std::string& name, const std:
     rec.samples.push_back(s);
   }
   if (!r.ok() || !r.done()) {
-    return absl::DataLossError(absl::StrCat("etcd store: the record of frame '", name,
-                                            "' is truncated or corrupt"));
+    return absl::DataLossError(
+        absl::StrCat("etcd store: the record of frame '", name, "' is truncated or corrupt"));
   }
   return rec;
 }
@@ -977,6 +986,11 @@ absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions
   auto store = std::make_unique<EtcdStore>(options);
   FRAMETREE_RETURN_IF_ERROR(store->Connect());
   return std::unique_ptr<ReplicatedStore>(std::move(store));
+}
+
+int64_t EtcdStoreReloads(const Store& store) {
+  const auto* etcd = dynamic_cast<const EtcdStore*>(&store);
+  return etcd == nullptr ? -1 : etcd->reloads();
 }
 
 absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec) {

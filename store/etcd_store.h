@@ -43,11 +43,13 @@ namespace frametree::store {
 struct EtcdOptions {
   std::vector<std::string> endpoints;  // host:port
   std::string prefix = "/frametree";
-  // Per etcd request; a write whose Txn exceeds it is resolved (see above).
+  // Per etcd read (Range, Status).
   absl::Duration request_timeout = absl::Seconds(3);
+  // Per write Txn (and fence); a write whose Txn exceeds it is resolved (see above).
+  absl::Duration txn_timeout = absl::Seconds(3);
   // How long a write may take in all (retries after a lost guard compare, resolution).
   absl::Duration write_timeout = absl::Seconds(20);
-  int max_txn_ops = 128;             // etcd's --max-txn-ops
+  int max_txn_ops = 128;                // etcd's --max-txn-ops
   int64_t max_request_bytes = 1572864;  // etcd's --max-request-bytes (1.5 MiB)
 };
 
@@ -56,6 +58,10 @@ absl::StatusOr<EtcdOptions> ParseEtcdSpec(const std::string& spec);
 
 // Connects to etcd; UNAVAILABLE if no endpoint answers within the request timeout.
 absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions& options);
+
+// How many times an etcd store reloaded its whole state (compaction overtook its watch); -1
+// for another store. For tests and logs.
+int64_t EtcdStoreReloads(const Store& store);
 
 // OpenStore, plus "etcd://..." specs.
 absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec);

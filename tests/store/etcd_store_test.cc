@@ -1,0 +1,414 @@
+// The etcd store against a real etcd 3.4 member (started by the test on free loopback ports):
+// the spec and byte encodings, two replicas in one process sharing a prefix (writes through
+// both, compare-and-set across them, the guard key moved by someone else), the Txn limits, a
+// write whose Txn times out (resolved, never applied twice), and a replica whose watch is
+// overtaken by compaction (reloads).
+#include "store/etcd_store.h"
+
+#include <future>
+#include <map>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "gtest/gtest.h"
+#include "tests/client/tcp_proxy.h"
+#include "tests/store/etcd_process.h"
+
+namespace frametree::store {
+namespace {
+
+using frametree::testing::EtcdProcess;
+
+PutFrame StaticAt(std::string name, std::string parent, double x) {
+  PutFrame p;
+  p.name = std::move(name);
+  p.parent = std::move(parent);
+  p.kind = FrameKind::kStatic;
+  p.poses.push_back(PoseInput{std::nullopt, RigidTransform::FromTranslation(Vector3(x, 0, 0))});
+  return p;
+}
+
+WriteBatch BatchOf(std::vector<FrameOp> ops) {
+  WriteBatch b;
+  b.authority = "etcd-test";
+  b.ops = std::move(ops);
+  return b;
+}
+
+// One replica: a store on `prefix` and the tree it feeds, wired the way the server does it.
+struct Replica {
+  std::unique_ptr<ReplicatedStore> store;
+  std::unique_ptr<FrameTree> tree;
+
+  static std::unique_ptr<Replica> Open(EtcdOptions options) {
+    auto r = std::make_unique<Replica>();
+    auto store = OpenEtcdStore(options);
+    EXPECT_TRUE(store.ok()) << store.status();
+    if (!store.ok()) return nullptr;
+    r->store = *std::move(store);
+    auto state = r->store->Load();
+    EXPECT_TRUE(state.ok()) << state.status();
+    if (!state.ok()) return nullptr;
+    if (state->revision == 0) {
+      r->tree = std::make_unique<FrameTree>();
+    } else {
+      auto tree = FrameTree::Restore({}, state->revision, state->commit_time_ns, state->frames);
+      EXPECT_TRUE(tree.ok()) << tree.status();
+      if (!tree.ok()) return nullptr;
+      r->tree = *std::move(tree);
+    }
+    EXPECT_TRUE(r->store->Start(r->tree.get(), 1'000'000, nullptr).ok());
+    return r;
+  }
+  ~Replica() {
+    if (store) store->Stop();
+  }
+
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Write(WriteBatch batch) {
+    std::promise<absl::StatusOr<std::shared_ptr<const ChangeEvent>>> p;
+    auto f = p.get_future();
+    store->Submit(std::move(batch), [&p](auto r) { p.set_value(std::move(r)); });
+    return f.get();
+  }
+  bool AwaitRevision(int64_t rev, absl::Duration timeout = absl::Seconds(10)) {
+    const absl::Time deadline = absl::Now() + timeout;
+    while (tree->revision() < rev && absl::Now() < deadline) {
+      tree->AwaitRevisionAfter(rev - 1, deadline);
+    }
+    return tree->revision() >= rev;
+  }
+  bool AwaitCaughtUp(absl::Duration timeout = absl::Seconds(10)) {
+    const absl::Time deadline = absl::Now() + timeout;
+    while (!store->caught_up() && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(10));
+    return store->caught_up();
+  }
+};
+
+// Frames and newest poses, for comparing replicas.
+std::map<std::string, std::pair<std::string, double>> Contents(const FrameTree& tree) {
+  std::map<std::string, std::pair<std::string, double>> out;
+  auto snap = tree.snapshot();
+  auto frames = snap->ListFrames();
+  EXPECT_TRUE(frames.ok());
+  for (const FrameRecord& r : *frames) {
+    std::optional<Sample> s = snap->NewestSample(r.name);
+    out[r.name] = {r.parent, s ? s->X_PC.translation().x : -1};
+  }
+  return out;
+}
+
+class EtcdStoreTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() { etcd_ = new EtcdProcess(); }
+  static void TearDownTestSuite() {
+    delete etcd_;
+    etcd_ = nullptr;
+  }
+  void SetUp() override { ASSERT_TRUE(etcd_->ready()) << "etcd did not start"; }
+
+  EtcdOptions Options() {
+    EtcdOptions o;
+    o.endpoints = {etcd_->endpoint()};
+    o.prefix = absl::StrCat(
+        "/test-", ::testing::UnitTest::GetInstance()->current_test_info()->name(), "-", getpid());
+    return o;
+  }
+  std::unique_ptr<etcdserverpb::KV::Stub> Kv() {
+    return etcdserverpb::KV::NewStub(
+        grpc::CreateChannel(etcd_->endpoint(), grpc::InsecureChannelCredentials()));
+  }
+
+  static EtcdProcess* etcd_;
+};
+EtcdProcess* EtcdStoreTest::etcd_ = nullptr;
+
+TEST(EtcdSpec, ParsesEndpointsAndPrefix) {
+  auto o = ParseEtcdSpec("etcd://127.0.0.1:2379,10.0.0.2:2380/robots/a");
+  ASSERT_TRUE(o.ok()) << o.status();
+  EXPECT_EQ(o->endpoints, (std::vector<std::string>{"127.0.0.1:2379", "10.0.0.2:2380"}));
+  EXPECT_EQ(o->prefix, "/robots/a");
+  auto d = ParseEtcdSpec("etcd://localhost:2379");
+  ASSERT_TRUE(d.ok());
+  EXPECT_EQ(d->prefix, "/frametree");
+}
+
+TEST(EtcdSpec, RejectsBadSpecsNamingThePart) {
+  for (const auto& [spec, part] : std::vector<std::pair<std::string, std::string>>{
+           {"etcd:///p", "names no etcd endpoint"},
+           {"etcd://host/p", "'host'"},
+           {"etcd://h:0/p", "'h:0'"},
+           {"etcd://h:99999/p", "'h:99999'"},
+           {"etcd://h:1//", "empty key prefix"},
+       }) {
+    auto o = ParseEtcdSpec(spec);
+    EXPECT_EQ(o.status().code(), absl::StatusCode::kInvalidArgument) << spec;
+    EXPECT_NE(o.status().message().find(part), std::string::npos) << o.status();
+  }
+}
+
+TEST(EtcdEncoding, BatchAndFrameValuesRoundTrip) {
+  ChangeEvent e;
+  e.commit_time_ns = 1234567;
+  e.source = EventSource::kBatch;
+  e.authority = "me";
+  e.batch.authority = "me";
+  PutFrame put = StaticAt("a", "world", 1.5);
+  put.kind = FrameKind::kDynamic;
+  put.poses.push_back(PoseInput{99, RigidTransform::FromTranslation(Vector3(0, 2, 0))});
+  put.ttl_ns = 5;
+  put.history = HistoryLimits{77, 8};
+  e.batch.ops.push_back(put);
+  e.batch.ops.push_back(MoveFrame{"a", RigidTransform::FromTranslation(Vector3(0, 0, 3)),
+                                  MoveFrame::Side::kInFrame, 42});
+  e.batch.ops.push_back(DeleteFrame{"b", true});
+  auto g = DecodeGuardValue(EncodeBatchValue(e, "w1"));
+  ASSERT_TRUE(g.ok()) << g.status();
+  EXPECT_FALSE(g->fence);
+  EXPECT_EQ(g->write_id, "w1");
+  EXPECT_EQ(g->event.commit_time_ns, 1234567);
+  ASSERT_EQ(g->event.batch.ops.size(), 3u);
+  const auto& p = std::get<PutFrame>(g->event.batch.ops[0]);
+  EXPECT_EQ(p.parent, "world");
+  ASSERT_EQ(p.poses.size(), 2u);
+  EXPECT_FALSE(p.poses[0].stamp_ns.has_value());
+  EXPECT_EQ(p.poses[1].stamp_ns, 99);
+  EXPECT_DOUBLE_EQ(p.poses[1].X_PC.translation().y, 2);
+  EXPECT_EQ(p.ttl_ns, 5);
+  EXPECT_EQ(p.history->window_ns, 77);
+  EXPECT_EQ(std::get<MoveFrame>(g->event.batch.ops[1]).stamp_ns, 42);
+  EXPECT_TRUE(std::get<DeleteFrame>(g->event.batch.ops[2]).recursive);
+
+  auto f = DecodeGuardValue(EncodeFenceValue("w2"));
+  ASSERT_TRUE(f.ok());
+  EXPECT_TRUE(f->fence);
+
+  FrameRecord r;
+  r.name = "a";
+  r.parent = "world";
+  r.kind = FrameKind::kDynamic;
+  r.authority = "x";
+  r.last_arrival_ns = 10;
+  auto back = DecodeFrameValue(
+      "a", EncodeFrameValue(r, Sample{7, RigidTransform::FromTranslation(Vector3(4, 0, 0))}));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->parent, "world");
+  ASSERT_EQ(back->samples.size(), 1u);
+  EXPECT_EQ(back->samples[0].stamp_ns, 7);
+
+  std::string cut = EncodeBatchValue(e, "w1");
+  cut.resize(cut.size() - 3);
+  EXPECT_EQ(DecodeGuardValue(cut).status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(DecodeGuardValue("hello").status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(DecodeFrameValue("a", "R").status().code(), absl::StatusCode::kDataLoss);
+}
+
+TEST_F(EtcdStoreTest, UnreachableEtcdIsUnavailable) {
+  EtcdOptions o;
+  o.endpoints = {absl::StrCat("127.0.0.1:", frametree::testing::FreeLoopbackPort())};
+  o.request_timeout = absl::Milliseconds(300);
+  EXPECT_EQ(OpenEtcdStore(o).status().code(), absl::StatusCode::kUnavailable);
+}
+
+TEST_F(EtcdStoreTest, TwoReplicasWritingConcurrentlyConvergeWithoutInterleaving) {
+  auto a = Replica::Open(Options());
+  auto b = Replica::Open(Options());
+  ASSERT_TRUE(a && b);
+  ASSERT_TRUE(a->Write(BatchOf({StaticAt("world", "", 0)})).ok());
+  constexpr int kBatches = 25;
+  std::vector<int64_t> acked[2];
+  auto writer = [&](Replica* r, int w) {
+    for (int i = 0; i < kBatches; ++i) {
+      std::vector<FrameOp> ops;
+      for (const char* f : {"x", "y", "z"}) {
+        ops.push_back(StaticAt(absl::StrCat("w", w, f), "world", w * 1000 + i));
+      }
+      auto e = r->Write(BatchOf(std::move(ops)));
+      ASSERT_TRUE(e.ok()) << e.status();
+      acked[w].push_back((*e)->revision);
+      // Read-your-writes: the writing replica has applied it when the write returns.
+      EXPECT_GE(r->tree->revision(), (*e)->revision);
+    }
+  };
+  std::thread t0(writer, a.get(), 0), t1(writer, b.get(), 1);
+  t0.join();
+  t1.join();
+  const int64_t last = std::max(acked[0].back(), acked[1].back());
+  ASSERT_TRUE(a->AwaitRevision(last) && b->AwaitRevision(last));
+  EXPECT_EQ(a->tree->revision(), b->tree->revision());
+  EXPECT_EQ(Contents(*a->tree), Contents(*b->tree));
+  EXPECT_EQ(Contents(*a->tree).at("w0x").second, kBatches - 1);
+  EXPECT_EQ(Contents(*b->tree).at("w1z").second, 1000 + kBatches - 1);
+  // Every acknowledged revision is distinct and increasing per writer; on each replica, every
+  // revision's event is exactly one writer's whole batch.
+  for (auto& v : acked) EXPECT_TRUE(std::is_sorted(v.begin(), v.end()));
+  std::set<int64_t> all(acked[0].begin(), acked[0].end());
+  all.insert(acked[1].begin(), acked[1].end());
+  EXPECT_EQ(all.size(), 2u * kBatches);
+  for (Replica* r : {a.get(), b.get()}) {
+    for (int64_t rev : all) {
+      auto snap = r->tree->SnapshotAt(rev);
+      ASSERT_TRUE(snap.ok()) << snap.status();
+      ASSERT_EQ((*snap)->revision(), rev);
+      const ChangeEvent& e = *(*snap)->event();
+      ASSERT_EQ(e.changes.size(), 3u);
+      EXPECT_EQ(e.changes[0].frame.substr(0, 2), e.changes[2].frame.substr(0, 2));
+    }
+  }
+}
+
+TEST_F(EtcdStoreTest, CompareAndSetAcrossReplicas) {
+  auto a = Replica::Open(Options());
+  auto b = Replica::Open(Options());
+  ASSERT_TRUE(a && b);
+  auto first = a->Write(BatchOf({StaticAt("world", "", 0)}));
+  ASSERT_TRUE(first.ok());
+  const int64_t r = (*first)->revision;
+  WriteBatch cas = BatchOf({StaticAt("p", "world", 1)});
+  cas.expected_revision = r;
+  auto second = b->Write(cas);  // b may not have applied r yet: it waits for it
+  ASSERT_TRUE(second.ok()) << second.status();
+  EXPECT_GT((*second)->revision, r);
+  auto stale = a->Write(cas);  // r is no longer the newest revision
+  EXPECT_EQ(stale.status().code(), absl::StatusCode::kAborted) << stale.status();
+  ASSERT_TRUE(a->AwaitRevision((*second)->revision));
+  EXPECT_EQ(Contents(*a->tree), Contents(*b->tree));
+}
+
+TEST_F(EtcdStoreTest, GuardMovedBySomeoneElseIsRetriedOnTheNewerTree) {
+  EtcdOptions o = Options();
+  auto a = Replica::Open(o);
+  ASSERT_TRUE(a);
+  ASSERT_TRUE(a->Write(BatchOf({StaticAt("world", "", 0)})).ok());
+  // Another writer's revision straight into etcd (as a replica elsewhere would write it).
+  ChangeEvent other;
+  other.commit_time_ns = 1;
+  other.batch.ops.push_back(StaticAt("foreign", "world", 7));
+  {
+    grpc::ClientContext ctx;
+    etcdserverpb::PutRequest put;
+    put.set_key(o.prefix + "/guard");
+    put.set_value(EncodeBatchValue(other, "elsewhere:1"));
+    etcdserverpb::PutResponse resp;
+    ASSERT_TRUE(Kv()->Put(&ctx, put, &resp).ok());
+  }
+  // Written right away: a's first Txn may lose the guard compare, then it catches up and
+  // stages again on the tree that has 'foreign'.
+  auto e = a->Write(BatchOf({StaticAt("mine", "foreign", 1)}));
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_TRUE(a->tree->snapshot()->Contains("foreign"));
+  EXPECT_EQ(a->tree->snapshot()->GetFrame("mine")->parent, "foreign");
+}
+
+TEST_F(EtcdStoreTest, BatchesBeyondEtcdLimitsAreResourceExhaustedAndLeaveNothing) {
+  auto a = Replica::Open(Options());
+  ASSERT_TRUE(a);
+  ASSERT_TRUE(a->Write(BatchOf({StaticAt("world", "", 0)})).ok());
+  const int64_t before = a->tree->revision();
+  std::vector<FrameOp> many;
+  for (int i = 0; i < 200; ++i) many.push_back(StaticAt(absl::StrCat("f", i), "world", i));
+  auto e = a->Write(BatchOf(many));
+  EXPECT_EQ(e.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_NE(e.status().message().find("128 operations per transaction"), std::string::npos)
+      << e.status();
+  // 127 changed frames + the guard is exactly the limit.
+  many.resize(127);
+  EXPECT_TRUE(a->Write(BatchOf(many)).ok());
+
+  std::vector<FrameOp> big;
+  for (int f = 0; f < 30; ++f) {
+    PutFrame p;
+    p.name = absl::StrCat("d", f);
+    p.parent = "world";
+    p.kind = FrameKind::kDynamic;
+    for (int i = 0; i < 1000; ++i) {
+      p.poses.push_back(PoseInput{1'000'000'000 + i, RigidTransform::Identity()});
+    }
+    big.push_back(std::move(p));
+  }
+  const int64_t mid = a->tree->revision();
+  auto b = a->Write(BatchOf(big));
+  EXPECT_EQ(b.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_NE(b.status().message().find("1572864 bytes per request"), std::string::npos)
+      << b.status();
+  EXPECT_GT(mid, before);
+  EXPECT_EQ(a->tree->revision(), mid);
+  EXPECT_FALSE(a->tree->snapshot()->Contains("d0"));
+}
+
+TEST_F(EtcdStoreTest, TimedOutWritesAreResolvedNeverAppliedTwice) {
+  EtcdOptions o = Options();
+  auto setup = Replica::Open(o);
+  ASSERT_TRUE(setup);
+  ASSERT_TRUE(
+      setup->Write(BatchOf({StaticAt("world", "", 0), StaticAt("counter", "world", 0)})).ok());
+  // Txns that give up after 1 ms: etcd (which fsyncs each commit) usually commits them after
+  // the client stopped waiting, so the store must resolve each one against the guard.
+  o.txn_timeout = absl::Milliseconds(1);
+  auto r = Replica::Open(o);
+  ASSERT_TRUE(r);
+  ASSERT_TRUE(r->AwaitCaughtUp());
+  constexpr int kWrites = 20;
+  int ok = 0;
+  for (int i = 0; i < kWrites; ++i) {
+    MoveFrame m;
+    m.name = "counter";
+    m.delta = RigidTransform::FromTranslation(Vector3(1, 0, 0));
+    auto e = r->Write(BatchOf({m}));
+    if (e.ok()) ++ok;
+    EXPECT_TRUE(e.ok() || absl::IsUnavailable(e.status())) << e.status();
+  }
+  EXPECT_EQ(ok, kWrites);
+  ASSERT_TRUE(setup->AwaitRevision(r->tree->revision()));
+  // Each move adds 1 to x: a write applied twice would show up here.
+  EXPECT_EQ(Contents(*setup->tree).at("counter").second, ok);
+  EXPECT_EQ(Contents(*r->tree).at("counter").second, ok);
+}
+
+TEST_F(EtcdStoreTest, CompactionOvertakingAReplicaMakesItReload) {
+  frametree::testing::TcpProxy proxy(etcd_->client_port());
+  EtcdOptions via_proxy = Options();
+  via_proxy.endpoints = {absl::StrCat("127.0.0.1:", proxy.port())};
+  auto writer = Replica::Open(Options());
+  auto slow = Replica::Open(via_proxy);
+  ASSERT_TRUE(writer && slow);
+  auto first = writer->Write(BatchOf({StaticAt("world", "", 0), StaticAt("gone", "world", 1)}));
+  ASSERT_TRUE(first.ok());
+  ASSERT_TRUE(slow->AwaitRevision((*first)->revision));
+  // Cut the slow replica off, write, delete, and compact everything it has not seen.
+  proxy.SetBackend(frametree::testing::FreeLoopbackPort());
+  proxy.DropAll();
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> e;
+  for (int i = 0; i < 5; ++i) {
+    e = writer->Write(BatchOf({StaticAt("a", "world", i)}));
+    ASSERT_TRUE(e.ok());
+  }
+  ASSERT_TRUE(writer->Write(BatchOf({DeleteFrame{"gone", false}})).ok());
+  const int64_t last = writer->tree->revision();
+  {
+    grpc::ClientContext ctx;
+    etcdserverpb::CompactionRequest req;
+    req.set_revision(last);
+    etcdserverpb::CompactionResponse resp;
+    ASSERT_TRUE(Kv()->Compact(&ctx, req, &resp).ok());
+  }
+  EXPECT_EQ(EtcdStoreReloads(*slow->store), 0);
+  EXPECT_FALSE(slow->store->caught_up());
+  proxy.SetBackend(etcd_->client_port());
+  ASSERT_TRUE(slow->AwaitRevision(last, absl::Seconds(15)));
+  EXPECT_EQ(EtcdStoreReloads(*slow->store), 1);
+  EXPECT_EQ(slow->tree->revision(), last);
+  EXPECT_EQ(Contents(*slow->tree), Contents(*writer->tree));
+  EXPECT_FALSE(slow->tree->snapshot()->Contains("gone"));
+  // Nothing skipped silently: the change feed before the reload is gone, not patched over.
+  EXPECT_EQ(slow->tree->ChangesSince((*first)->revision).status().code(),
+            absl::StatusCode::kOutOfRange);
+  EXPECT_TRUE(slow->AwaitCaughtUp());
+  // And it follows again afterwards.
+  auto after = writer->Write(BatchOf({StaticAt("b", "world", 9)}));
+  ASSERT_TRUE(after.ok());
+  ASSERT_TRUE(slow->AwaitRevision((*after)->revision));
+  EXPECT_EQ(Contents(*slow->tree), Contents(*writer->tree));
+}
+
+}  // namespace
+}  // namespace frametree::store
