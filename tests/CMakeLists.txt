@@ -3,8 +3,9 @@ include(GoogleTest)
 
 # Each level of tests lives in its own folder: core (math), tree (frame tree), conformance
 # (the test-vector runner), service (in-process server over a real channel), e2e (the real
-# binaries), interop (a Python grpcio client), lint (Dockerfile and formatting).
-foreach(dir core tree conformance store service client e2e interop lint)
+# binaries), interop (a Python grpcio client), etcd (replicas on a real etcd cluster), lint
+# (Dockerfile and formatting).
+foreach(dir core tree conformance store service client e2e interop etcd lint)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()
