@@ -13,13 +13,13 @@ BUILD_PKGS=(
 )
 TEST_PKGS=(
   libgtest-dev libgmock-dev clang-format python3 python3-grpcio python3-grpc-tools
-  python3-protobuf openssl
+  python3-protobuf openssl etcd-server etcd-client
 )
 RUNTIME_PKGS=(
   libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libsqlite3-0 ca-certificates
 )
 BENCH_PKGS=(
-  libbenchmark-dev libeigen3-dev libtf2-dev valgrind
+  libbenchmark-dev libeigen3-dev libtf2-dev valgrind etcd-server etcd-client
 )
 FUZZ_PKGS=(
   clang libclang-rt-14-dev

@@ -274,7 +274,7 @@ class EtcdStore final : public ReplicatedStore {
   absl::StatusOr<PersistedState> Load() override {
     FRAMETREE_ASSIGN_OR_RETURN(Loaded loaded, RangeAll());
     absl::MutexLock lock(&mu_);
-    guard_revision_ = loaded.state.revision;
+    guard_revision_ = loaded.guard_revision;
     watch_from_ = loaded.header_revision + 1;
     return std::move(loaded.state);
   }
@@ -318,9 +318,12 @@ class EtcdStore final : public ReplicatedStore {
       EtcdStore* self;
       int64_t target;
     } arg{this, submitted_};
-    mu_.Await(absl::Condition(
-        +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->self->answered_ >= a->target; },
-        &arg));
+    // Bounded: each queued write gives up after write_timeout.
+    mu_.AwaitWithTimeout(
+        absl::Condition(
+            +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->self->answered_ >= a->target; },
+            &arg),
+        options_.write_timeout + absl::Seconds(1));
   }
 
   void Stop() override {
@@ -353,6 +356,7 @@ class EtcdStore final : public ReplicatedStore {
   struct Loaded {
     PersistedState state;
     int64_t header_revision = 0;
+    int64_t guard_revision = 0;  // the guard's mod_revision (a fence's is not a tree revision)
   };
 
   size_t Index() const { return current_.load() % kv_.size(); }
@@ -387,8 +391,9 @@ class EtcdStore final : public ReplicatedStore {
       for (const mvccpb::KeyValue& kv : resp.kvs()) {
         if (kv.key() == guard_key_) {
           FRAMETREE_ASSIGN_OR_RETURN(GuardValue g, DecodeGuardValue(kv.value()));
-          out.state.revision = kv.mod_revision();
-          out.state.commit_time_ns = g.event.commit_time_ns;
+          out.guard_revision = kv.mod_revision();
+          out.state.revision = g.fence ? g.fence_tree_revision : kv.mod_revision();
+          out.state.commit_time_ns = g.fence ? g.fence_commit_time_ns : g.event.commit_time_ns;
         } else if (absl::StartsWith(kv.key(), frame_prefix_)) {
           FRAMETREE_ASSIGN_OR_RETURN(
               FrameRecord r, DecodeFrameValue(kv.key().substr(frame_prefix_.size()), kv.value()));
@@ -437,7 +442,7 @@ class EtcdStore final : public ReplicatedStore {
         tree_->Reset(loaded.state.revision, loaded.state.commit_time_ns, loaded.state.frames));
     {
       absl::MutexLock lock(&mu_);
-      guard_revision_ = loaded.state.revision;
+      guard_revision_ = loaded.guard_revision;
       watch_from_ = loaded.header_revision + 1;
     }
     if (on_applied_) on_applied_();
@@ -707,10 +712,13 @@ class EtcdStore final : public ReplicatedStore {
       int64_t guard = 0;
       absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> txn = BuildTxn(job, write_id, &guard);
       if (!txn.ok()) {
-        // A compare-and-set against a revision this replica has not applied yet: wait for it.
-        if (absl::IsAborted(txn.status()) && job.batch.expected_revision &&
-            *job.batch.expected_revision > guard &&
-            AwaitGuard(*job.batch.expected_revision, absl::Now() + absl::Seconds(2))) {
+        if (absl::IsResourceExhausted(txn.status())) return txn.status();
+        // The batch may only have failed against a stale tree (a parent another replica just
+        // created, a compare-and-set naming a revision not applied here yet): if etcd holds a
+        // newer revision, catch up and stage again; else the error stands.
+        absl::StatusOr<int64_t> newest = GuardModRevision();
+        if (newest.ok() && *newest > guard &&
+            AwaitGuard(*newest, std::min(deadline, absl::Now() + absl::Seconds(5)))) {
           continue;
         }
         return txn.status();
@@ -779,6 +787,14 @@ class EtcdStore final : public ReplicatedStore {
           return std::optional<int64_t>();
         }
       }
+      int64_t tree_revision;
+      TimeNs commit_time;
+      {
+        absl::MutexLock apply(&apply_mu_);
+        std::shared_ptr<const Snapshot> snap = tree_->snapshot();
+        tree_revision = snap->revision();
+        commit_time = snap->commit_time_ns();
+      }
       etcdserverpb::TxnRequest fence;
       etcdserverpb::Compare* cmp = fence.add_compare();
       cmp->set_result(etcdserverpb::Compare::EQUAL);
@@ -787,7 +803,7 @@ class EtcdStore final : public ReplicatedStore {
       cmp->set_mod_revision(guard);
       etcdserverpb::PutRequest* put = fence.add_success()->mutable_request_put();
       put->set_key(guard_key_);
-      put->set_value(EncodeFenceValue(write_id + "/fence"));
+      put->set_value(EncodeFenceValue(write_id + "/fence", tree_revision, commit_time));
       fence.add_failure()->mutable_request_range()->set_key(guard_key_);
       grpc::ClientContext ctx;
       SetTxnDeadline(&ctx);
@@ -862,11 +878,14 @@ std::string EncodeBatchValue(const ChangeEvent& event, const std::string& write_
   return w.Take();
 }
 
-std::string EncodeFenceValue(const std::string& write_id) {
+std::string EncodeFenceValue(const std::string& write_id, int64_t tree_revision,
+                             TimeNs commit_time_ns) {
   Writer w;
   w.U8('F');
   w.U8(kFormatVersion);
   w.Str(write_id);
+  w.I64(tree_revision);
+  w.I64(commit_time_ns);
   return w.Take();
 }
 
@@ -882,7 +901,10 @@ absl::StatusOr<GuardValue> DecodeGuardValue(const std::string& bytes) {
   }
   g.fence = tag == 'F';
   g.write_id = r.Str();
-  if (!g.fence) {
+  if (g.fence) {
+    g.fence_tree_revision = r.I64();
+    g.fence_commit_time_ns = r.I64();
+  } else {
     g.event.commit_time_ns = r.I64();
     g.event.source = r.U8() == 0 ? EventSource::kBatch : EventSource::kExpiry;
     g.event.authority = r.Str();

@@ -178,9 +178,11 @@ TEST(EtcdEncoding, BatchAndFrameValuesRoundTrip) {
   EXPECT_EQ(std::get<MoveFrame>(g->event.batch.ops[1]).stamp_ns, 42);
   EXPECT_TRUE(std::get<DeleteFrame>(g->event.batch.ops[2]).recursive);
 
-  auto f = DecodeGuardValue(EncodeFenceValue("w2"));
+  auto f = DecodeGuardValue(EncodeFenceValue("w2", 41, 9));
   ASSERT_TRUE(f.ok());
   EXPECT_TRUE(f->fence);
+  EXPECT_EQ(f->fence_tree_revision, 41);
+  EXPECT_EQ(f->fence_commit_time_ns, 9);
 
   FrameRecord r;
   r.name = "a";
@@ -279,17 +281,26 @@ TEST_F(EtcdStoreTest, GuardMovedBySomeoneElseIsRetriedOnTheNewerTree) {
   auto a = Replica::Open(o);
   ASSERT_TRUE(a);
   ASSERT_TRUE(a->Write(BatchOf({StaticAt("world", "", 0)})).ok());
-  // Another writer's revision straight into etcd (as a replica elsewhere would write it).
+  // Another writer's revision straight into etcd (as a replica elsewhere writes it: the batch
+  // in the guard key, the frame's record beside it, in one Txn).
   ChangeEvent other;
   other.commit_time_ns = 1;
   other.batch.ops.push_back(StaticAt("foreign", "world", 7));
   {
+    FrameRecord rec;
+    rec.name = "foreign";
+    rec.parent = "world";
     grpc::ClientContext ctx;
-    etcdserverpb::PutRequest put;
-    put.set_key(o.prefix + "/guard");
-    put.set_value(EncodeBatchValue(other, "elsewhere:1"));
-    etcdserverpb::PutResponse resp;
-    ASSERT_TRUE(Kv()->Put(&ctx, put, &resp).ok());
+    etcdserverpb::TxnRequest txn;
+    auto* guard = txn.add_success()->mutable_request_put();
+    guard->set_key(o.prefix + "/guard");
+    guard->set_value(EncodeBatchValue(other, "elsewhere:1"));
+    auto* frame = txn.add_success()->mutable_request_put();
+    frame->set_key(o.prefix + "/f/foreign");
+    frame->set_value(
+        EncodeFrameValue(rec, Sample{0, RigidTransform::FromTranslation(Vector3(7, 0, 0))}));
+    etcdserverpb::TxnResponse resp;
+    ASSERT_TRUE(Kv()->Txn(&ctx, txn, &resp).ok());
   }
   // Written right away: a's first Txn may lose the guard compare, then it catches up and
   // stages again on the tree that has 'foreign'.
@@ -297,6 +308,25 @@ TEST_F(EtcdStoreTest, GuardMovedBySomeoneElseIsRetriedOnTheNewerTree) {
   ASSERT_TRUE(e.ok()) << e.status();
   EXPECT_TRUE(a->tree->snapshot()->Contains("foreign"));
   EXPECT_EQ(a->tree->snapshot()->GetFrame("mine")->parent, "foreign");
+  // A fence (what a write's resolution leaves) moves the guard but is no tree revision: a
+  // replica loading it starts at the last batch's revision, and writes go on.
+  const int64_t tree_rev = a->tree->revision();
+  {
+    grpc::ClientContext ctx;
+    etcdserverpb::PutRequest put;
+    put.set_key(o.prefix + "/guard");
+    put.set_value(EncodeFenceValue("elsewhere:2/fence", tree_rev, 5));
+    etcdserverpb::PutResponse resp;
+    ASSERT_TRUE(Kv()->Put(&ctx, put, &resp).ok());
+  }
+  auto c = Replica::Open(o);
+  ASSERT_TRUE(c);
+  EXPECT_EQ(c->tree->revision(), tree_rev);
+  EXPECT_EQ(Contents(*c->tree), Contents(*a->tree));
+  auto next = c->Write(BatchOf({StaticAt("after-fence", "world", 2)}));
+  ASSERT_TRUE(next.ok()) << next.status();
+  ASSERT_TRUE(a->AwaitRevision((*next)->revision));
+  EXPECT_EQ(Contents(*c->tree), Contents(*a->tree));
 }
 
 TEST_F(EtcdStoreTest, BatchesBeyondEtcdLimitsAreResourceExhaustedAndLeaveNothing) {
