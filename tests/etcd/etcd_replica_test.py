@@ -1,0 +1,93 @@
+"""Replica behaviour on a 1-member etcd (started by the test, ended by pid): WatchTransform on
+the replica that did not take the write, at_revision waiting (bounded) for a revision another
+replica committed, health following the watch, and start-up errors of the etcd store spec."""
+
+import os
+import sys
+import threading
+import time
+import unittest
+
+import grpc
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "interop"))
+sys.path.insert(0, os.path.join(HERE, "..", "e2e"))
+from ft_proto import pb  # noqa: E402
+import ft_e2e  # noqa: E402
+from etcd_cluster import EtcdCluster, free_port  # noqa: E402
+from etcd_failover_test import Replica, upsert, wait_for  # noqa: E402
+
+
+class ReplicaTest(unittest.TestCase):
+    def test_watch_at_revision_and_health_on_replicas(self):
+        with EtcdCluster(1) as cluster:
+            prefix = f"/ft-replica-{os.getpid()}"
+            a = Replica(cluster, prefix)
+            b = Replica(cluster, prefix)
+            try:
+                a.stub.PutFrames(pb.PutFramesRequest(operations=[
+                    pb.FrameOperation(upsert=pb.UpsertFrame(name="world")),
+                    upsert("arm", 1.0)]), timeout=10)
+                # WatchTransform on B follows writes made through A.
+                values = []
+                call = b.stub.WatchTransform(pb.WatchTransformRequest(
+                    lookup=pb.LookupRequest(target_frame="world", source_frame="arm")))
+
+                def watch():
+                    try:
+                        for ev in call:
+                            values.append(ev.value.transform.translation.x)
+                    except grpc.RpcError:
+                        pass
+                t = threading.Thread(target=watch, daemon=True)
+                t.start()
+                wait_for(lambda: values and values[-1] == 1.0, 10, "B's first transform value")
+                r = a.stub.PutFrames(pb.PutFramesRequest(operations=[upsert("arm", 2.0)]),
+                                     timeout=10).revision
+                wait_for(lambda: values and values[-1] == 2.0, 10, "B's watch to see A's write")
+                call.cancel()
+                # at_revision on B: a revision committed through A is waited for, then read.
+                r2 = a.stub.PutFrames(pb.PutFramesRequest(operations=[upsert("arm", 3.0)]),
+                                      timeout=10).revision
+                self.assertGreater(r2, r)
+                got = b.stub.Lookup(pb.LookupRequest(target_frame="world", source_frame="arm",
+                                                     at_revision=r2), timeout=10)
+                self.assertEqual(got.revision, r2)
+                self.assertEqual(got.transform.translation.x, 3.0)
+                # A revision nobody committed: OUT_OF_RANGE after the bounded wait.
+                t0 = time.monotonic()
+                with self.assertRaises(grpc.RpcError) as e:
+                    b.stub.Lookup(pb.LookupRequest(target_frame="world", source_frame="arm",
+                                                   at_revision=r2 + 1000), timeout=10)
+                self.assertEqual(e.exception.code(), grpc.StatusCode.OUT_OF_RANGE)
+                self.assertGreaterEqual(time.monotonic() - t0, 1.5)
+                # Health follows the watch: etcd down -> NOT_SERVING (reads still answered
+                # from the last applied revision), etcd back -> SERVING.
+                cluster.kill(0)
+                wait_for(lambda: not b.healthy(), 15, "B NOT_SERVING with etcd down")
+                got = b.stub.Lookup(pb.LookupRequest(target_frame="world", source_frame="arm"), timeout=5)
+                self.assertEqual(got.transform.translation.x, 3.0)
+                cluster.start(0)
+                wait_for(b.healthy, 20, "B SERVING again")
+                r3 = b.stub.PutFrames(pb.PutFramesRequest(operations=[upsert("arm", 4.0)]),
+                                      timeout=20).revision
+                got = a.stub.Lookup(pb.LookupRequest(target_frame="world", source_frame="arm",
+                                                     at_revision=r3), timeout=10)
+                self.assertEqual(got.transform.translation.x, 4.0)
+            finally:
+                a.close()
+                b.close()
+
+    def test_bad_or_unreachable_etcd_refuses_to_start(self):
+        r = ft_e2e.run_server("--store=etcd://nohostport/x")
+        self.assertNotEqual(r.returncode, 0)
+        self.assertIn("etcd endpoint 'nohostport'", r.stderr)
+        port = free_port()
+        r = ft_e2e.run_server(f"--store=etcd://127.0.0.1:{port}/x")
+        self.assertNotEqual(r.returncode, 0)
+        self.assertIn("no etcd endpoint", r.stderr)
+
+
+if __name__ == "__main__":
+    unittest.main()
