@@ -242,6 +242,12 @@ class EtcdStore final : public ReplicatedStore {
     args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
     args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
     args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+    // Notice a member that went silent (partition without a reset) while the watch is open;
+    // etcd refuses pings more often than every 5 s (--grpc-keepalive-min-time).
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 10000);
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 5000);
+    args.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 0);
+    args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
     for (const std::string& e : options_.endpoints) {
       auto channel = grpc::CreateCustomChannel(e, grpc::InsecureChannelCredentials(), args);
       channels_.push_back(channel);
@@ -263,6 +269,7 @@ class EtcdStore final : public ReplicatedStore {
       grpc::Status s = maintenance_[i]->Status(&ctx, etcdserverpb::StatusRequest(), &resp);
       if (s.ok()) {
         current_.store(i);
+        follower_current_.store(i);
         return absl::OkStatus();
       }
       last = FromGrpc(s, absl::StrCat("status of ", options_.endpoints[i]));
@@ -359,6 +366,8 @@ class EtcdStore final : public ReplicatedStore {
     int64_t guard_revision = 0;  // the guard's mod_revision (a fence's is not a tree revision)
   };
 
+  // The endpoint writes and loads use; the follower keeps its own (follower_current_), so a
+  // silent endpoint stalls one of them at a time.
   size_t Index() const { return current_.load() % kv_.size(); }
   void Rotate() { current_.fetch_add(1); }
   void SetDeadline(grpc::ClientContext* ctx) const {
@@ -426,7 +435,7 @@ class EtcdStore final : public ReplicatedStore {
         }
         continue;
       }
-      Rotate();
+      follower_current_.fetch_add(1);
       absl::SleepFor(absl::Milliseconds(100));
     }
   }
@@ -451,7 +460,7 @@ class EtcdStore final : public ReplicatedStore {
 
   // One watch stream until it ends: OUT_OF_RANGE when compaction overtook it.
   absl::Status WatchOnce() {
-    const size_t i = Index();
+    const size_t i = follower_current_.load() % kv_.size();
     grpc::ClientContext ctx;
     ctx.AddMetadata("hasleader", "true");
     int64_t from;
@@ -487,7 +496,7 @@ class EtcdStore final : public ReplicatedStore {
       }
       if (resp.created()) {
         // Caught up once the guard's current mod_revision is applied.
-        absl::StatusOr<int64_t> now = GuardModRevision();
+        absl::StatusOr<int64_t> now = GuardModRevision(i);
         if (!now.ok()) {
           ctx.TryCancel();
           return now.status();
@@ -508,14 +517,14 @@ class EtcdStore final : public ReplicatedStore {
     return FromGrpc(stream->Finish(), "watch ended");
   }
 
-  absl::StatusOr<int64_t> GuardModRevision() {
+  absl::StatusOr<int64_t> GuardModRevision(size_t i) {
     grpc::ClientContext ctx;
     SetDeadline(&ctx);
     etcdserverpb::RangeRequest req;
     req.set_key(guard_key_);
     req.set_keys_only(true);
     etcdserverpb::RangeResponse resp;
-    grpc::Status s = kv_[Index()]->Range(&ctx, req, &resp);
+    grpc::Status s = kv_[i]->Range(&ctx, req, &resp);
     if (!s.ok()) return FromGrpc(s, "range of the guard");
     return resp.kvs().empty() ? 0 : resp.kvs(0).mod_revision();
   }
@@ -716,7 +725,7 @@ class EtcdStore final : public ReplicatedStore {
         // The batch may only have failed against a stale tree (a parent another replica just
         // created, a compare-and-set naming a revision not applied here yet): if etcd holds a
         // newer revision, catch up and stage again; else the error stands.
-        absl::StatusOr<int64_t> newest = GuardModRevision();
+        absl::StatusOr<int64_t> newest = GuardModRevision(Index());
         if (newest.ok() && *newest > guard &&
             AwaitGuard(*newest, std::min(deadline, absl::Now() + absl::Seconds(5)))) {
           continue;
@@ -837,6 +846,7 @@ class EtcdStore final : public ReplicatedStore {
   std::vector<std::unique_ptr<etcdserverpb::Watch::Stub>> watch_;
   std::vector<std::unique_ptr<etcdserverpb::Maintenance::Stub>> maintenance_;
   std::atomic<size_t> current_{0};
+  std::atomic<size_t> follower_current_{0};
 
   FrameTree* tree_ = nullptr;
   int max_frames_ = 1'000'000;

@@ -13,6 +13,7 @@
 #include "gtest/gtest.h"
 #include "tests/client/tcp_proxy.h"
 #include "tests/store/etcd_process.h"
+#include "tests/store/freezing_proxy.h"
 
 namespace frametree::store {
 namespace {
@@ -392,6 +393,38 @@ TEST_F(EtcdStoreTest, TimedOutWritesAreResolvedNeverAppliedTwice) {
   // Each move adds 1 to x: a write applied twice would show up here.
   EXPECT_EQ(Contents(*setup->tree).at("counter").second, ok);
   EXPECT_EQ(Contents(*r->tree).at("counter").second, ok);
+}
+
+TEST_F(EtcdStoreTest, AWriteLostInASilentPartitionIsFencedAndRetriedElsewhere) {
+  // Endpoint 0 goes silent with the write's Txn in it: the Txn never reaches etcd. The store
+  // fences the guard through endpoint 1 (proving the write can no longer commit), its follower
+  // notices the silent endpoint (keepalive) and moves to endpoint 1, and the write is staged
+  // again and committed there: applied exactly once.
+  frametree::testing::FreezingProxy proxy(etcd_->client_port());
+  EtcdOptions o = Options();
+  o.endpoints = {absl::StrCat("127.0.0.1:", proxy.port()), etcd_->endpoint()};
+  o.txn_timeout = absl::Milliseconds(500);
+  o.write_timeout = absl::Seconds(45);
+  auto observer = Replica::Open(Options());
+  auto r = Replica::Open(o);
+  ASSERT_TRUE(observer && r);
+  ASSERT_TRUE(r->Write(BatchOf({StaticAt("world", "", 0), StaticAt("counter", "world", 0)})).ok());
+  const int64_t before = r->tree->revision();
+  proxy.Freeze();
+  MoveFrame m;
+  m.name = "counter";
+  m.delta = RigidTransform::FromTranslation(Vector3(1, 0, 0));
+  auto e = r->Write(BatchOf({m}));
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_GT((*e)->revision, before);
+  ASSERT_TRUE(observer->AwaitRevision((*e)->revision));
+  proxy.Thaw();  // the frozen bytes (the first Txn) now reach etcd: its guard compare fails
+  absl::SleepFor(absl::Milliseconds(500));
+  auto again = r->Write(BatchOf({StaticAt("after", "world", 1)}));
+  ASSERT_TRUE(again.ok()) << again.status();
+  ASSERT_TRUE(observer->AwaitRevision((*again)->revision));
+  EXPECT_EQ(Contents(*observer->tree).at("counter").second, 1);
+  EXPECT_EQ(Contents(*r->tree), Contents(*observer->tree));
 }
 
 TEST_F(EtcdStoreTest, CompactionOvertakingAReplicaMakesItReload) {
