@@ -14,8 +14,10 @@ ended by pid):
 """
 
 import argparse
+import atexit
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -36,6 +38,7 @@ from ft_proto import pb, pb_grpc  # noqa: E402
 def etcd_stubs():
     from grpc_tools import protoc
     out = tempfile.mkdtemp(prefix="frametree-etcd-py-")
+    atexit.register(shutil.rmtree, out, True)
     if protoc.main(["grpc_tools.protoc", f"-I{os.path.join(ROOT, 'proto')}", f"--python_out={out}",
                     f"--grpc_python_out={out}", "etcd/kv.proto", "etcd/rpc.proto"]) != 0:
         raise RuntimeError("protoc failed on proto/etcd")

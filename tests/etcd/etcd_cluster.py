@@ -2,6 +2,7 @@
 a temporary directory, a unique cluster token. Members are started with Popen and ended by
 their own pid (SIGKILL); nothing else is touched."""
 
+import ctypes
 import json
 import os
 import shutil
@@ -13,6 +14,11 @@ import time
 
 ETCD = "/usr/bin/etcd"
 ETCDCTL = "/usr/bin/etcdctl"
+
+
+def _die_with_parent():
+    # etcd gets SIGKILL when the test process dies, even if it is killed before cleaning up.
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 def free_port():
@@ -50,7 +56,7 @@ class EtcdCluster:
             f"--initial-advertise-peer-urls=http://127.0.0.1:{m['peer']}",
             f"--initial-cluster={self.initial}", f"--initial-cluster-token={self.token}",
             "--heartbeat-interval=50", "--election-timeout=500"],
-            stdout=log, stderr=subprocess.STDOUT)
+            stdout=log, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
         log.close()
 
     def kill(self, i):

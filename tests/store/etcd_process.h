@@ -8,6 +8,7 @@
 #include <grpcpp/grpcpp.h>
 #include <netinet/in.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -57,6 +58,8 @@ class EtcdProcess {
     };
     pid_ = fork();
     if (pid_ == 0) {
+      // Dies with the test process, even when the test crashes before its destructor runs.
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
       int log = open((dir_ + "/etcd.log").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
       dup2(log, 1);
       dup2(log, 2);

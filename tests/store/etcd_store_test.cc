@@ -235,6 +235,8 @@ TEST_F(EtcdStoreTest, TwoReplicasWritingConcurrentlyConvergeWithoutInterleaving)
   std::thread t0(writer, a.get(), 0), t1(writer, b.get(), 1);
   t0.join();
   t1.join();
+  ASSERT_EQ(acked[0].size(), size_t{kBatches});
+  ASSERT_EQ(acked[1].size(), size_t{kBatches});
   const int64_t last = std::max(acked[0].back(), acked[1].back());
   ASSERT_TRUE(a->AwaitRevision(last) && b->AwaitRevision(last));
   EXPECT_EQ(a->tree->revision(), b->tree->revision());
