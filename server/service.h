@@ -41,6 +41,9 @@ struct ServiceOptions {
   absl::Duration ttl_sweep_interval = absl::Milliseconds(100);
   // Who may call what (server/auth.h); nullptr: every caller may do everything.
   std::shared_ptr<const Authorizer> auth;
+  // Replicated store: how long a read naming an at_revision this replica has not applied yet
+  // waits for it (then OUT_OF_RANGE).
+  absl::Duration replica_read_wait = absl::Seconds(2);
 };
 
 // The RPC methods, for per-method statistics.
