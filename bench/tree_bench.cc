@@ -3,6 +3,11 @@
 //   tree_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 //   tree_bench --memory   (heap bytes per sample and per frame at 10,000 frames x 100 samples,
 //                          measured with glibc's mallinfo2, then exits)
+//   tree_bench --count WORKLOAD N   (runs N iterations of one workload in CountedLoop, for
+//                          instruction counts that do not depend on the machine's load:
+//     valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*CountedLoop*'
+//       tree_bench --count insert_one_frametree 20000
+//   then Ir / N is the instructions per iteration; `tree_bench --count list` names them)
 //
 // Workloads: a root "world" with two chains a1..aD and b1..bD (D = 1, 4, 16, 64), every edge
 // dynamic with 20 stamps 10 ms apart. Leaf-to-root is world <- aD (D edges), leaf-to-leaf is
@@ -13,6 +18,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <memory>
 #include <random>
@@ -528,12 +534,110 @@ int RunMemory() {
   return 0;
 }
 
+// ---- instruction counts ----
+
+// The measured loop: callgrind collects only inside it (--toggle-collect='*CountedLoop*').
+template <typename Fn>
+__attribute__((noinline)) void CountedLoop(long n, Fn& fn) {
+  for (long i = 0; i < n; ++i) fn();
+}
+
+template <typename Fn>
+int Count(long n, Fn fn) {
+  fn();  // warm up: first-use allocations are not part of the steady state
+  CountedLoop(n, fn);
+  return 0;
+}
+
+int RunCount(const std::string& workload, long n) {
+  std::mt19937_64 rng(7);
+  const Pose p = RandomPose(rng);
+  const RigidTransform X = ToRigid(p);
+  for (int depth : {16, 64}) {
+    const std::string d = std::to_string(depth);
+    if (workload == "latest" + d + "_frametree") {
+      Chains c(depth);
+      auto snap = c.tree.snapshot();
+      return Count(n, [&] {
+        auto r = snap->Lookup("world", c.leaf_a, LookupTime::Latest());
+        Check(r.ok());
+        benchmark::DoNotOptimize(r);
+      });
+    }
+    if (workload == "latest" + d + "_tf2") {
+      Chains c(depth);
+      return Count(n, [&] {
+        Pose r;
+        Check(c.tf2.Lookup("world", c.leaf_a, 0, &r));
+        benchmark::DoNotOptimize(r);
+      });
+    }
+  }
+  if (workload == "interp16_frametree") {
+    Chains c(16);
+    auto snap = c.tree.snapshot();
+    return Count(n, [&] {
+      auto r = snap->Lookup("world", c.leaf_a, LookupTime::At(kInterpTime));
+      Check(r.ok());
+      benchmark::DoNotOptimize(r);
+    });
+  }
+  if (workload == "interp16_tf2") {
+    Chains c(16);
+    return Count(n, [&] {
+      Pose r;
+      Check(c.tf2.Lookup("world", c.leaf_a, kInterpTime, &r));
+      benchmark::DoNotOptimize(r);
+    });
+  }
+  TimeNs t = kT0 + kStamps * kStep;
+  if (workload == "insert_one_frametree") {  // the loop of BM_InsertOne_FrameTree
+    Chains c(16);
+    return Count(n, [&] {
+      WriteBatch b;
+      PutFrame f;
+      f.name = c.leaf_a;
+      f.parent = Name('a', 15);
+      f.kind = FrameKind::kDynamic;
+      f.poses.push_back(PoseInput{t, X});
+      b.ops.push_back(std::move(f));
+      t += 1'000'000;
+      Check(c.tree.Commit(std::move(b)).ok());
+    });
+  }
+  if (workload == "insert_one_tf2") {  // BM_InsertOne_Tf2
+    Chains c(16);
+    const int m = c.tf2.Prepare(Name('a', 15), c.leaf_a, p);
+    return Count(n, [&] {
+      Check(c.tf2.SetPrepared(m, t));
+      t += 1'000'000;
+    });
+  }
+  if (workload == "insert_one_tf2_build") {  // BM_InsertOne_Tf2BuildMessage
+    Chains c(16);
+    const std::string parent = Name('a', 15);
+    return Count(n, [&] {
+      Check(c.tf2.Set(parent, c.leaf_a, t, p));
+      t += 1'000'000;
+    });
+  }
+  std::fprintf(stderr,
+               "workloads: latest16_frametree latest16_tf2 latest64_frametree latest64_tf2 "
+               "interp16_frametree interp16_tf2 insert_one_frametree insert_one_tf2 "
+               "insert_one_tf2_build\n");
+  return workload == "list" ? 0 : 2;
+}
+
 }  // namespace
 }  // namespace frametree
 
 int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--memory") == 0) return frametree::RunMemory();
+    if (std::strcmp(argv[i], "--count") == 0) {
+      return frametree::RunCount(i + 1 < argc ? argv[i + 1] : "list",
+                                 i + 2 < argc ? std::atol(argv[i + 2]) : 10000);
+    }
   }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -17,13 +18,19 @@
 #include "frametree/core/frame_name.h"
 #include "frametree/core/status_macros.h"
 
-// Function multiversioning (an ifunc chosen at load time). Not under the sanitizers: their
-// runtimes are not initialised yet when ifunc resolvers run, and the binary crashes at start.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && \
-    !defined(__SANITIZE_THREAD__) && !defined(__SANITIZE_ADDRESS__)
-#define FRAMETREE_TREE_CLONES __attribute__((target_clones("arch=haswell", "default")))
+// The path product has an AVX2 form chosen at run time on x86-64 (an ordinary branch on a flag
+// set once, not an ifunc, so it is safe under the sanitizers too).
+#if defined(__x86_64__) && defined(__GNUC__)
+#define FRAMETREE_TREE_AVX2 1
 #else
-#define FRAMETREE_TREE_CLONES
+#define FRAMETREE_TREE_AVX2 0
+#endif
+
+// The vector helpers of the lookup (below) take and return vectors by value inside this file
+// only (they are inlined into one AVX2 function); GCC's warning that an AVX vector argument
+// changes the calling convention does not apply to them.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wpsabi"
 #endif
 
 namespace frametree {
@@ -240,26 +247,125 @@ RigidTransform Finish(const DualQuaternion& X_NT, const DualQuaternion& X_NS) {
 
 namespace {
 
+// ---- The composition of a path ----
+// The Hamilton product a b as a sum of four vectors, each a's component times a signed
+// permutation of b:
+//   a b = a_w (b_w, b_x, b_y, b_z) + a_x (-b_x, b_w, -b_z, b_y)
+//       + a_y (-b_y, b_z, b_w, -b_x) + a_z (-b_z, -b_y, b_x, b_w),
+// summed as (first + second) + (third + fourth). The scalar form (QMulS, any CPU) and the AVX2
+// form (QMulV) do exactly these operations in this order, so they round alike: a lookup's
+// answer depends neither on the CPU nor on which lookup path took it.
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline Quaternion QMulS(const Quaternion& a, const Quaternion& b) {
+  const double aw = a.w(), ax = a.x(), ay = a.y(), az = a.z();
+  const double bw = b.w(), bx = b.x(), by = b.y(), bz = b.z();
+  return Quaternion(
+      (aw * bw + ax * -bx) + (ay * -by + az * -bz), (aw * bx + ax * bw) + (ay * bz + az * -by),
+      (aw * by + ax * -bz) + (ay * bw + az * bx), (aw * bz + ax * by) + (ay * -bx + az * bw));
+}
+// p q = p_r q_r + ε (p_r q_d + p_d q_r).
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuaternion MulS(const DualQuaternion& p,
+                                                        const DualQuaternion& q) {
+  return DualQuaternion(QMulS(p.real(), q.real()),
+                        QMulS(p.real(), q.dual()) + QMulS(p.dual(), q.real()));
+}
+
+struct ScalarComposer {
+  using Dq = DualQuaternion;
+  static Dq Load(const DualQuaternion& q) { return q; }
+  static DualQuaternion Store(const Dq& q) { return q; }
+  static Dq Mul(const Dq& p, const Dq& q) { return MulS(p, q); }
+};
+
 // e[n-1] * ... * e[1] * e[0] (the edges collected walking up, so the product runs from the
-// top of the path down). Four independent chains hide the latency of each product.
-// Cloned for AVX2+FMA CPUs (selected at load time); the products are most of a long lookup.
-FRAMETREE_TREE_CLONES DualQuaternion ProductTopDown(const DualQuaternion* const* e, int n) {
+// top of the path down). Four chains over contiguous runs hide each product's latency.
+template <typename C>
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuaternion ProductTopDownT(const DualQuaternion* const* e,
+                                                                   int n) {
+  using Dq = typename C::Dq;
   if (n == 0) return DualQuaternion::Identity();
   if (n < 8) {
-    DualQuaternion acc = *e[0];
-    for (int i = 1; i < n; ++i) acc = Mul(*e[i], acc);
-    return acc;
+    Dq acc = C::Load(*e[0]);
+    for (int i = 1; i < n; ++i) acc = C::Mul(C::Load(*e[i]), acc);
+    return C::Store(acc);
   }
-  // Split [0, n) into two contiguous runs, each its own dependency chain:
-  // lo = e[h-1] ... e[0], hi = e[n-1] ... e[h].
-  const int h = n / 2;
-  DualQuaternion lo = *e[0], hi = *e[h];
-  for (int i = 1; i < h; ++i) {
-    lo = Mul(*e[i], lo);
-    hi = Mul(*e[h + i], hi);
+  // Runs [0, q), [q, 2q), [2q, 3q), [3q, n).
+  const int q = n / 4;
+  Dq c0 = C::Load(*e[0]), c1 = C::Load(*e[q]), c2 = C::Load(*e[2 * q]), c3 = C::Load(*e[3 * q]);
+  for (int i = 1; i < q; ++i) {
+    c0 = C::Mul(C::Load(*e[i]), c0);
+    c1 = C::Mul(C::Load(*e[q + i]), c1);
+    c2 = C::Mul(C::Load(*e[2 * q + i]), c2);
+    c3 = C::Mul(C::Load(*e[3 * q + i]), c3);
   }
-  if (n - h > h) hi = Mul(*e[n - 1], hi);
-  return Mul(hi, lo);
+  for (int i = 4 * q; i < n; ++i) c3 = C::Mul(C::Load(*e[i]), c3);
+  return C::Store(C::Mul(C::Mul(c3, c2), C::Mul(c1, c0)));
+}
+
+DualQuaternion ProductTopDownScalar(const DualQuaternion* const* e, int n) {
+  return ProductTopDownT<ScalarComposer>(e, n);
+}
+
+#if FRAMETREE_TREE_AVX2
+// The same with 4-double vectors (GCC vector extensions), compiled for AVX2 and chosen at run
+// time when the CPU has it.
+typedef double V4 __attribute__((vector_size(32)));
+typedef int64_t I4 __attribute__((vector_size(32)));
+// An unaligned view of four doubles of a stored pose.
+typedef double V4u __attribute__((vector_size(32), aligned(8), may_alias));
+
+struct Dqv {
+  V4 r, d;  // (w, x, y, z) of the real and dual parts
+};
+struct Permuted {
+  V4 p0, p1, p2, p3;
+};
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline Permuted Permute(V4 b) {
+  return Permuted{b, __builtin_shuffle(b, I4{1, 0, 3, 2}) * V4{-1, 1, -1, 1},
+                  __builtin_shuffle(b, I4{2, 3, 0, 1}) * V4{-1, 1, 1, -1},
+                  __builtin_shuffle(b, I4{3, 2, 1, 0}) * V4{-1, -1, 1, 1}};
+}
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline V4 QMulV(V4 a, const Permuted& b) {
+  const V4 aw = __builtin_shuffle(a, I4{0, 0, 0, 0});
+  const V4 ax = __builtin_shuffle(a, I4{1, 1, 1, 1});
+  const V4 ay = __builtin_shuffle(a, I4{2, 2, 2, 2});
+  const V4 az = __builtin_shuffle(a, I4{3, 3, 3, 3});
+  return (aw * b.p0 + ax * b.p1) + (ay * b.p2 + az * b.p3);
+}
+struct VectorComposer {
+  using Dq = Dqv;
+  ABSL_ATTRIBUTE_ALWAYS_INLINE static Dq Load(const DualQuaternion& q) {
+    static_assert(sizeof(DualQuaternion) == 8 * sizeof(double));
+    // real (w, x, y, z) then dual (w, x, y, z), loaded straight into registers
+    const V4u* p = reinterpret_cast<const V4u*>(&q);
+    return Dqv{p[0], p[1]};
+  }
+  ABSL_ATTRIBUTE_ALWAYS_INLINE static DualQuaternion Store(const Dq& v) {
+    return DualQuaternion(Quaternion(v.r[0], v.r[1], v.r[2], v.r[3]),
+                          Quaternion(v.d[0], v.d[1], v.d[2], v.d[3]));
+  }
+  ABSL_ATTRIBUTE_ALWAYS_INLINE static Dq Mul(const Dq& p, const Dq& q) {
+    const Permuted qr = Permute(q.r);
+    const Permuted qd = Permute(q.d);
+    return Dqv{QMulV(p.r, qr), QMulV(p.r, qd) + QMulV(p.d, qr)};
+  }
+};
+
+__attribute__((target("avx2"))) DualQuaternion ProductTopDownAvx2(const DualQuaternion* const* e,
+                                                                  int n) {
+  return ProductTopDownT<VectorComposer>(e, n);
+}
+
+const bool kHaveAvx2 = [] {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx2") != 0;
+}();
+#endif
+
+DualQuaternion ProductTopDown(const DualQuaternion* const* e, int n) {
+#if FRAMETREE_TREE_AVX2
+  if (kHaveAvx2) return ProductTopDownAvx2(e, n);
+#endif
+  return ProductTopDownScalar(e, n);
 }
 
 constexpr int kFastPathEdges = 64;  // per side; longer paths take the slow path
@@ -291,14 +397,14 @@ bool Snapshot::ComposeFast(FrameId target, FrameId source, const LookupTime& tim
       *slot = &node->X_PC.dual_quaternion();
       return true;
     }
-    const HistoryView& h = node->history;
-    if (h.empty()) return false;
     if (!at) {
+      if (node->newest_pose == nullptr) return false;
       any_dynamic = true;
-      newest_min = std::min(newest_min, h.newest());
-      *slot = &h.pose(h.size() - 1).dual_quaternion();
+      newest_min = std::min(newest_min, node->newest_stamp);
+      *slot = &node->newest_pose->dual_quaternion();
       return true;
     }
+    if (node->history.empty()) return false;
     if (!EdgeValue(*node, time, interpolation, &scratch->value)) return false;
     *slot = &scratch->value;
     return true;
@@ -423,14 +529,14 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
   if (!empty_edge) {
     for (FrameId e : up_s) {
       if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
-        X_NS = Mul(X_PC, X_NS);
+        X_NS = MulS(X_PC, X_NS);
       } else {
         offending.push_back(e);
       }
     }
     for (FrameId e : up_t) {
       if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
-        X_NT = Mul(X_PC, X_NT);
+        X_NT = MulS(X_PC, X_NT);
       } else {
         offending.push_back(e);
       }
@@ -751,6 +857,11 @@ class TreeWriter {
   bool empty() const { return changes_.empty(); }
 
   std::shared_ptr<Snapshot> Finish(std::shared_ptr<const ChangeEvent> event) {
+    nodes_.ForEachOwned([](FrameNode& n) {
+      const bool has = n.alive && n.kind == FrameKind::kDynamic && !n.history.empty();
+      n.newest_pose = has ? &n.history.pose(n.history.size() - 1) : nullptr;
+      n.newest_stamp = has ? n.history.newest() : 0;
+    });
     auto snap = std::shared_ptr<Snapshot>(new Snapshot());
     snap->revision_ = revision_;
     snap->commit_time_ns_ = commit_time_;

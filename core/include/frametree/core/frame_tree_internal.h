@@ -90,6 +90,11 @@ struct FrameNode {
   bool alive = false;
   FrameKind kind = FrameKind::kStatic;
   int32_t child_count = 0;
+  // Dynamic frames: the newest sample of `history` (nullptr when it is empty) and its stamp,
+  // so a latest lookup reads one node per edge. Derived: set by TreeWriter::Finish for every
+  // node the write touched (see PersistentTable::Builder::ForEachOwned).
+  const RigidTransform* newest_pose = nullptr;
+  TimeNs newest_stamp = 0;
   RigidTransform X_PC = RigidTransform::Identity();  // static frames
   HistoryView history;                               // dynamic frames
   int64_t modified_revision = 0;
@@ -171,6 +176,14 @@ class PersistentTable {
         owned_groups_.push_back(nullptr);
       }
       return i;
+    }
+    // Calls fn(T&) on every item of the chunks this builder copied (a superset of the items
+    // it changed).
+    template <typename Fn>
+    void ForEachOwned(Fn fn) {
+      for (auto& [key, chunk] : owned_chunks_) {
+        for (T& item : chunk->items) fn(item);
+      }
     }
     PersistentTable Build() && {
       PersistentTable t;
