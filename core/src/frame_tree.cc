@@ -208,7 +208,7 @@ DualQuaternion SlerpLerpDq(const DualQuaternion& a, const DualQuaternion& b, dou
 inline bool EdgeValue(const FrameNode& node, const LookupTime& time, Interpolation interpolation,
                       DualQuaternion* X_PC) {
   if (node.kind == FrameKind::kStatic) {
-    *X_PC = node.X_PC.dual_quaternion();
+    *X_PC = node.static_X_PC().dual_quaternion();
     return true;
   }
   const HistoryView& h = node.history;
@@ -394,7 +394,7 @@ bool Snapshot::ComposeFast(FrameId target, FrameId source, const LookupTime& tim
   // Stores the edge value of `node`; false if it has none at `time`.
   auto edge = [&](const FrameNode* node, const DualQuaternion** slot, EdgeSlot* scratch) {
     if (node->kind == FrameKind::kStatic) {
-      *slot = &node->X_PC.dual_quaternion();
+      *slot = &node->newest_pose->dual_quaternion();
       return true;
     }
     if (!at) {
@@ -660,7 +660,7 @@ FrameRecord MakeRecord(const Snapshot& snap, const FrameNode& n, bool with_sampl
   r.parent = n.parent == kNoFrame ? "" : snap.Name(n.parent);
   r.kind = n.kind;
   if (n.kind == FrameKind::kStatic) {
-    r.samples.push_back(Sample{0, n.X_PC});
+    r.samples.push_back(Sample{0, n.static_X_PC()});
   } else if (with_samples) {
     r.samples.reserve(n.history.size());
     for (uint32_t i = 0; i < n.history.size(); ++i) {
@@ -689,7 +689,7 @@ std::optional<Sample> Snapshot::NewestSample(absl::string_view name) const {
   const FrameId id = Find(name);
   if (id == kNoFrame) return std::nullopt;
   const FrameNode& n = nodes_[id];
-  if (n.kind == FrameKind::kStatic) return Sample{0, n.X_PC};
+  if (n.kind == FrameKind::kStatic) return Sample{0, n.static_X_PC()};
   if (n.history.size() == 0) return std::nullopt;
   const uint32_t last = n.history.size() - 1;
   return Sample{n.history.stamp(last), n.history.pose(last)};
@@ -735,6 +735,7 @@ std::size_t Snapshot::ApproximateBytes() const {
     const FrameNode& n = nodes_[i];
     if (!n.alive) continue;
     if (n.history.buffer) bytes += n.history.buffer->AllocatedBytes();
+    if (n.static_pose) bytes += n.static_pose->AllocatedBytes();
     bytes += sizeof(FrameInfo) + 16;  // the info block and its control block
     if (n.info->name.capacity() > 15) bytes += n.info->name.capacity() + 1;
   }
@@ -826,9 +827,9 @@ class TreeWriter {
         return absl::InvalidArgumentError(
             absl::StrCat("static frame '", r.name, "' needs exactly one sample"));
       }
-      n.X_PC = r.samples[0].X_PC;
+      n.set_static_X_PC(r.samples[0].X_PC);
     } else if (!r.samples.empty()) {
-      auto buf = std::make_shared<SampleBuffer>(
+      auto buf = SampleBuffer::Create(
           GrownCapacity(static_cast<uint32_t>(r.samples.size()), n.info->history.max_samples));
       for (std::size_t i = 0; i < r.samples.size(); ++i) {
         if (i > 0 && r.samples[i].stamp_ns <= r.samples[i - 1].stamp_ns) {
@@ -843,8 +844,11 @@ class TreeWriter {
   }
 
   std::vector<FrameChange> TakeChanges() {
-    for (FrameChange& c : changes_) {
-      const FrameId id = Find(c.frame);
+    for (std::size_t i = 0; i < changes_.size(); ++i) {
+      FrameChange& c = changes_[i];
+      // The id of the last change recorded: a frame whose strongest change is not a deletion
+      // is alive under it (ids change only by a deletion and a creation, both recorded).
+      const FrameId id = change_ids_[i];
       if (id != kNoFrame && c.kind != ChangeKind::kDeleted && c.kind != ChangeKind::kExpired) {
         const FrameId p = nodes_.Get(id).parent;
         c.parent = p == kNoFrame ? "" : nodes_.Get(p).info->name;
@@ -858,9 +862,15 @@ class TreeWriter {
 
   std::shared_ptr<Snapshot> Finish(std::shared_ptr<const ChangeEvent> event) {
     nodes_.ForEachOwned([](FrameNode& n) {
-      const bool has = n.alive && n.kind == FrameKind::kDynamic && !n.history.empty();
-      n.newest_pose = has ? &n.history.pose(n.history.size() - 1) : nullptr;
-      n.newest_stamp = has ? n.history.newest() : 0;
+      n.newest_pose = nullptr;
+      n.newest_stamp = 0;
+      if (!n.alive) return;
+      if (n.kind == FrameKind::kStatic) {
+        n.newest_pose = &n.static_X_PC();
+      } else if (!n.history.empty()) {
+        n.newest_pose = &n.history.pose(n.history.size() - 1);
+        n.newest_stamp = n.history.newest();
+      }
     });
     auto snap = std::shared_ptr<Snapshot>(new Snapshot());
     snap->revision_ = revision_;
@@ -886,7 +896,8 @@ class TreeWriter {
   }
   const std::string& NameOf(FrameId id) const { return nodes_.Get(id).info->name; }
 
-  void Record(const std::string& frame, ChangeKind kind) {
+  // `id`: the frame's id after the change (kNoFrame for a deletion).
+  void Record(const std::string& frame, FrameId id, ChangeKind kind) {
     if (expiry_ && kind == ChangeKind::kDeleted) kind = ChangeKind::kExpired;
     // Small batches search the list; larger ones index it by name.
     constexpr std::size_t kLinear = 8;
@@ -907,8 +918,12 @@ class TreeWriter {
     }
     if (at == changes_.size()) {
       changes_.push_back(FrameChange{frame, kind, ""});
+      change_ids_.push_back(id);
       if (!change_index_.empty()) change_index_[frame] = at;
-    } else if (ChangeRank(kind) >= ChangeRank(changes_[at].kind)) {
+      return;
+    }
+    change_ids_[at] = id;
+    if (ChangeRank(kind) >= ChangeRank(changes_[at].kind)) {
       changes_[at].kind = kind;
     }
   }
@@ -989,7 +1004,7 @@ class TreeWriter {
     MutableNames().Erase(name);
     freed_ids_.push_back(id);
     --frame_count_;
-    Record(name, ChangeKind::kDeleted);
+    Record(name, kNoFrame, ChangeKind::kDeleted);
   }
 
   void DeleteSubtree(FrameId id) {
@@ -1009,7 +1024,7 @@ class TreeWriter {
     const HistoryLimits& limits = n.info->history;
     HistoryView& h = n.history;
     if (h.empty()) {
-      h = HistoryView{std::make_shared<SampleBuffer>(GrownCapacity(0, limits.max_samples)), 0, 0};
+      h = HistoryView{SampleBuffer::Create(GrownCapacity(0, limits.max_samples)), 0, 0};
       h.buffer->Append(stamp, X_PC);
       h.end = 1;
       return absl::OkStatus();
@@ -1045,7 +1060,7 @@ class TreeWriter {
   static void Rebuild(HistoryView& h, const HistoryLimits& limits, uint32_t pos,
                       const TimeNs* stamp, const RigidTransform* X_PC, bool replace) {
     const uint32_t live = h.size() + (replace ? 0 : 1);
-    auto buf = std::make_shared<SampleBuffer>(GrownCapacity(live, limits.max_samples));
+    auto buf = SampleBuffer::Create(GrownCapacity(live, limits.max_samples));
     for (uint32_t i = 0; i < h.size(); ++i) {
       if (i == pos) {
         buf->Append(*stamp, *X_PC);
@@ -1064,9 +1079,19 @@ class TreeWriter {
   }
 
   absl::Status ApplyPut(PutFrame& op, const FieldName& field) {
-    FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+    // A name found in the index is valid (only valid names get there); others are checked.
+    FrameId id = Find(op.name);
+    if (id == kNoFrame) FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+    // The frame's current parent, when op.parent names it (no second lookup).
+    FrameId same_parent = kNoFrame;
     if (!op.parent.empty()) {
-      FRAMETREE_RETURN_IF_ERROR(CheckName(op.parent, field, ".parent"));
+      if (id != kNoFrame) {
+        const FrameId p = nodes_.Get(id).parent;
+        if (p != kNoFrame && NameOf(p) == op.parent) same_parent = p;
+      }
+      if (same_parent == kNoFrame) {
+        FRAMETREE_RETURN_IF_ERROR(CheckName(op.parent, field, ".parent"));
+      }
     }
     const auto where = [&] { return absl::StrCat(field.str(), " (frame '", op.name, "')"); };
     if (op.kind == FrameKind::kStatic) {
@@ -1098,13 +1123,12 @@ class TreeWriter {
         return absl::FailedPreconditionError(
             absl::StrCat(where(), ": a frame cannot be its own parent"));
       }
-      parent = Find(op.parent);
+      parent = same_parent != kNoFrame ? same_parent : Find(op.parent);
       if (parent == kNoFrame) {
         return absl::NotFoundError(absl::StrCat(field.str(), ".parent: parent frame '", op.parent,
                                                 "' of frame '", op.name, "' does not exist"));
       }
     }
-    FrameId id = Find(op.name);
     ChangeKind kind = ChangeKind::kUpdated;
     if (id == kNoFrame) {
       auto info = std::make_shared<FrameInfo>();
@@ -1174,15 +1198,16 @@ class TreeWriter {
     }
     FrameNode& n = nodes_.Mutable(id);
     if (op.kind == FrameKind::kStatic) {
-      n.X_PC = op.poses[0].X_PC;
+      n.set_static_X_PC(op.poses[0].X_PC);
     } else {
+      n.static_pose = tree_internal::SampleRef();  // (set if it was static)
       for (std::size_t i = 0; i < op.poses.size(); ++i) {
         FRAMETREE_RETURN_IF_ERROR(InsertSample(n, *op.poses[i].stamp_ns, op.poses[i].X_PC,
                                                FieldName{field.op, static_cast<int>(i)}));
       }
     }
     if (!op.poses.empty() || kind == ChangeKind::kCreated) n.last_arrival_ns = commit_time_;
-    Record(op.name, kind);
+    Record(op.name, id, kind);
     return absl::OkStatus();
   }
 
@@ -1198,7 +1223,7 @@ class TreeWriter {
       return op.side == MoveFrame::Side::kInParent ? op.delta * X_PC : X_PC * op.delta;
     };
     if (n.kind == FrameKind::kStatic) {
-      n.X_PC = moved(n.X_PC);
+      n.set_static_X_PC(moved(n.static_X_PC()));
     } else {
       if (n.history.empty()) {
         return absl::FailedPreconditionError(
@@ -1211,7 +1236,7 @@ class TreeWriter {
     n.info = InfoWithAuthority(n.info);
     n.modified_revision = revision_;
     n.last_arrival_ns = commit_time_;
-    Record(op.name, ChangeKind::kUpdated);
+    Record(op.name, id, ChangeKind::kUpdated);
     return absl::OkStatus();
   }
 
@@ -1252,6 +1277,7 @@ class TreeWriter {
   absl::string_view authority_;
   bool expiry_;
   std::vector<FrameChange> changes_;
+  absl::InlinedVector<FrameId, 4> change_ids_;  // beside changes_
   absl::flat_hash_map<std::string, std::size_t> change_index_;
 };
 

@@ -4,10 +4,13 @@
 #define FRAMETREE_CORE_FRAME_TREE_INTERNAL_H_
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <memory>
+#include <new>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -24,46 +27,102 @@ inline constexpr FrameId kNoFrame = -1;
 
 namespace tree_internal {
 
-// Contiguous sample storage of one dynamic edge, shared by the snapshots that see it. Stamps
-// and poses are separate arrays (binary search touches only stamps). The capacity is fixed at
-// construction. Only the (single) writer appends, and only past every published view's end:
-// a snapshot sees the slots [begin, end) of its HistoryView, which never change once
-// published, so readers need no lock.
+class SampleBuffer;
+
+// A counted reference to a SampleBuffer (the count lives in the buffer's own allocation, so a
+// buffer is one heap block, and a reference is one pointer).
+class SampleRef {
+ public:
+  SampleRef() = default;
+  SampleRef(const SampleRef& o) noexcept : p_(o.p_) { Retain(); }
+  SampleRef(SampleRef&& o) noexcept : p_(o.p_) { o.p_ = nullptr; }
+  SampleRef& operator=(const SampleRef& o) noexcept {
+    SampleRef copy(o);
+    std::swap(p_, copy.p_);
+    return *this;
+  }
+  SampleRef& operator=(SampleRef&& o) noexcept {
+    std::swap(p_, o.p_);
+    return *this;
+  }
+  ~SampleRef() { Release(); }
+
+  SampleBuffer* get() const { return p_; }
+  SampleBuffer* operator->() const { return p_; }
+  explicit operator bool() const { return p_ != nullptr; }
+
+ private:
+  friend class SampleBuffer;
+  explicit SampleRef(SampleBuffer* p) : p_(p) {}  // adopts the creator's count
+  inline void Retain() const;
+  inline void Release();
+  SampleBuffer* p_ = nullptr;
+};
+
+// Contiguous sample storage of one dynamic edge, shared by the snapshots that see it: one
+// heap block holding the count, the poses and the stamps (separate arrays: binary search
+// touches only stamps). The capacity is fixed at creation. Only the (single) writer appends,
+// and only past every published view's end: a snapshot sees the slots [begin, end) of its
+// HistoryView, which never change once published, so readers need no lock.
 class SampleBuffer {
  public:
-  explicit SampleBuffer(uint32_t capacity) : capacity_(capacity) {
-    stamps_.reserve(capacity);
-    poses_.reserve(capacity);
-    stamp_data_ = stamps_.data();
-    pose_data_ = poses_.data();
+  static SampleRef Create(uint32_t capacity) {
+    void* block = ::operator new(BlockBytes(capacity));
+    return SampleRef(new (block) SampleBuffer(capacity));
   }
   SampleBuffer(const SampleBuffer&) = delete;
   SampleBuffer& operator=(const SampleBuffer&) = delete;
 
   uint32_t capacity() const { return capacity_; }
   // Writer only.
-  uint32_t size() const { return static_cast<uint32_t>(stamps_.size()); }
+  uint32_t size() const { return size_; }
   void Append(TimeNs stamp, const RigidTransform& X_PC) {  // precondition: size() < capacity()
-    stamps_.push_back(stamp);
-    poses_.push_back(X_PC);
+    new (&mutable_poses()[size_]) RigidTransform(X_PC);
+    mutable_stamps()[size_] = stamp;
+    ++size_;
   }
-  const TimeNs* stamps() const { return stamp_data_; }
-  const RigidTransform* poses() const { return pose_data_; }
-  std::size_t AllocatedBytes() const {
-    return sizeof(*this) + capacity_ * (sizeof(TimeNs) + sizeof(RigidTransform));
+  const TimeNs* stamps() const { return reinterpret_cast<const TimeNs*>(poses() + capacity_); }
+  const RigidTransform* poses() const {
+    return reinterpret_cast<const RigidTransform*>(reinterpret_cast<const char*>(this) +
+                                                   kPosesOffset);
   }
+  std::size_t AllocatedBytes() const { return BlockBytes(capacity_); }
 
  private:
+  friend class SampleRef;
+  static_assert(std::is_trivially_destructible_v<RigidTransform>);
+  static_assert(alignof(RigidTransform) <= 16 && alignof(TimeNs) <= alignof(RigidTransform));
+  static constexpr std::size_t kPosesOffset = 16;  // after the header, 16-byte aligned
+  static std::size_t BlockBytes(uint32_t capacity) {
+    return kPosesOffset +
+           static_cast<std::size_t>(capacity) * (sizeof(RigidTransform) + sizeof(TimeNs));
+  }
+  explicit SampleBuffer(uint32_t capacity) : capacity_(capacity) {}
+  RigidTransform* mutable_poses() {
+    return reinterpret_cast<RigidTransform*>(reinterpret_cast<char*>(this) + kPosesOffset);
+  }
+  TimeNs* mutable_stamps() { return reinterpret_cast<TimeNs*>(mutable_poses() + capacity_); }
+
+  std::atomic<uint32_t> refs_{1};
   uint32_t capacity_;
-  std::vector<TimeNs> stamps_;
-  std::vector<RigidTransform> poses_;
-  const TimeNs* stamp_data_;
-  const RigidTransform* pose_data_;
+  uint32_t size_ = 0;
 };
+static_assert(sizeof(SampleBuffer) <= 16);
+
+inline void SampleRef::Retain() const {
+  if (p_ != nullptr) p_->refs_.fetch_add(1, std::memory_order_relaxed);
+}
+inline void SampleRef::Release() {
+  if (p_ != nullptr && p_->refs_.fetch_sub(1, std::memory_order_acq_rel) == 1) {
+    p_->~SampleBuffer();
+    ::operator delete(static_cast<void*>(p_));
+  }
+  p_ = nullptr;
+}
 
 // The samples [begin, end) of a buffer, oldest first.
 struct HistoryView {
-  std::shared_ptr<SampleBuffer> buffer;
+  SampleRef buffer;
   uint32_t begin = 0;
   uint32_t end = 0;
 
@@ -90,16 +149,27 @@ struct FrameNode {
   bool alive = false;
   FrameKind kind = FrameKind::kStatic;
   int32_t child_count = 0;
-  // Dynamic frames: the newest sample of `history` (nullptr when it is empty) and its stamp,
-  // so a latest lookup reads one node per edge. Derived: set by TreeWriter::Finish for every
-  // node the write touched (see PersistentTable::Builder::ForEachOwned).
+  // The pose a latest lookup uses: a static frame's X_PC, or a dynamic frame's newest sample
+  // (nullptr when its history is empty) and its stamp, so the walk reads one node per edge.
+  // Derived: set by TreeWriter::Finish for every node the write touched (see
+  // PersistentTable::Builder::ForEachOwned).
   const RigidTransform* newest_pose = nullptr;
   TimeNs newest_stamp = 0;
-  RigidTransform X_PC = RigidTransform::Identity();  // static frames
-  HistoryView history;                               // dynamic frames
+  SampleRef static_pose;  // static frames: X_PC, in a one-slot buffer (keeps the node small)
+  HistoryView history;    // dynamic frames
   int64_t modified_revision = 0;
   TimeNs last_arrival_ns = 0;
   std::shared_ptr<const FrameInfo> info;
+
+  // A static frame's X_PC (the identity if none was set).
+  const RigidTransform& static_X_PC() const {
+    static const RigidTransform kIdentity = RigidTransform::Identity();
+    return static_pose ? static_pose->poses()[0] : kIdentity;
+  }
+  void set_static_X_PC(const RigidTransform& X_PC) {
+    static_pose = SampleBuffer::Create(1);
+    static_pose->Append(0, X_PC);
+  }
 };
 
 // A persistent (copy-on-write) array of T indexed by FrameId: groups of chunks of items. A
