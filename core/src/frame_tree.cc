@@ -355,18 +355,35 @@ __attribute__((target("avx2"))) DualQuaternion ProductTopDownAvx2(const DualQuat
   return ProductTopDownT<VectorComposer>(e, n);
 }
 
-const bool kHaveAvx2 = [] {
+// Whether to use the AVX2 form: the CPU has it (tests may turn it off, see
+// tree_internal::UseVectorPathProduct).
+std::atomic<bool> g_use_avx2{[] {
   __builtin_cpu_init();
   return __builtin_cpu_supports("avx2") != 0;
-}();
+}()};
 #endif
 
 DualQuaternion ProductTopDown(const DualQuaternion* const* e, int n) {
 #if FRAMETREE_TREE_AVX2
-  if (kHaveAvx2) return ProductTopDownAvx2(e, n);
+  if (g_use_avx2.load(std::memory_order_relaxed)) return ProductTopDownAvx2(e, n);
 #endif
   return ProductTopDownScalar(e, n);
 }
+
+}  // namespace
+
+bool tree_internal::UseVectorPathProduct(bool on) {
+#if FRAMETREE_TREE_AVX2
+  static const bool kHaveAvx2 = g_use_avx2.load();
+  g_use_avx2.store(on && kHaveAvx2);
+  return on && kHaveAvx2;
+#else
+  (void)on;
+  return false;
+#endif
+}
+
+namespace {
 
 constexpr int kFastPathEdges = 64;  // per side; longer paths take the slow path
 
@@ -523,20 +540,20 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
 
   // Evaluate and compose: X_NS = X_N,a_k ... X_a_1,S (left-multiplying while walking up).
   EdgeList offending;
-  DualQuaternion X_NS = DualQuaternion::Identity();
-  DualQuaternion X_NT = DualQuaternion::Identity();
+  // Edge values in walk order, composed below as the fast walk composes them (ProductTopDown).
+  std::vector<DualQuaternion> values_s, values_t;
   DualQuaternion X_PC;
   if (!empty_edge) {
     for (FrameId e : up_s) {
       if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
-        X_NS = MulS(X_PC, X_NS);
+        values_s.push_back(X_PC);
       } else {
         offending.push_back(e);
       }
     }
     for (FrameId e : up_t) {
       if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
-        X_NT = MulS(X_PC, X_NT);
+        values_t.push_back(X_PC);
       } else {
         offending.push_back(e);
       }
@@ -589,7 +606,12 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
     status.SetPayload(kOutOfRangePayloadUrl, absl::Cord(payload));
     return status;
   }
-  result.X_TS = Finish(X_NT, X_NS);
+  std::vector<const DualQuaternion*> ptrs;
+  for (const DualQuaternion& v : values_s) ptrs.push_back(&v);
+  for (const DualQuaternion& v : values_t) ptrs.push_back(&v);
+  const int ns = static_cast<int>(values_s.size());
+  result.X_TS = Finish(ProductTopDown(ptrs.data() + ns, static_cast<int>(values_t.size())),
+                       ProductTopDown(ptrs.data(), ns));
   if (options.want_path) {
     for (FrameId e : up_s) result.path.push_back(Name(e));
     result.path.push_back(Name(nca));
@@ -872,7 +894,7 @@ class TreeWriter {
         n.newest_stamp = n.history.newest();
       }
     });
-    auto snap = std::shared_ptr<Snapshot>(new Snapshot());
+    auto snap = std::make_shared<Snapshot>(Snapshot::Key());
     snap->revision_ = revision_;
     snap->commit_time_ns_ = commit_time_;
     snap->frame_count_ = frame_count_;
@@ -1287,7 +1309,7 @@ class TreeWriter {
 FrameTree::FrameTree(FrameTreeOptions options) : options_(std::move(options)) {
   if (!options_.clock) options_.clock = [] { return absl::GetCurrentTimeNanos(); };
   if (options_.retained_revisions < 1) options_.retained_revisions = 1;
-  auto empty = std::shared_ptr<Snapshot>(new Snapshot());
+  auto empty = std::make_shared<Snapshot>(Snapshot::Key());
   empty->names_ = std::make_shared<const NameIndex>();
   std::lock_guard<std::mutex> lock(mu_);
   current_ = empty;
@@ -1361,7 +1383,8 @@ int64_t FrameTree::AwaitRevisionAfter(int64_t after_revision, absl::Time deadlin
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Publish(
     std::shared_ptr<Snapshot> next) {
   std::shared_ptr<const ChangeEvent> event = next->event();
-  std::vector<std::shared_ptr<const Snapshot>> dropped;  // destroyed outside the lock
+  // Destroyed outside the lock (one per publication unless K shrank).
+  absl::InlinedVector<std::shared_ptr<const Snapshot>, 1> dropped;
   {
     std::lock_guard<std::mutex> lock(mu_);
     current_ = next;
@@ -1455,7 +1478,10 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiry(TimeNs
 }
 
 std::shared_ptr<const Snapshot> FrameTree::StagedBaseLocked() const {
-  return staged_.empty() ? snapshot() : staged_.back();
+  if (!staged_.empty()) return staged_.back();
+  // current_ changes only under write_mu_, which the caller holds, so it can be read without
+  // mu_ (readers only copy it).
+  return current_;
 }
 
 std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
@@ -1464,10 +1490,9 @@ std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
 }
 
 void FrameTree::PublishStagedLocked() {
-  std::vector<std::shared_ptr<Snapshot>> staged = std::move(staged_);
-  staged_.clear();
   free_ids_before_staging_.clear();
-  for (std::shared_ptr<Snapshot>& next : staged) Publish(std::move(next)).IgnoreError();
+  for (std::shared_ptr<Snapshot>& next : staged_) Publish(std::move(next)).IgnoreError();
+  staged_.clear();  // keeps its capacity: the next commit does not allocate it again
 }
 
 void FrameTree::PublishStaged() {

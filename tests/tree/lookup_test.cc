@@ -1,5 +1,7 @@
 // Lookups: paths through the nearest common ancestor, modes, interpolation, errors.
+#include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "frametree/core/frame_tree.h"
@@ -274,6 +276,83 @@ TEST(TimeTravel, TargetAtOneTimeSourceAtAnotherThroughAFixedFrame) {
                                              LookupTime::At(7 * kSec), "nowhere")
                           .status(),
                       absl::StatusCode::kNotFound, "fixed frame 'nowhere'"));
+}
+
+// Lookups compose paths with 4-wide vector code on AVX2 CPUs and with scalar products
+// elsewhere; the fast walk (no path asked) and the slow one (path asked) share that product.
+// All of them must give the same bits, on long paths of
+// static and dynamic edges, and after frames change kind (a retyped frame's latest pose is the
+// new one).
+TEST(LookupPathsTest, FastAndSlowWalksAgreeBitForBit) {
+  FrameTree tree;
+  std::mt19937_64 rng(42);
+  std::normal_distribution<double> n(0, 1);
+  const auto random_pose = [&] {
+    return RigidTransform::FromRotationTranslation(
+        Quaternion(n(rng), n(rng), n(rng), n(rng)).Normalized(), Vector3(n(rng), n(rng), n(rng)));
+  };
+  WriteBatch b;
+  b.ops.push_back(Static("world", "", RigidTransform::Identity()));
+  for (char side : {'a', 'b'}) {
+    for (int i = 1; i <= 40; ++i) {
+      const std::string name = std::string(1, side) + std::to_string(i);
+      const std::string parent = i == 1 ? "world" : std::string(1, side) + std::to_string(i - 1);
+      if (i % 3 == 0) {
+        b.ops.push_back(Static(name, parent, random_pose()));
+      } else {
+        b.ops.push_back(Dynamic(
+            name, parent,
+            {{1 * kSec, random_pose()}, {2 * kSec, random_pose()}, {3 * kSec, random_pose()}}));
+      }
+    }
+  }
+  MustCommit(tree, std::move(b));
+  // Fast walk with the vector form (where the CPU has it) against the slow walk with the
+  // scalar form.
+  const auto check = [&](const std::string& target, const std::string& source, bool at = true) {
+    auto snap = tree.snapshot();
+    std::vector<LookupTime> times = {LookupTime::Latest()};
+    if (at) times.push_back(LookupTime::At(2 * kSec + kSec / 3));
+    for (LookupTime time : times) {
+      tree_internal::UseVectorPathProduct(true);
+      absl::StatusOr<LookupResult> fast = snap->Lookup(target, source, time);
+      tree_internal::UseVectorPathProduct(false);
+      absl::StatusOr<LookupResult> slow = snap->Lookup(target, source, time, WithPath());
+      tree_internal::UseVectorPathProduct(true);
+      ASSERT_TRUE(fast.ok()) << fast.status();
+      ASSERT_TRUE(slow.ok()) << slow.status();
+      EXPECT_FALSE(slow->path.empty());
+      const DualQuaternion& f = fast->X_TS.dual_quaternion();
+      const DualQuaternion& s = slow->X_TS.dual_quaternion();
+      for (const auto& [x, y] : {std::pair{f.real(), s.real()}, std::pair{f.dual(), s.dual()}}) {
+        EXPECT_EQ(x.w(), y.w()) << target << " <- " << source;
+        EXPECT_EQ(x.x(), y.x()) << target << " <- " << source;
+        EXPECT_EQ(x.y(), y.y()) << target << " <- " << source;
+        EXPECT_EQ(x.z(), y.z()) << target << " <- " << source;
+      }
+      EXPECT_EQ(fast->time_ns, slow->time_ns);
+    }
+  };
+  for (int d : {1, 3, 7, 8, 9, 16, 31, 40}) {
+    check("world", "a" + std::to_string(d));
+    check("b" + std::to_string(d), "a" + std::to_string(d));
+    check("a" + std::to_string(d), "b40");
+  }
+  // Retype a static frame to dynamic and a dynamic one to static; the fast walk must use the
+  // new poses (and agree with the slow one).
+  const RigidTransform X3 = random_pose(), X4 = random_pose();
+  MustCommit(tree, Batch(Dynamic("a3", "a2", {{5 * kSec, X3}}), Static("a4", "a3", X4)));
+  absl::StatusOr<LookupResult> X_a3_a4 = tree.snapshot()->Lookup("a3", "a4");
+  ASSERT_TRUE(X_a3_a4.ok()) << X_a3_a4.status();
+  EXPECT_TRUE(Near(X_a3_a4->X_TS, X4));
+  absl::StatusOr<LookupResult> X_a2_a3 = tree.snapshot()->Lookup("a2", "a3");
+  ASSERT_TRUE(X_a2_a3.ok()) << X_a2_a3.status();
+  EXPECT_TRUE(Near(X_a2_a3->X_TS, X3));
+  EXPECT_EQ(X_a2_a3->time_ns, 5 * kSec);
+  // (a3's history is now [5 s, 5 s]: only latest lookups cross it.)
+  check("world", "a40", false);
+  check("b40", "a40", false);
+  check("b40", "b2");
 }
 
 }  // namespace

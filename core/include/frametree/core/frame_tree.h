@@ -96,8 +96,18 @@ class Snapshot {
  private:
   friend class FrameTree;
   friend class TreeWriter;
-  Snapshot() = default;
+  // Only the tree makes snapshots; the key lets std::make_shared call the constructor (one
+  // allocation for the snapshot and its count).
+  class Key {
+    friend class FrameTree;
+    friend class TreeWriter;
+    Key() = default;
+  };
 
+ public:
+  explicit Snapshot(Key) {}
+
+ private:
   // The lookup walk without allocation; false when the slow path must answer (an error, a
   // path to report, or LATEST_COMMON).
   bool ComposeFast(FrameId target, FrameId source, const LookupTime& time,
@@ -202,6 +212,7 @@ class FrameTree {
   std::vector<std::shared_ptr<Snapshot>> staged_;  // guarded by write_mu_
   std::vector<FrameId> free_ids_before_staging_;   // guarded by write_mu_
   mutable std::mutex mu_;  // guards the two below; held only to copy a pointer
+  // Written under both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
   std::shared_ptr<const Snapshot> current_;
   std::deque<std::shared_ptr<const Snapshot>> retained_;
   mutable std::condition_variable published_;  // signalled (with mu_) on every new revision

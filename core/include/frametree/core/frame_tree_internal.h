@@ -178,7 +178,7 @@ struct FrameNode {
 template <typename T>
 class PersistentTable {
  public:
-  static constexpr int kChunkBits = 4;  // 16 items per chunk
+  static constexpr int kChunkBits = 3;  // 8 items per chunk
   static constexpr int kGroupBits = 5;  // 32 chunks per group
   static constexpr int32_t kChunkSize = 1 << kChunkBits;
   static constexpr int32_t kGroupSize = 1 << kGroupBits;
@@ -193,7 +193,7 @@ class PersistentTable {
 
   int32_t size() const { return size_; }
   const T& operator[](FrameId i) const {
-    // The first group is cached: for trees of up to 512 frames a read is two dependent loads.
+    // The first group is cached: for trees of up to 256 frames a read is two dependent loads.
     const Group* group =
         i < kItemsPerGroup ? first_group_ : groups_[i >> (kChunkBits + kGroupBits)].get();
     return group->chunks[(i >> kChunkBits) & (kGroupSize - 1)]->items[i & (kChunkSize - 1)];
@@ -204,6 +204,7 @@ class PersistentTable {
    public:
     explicit Builder(const PersistentTable& base)
         : groups_(base.groups_), owned_groups_(base.groups_.size(), nullptr), size_(base.size_) {}
+    // (owned_groups_ is inline for trees of up to 4 groups: no allocation for it.)
 
     int32_t size() const { return size_; }
     const T& Get(FrameId i) const {
@@ -265,7 +266,7 @@ class PersistentTable {
 
    private:
     std::vector<std::shared_ptr<const Group>> groups_;
-    std::vector<Group*> owned_groups_;
+    absl::InlinedVector<Group*, 4> owned_groups_;
     absl::InlinedVector<std::pair<int32_t, Chunk*>, 8> owned_chunks_;
     int32_t size_;
   };
@@ -329,6 +330,11 @@ class NameIndex {
   NameIndex(const NameIndex& o) : shards_(o.shards_) {}
   NameIndex& operator=(const NameIndex&) = delete;
 };
+
+// For tests: whether lookups compose paths with the AVX2 form (the default when the CPU has
+// it) or the scalar form; returns whether the AVX2 form is now in use. Both must give the same
+// bits.
+bool UseVectorPathProduct(bool on);
 
 }  // namespace tree_internal
 }  // namespace frametree
