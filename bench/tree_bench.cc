@@ -621,10 +621,36 @@ int RunCount(const std::string& workload, long n) {
       t += 1'000'000;
     });
   }
+  if (workload == "insert_tick64_frametree") {  // BM_InsertTick64_FrameTree: one 64-op batch
+    Chains c(64);
+    return Count(n, [&] {
+      WriteBatch b;
+      b.ops.reserve(64);
+      for (int i = 1; i <= 64; ++i) {
+        PutFrame f;
+        f.name = Name('a', i);
+        f.parent = Name('a', i - 1);
+        f.kind = FrameKind::kDynamic;
+        f.poses.push_back(PoseInput{t, X});
+        b.ops.push_back(std::move(f));
+      }
+      t += 1'000'000;
+      Check(c.tree.Commit(std::move(b)).ok());
+    });
+  }
+  if (workload == "insert_tick64_tf2") {  // BM_InsertTick64_Tf2: 64 setTransform calls
+    Chains c(64);
+    std::vector<int> msgs;
+    for (int i = 1; i <= 64; ++i) msgs.push_back(c.tf2.Prepare(Name('a', i - 1), Name('a', i), p));
+    return Count(n, [&] {
+      for (int m : msgs) Check(c.tf2.SetPrepared(m, t));
+      t += 1'000'000;
+    });
+  }
   std::fprintf(stderr,
                "workloads: latest16_frametree latest16_tf2 latest64_frametree latest64_tf2 "
                "interp16_frametree interp16_tf2 insert_one_frametree insert_one_tf2 "
-               "insert_one_tf2_build\n");
+               "insert_one_tf2_build insert_tick64_frametree insert_tick64_tf2\n");
   return workload == "list" ? 0 : 2;
 }
 
