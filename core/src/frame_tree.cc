@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -17,13 +18,19 @@
 #include "frametree/core/frame_name.h"
 #include "frametree/core/status_macros.h"
 
-// Function multiversioning (an ifunc chosen at load time). Not under the sanitizers: their
-// runtimes are not initialised yet when ifunc resolvers run, and the binary crashes at start.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && \
-    !defined(__SANITIZE_THREAD__) && !defined(__SANITIZE_ADDRESS__)
-#define FRAMETREE_TREE_CLONES __attribute__((target_clones("arch=haswell", "default")))
+// The path product has an AVX2 form chosen at run time on x86-64 (an ordinary branch on a flag
+// set once, not an ifunc, so it is safe under the sanitizers too).
+#if defined(__x86_64__) && defined(__GNUC__)
+#define FRAMETREE_TREE_AVX2 1
 #else
-#define FRAMETREE_TREE_CLONES
+#define FRAMETREE_TREE_AVX2 0
+#endif
+
+// The vector helpers of the lookup (below) take and return vectors by value inside this file
+// only (they are inlined into one AVX2 function); GCC's warning that an AVX vector argument
+// changes the calling convention does not apply to them.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wpsabi"
 #endif
 
 namespace frametree {
@@ -201,7 +208,7 @@ DualQuaternion SlerpLerpDq(const DualQuaternion& a, const DualQuaternion& b, dou
 inline bool EdgeValue(const FrameNode& node, const LookupTime& time, Interpolation interpolation,
                       DualQuaternion* X_PC) {
   if (node.kind == FrameKind::kStatic) {
-    *X_PC = node.X_PC.dual_quaternion();
+    *X_PC = node.static_X_PC().dual_quaternion();
     return true;
   }
   const HistoryView& h = node.history;
@@ -240,27 +247,143 @@ RigidTransform Finish(const DualQuaternion& X_NT, const DualQuaternion& X_NS) {
 
 namespace {
 
+// ---- The composition of a path ----
+// The Hamilton product a b as a sum of four vectors, each a's component times a signed
+// permutation of b:
+//   a b = a_w (b_w, b_x, b_y, b_z) + a_x (-b_x, b_w, -b_z, b_y)
+//       + a_y (-b_y, b_z, b_w, -b_x) + a_z (-b_z, -b_y, b_x, b_w),
+// summed as (first + second) + (third + fourth). The scalar form (QMulS, any CPU) and the AVX2
+// form (QMulV) do exactly these operations in this order, so they round alike: a lookup's
+// answer depends neither on the CPU nor on which lookup path took it.
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline Quaternion QMulS(const Quaternion& a, const Quaternion& b) {
+  const double aw = a.w(), ax = a.x(), ay = a.y(), az = a.z();
+  const double bw = b.w(), bx = b.x(), by = b.y(), bz = b.z();
+  return Quaternion(
+      (aw * bw + ax * -bx) + (ay * -by + az * -bz), (aw * bx + ax * bw) + (ay * bz + az * -by),
+      (aw * by + ax * -bz) + (ay * bw + az * bx), (aw * bz + ax * by) + (ay * -bx + az * bw));
+}
+// p q = p_r q_r + ε (p_r q_d + p_d q_r).
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuaternion MulS(const DualQuaternion& p,
+                                                        const DualQuaternion& q) {
+  return DualQuaternion(QMulS(p.real(), q.real()),
+                        QMulS(p.real(), q.dual()) + QMulS(p.dual(), q.real()));
+}
+
+struct ScalarComposer {
+  using Dq = DualQuaternion;
+  static Dq Load(const DualQuaternion& q) { return q; }
+  static DualQuaternion Store(const Dq& q) { return q; }
+  static Dq Mul(const Dq& p, const Dq& q) { return MulS(p, q); }
+};
+
 // e[n-1] * ... * e[1] * e[0] (the edges collected walking up, so the product runs from the
-// top of the path down). Four independent chains hide the latency of each product.
-// Cloned for AVX2+FMA CPUs (selected at load time); the products are most of a long lookup.
-FRAMETREE_TREE_CLONES DualQuaternion ProductTopDown(const DualQuaternion* const* e, int n) {
+// top of the path down). Four chains over contiguous runs hide each product's latency.
+template <typename C>
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuaternion ProductTopDownT(const DualQuaternion* const* e,
+                                                                   int n) {
+  using Dq = typename C::Dq;
   if (n == 0) return DualQuaternion::Identity();
   if (n < 8) {
-    DualQuaternion acc = *e[0];
-    for (int i = 1; i < n; ++i) acc = Mul(*e[i], acc);
-    return acc;
+    Dq acc = C::Load(*e[0]);
+    for (int i = 1; i < n; ++i) acc = C::Mul(C::Load(*e[i]), acc);
+    return C::Store(acc);
   }
-  // Split [0, n) into two contiguous runs, each its own dependency chain:
-  // lo = e[h-1] ... e[0], hi = e[n-1] ... e[h].
-  const int h = n / 2;
-  DualQuaternion lo = *e[0], hi = *e[h];
-  for (int i = 1; i < h; ++i) {
-    lo = Mul(*e[i], lo);
-    hi = Mul(*e[h + i], hi);
+  // Runs [0, q), [q, 2q), [2q, 3q), [3q, n).
+  const int q = n / 4;
+  Dq c0 = C::Load(*e[0]), c1 = C::Load(*e[q]), c2 = C::Load(*e[2 * q]), c3 = C::Load(*e[3 * q]);
+  for (int i = 1; i < q; ++i) {
+    c0 = C::Mul(C::Load(*e[i]), c0);
+    c1 = C::Mul(C::Load(*e[q + i]), c1);
+    c2 = C::Mul(C::Load(*e[2 * q + i]), c2);
+    c3 = C::Mul(C::Load(*e[3 * q + i]), c3);
   }
-  if (n - h > h) hi = Mul(*e[n - 1], hi);
-  return Mul(hi, lo);
+  for (int i = 4 * q; i < n; ++i) c3 = C::Mul(C::Load(*e[i]), c3);
+  return C::Store(C::Mul(C::Mul(c3, c2), C::Mul(c1, c0)));
 }
+
+DualQuaternion ProductTopDownScalar(const DualQuaternion* const* e, int n) {
+  return ProductTopDownT<ScalarComposer>(e, n);
+}
+
+#if FRAMETREE_TREE_AVX2
+// The same with 4-double vectors (GCC vector extensions), compiled for AVX2 and chosen at run
+// time when the CPU has it.
+typedef double V4 __attribute__((vector_size(32)));
+typedef int64_t I4 __attribute__((vector_size(32)));
+// An unaligned view of four doubles of a stored pose.
+typedef double V4u __attribute__((vector_size(32), aligned(8), may_alias));
+
+struct Dqv {
+  V4 r, d;  // (w, x, y, z) of the real and dual parts
+};
+struct Permuted {
+  V4 p0, p1, p2, p3;
+};
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline Permuted Permute(V4 b) {
+  return Permuted{b, __builtin_shuffle(b, I4{1, 0, 3, 2}) * V4{-1, 1, -1, 1},
+                  __builtin_shuffle(b, I4{2, 3, 0, 1}) * V4{-1, 1, 1, -1},
+                  __builtin_shuffle(b, I4{3, 2, 1, 0}) * V4{-1, -1, 1, 1}};
+}
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline V4 QMulV(V4 a, const Permuted& b) {
+  const V4 aw = __builtin_shuffle(a, I4{0, 0, 0, 0});
+  const V4 ax = __builtin_shuffle(a, I4{1, 1, 1, 1});
+  const V4 ay = __builtin_shuffle(a, I4{2, 2, 2, 2});
+  const V4 az = __builtin_shuffle(a, I4{3, 3, 3, 3});
+  return (aw * b.p0 + ax * b.p1) + (ay * b.p2 + az * b.p3);
+}
+struct VectorComposer {
+  using Dq = Dqv;
+  ABSL_ATTRIBUTE_ALWAYS_INLINE static Dq Load(const DualQuaternion& q) {
+    static_assert(sizeof(DualQuaternion) == 8 * sizeof(double));
+    // real (w, x, y, z) then dual (w, x, y, z), loaded straight into registers
+    const V4u* p = reinterpret_cast<const V4u*>(&q);
+    return Dqv{p[0], p[1]};
+  }
+  ABSL_ATTRIBUTE_ALWAYS_INLINE static DualQuaternion Store(const Dq& v) {
+    return DualQuaternion(Quaternion(v.r[0], v.r[1], v.r[2], v.r[3]),
+                          Quaternion(v.d[0], v.d[1], v.d[2], v.d[3]));
+  }
+  ABSL_ATTRIBUTE_ALWAYS_INLINE static Dq Mul(const Dq& p, const Dq& q) {
+    const Permuted qr = Permute(q.r);
+    const Permuted qd = Permute(q.d);
+    return Dqv{QMulV(p.r, qr), QMulV(p.r, qd) + QMulV(p.d, qr)};
+  }
+};
+
+__attribute__((target("avx2"))) DualQuaternion ProductTopDownAvx2(const DualQuaternion* const* e,
+                                                                  int n) {
+  return ProductTopDownT<VectorComposer>(e, n);
+}
+
+// Whether to use the AVX2 form: the CPU has it (tests may turn it off, see
+// tree_internal::UseVectorPathProduct).
+std::atomic<bool> g_use_avx2{[] {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx2") != 0;
+}()};
+#endif
+
+DualQuaternion ProductTopDown(const DualQuaternion* const* e, int n) {
+#if FRAMETREE_TREE_AVX2
+  if (g_use_avx2.load(std::memory_order_relaxed)) return ProductTopDownAvx2(e, n);
+#endif
+  return ProductTopDownScalar(e, n);
+}
+
+}  // namespace
+
+bool tree_internal::UseVectorPathProduct(bool on) {
+#if FRAMETREE_TREE_AVX2
+  static const bool kHaveAvx2 = g_use_avx2.load();
+  g_use_avx2.store(on && kHaveAvx2);
+  return on && kHaveAvx2;
+#else
+  (void)on;
+  return false;
+#endif
+}
+
+namespace {
 
 constexpr int kFastPathEdges = 64;  // per side; longer paths take the slow path
 
@@ -288,17 +411,17 @@ bool Snapshot::ComposeFast(FrameId target, FrameId source, const LookupTime& tim
   // Stores the edge value of `node`; false if it has none at `time`.
   auto edge = [&](const FrameNode* node, const DualQuaternion** slot, EdgeSlot* scratch) {
     if (node->kind == FrameKind::kStatic) {
-      *slot = &node->X_PC.dual_quaternion();
+      *slot = &node->newest_pose->dual_quaternion();
       return true;
     }
-    const HistoryView& h = node->history;
-    if (h.empty()) return false;
     if (!at) {
+      if (node->newest_pose == nullptr) return false;
       any_dynamic = true;
-      newest_min = std::min(newest_min, h.newest());
-      *slot = &h.pose(h.size() - 1).dual_quaternion();
+      newest_min = std::min(newest_min, node->newest_stamp);
+      *slot = &node->newest_pose->dual_quaternion();
       return true;
     }
+    if (node->history.empty()) return false;
     if (!EdgeValue(*node, time, interpolation, &scratch->value)) return false;
     *slot = &scratch->value;
     return true;
@@ -417,20 +540,20 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
 
   // Evaluate and compose: X_NS = X_N,a_k ... X_a_1,S (left-multiplying while walking up).
   EdgeList offending;
-  DualQuaternion X_NS = DualQuaternion::Identity();
-  DualQuaternion X_NT = DualQuaternion::Identity();
+  // Edge values in walk order, composed below as the fast walk composes them (ProductTopDown).
+  std::vector<DualQuaternion> values_s, values_t;
   DualQuaternion X_PC;
   if (!empty_edge) {
     for (FrameId e : up_s) {
       if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
-        X_NS = Mul(X_PC, X_NS);
+        values_s.push_back(X_PC);
       } else {
         offending.push_back(e);
       }
     }
     for (FrameId e : up_t) {
       if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
-        X_NT = Mul(X_PC, X_NT);
+        values_t.push_back(X_PC);
       } else {
         offending.push_back(e);
       }
@@ -483,7 +606,12 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
     status.SetPayload(kOutOfRangePayloadUrl, absl::Cord(payload));
     return status;
   }
-  result.X_TS = Finish(X_NT, X_NS);
+  std::vector<const DualQuaternion*> ptrs;
+  for (const DualQuaternion& v : values_s) ptrs.push_back(&v);
+  for (const DualQuaternion& v : values_t) ptrs.push_back(&v);
+  const int ns = static_cast<int>(values_s.size());
+  result.X_TS = Finish(ProductTopDown(ptrs.data() + ns, static_cast<int>(values_t.size())),
+                       ProductTopDown(ptrs.data(), ns));
   if (options.want_path) {
     for (FrameId e : up_s) result.path.push_back(Name(e));
     result.path.push_back(Name(nca));
@@ -554,7 +682,7 @@ FrameRecord MakeRecord(const Snapshot& snap, const FrameNode& n, bool with_sampl
   r.parent = n.parent == kNoFrame ? "" : snap.Name(n.parent);
   r.kind = n.kind;
   if (n.kind == FrameKind::kStatic) {
-    r.samples.push_back(Sample{0, n.X_PC});
+    r.samples.push_back(Sample{0, n.static_X_PC()});
   } else if (with_samples) {
     r.samples.reserve(n.history.size());
     for (uint32_t i = 0; i < n.history.size(); ++i) {
@@ -583,7 +711,7 @@ std::optional<Sample> Snapshot::NewestSample(absl::string_view name) const {
   const FrameId id = Find(name);
   if (id == kNoFrame) return std::nullopt;
   const FrameNode& n = nodes_[id];
-  if (n.kind == FrameKind::kStatic) return Sample{0, n.X_PC};
+  if (n.kind == FrameKind::kStatic) return Sample{0, n.static_X_PC()};
   if (n.history.size() == 0) return std::nullopt;
   const uint32_t last = n.history.size() - 1;
   return Sample{n.history.stamp(last), n.history.pose(last)};
@@ -629,6 +757,7 @@ std::size_t Snapshot::ApproximateBytes() const {
     const FrameNode& n = nodes_[i];
     if (!n.alive) continue;
     if (n.history.buffer) bytes += n.history.buffer->AllocatedBytes();
+    if (n.static_pose) bytes += n.static_pose->AllocatedBytes();
     bytes += sizeof(FrameInfo) + 16;  // the info block and its control block
     if (n.info->name.capacity() > 15) bytes += n.info->name.capacity() + 1;
   }
@@ -720,9 +849,9 @@ class TreeWriter {
         return absl::InvalidArgumentError(
             absl::StrCat("static frame '", r.name, "' needs exactly one sample"));
       }
-      n.X_PC = r.samples[0].X_PC;
+      n.set_static_X_PC(r.samples[0].X_PC);
     } else if (!r.samples.empty()) {
-      auto buf = std::make_shared<SampleBuffer>(
+      auto buf = SampleBuffer::Create(
           GrownCapacity(static_cast<uint32_t>(r.samples.size()), n.info->history.max_samples));
       for (std::size_t i = 0; i < r.samples.size(); ++i) {
         if (i > 0 && r.samples[i].stamp_ns <= r.samples[i - 1].stamp_ns) {
@@ -737,8 +866,11 @@ class TreeWriter {
   }
 
   std::vector<FrameChange> TakeChanges() {
-    for (FrameChange& c : changes_) {
-      const FrameId id = Find(c.frame);
+    for (std::size_t i = 0; i < changes_.size(); ++i) {
+      FrameChange& c = changes_[i];
+      // The id of the last change recorded: a frame whose strongest change is not a deletion
+      // is alive under it (ids change only by a deletion and a creation, both recorded).
+      const FrameId id = change_ids_[i];
       if (id != kNoFrame && c.kind != ChangeKind::kDeleted && c.kind != ChangeKind::kExpired) {
         const FrameId p = nodes_.Get(id).parent;
         c.parent = p == kNoFrame ? "" : nodes_.Get(p).info->name;
@@ -751,7 +883,18 @@ class TreeWriter {
   bool empty() const { return changes_.empty(); }
 
   std::shared_ptr<Snapshot> Finish(std::shared_ptr<const ChangeEvent> event) {
-    auto snap = std::shared_ptr<Snapshot>(new Snapshot());
+    nodes_.ForEachOwned([](FrameNode& n) {
+      n.newest_pose = nullptr;
+      n.newest_stamp = 0;
+      if (!n.alive) return;
+      if (n.kind == FrameKind::kStatic) {
+        n.newest_pose = &n.static_X_PC();
+      } else if (!n.history.empty()) {
+        n.newest_pose = &n.history.pose(n.history.size() - 1);
+        n.newest_stamp = n.history.newest();
+      }
+    });
+    auto snap = std::make_shared<Snapshot>(Snapshot::Key());
     snap->revision_ = revision_;
     snap->commit_time_ns_ = commit_time_;
     snap->frame_count_ = frame_count_;
@@ -775,7 +918,8 @@ class TreeWriter {
   }
   const std::string& NameOf(FrameId id) const { return nodes_.Get(id).info->name; }
 
-  void Record(const std::string& frame, ChangeKind kind) {
+  // `id`: the frame's id after the change (kNoFrame for a deletion).
+  void Record(const std::string& frame, FrameId id, ChangeKind kind) {
     if (expiry_ && kind == ChangeKind::kDeleted) kind = ChangeKind::kExpired;
     // Small batches search the list; larger ones index it by name.
     constexpr std::size_t kLinear = 8;
@@ -796,8 +940,12 @@ class TreeWriter {
     }
     if (at == changes_.size()) {
       changes_.push_back(FrameChange{frame, kind, ""});
+      change_ids_.push_back(id);
       if (!change_index_.empty()) change_index_[frame] = at;
-    } else if (ChangeRank(kind) >= ChangeRank(changes_[at].kind)) {
+      return;
+    }
+    change_ids_[at] = id;
+    if (ChangeRank(kind) >= ChangeRank(changes_[at].kind)) {
       changes_[at].kind = kind;
     }
   }
@@ -878,7 +1026,7 @@ class TreeWriter {
     MutableNames().Erase(name);
     freed_ids_.push_back(id);
     --frame_count_;
-    Record(name, ChangeKind::kDeleted);
+    Record(name, kNoFrame, ChangeKind::kDeleted);
   }
 
   void DeleteSubtree(FrameId id) {
@@ -898,7 +1046,7 @@ class TreeWriter {
     const HistoryLimits& limits = n.info->history;
     HistoryView& h = n.history;
     if (h.empty()) {
-      h = HistoryView{std::make_shared<SampleBuffer>(GrownCapacity(0, limits.max_samples)), 0, 0};
+      h = HistoryView{SampleBuffer::Create(GrownCapacity(0, limits.max_samples)), 0, 0};
       h.buffer->Append(stamp, X_PC);
       h.end = 1;
       return absl::OkStatus();
@@ -934,7 +1082,7 @@ class TreeWriter {
   static void Rebuild(HistoryView& h, const HistoryLimits& limits, uint32_t pos,
                       const TimeNs* stamp, const RigidTransform* X_PC, bool replace) {
     const uint32_t live = h.size() + (replace ? 0 : 1);
-    auto buf = std::make_shared<SampleBuffer>(GrownCapacity(live, limits.max_samples));
+    auto buf = SampleBuffer::Create(GrownCapacity(live, limits.max_samples));
     for (uint32_t i = 0; i < h.size(); ++i) {
       if (i == pos) {
         buf->Append(*stamp, *X_PC);
@@ -953,9 +1101,19 @@ class TreeWriter {
   }
 
   absl::Status ApplyPut(PutFrame& op, const FieldName& field) {
-    FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+    // A name found in the index is valid (only valid names get there); others are checked.
+    FrameId id = Find(op.name);
+    if (id == kNoFrame) FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+    // The frame's current parent, when op.parent names it (no second lookup).
+    FrameId same_parent = kNoFrame;
     if (!op.parent.empty()) {
-      FRAMETREE_RETURN_IF_ERROR(CheckName(op.parent, field, ".parent"));
+      if (id != kNoFrame) {
+        const FrameId p = nodes_.Get(id).parent;
+        if (p != kNoFrame && NameOf(p) == op.parent) same_parent = p;
+      }
+      if (same_parent == kNoFrame) {
+        FRAMETREE_RETURN_IF_ERROR(CheckName(op.parent, field, ".parent"));
+      }
     }
     const auto where = [&] { return absl::StrCat(field.str(), " (frame '", op.name, "')"); };
     if (op.kind == FrameKind::kStatic) {
@@ -987,13 +1145,12 @@ class TreeWriter {
         return absl::FailedPreconditionError(
             absl::StrCat(where(), ": a frame cannot be its own parent"));
       }
-      parent = Find(op.parent);
+      parent = same_parent != kNoFrame ? same_parent : Find(op.parent);
       if (parent == kNoFrame) {
         return absl::NotFoundError(absl::StrCat(field.str(), ".parent: parent frame '", op.parent,
                                                 "' of frame '", op.name, "' does not exist"));
       }
     }
-    FrameId id = Find(op.name);
     ChangeKind kind = ChangeKind::kUpdated;
     if (id == kNoFrame) {
       auto info = std::make_shared<FrameInfo>();
@@ -1063,15 +1220,16 @@ class TreeWriter {
     }
     FrameNode& n = nodes_.Mutable(id);
     if (op.kind == FrameKind::kStatic) {
-      n.X_PC = op.poses[0].X_PC;
+      n.set_static_X_PC(op.poses[0].X_PC);
     } else {
+      n.static_pose = tree_internal::SampleRef();  // (set if it was static)
       for (std::size_t i = 0; i < op.poses.size(); ++i) {
         FRAMETREE_RETURN_IF_ERROR(InsertSample(n, *op.poses[i].stamp_ns, op.poses[i].X_PC,
                                                FieldName{field.op, static_cast<int>(i)}));
       }
     }
     if (!op.poses.empty() || kind == ChangeKind::kCreated) n.last_arrival_ns = commit_time_;
-    Record(op.name, kind);
+    Record(op.name, id, kind);
     return absl::OkStatus();
   }
 
@@ -1087,7 +1245,7 @@ class TreeWriter {
       return op.side == MoveFrame::Side::kInParent ? op.delta * X_PC : X_PC * op.delta;
     };
     if (n.kind == FrameKind::kStatic) {
-      n.X_PC = moved(n.X_PC);
+      n.set_static_X_PC(moved(n.static_X_PC()));
     } else {
       if (n.history.empty()) {
         return absl::FailedPreconditionError(
@@ -1100,7 +1258,7 @@ class TreeWriter {
     n.info = InfoWithAuthority(n.info);
     n.modified_revision = revision_;
     n.last_arrival_ns = commit_time_;
-    Record(op.name, ChangeKind::kUpdated);
+    Record(op.name, id, ChangeKind::kUpdated);
     return absl::OkStatus();
   }
 
@@ -1141,6 +1299,7 @@ class TreeWriter {
   absl::string_view authority_;
   bool expiry_;
   std::vector<FrameChange> changes_;
+  absl::InlinedVector<FrameId, 4> change_ids_;  // beside changes_
   absl::flat_hash_map<std::string, std::size_t> change_index_;
 };
 
@@ -1150,7 +1309,7 @@ class TreeWriter {
 FrameTree::FrameTree(FrameTreeOptions options) : options_(std::move(options)) {
   if (!options_.clock) options_.clock = [] { return absl::GetCurrentTimeNanos(); };
   if (options_.retained_revisions < 1) options_.retained_revisions = 1;
-  auto empty = std::shared_ptr<Snapshot>(new Snapshot());
+  auto empty = std::make_shared<Snapshot>(Snapshot::Key());
   empty->names_ = std::make_shared<const NameIndex>();
   std::lock_guard<std::mutex> lock(mu_);
   current_ = empty;
@@ -1239,7 +1398,8 @@ int64_t FrameTree::AwaitRevisionAfter(int64_t after_revision, absl::Time deadlin
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Publish(
     std::shared_ptr<Snapshot> next) {
   std::shared_ptr<const ChangeEvent> event = next->event();
-  std::vector<std::shared_ptr<const Snapshot>> dropped;  // destroyed outside the lock
+  // Destroyed outside the lock (one per publication unless K shrank).
+  absl::InlinedVector<std::shared_ptr<const Snapshot>, 1> dropped;
   {
     std::lock_guard<std::mutex> lock(mu_);
     current_ = next;
@@ -1333,7 +1493,10 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiry(TimeNs
 }
 
 std::shared_ptr<const Snapshot> FrameTree::StagedBaseLocked() const {
-  return staged_.empty() ? snapshot() : staged_.back();
+  if (!staged_.empty()) return staged_.back();
+  // current_ changes only under write_mu_, which the caller holds, so it can be read without
+  // mu_ (readers only copy it).
+  return current_;
 }
 
 std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
@@ -1342,10 +1505,9 @@ std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
 }
 
 void FrameTree::PublishStagedLocked() {
-  std::vector<std::shared_ptr<Snapshot>> staged = std::move(staged_);
-  staged_.clear();
   free_ids_before_staging_.clear();
-  for (std::shared_ptr<Snapshot>& next : staged) Publish(std::move(next)).IgnoreError();
+  for (std::shared_ptr<Snapshot>& next : staged_) Publish(std::move(next)).IgnoreError();
+  staged_.clear();  // keeps its capacity: the next commit does not allocate it again
 }
 
 void FrameTree::PublishStaged() {

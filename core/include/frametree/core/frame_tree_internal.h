@@ -4,10 +4,13 @@
 #define FRAMETREE_CORE_FRAME_TREE_INTERNAL_H_
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <memory>
+#include <new>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -24,46 +27,102 @@ inline constexpr FrameId kNoFrame = -1;
 
 namespace tree_internal {
 
-// Contiguous sample storage of one dynamic edge, shared by the snapshots that see it. Stamps
-// and poses are separate arrays (binary search touches only stamps). The capacity is fixed at
-// construction. Only the (single) writer appends, and only past every published view's end:
-// a snapshot sees the slots [begin, end) of its HistoryView, which never change once
-// published, so readers need no lock.
+class SampleBuffer;
+
+// A counted reference to a SampleBuffer (the count lives in the buffer's own allocation, so a
+// buffer is one heap block, and a reference is one pointer).
+class SampleRef {
+ public:
+  SampleRef() = default;
+  SampleRef(const SampleRef& o) noexcept : p_(o.p_) { Retain(); }
+  SampleRef(SampleRef&& o) noexcept : p_(o.p_) { o.p_ = nullptr; }
+  SampleRef& operator=(const SampleRef& o) noexcept {
+    SampleRef copy(o);
+    std::swap(p_, copy.p_);
+    return *this;
+  }
+  SampleRef& operator=(SampleRef&& o) noexcept {
+    std::swap(p_, o.p_);
+    return *this;
+  }
+  ~SampleRef() { Release(); }
+
+  SampleBuffer* get() const { return p_; }
+  SampleBuffer* operator->() const { return p_; }
+  explicit operator bool() const { return p_ != nullptr; }
+
+ private:
+  friend class SampleBuffer;
+  explicit SampleRef(SampleBuffer* p) : p_(p) {}  // adopts the creator's count
+  inline void Retain() const;
+  inline void Release();
+  SampleBuffer* p_ = nullptr;
+};
+
+// Contiguous sample storage of one dynamic edge, shared by the snapshots that see it: one
+// heap block holding the count, the poses and the stamps (separate arrays: binary search
+// touches only stamps). The capacity is fixed at creation. Only the (single) writer appends,
+// and only past every published view's end: a snapshot sees the slots [begin, end) of its
+// HistoryView, which never change once published, so readers need no lock.
 class SampleBuffer {
  public:
-  explicit SampleBuffer(uint32_t capacity) : capacity_(capacity) {
-    stamps_.reserve(capacity);
-    poses_.reserve(capacity);
-    stamp_data_ = stamps_.data();
-    pose_data_ = poses_.data();
+  static SampleRef Create(uint32_t capacity) {
+    void* block = ::operator new(BlockBytes(capacity));
+    return SampleRef(new (block) SampleBuffer(capacity));
   }
   SampleBuffer(const SampleBuffer&) = delete;
   SampleBuffer& operator=(const SampleBuffer&) = delete;
 
   uint32_t capacity() const { return capacity_; }
   // Writer only.
-  uint32_t size() const { return static_cast<uint32_t>(stamps_.size()); }
+  uint32_t size() const { return size_; }
   void Append(TimeNs stamp, const RigidTransform& X_PC) {  // precondition: size() < capacity()
-    stamps_.push_back(stamp);
-    poses_.push_back(X_PC);
+    new (&mutable_poses()[size_]) RigidTransform(X_PC);
+    mutable_stamps()[size_] = stamp;
+    ++size_;
   }
-  const TimeNs* stamps() const { return stamp_data_; }
-  const RigidTransform* poses() const { return pose_data_; }
-  std::size_t AllocatedBytes() const {
-    return sizeof(*this) + capacity_ * (sizeof(TimeNs) + sizeof(RigidTransform));
+  const TimeNs* stamps() const { return reinterpret_cast<const TimeNs*>(poses() + capacity_); }
+  const RigidTransform* poses() const {
+    return reinterpret_cast<const RigidTransform*>(reinterpret_cast<const char*>(this) +
+                                                   kPosesOffset);
   }
+  std::size_t AllocatedBytes() const { return BlockBytes(capacity_); }
 
  private:
+  friend class SampleRef;
+  static_assert(std::is_trivially_destructible_v<RigidTransform>);
+  static_assert(alignof(RigidTransform) <= 16 && alignof(TimeNs) <= alignof(RigidTransform));
+  static constexpr std::size_t kPosesOffset = 16;  // after the header, 16-byte aligned
+  static std::size_t BlockBytes(uint32_t capacity) {
+    return kPosesOffset +
+           static_cast<std::size_t>(capacity) * (sizeof(RigidTransform) + sizeof(TimeNs));
+  }
+  explicit SampleBuffer(uint32_t capacity) : capacity_(capacity) {}
+  RigidTransform* mutable_poses() {
+    return reinterpret_cast<RigidTransform*>(reinterpret_cast<char*>(this) + kPosesOffset);
+  }
+  TimeNs* mutable_stamps() { return reinterpret_cast<TimeNs*>(mutable_poses() + capacity_); }
+
+  std::atomic<uint32_t> refs_{1};
   uint32_t capacity_;
-  std::vector<TimeNs> stamps_;
-  std::vector<RigidTransform> poses_;
-  const TimeNs* stamp_data_;
-  const RigidTransform* pose_data_;
+  uint32_t size_ = 0;
 };
+static_assert(sizeof(SampleBuffer) <= 16);
+
+inline void SampleRef::Retain() const {
+  if (p_ != nullptr) p_->refs_.fetch_add(1, std::memory_order_relaxed);
+}
+inline void SampleRef::Release() {
+  if (p_ != nullptr && p_->refs_.fetch_sub(1, std::memory_order_acq_rel) == 1) {
+    p_->~SampleBuffer();
+    ::operator delete(static_cast<void*>(p_));
+  }
+  p_ = nullptr;
+}
 
 // The samples [begin, end) of a buffer, oldest first.
 struct HistoryView {
-  std::shared_ptr<SampleBuffer> buffer;
+  SampleRef buffer;
   uint32_t begin = 0;
   uint32_t end = 0;
 
@@ -90,11 +149,27 @@ struct FrameNode {
   bool alive = false;
   FrameKind kind = FrameKind::kStatic;
   int32_t child_count = 0;
-  RigidTransform X_PC = RigidTransform::Identity();  // static frames
-  HistoryView history;                               // dynamic frames
+  // The pose a latest lookup uses: a static frame's X_PC, or a dynamic frame's newest sample
+  // (nullptr when its history is empty) and its stamp, so the walk reads one node per edge.
+  // Derived: set by TreeWriter::Finish for every node the write touched (see
+  // PersistentTable::Builder::ForEachOwned).
+  const RigidTransform* newest_pose = nullptr;
+  TimeNs newest_stamp = 0;
+  SampleRef static_pose;  // static frames: X_PC, in a one-slot buffer (keeps the node small)
+  HistoryView history;    // dynamic frames
   int64_t modified_revision = 0;
   TimeNs last_arrival_ns = 0;
   std::shared_ptr<const FrameInfo> info;
+
+  // A static frame's X_PC (the identity if none was set).
+  const RigidTransform& static_X_PC() const {
+    static const RigidTransform kIdentity = RigidTransform::Identity();
+    return static_pose ? static_pose->poses()[0] : kIdentity;
+  }
+  void set_static_X_PC(const RigidTransform& X_PC) {
+    static_pose = SampleBuffer::Create(1);
+    static_pose->Append(0, X_PC);
+  }
 };
 
 // A persistent (copy-on-write) array of T indexed by FrameId: groups of chunks of items. A
@@ -103,7 +178,7 @@ struct FrameNode {
 template <typename T>
 class PersistentTable {
  public:
-  static constexpr int kChunkBits = 4;  // 16 items per chunk
+  static constexpr int kChunkBits = 3;  // 8 items per chunk
   static constexpr int kGroupBits = 5;  // 32 chunks per group
   static constexpr int32_t kChunkSize = 1 << kChunkBits;
   static constexpr int32_t kGroupSize = 1 << kGroupBits;
@@ -118,7 +193,7 @@ class PersistentTable {
 
   int32_t size() const { return size_; }
   const T& operator[](FrameId i) const {
-    // The first group is cached: for trees of up to 512 frames a read is two dependent loads.
+    // The first group is cached: for trees of up to 256 frames a read is two dependent loads.
     const Group* group =
         i < kItemsPerGroup ? first_group_ : groups_[i >> (kChunkBits + kGroupBits)].get();
     return group->chunks[(i >> kChunkBits) & (kGroupSize - 1)]->items[i & (kChunkSize - 1)];
@@ -129,6 +204,7 @@ class PersistentTable {
    public:
     explicit Builder(const PersistentTable& base)
         : groups_(base.groups_), owned_groups_(base.groups_.size(), nullptr), size_(base.size_) {}
+    // (owned_groups_ is inline for trees of up to 4 groups: no allocation for it.)
 
     int32_t size() const { return size_; }
     const T& Get(FrameId i) const {
@@ -172,6 +248,14 @@ class PersistentTable {
       }
       return i;
     }
+    // Calls fn(T&) on every item of the chunks this builder copied (a superset of the items
+    // it changed).
+    template <typename Fn>
+    void ForEachOwned(Fn fn) {
+      for (auto& [key, chunk] : owned_chunks_) {
+        for (T& item : chunk->items) fn(item);
+      }
+    }
     PersistentTable Build() && {
       PersistentTable t;
       t.groups_ = std::move(groups_);
@@ -182,7 +266,7 @@ class PersistentTable {
 
    private:
     std::vector<std::shared_ptr<const Group>> groups_;
-    std::vector<Group*> owned_groups_;
+    absl::InlinedVector<Group*, 4> owned_groups_;
     absl::InlinedVector<std::pair<int32_t, Chunk*>, 8> owned_chunks_;
     int32_t size_;
   };
@@ -246,6 +330,11 @@ class NameIndex {
   NameIndex(const NameIndex& o) : shards_(o.shards_) {}
   NameIndex& operator=(const NameIndex&) = delete;
 };
+
+// For tests: whether lookups compose paths with the AVX2 form (the default when the CPU has
+// it) or the scalar form; returns whether the AVX2 form is now in use. Both must give the same
+// bits.
+bool UseVectorPathProduct(bool on);
 
 }  // namespace tree_internal
 }  // namespace frametree
