@@ -114,9 +114,11 @@ def main():
         try:
             # ---- lookups: replica vs memory, alternating
             per = {"memory": [], "replica": []}
-            for _ in range(args.repeats):
-                per["memory"].append(lookups(load_bin, m.address, args))
-                per["replica"].append(lookups(load_bin, a.address, args))
+            # The order alternates too, so that neither side always runs first.
+            for i in range(args.repeats):
+                order = [("memory", m), ("replica", a)]
+                for kind, server in (order if i % 2 == 0 else order[::-1]):
+                    per[kind].append(lookups(load_bin, server.address, args))
             rows = []
             for k in sorted(per["memory"][0]):
                 mem = statistics.median(r[k] for r in per["memory"])
