@@ -19,6 +19,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
 #include "etcd/rpc.grpc.pb.h"
 #include "frametree/core/status_macros.h"
 
@@ -231,6 +232,80 @@ bool OutcomeUnknown(const grpc::Status& s) {
 }
 
 // ---- the store --------------------------------------------------------------------------------
+
+// The Watch stream through gRPC's callback API, read by a thread that blocks on this object's
+// own lock. A thread blocked in a synchronous stream's Read() polls gRPC's shared epoll set in
+// 1.51 and takes server events with it: with one in the process, the server answered 20-50%
+// fewer Lookups (measured with frametree-load against a memory server with and without such a
+// thread; a callback-API stream cost nothing).
+class WatchStream final
+    : public grpc::ClientBidiReactor<etcdserverpb::WatchRequest, etcdserverpb::WatchResponse> {
+ public:
+  // Starts the call on `ctx` (which must outlive this object) with `first` as its first message.
+  WatchStream(etcdserverpb::Watch::Stub* stub, grpc::ClientContext* ctx,
+              etcdserverpb::WatchRequest first)
+      : ctx_(ctx), first_(std::move(first)) {
+    stub->async()->Watch(ctx, this);
+    StartWrite(&first_);
+    StartRead(&buffer_);
+    StartCall();
+  }
+  // Cancels the call if it is still running and waits until gRPC is done with this object.
+  ~WatchStream() override {
+    ctx_->TryCancel();
+    done_.WaitForNotification();  // safe to destroy once notified (absl::Notification's rule)
+  }
+
+  // The next response; false once the stream has ended (then Finish() gives its status).
+  bool Read(etcdserverpb::WatchResponse* out) {
+    absl::MutexLock lock(&mu_);
+    mu_.Await(absl::Condition(
+        +[](WatchStream* w)
+             ABSL_NO_THREAD_SAFETY_ANALYSIS { return !w->queue_.empty() || w->read_closed_; },
+        this));
+    if (queue_.empty()) return false;
+    *out = std::move(queue_.front());
+    queue_.pop_front();
+    return true;
+  }
+  grpc::Status Finish() {
+    done_.WaitForNotification();
+    absl::MutexLock lock(&mu_);
+    return status_;
+  }
+
+  void OnWriteDone(bool /*ok*/) override {}
+  void OnReadDone(bool ok) override {
+    {
+      absl::MutexLock lock(&mu_);
+      if (!ok) {
+        read_closed_ = true;
+        return;
+      }
+      queue_.push_back(std::move(buffer_));
+    }
+    buffer_.Clear();
+    StartRead(&buffer_);
+  }
+  void OnDone(const grpc::Status& status) override {
+    {
+      absl::MutexLock lock(&mu_);
+      status_ = status;
+      read_closed_ = true;
+    }
+    done_.Notify();  // the last touch of this object by gRPC's thread
+  }
+
+ private:
+  grpc::ClientContext* const ctx_;
+  etcdserverpb::WatchRequest first_;
+  etcdserverpb::WatchResponse buffer_;  // owned by gRPC between StartRead and OnReadDone
+  absl::Mutex mu_;
+  std::deque<etcdserverpb::WatchResponse> queue_ ABSL_GUARDED_BY(mu_);
+  bool read_closed_ ABSL_GUARDED_BY(mu_) = false;
+  grpc::Status status_ ABSL_GUARDED_BY(mu_);
+  absl::Notification done_;
+};
 
 class EtcdStore final : public ReplicatedStore {
  public:
@@ -478,11 +553,10 @@ class EtcdStore final : public ReplicatedStore {
         self->watch_ctx_ = nullptr;
       }
     } clear{this};
-    auto stream = watch_[i]->Watch(&ctx);
     etcdserverpb::WatchRequest req;
     req.mutable_create_request()->set_key(guard_key_);
     req.mutable_create_request()->set_start_revision(from);
-    if (!stream->Write(req)) return FromGrpc(stream->Finish(), "watch");
+    auto stream = std::make_unique<WatchStream>(watch_[i].get(), &ctx, std::move(req));
     etcdserverpb::WatchResponse resp;
     int64_t catch_up_to = -1;
     while (stream->Read(&resp)) {
