@@ -659,58 +659,51 @@ void FrameTreeService::SweepExpired() {
                                                : absl::ToUnixNanos(absl::Now()));
 }
 
-grpc::ServerUnaryReactor* FrameTreeService::PutFrames(grpc::CallbackServerContext* context,
-                                                      const v1::PutFramesRequest* request,
-                                                      v1::PutFramesResponse* response) {
-  absl::StatusOr<Caller> caller = Authorize(*context, Method::kPutFrames);
-  if (!caller.ok()) return Finish(context, Method::kPutFrames, caller.status());
-  absl::StatusOr<WriteBatch> batch = FromProto(*request, options_.limits);
-  if (!batch.ok()) return Finish(context, Method::kPutFrames, batch.status());
-  if (absl::Status s = CheckWrites(*caller, *batch, false); !s.ok()) {
-    return Finish(context, Method::kPutFrames, s);
+template <typename Request>
+grpc::ServerUnaryReactor* FrameTreeService::SubmitWrite(
+    grpc::CallbackServerContext* context, Method method, const Request& request,
+    std::function<void(const ChangeEvent&)> answer) {
+  absl::StatusOr<Caller> caller = Authorize(*context, method);
+  if (!caller.ok()) return Finish(context, method, caller.status());
+  absl::StatusOr<WriteBatch> batch = FromProto(request, options_.limits);
+  if (!batch.ok()) return Finish(context, method, batch.status());
+  if (absl::Status s = CheckWrites(*caller, *batch, method == Method::kDeleteFrames); !s.ok()) {
+    return Finish(context, method, s);
   }
   if (caller->authenticated()) batch->authority = caller->name();
   WritePath::Check check = SubtreeCheck(*caller, *batch);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   writes_->Submit(
       *std::move(batch),
-      [this, reactor, response](auto event) {
-        if (event.ok()) {
-          response->set_revision((*event)->revision);
-          *response->mutable_commit_time() = ToTimestamp((*event)->commit_time_ns);
-        }
-        FinishWrite(reactor, Method::kPutFrames, event.status());
+      [this, reactor, method, answer = std::move(answer)](auto event) {
+        if (event.ok()) answer(**event);
+        FinishWrite(reactor, method, event.status());
       },
       std::move(check));
   return reactor;
 }
 
+grpc::ServerUnaryReactor* FrameTreeService::PutFrames(grpc::CallbackServerContext* context,
+                                                      const v1::PutFramesRequest* request,
+                                                      v1::PutFramesResponse* response) {
+  return SubmitWrite(context, Method::kPutFrames, *request, [response](const ChangeEvent& event) {
+    response->set_revision(event.revision);
+    *response->mutable_commit_time() = ToTimestamp(event.commit_time_ns);
+  });
+}
+
 grpc::ServerUnaryReactor* FrameTreeService::DeleteFrames(grpc::CallbackServerContext* context,
                                                          const v1::DeleteFramesRequest* request,
                                                          v1::DeleteFramesResponse* response) {
-  absl::StatusOr<Caller> caller = Authorize(*context, Method::kDeleteFrames);
-  if (!caller.ok()) return Finish(context, Method::kDeleteFrames, caller.status());
-  absl::StatusOr<WriteBatch> batch = FromProto(*request, options_.limits);
-  if (!batch.ok()) return Finish(context, Method::kDeleteFrames, batch.status());
-  if (absl::Status s = CheckWrites(*caller, *batch, true); !s.ok()) {
-    return Finish(context, Method::kDeleteFrames, s);
-  }
-  if (caller->authenticated()) batch->authority = caller->name();
-  WritePath::Check check = SubtreeCheck(*caller, *batch);
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  writes_->Submit(
-      *std::move(batch),
-      [this, reactor, response](auto event) {
-        if (event.ok()) {
-          response->set_revision((*event)->revision);
-          for (const FrameChange& change : (*event)->changes) {
-            if (change.kind == ChangeKind::kDeleted) response->add_deleted(change.frame);
-          }
-        }
-        FinishWrite(reactor, Method::kDeleteFrames, event.status());
-      },
-      std::move(check));
-  return reactor;
+  return SubmitWrite(context, Method::kDeleteFrames, *request,
+                     [response](const ChangeEvent& event) {
+                       response->set_revision(event.revision);
+                       for (const FrameChange& change : event.changes) {
+                         if (change.kind == ChangeKind::kDeleted) {
+                           response->add_deleted(change.frame);
+                         }
+                       }
+                     });
 }
 
 void FrameTreeService::FinishWrite(grpc::ServerUnaryReactor* reactor, Method method,

@@ -11,6 +11,7 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <set>
 #include <string>
@@ -129,6 +130,12 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
  private:
   grpc::ServerUnaryReactor* Finish(grpc::CallbackServerContext* context, Method method,
                                    const absl::Status& status);
+  // PutFrames and DeleteFrames: authorize, convert, check the frames the caller may write,
+  // submit; `answer` fills the response from the committed event.
+  template <typename Request>
+  grpc::ServerUnaryReactor* SubmitWrite(grpc::CallbackServerContext* context, Method method,
+                                        const Request& request,
+                                        std::function<void(const ChangeEvent&)> answer);
   // Answers a write submitted to the write path (from its responder thread, or inline).
   void FinishWrite(grpc::ServerUnaryReactor* reactor, Method method, const absl::Status& status);
   // The snapshot at `revision` (0: the newest).

@@ -708,29 +708,41 @@ json Paired(const std::function<json()>& service, const std::function<json()>& e
           {"repeats", s.size()}};
 }
 
-json LookupWorkload(Env& env) {
+// One Paired row of calls/s per in-flight count: `ours(n)` beside `baseline(n)`.
+json InFlightRows(const char* label, std::initializer_list<int> in_flights,
+                  const std::function<json(int)>& ours, const std::function<json(int)>& baseline,
+                  const std::string& baseline_name) {
   json rows = json::array();
-  const ft::LookupRequest request = ChainLookup(kChainDepth, 0);
-  const fb::Empty empty;
-  for (int in_flight : {1, 4, 16, 64}) {
-    json row = Paired(
-        [&] {
-          return RunClosed(in_flight,
-                           UnaryIssue(env.service.get(),
-                                      &ft::FrameTree::Stub::async_interface::Lookup, &request));
-        },
-        [&] {
-          return RunClosed(in_flight, UnaryIssue(env.echo_stub.get(),
-                                                 &fb::Echo::Stub::async_interface::Empty, &empty));
-        },
-        "calls_per_s", "Echo.Empty (empty message), same in flight, one connection");
+  for (int in_flight : in_flights) {
+    json row = Paired([&] { return ours(in_flight); }, [&] { return baseline(in_flight); },
+                      "calls_per_s", baseline_name);
     row["in_flight"] = in_flight;
-    std::fprintf(stderr, "lookup in_flight=%d: %.0f/s vs echo %.0f/s\n", in_flight,
+    std::fprintf(stderr, "%s in_flight=%d: %.0f/s vs baseline %.0f/s\n", label, in_flight,
                  row["service"]["calls_per_s"].get<double>(),
                  row["echo"]["calls_per_s"].get<double>());
     rows.push_back(row);
   }
   return rows;
+}
+
+// Unary Lookups of `request` on `stub`, n in flight.
+std::function<json(int)> LookupsOn(ft::FrameTree::Stub* stub, const ft::LookupRequest* request) {
+  return [stub, request](int in_flight) {
+    return RunClosed(in_flight,
+                     UnaryIssue(stub, &ft::FrameTree::Stub::async_interface::Lookup, request));
+  };
+}
+
+json LookupWorkload(Env& env) {
+  const ft::LookupRequest request = ChainLookup(kChainDepth, 0);
+  const fb::Empty empty;
+  return InFlightRows(
+      "lookup", {1, 4, 16, 64}, LookupsOn(env.service.get(), &request),
+      [&](int in_flight) {
+        return RunClosed(in_flight, UnaryIssue(env.echo_stub.get(),
+                                               &fb::Echo::Stub::async_interface::Empty, &empty));
+      },
+      "Echo.Empty (empty message), same in flight, one connection");
 }
 
 // LookupBatch of N lookups (items = lookups) beside an echo of N x 8 packed doubles both ways
@@ -1033,29 +1045,11 @@ json DurableWorkload(Env& env) {
 // Unary Lookup over TLS beside the same Lookup in plaintext (both servers --store=memory, the
 // same tree), alternately, at the same concurrency on one connection each.
 json TlsWorkload(Env& env) {
-  json rows = json::array();
-  if (env.tls_service == nullptr) return rows;
+  if (env.tls_service == nullptr) return json::array();
   const ft::LookupRequest request = ChainLookup(kChainDepth, 0);
-  for (int in_flight : {1, 16, 64}) {
-    json row = Paired(
-        [&] {
-          return RunClosed(in_flight,
-                           UnaryIssue(env.tls_service.get(),
-                                      &ft::FrameTree::Stub::async_interface::Lookup, &request));
-        },
-        [&] {
-          return RunClosed(in_flight,
-                           UnaryIssue(env.service.get(),
-                                      &ft::FrameTree::Stub::async_interface::Lookup, &request));
-        },
-        "calls_per_s", "plaintext Lookup on --target (same build, --store=memory), same in flight");
-    row["in_flight"] = in_flight;
-    std::fprintf(stderr, "tls lookup in_flight=%d: %.0f/s vs plaintext %.0f/s\n", in_flight,
-                 row["service"]["calls_per_s"].get<double>(),
-                 row["echo"]["calls_per_s"].get<double>());
-    rows.push_back(row);
-  }
-  return rows;
+  return InFlightRows("tls lookup", {1, 16, 64}, LookupsOn(env.tls_service.get(), &request),
+                      LookupsOn(env.service.get(), &request),
+                      "plaintext Lookup on --target (same build, --store=memory), same in flight");
 }
 
 int RunClient() {

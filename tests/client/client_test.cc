@@ -21,6 +21,7 @@
 #include "server/auth.h"
 #include "server/server.h"
 #include "tests/client/tcp_proxy.h"
+#include "tests/testing/free_port.h"
 
 namespace frametree {
 namespace {
@@ -49,19 +50,6 @@ std::unique_ptr<server::Server> StartServer(int port = 0) {
   auto server = server::Server::Start(options);
   EXPECT_TRUE(server.ok()) << server.status();
   return server.ok() ? *std::move(server) : nullptr;
-}
-
-// A loopback port nobody listens on (bound, read, released).
-int FreePort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
-  socklen_t len = sizeof(addr);
-  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
-  close(fd);
-  return ntohs(addr.sin_port);
 }
 
 ClientOptions WithRetry(const RetryPolicy& retry) {
@@ -210,7 +198,7 @@ TEST(ClientTest, ErrorsKeepCodeMessageAndDetail) {
   EXPECT_EQ(GetErrorDetail(cas.status())->revision(), 1);
 
   // A connection failure has no server detail.
-  auto nothing = ClientFor(FreePort(), WithRetry(RetryPolicy::None()))->GetStats();
+  auto nothing = ClientFor(testing::FreeLoopbackPort(), WithRetry(RetryPolicy::None()))->GetStats();
   EXPECT_EQ(nothing.status().code(), absl::StatusCode::kUnavailable);
   EXPECT_FALSE(GetErrorDetail(nothing.status()).has_value());
 }
@@ -218,7 +206,7 @@ TEST(ClientTest, ErrorsKeepCodeMessageAndDetail) {
 // ------------------------------------------------------------------------- retries
 
 TEST(ClientRetryTest, ReadsWaitForAServerThatStartsLate) {
-  const int port = FreePort();
+  const int port = testing::FreeLoopbackPort();
   ClientOptions options;
   options.retry = RetryPolicy::Backoff(50, absl::Milliseconds(50), absl::Milliseconds(200));
   options.channel.initial_reconnect_backoff = absl::Milliseconds(50);
@@ -241,7 +229,7 @@ TEST(ClientRetryTest, ReadsWaitForAServerThatStartsLate) {
 }
 
 TEST(ClientRetryTest, NoRetryWhenDisabled) {
-  auto client = ClientFor(FreePort(), WithRetry(RetryPolicy::None()));
+  auto client = ClientFor(testing::FreeLoopbackPort(), WithRetry(RetryPolicy::None()));
   const absl::Time start = absl::Now();
   auto result =
       client->Lookup("a", "b", LookupTime::Latest(), CallOptions::Timeout(absl::Seconds(10)));
@@ -250,7 +238,7 @@ TEST(ClientRetryTest, NoRetryWhenDisabled) {
 }
 
 TEST(ClientRetryTest, WritesAreNeverRetried) {
-  const int port = FreePort();
+  const int port = testing::FreeLoopbackPort();
   ClientOptions options;
   options.retry = RetryPolicy::Backoff(50, absl::Milliseconds(50), absl::Milliseconds(200));
   options.channel.initial_reconnect_backoff = absl::Milliseconds(50);
@@ -281,7 +269,7 @@ TEST(ClientRetryTest, WritesAreNeverRetried) {
 TEST(ClientDeadlineTest, PerCallDeadlineBoundsTheRetries) {
   ClientOptions options;
   options.retry = RetryPolicy::Backoff(1000, absl::Milliseconds(20), absl::Milliseconds(50));
-  auto client = ClientFor(FreePort(), options);
+  auto client = ClientFor(testing::FreeLoopbackPort(), options);
   const absl::Duration timeout = absl::Milliseconds(400);
   const absl::Time start = absl::Now();
   auto result = client->Lookup("a", "b", LookupTime::Latest(), CallOptions::Timeout(timeout));
@@ -299,7 +287,7 @@ TEST(ClientDeadlineTest, DefaultTimeoutApplies) {
   ClientOptions options;
   options.default_timeout = absl::Milliseconds(300);
   options.retry = RetryPolicy::Backoff(1000, absl::Milliseconds(20), absl::Milliseconds(50));
-  auto client = ClientFor(FreePort(), options);
+  auto client = ClientFor(testing::FreeLoopbackPort(), options);
   const absl::Time start = absl::Now();
   EXPECT_FALSE(client->ListFrames().ok());
   EXPECT_LT(absl::Now() - start, absl::Milliseconds(300) + absl::Seconds(1));

@@ -1,0 +1,27 @@
+// A loopback TCP port nobody listens on (bound, read, released), for tests that need a port
+// before the process that will use it exists.
+#ifndef FRAMETREE_TESTS_TESTING_FREE_PORT_H_
+#define FRAMETREE_TESTS_TESTING_FREE_PORT_H_
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+namespace frametree::testing {
+
+inline int FreeLoopbackPort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
+  socklen_t len = sizeof(addr);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
+  close(fd);
+  return ntohs(addr.sin_port);
+}
+
+}  // namespace frametree::testing
+
+#endif  // FRAMETREE_TESTS_TESTING_FREE_PORT_H_
