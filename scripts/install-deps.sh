@@ -61,6 +61,10 @@ linter_ok() {
     [[ "$(dockerfile-utils --version 2>/dev/null)" == *" version $DOCKERFILE_UTILS_VERSION "* ]]
 }
 
+# etcd's own .proto files, for the descriptor comparison test (etcd.protos): unpacked from
+# Debian's Go source packages, not installed (see scripts/fetch-etcd-protos).
+if [ $want_linter -eq 1 ]; then bash "$(dirname "$0")/fetch-etcd-protos"; fi
+
 missing=()
 for p in "${want[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q '^install ok installed$'; then

@@ -11,3 +11,10 @@ add_test(NAME etcd.replica COMMAND ${FRAMETREE_SYSTEM_PYTHON} -m unittest -v etc
 set_tests_properties(etcd.replica PROPERTIES
   ENVIRONMENT "FRAMETREE_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONDONTWRITEBYTECODE=1"
   LABELS etcd RUN_SERIAL TRUE TIMEOUT 120)
+# proto/etcd against etcd 3.4's own protos (fetched by scripts/fetch-etcd-protos, which
+# scripts/install-deps.sh test runs); skipped, saying why, when they are not there.
+add_test(NAME etcd.protos COMMAND ${FRAMETREE_SYSTEM_PYTHON} etcd_protos_test.py
+  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+set_tests_properties(etcd.protos PROPERTIES
+  ENVIRONMENT "FRAMETREE_SOURCE_DIR=${PROJECT_SOURCE_DIR};PYTHONDONTWRITEBYTECODE=1"
+  LABELS etcd SKIP_RETURN_CODE 77 TIMEOUT 60)
