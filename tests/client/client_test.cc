@@ -20,8 +20,8 @@
 #include "gtest/gtest.h"
 #include "server/auth.h"
 #include "server/server.h"
-#include "tests/client/tcp_proxy.h"
 #include "tests/testing/free_port.h"
+#include "tests/testing/tcp_proxy.h"
 
 namespace frametree {
 namespace {

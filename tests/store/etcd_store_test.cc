@@ -11,9 +11,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
-#include "tests/client/tcp_proxy.h"
 #include "tests/store/etcd_process.h"
-#include "tests/store/freezing_proxy.h"
+#include "tests/testing/tcp_proxy.h"
 
 namespace frametree::store {
 namespace {
@@ -403,7 +402,7 @@ TEST_F(EtcdStoreTest, AWriteLostInASilentPartitionIsFencedAndRetriedElsewhere) {
   // fences the guard through endpoint 1 (proving the write can no longer commit), its follower
   // notices the silent endpoint (keepalive) and moves to endpoint 1, and the write is staged
   // again and committed there: applied exactly once.
-  frametree::testing::FreezingProxy proxy(etcd_->client_port());
+  frametree::testing::TcpProxy proxy(etcd_->client_port());
   EtcdOptions o = Options();
   o.endpoints = {absl::StrCat("127.0.0.1:", proxy.port()), etcd_->endpoint()};
   o.txn_timeout = absl::Milliseconds(500);

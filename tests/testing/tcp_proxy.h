@@ -1,10 +1,14 @@
-// A loopback TCP proxy for client tests: the client talks to the proxy, the proxy to a server
-// whose port the test may switch. DropAll() cuts every open connection (a network failure, or a
-// stream shut down while the server keeps running); SetBackend() points new connections at
-// another server (a restarted one). A connection whose backend refuses is closed at once, which
-// the client sees as UNAVAILABLE.
-#ifndef FRAMETREE_TESTS_CLIENT_TCP_PROXY_H_
-#define FRAMETREE_TESTS_CLIENT_TCP_PROXY_H_
+// A loopback TCP proxy for client and store tests: the client talks to the proxy, the proxy to a
+// server whose port the test may switch.
+// - DropAll() cuts every open connection (a network failure, or a stream shut down while the
+//   server keeps running).
+// - SetBackend() points new connections at another server (a restarted one). A connection whose
+//   backend refuses is closed at once, which the client sees as UNAVAILABLE.
+// - Freeze() stops forwarding bytes either way without closing anything (a partition without a
+//   reset, as a dead switch or a stopped VM looks to the peers); Thaw() resumes, and the bytes
+//   that arrived meanwhile go through.
+#ifndef FRAMETREE_TESTS_TESTING_TCP_PROXY_H_
+#define FRAMETREE_TESTS_TESTING_TCP_PROXY_H_
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -60,6 +64,8 @@ class TcpProxy {
     }
   }
   int accepted() const { return accepted_.load(); }
+  void Freeze() { frozen_ = true; }
+  void Thaw() { frozen_ = false; }
 
  private:
   struct Conn {
@@ -93,20 +99,27 @@ class TcpProxy {
       auto conn = std::make_unique<Conn>();
       conn->client_fd = client_fd;
       conn->server_fd = server_fd;
-      conn->thread = std::thread([client_fd, server_fd] { Pump(client_fd, server_fd); });
+      conn->thread = std::thread([this, client_fd, server_fd] { Pump(client_fd, server_fd); });
       absl::MutexLock lock(&mu_);
       conns_.push_back(std::move(conn));
     }
   }
 
-  // Copies bytes both ways until either side closes; then shuts both down. The descriptors are
-  // closed only by the destructor, so DropAll() never touches a reused descriptor number.
-  static void Pump(int a, int b) {
+  // Copies bytes both ways until either side closes or the proxy stops; then shuts both down.
+  // The descriptors are closed only by the destructor, so DropAll() never touches a reused
+  // descriptor number. While frozen it reads nothing: new bytes wait in the sockets.
+  void Pump(int a, int b) {
     char buffer[16384];
-    pollfd fds[2] = {{a, POLLIN, 0}, {b, POLLIN, 0}};
     bool open = true;
-    while (open) {
-      if (poll(fds, 2, 100) < 0) break;
+    while (open && !stop_) {
+      if (frozen_) {
+        usleep(10000);
+        continue;
+      }
+      pollfd fds[2] = {{a, POLLIN, 0}, {b, POLLIN, 0}};
+      const int ready = poll(fds, 2, 20);
+      if (ready < 0) break;
+      if (ready == 0 || frozen_) continue;  // bytes that came after Freeze() stay
       for (int i = 0; i < 2 && open; ++i) {
         if (fds[i].revents == 0) continue;
         const ssize_t n = read(fds[i].fd, buffer, sizeof(buffer));
@@ -134,6 +147,7 @@ class TcpProxy {
   int listen_fd_ = -1;
   int port_ = 0;
   std::atomic<bool> stop_{false};
+  std::atomic<bool> frozen_{false};
   std::atomic<int> accepted_{0};
   std::thread accept_thread_;
   absl::Mutex mu_;
@@ -142,4 +156,4 @@ class TcpProxy {
 
 }  // namespace frametree::testing
 
-#endif  // FRAMETREE_TESTS_CLIENT_TCP_PROXY_H_
+#endif  // FRAMETREE_TESTS_TESTING_TCP_PROXY_H_
