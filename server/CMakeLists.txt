@@ -10,6 +10,7 @@ add_library(frametree_server_lib STATIC
   log.cc
   server.cc
   service.cc
+  revision_waiters.cc
   write_path.cc)
 add_library(frametree::server ALIAS frametree_server_lib)
 target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})

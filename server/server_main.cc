@@ -46,6 +46,9 @@ ABSL_FLAG(std::string, store, "frametree.db",
           "missing; every acknowledged write is on disk), 'memory' (lost on exit), or "
           "etcd://HOST:PORT[,HOST:PORT...]/PREFIX: a replica of a tree kept in an etcd v3 "
           "cluster under PREFIX (see README, Replicas on etcd).");
+ABSL_FLAG(absl::Duration, replica_read_wait, absl::Seconds(2),
+          "etcd replicas: how long a read naming an at_revision this replica has not applied "
+          "yet waits for it (no thread is held) before OUT_OF_RANGE; 0 = answer at once.");
 ABSL_FLAG(absl::Duration, keepalive_timeout, absl::Seconds(10),
           "A connection whose keepalive ping is not answered within this is closed.");
 ABSL_FLAG(std::string, tls_cert, "", "PEM certificate chain to serve TLS with (needs --tls_key).");
@@ -81,6 +84,13 @@ int Run() {
   options.tree.retained_revisions = absl::GetFlag(FLAGS_retained_revisions);
   options.service.max_frames = absl::GetFlag(FLAGS_max_frames);
   options.service.max_watchers = absl::GetFlag(FLAGS_max_watchers);
+  options.service.replica_read_wait = absl::GetFlag(FLAGS_replica_read_wait);
+  if (options.service.replica_read_wait < absl::ZeroDuration() ||
+      options.service.replica_read_wait > absl::Minutes(1)) {
+    LogError("--replica_read_wait must be within 0s..1m, got ",
+             absl::FormatDuration(options.service.replica_read_wait));
+    return 2;
+  }
   const int max_batch = absl::GetFlag(FLAGS_max_batch);
   options.service.limits.max_batch_operations = max_batch;
   options.service.limits.max_samples_per_frame_op = max_batch;

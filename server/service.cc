@@ -561,8 +561,14 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
       store_(std::move(store)),
       tree_(std::move(tree)),
       hub_(std::make_unique<WatchHub>(options.max_watchers)),
+      waiters_(dynamic_cast<const store::ReplicatedStore*>(store_.get()) == nullptr
+                   ? nullptr
+                   : std::make_unique<RevisionWaiters>([this] { return tree_->revision(); })),
       writes_(std::make_unique<WritePath>(tree_.get(), store_.get(), options.max_frames,
-                                          [this] { hub_->NotifyAll(); })),
+                                          [this] {
+                                            hub_->NotifyAll();
+                                            if (waiters_) waiters_->Notify();
+                                          })),
       start_time_(absl::Now()) {
   SetMessageAllocatorFor_LookupBatch(&batch_allocator_);
   if (options_.ttl_sweep_interval > absl::ZeroDuration()) {
@@ -577,11 +583,13 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
 FrameTreeService::~FrameTreeService() {
   stop_sweeper_.Notify();
   if (sweeper_.joinable()) sweeper_.join();
-  writes_.reset();  // answers what is queued, then stops its thread
+  writes_.reset();   // answers what is queued, then stops its thread
+  waiters_.reset();  // answers parked reads, then stops its timer
 }
 
 void FrameTreeService::BeginShutdown(absl::Time deadline) {
   hub_->ShutdownAll();
+  if (waiters_) waiters_->Shutdown();  // parked reads answer now rather than hold the shutdown
   // Let the UNAVAILABLE statuses reach the clients before the transports close.
   while (hub_->count() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(2));
 }
@@ -640,18 +648,49 @@ absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTreeService::SnapshotFor(
     int64_t revision) const {
   if (revision < 0) return InvalidField("at_revision", "", "must be >= 0 (0 = the newest)");
   if (revision == 0) return tree_->snapshot();
-  if (revision > tree_->revision() && dynamic_cast<const store::ReplicatedStore*>(store_.get())) {
-    // A replica: a revision another replica committed may still be on its way here.
-    tree_->AwaitRevisionAfter(revision - 1, absl::Now() + options_.replica_read_wait);
-  }
   absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = tree_->SnapshotAt(revision);
   if (!snapshot.ok()) {
     v1::ErrorDetail detail;
     detail.set_field("at_revision");
     detail.set_revision(tree_->revision());
-    return WithDetail(snapshot.status(), detail);
+    return WithDetail(absl::Status(snapshot.status().code(),
+                                   absl::StrCat("at_revision: ", snapshot.status().message())),
+                      detail);
   }
   return snapshot;
+}
+
+template <typename Read>
+grpc::ServerUnaryReactor* FrameTreeService::ReadAt(grpc::CallbackServerContext* context,
+                                                   Method method, int64_t revision, Read read) {
+  auto run = [this, revision, read = std::move(read)]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(revision);
+    if (!snapshot.ok()) return snapshot.status();
+    return read(**snapshot);
+  };
+  // A replica asked for a revision another replica committed, which may still be on its way.
+  if (waiters_ == nullptr || revision <= tree_->revision()) {
+    return Finish(context, method, run());
+  }
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  waiters_->RunAt(revision, absl::Now() + options_.replica_read_wait,
+                  [this, reactor, method, revision, run = std::move(run)]() mutable {
+                    absl::Status status = run();
+                    if (!status.ok() && revision > tree_->revision()) {
+                      absl::Status waited(
+                          status.code(),
+                          absl::StrCat(status.message(), "; this replica waited ",
+                                       absl::FormatDuration(options_.replica_read_wait),
+                                       " for it (--replica_read_wait)"));
+                      status.ForEachPayload([&](absl::string_view url, const absl::Cord& payload) {
+                        waited.SetPayload(url, payload);
+                      });
+                      status = std::move(waited);
+                    }
+                    Count(method, status.ok());
+                    reactor->Finish(ToGrpcStatus(status));
+                  });
+  return reactor;
 }
 
 void FrameTreeService::SweepExpired() {
@@ -728,17 +767,19 @@ grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerConte
       return Finish(context, Method::kListFrames, s);
     }
   }
-  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
-  if (!snapshot.ok()) return Finish(context, Method::kListFrames, snapshot.status());
-  absl::StatusOr<std::vector<FrameRecord>> frames = (*snapshot)->ListFrames(request->root(), true);
-  if (!frames.ok()) return Finish(context, Method::kListFrames, frames.status());
-  SortParentsFirst(*frames);
-  response->set_revision((*snapshot)->revision());
-  // A caller limited to prefixes sees only the frames it may read.
-  for (const FrameRecord& frame : *frames) {
-    if (caller->MayRead(frame.name)) ToProto(frame, response->add_frames());
-  }
-  return Finish(context, Method::kListFrames, absl::OkStatus());
+  return ReadAt(context, Method::kListFrames, request->at_revision(),
+                [request, response, caller = *std::move(caller)](const Snapshot& snapshot) {
+                  absl::StatusOr<std::vector<FrameRecord>> frames =
+                      snapshot.ListFrames(request->root(), true);
+                  if (!frames.ok()) return frames.status();
+                  SortParentsFirst(*frames);
+                  response->set_revision(snapshot.revision());
+                  // A caller limited to prefixes sees only the frames it may read.
+                  for (const FrameRecord& frame : *frames) {
+                    if (caller.MayRead(frame.name)) ToProto(frame, response->add_frames());
+                  }
+                  return absl::OkStatus();
+                });
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext* context,
@@ -752,13 +793,14 @@ grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext
   if (absl::Status s = caller->CheckRead(request->name(), "name"); !s.ok()) {
     return Finish(context, Method::kGetFrame, s);
   }
-  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
-  if (!snapshot.ok()) return Finish(context, Method::kGetFrame, snapshot.status());
-  absl::StatusOr<FrameRecord> frame = (*snapshot)->GetFrame(request->name(), true);
-  if (!frame.ok()) return Finish(context, Method::kGetFrame, frame.status());
-  response->set_revision((*snapshot)->revision());
-  ToProto(*frame, response->mutable_frame());
-  return Finish(context, Method::kGetFrame, absl::OkStatus());
+  return ReadAt(context, Method::kGetFrame, request->at_revision(),
+                [request, response](const Snapshot& snapshot) {
+                  absl::StatusOr<FrameRecord> frame = snapshot.GetFrame(request->name(), true);
+                  if (!frame.ok()) return frame.status();
+                  response->set_revision(snapshot.revision());
+                  ToProto(*frame, response->mutable_frame());
+                  return absl::OkStatus();
+                });
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::Lookup(grpc::CallbackServerContext* context,
@@ -771,12 +813,13 @@ grpc::ServerUnaryReactor* FrameTreeService::Lookup(grpc::CallbackServerContext* 
   if (absl::Status s = CheckLookup(*caller, *request, ""); !s.ok()) {
     return Finish(context, Method::kLookup, s);
   }
-  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
-  if (!snapshot.ok()) return Finish(context, Method::kLookup, snapshot.status());
-  absl::StatusOr<LookupResult> result = RunLookup(**snapshot, *spec);
-  if (!result.ok()) return Finish(context, Method::kLookup, result.status());
-  ToProto(*result, response);
-  return Finish(context, Method::kLookup, absl::OkStatus());
+  return ReadAt(context, Method::kLookup, request->at_revision(),
+                [response, spec = *std::move(spec)](const Snapshot& snapshot) {
+                  absl::StatusOr<LookupResult> result = RunLookup(snapshot, spec);
+                  if (!result.ok()) return result.status();
+                  ToProto(*result, response);
+                  return absl::OkStatus();
+                });
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerContext* context,
@@ -790,31 +833,33 @@ grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerCont
                       "lookups: ", request->lookups_size(), " entries, more than the limit of ",
                       options_.limits.max_lookups_per_batch)));
   }
-  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
-  if (!snapshot.ok()) return Finish(context, Method::kLookupBatch, snapshot.status());
-  response->set_revision((*snapshot)->revision());
-  response->mutable_results()->Reserve(request->lookups_size());
-  for (int i = 0; i < request->lookups_size(); ++i) {
-    v1::LookupResult* out = response->add_results();
-    absl::StatusOr<LookupSpec> spec =
-        FromProto(request->lookups(i), absl::StrCat("lookups[", i, "]"));
-    if (spec.ok()) {
-      // A lookup the caller may not make is that entry's error, like any other.
-      if (absl::Status s =
-              CheckLookup(*caller, request->lookups(i), absl::StrCat("lookups[", i, "]"));
-          !s.ok()) {
-        spec = s;
-      }
-    }
-    absl::StatusOr<LookupResult> result =
-        spec.ok() ? RunLookup(**snapshot, *spec) : absl::StatusOr<LookupResult>(spec.status());
-    if (result.ok()) {
-      ToProto(*result, out->mutable_response());
-    } else {
-      *out->mutable_error() = DetailOf(result.status());
-    }
-  }
-  return Finish(context, Method::kLookupBatch, absl::OkStatus());
+  return ReadAt(
+      context, Method::kLookupBatch, request->at_revision(),
+      [this, request, response, caller = *std::move(caller)](const Snapshot& snapshot) {
+        response->set_revision(snapshot.revision());
+        response->mutable_results()->Reserve(request->lookups_size());
+        for (int i = 0; i < request->lookups_size(); ++i) {
+          v1::LookupResult* out = response->add_results();
+          absl::StatusOr<LookupSpec> spec =
+              FromProto(request->lookups(i), absl::StrCat("lookups[", i, "]"));
+          if (spec.ok()) {
+            // A lookup the caller may not make is that entry's error, like any other.
+            if (absl::Status s =
+                    CheckLookup(caller, request->lookups(i), absl::StrCat("lookups[", i, "]"));
+                !s.ok()) {
+              spec = s;
+            }
+          }
+          absl::StatusOr<LookupResult> result =
+              spec.ok() ? RunLookup(snapshot, *spec) : absl::StatusOr<LookupResult>(spec.status());
+          if (result.ok()) {
+            ToProto(*result, out->mutable_response());
+          } else {
+            *out->mutable_error() = DetailOf(result.status());
+          }
+        }
+        return absl::OkStatus();
+      });
 }
 
 absl::StatusOr<RigidTransform> FrameTreeService::EvaluateTerm(const Snapshot& snapshot,
@@ -860,18 +905,19 @@ grpc::ServerUnaryReactor* FrameTreeService::Compose(grpc::CallbackServerContext*
       return Finish(context, Method::kCompose, s);
     }
   }
-  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
-  if (!snapshot.ok()) return Finish(context, Method::kCompose, snapshot.status());
-  RigidTransform X = RigidTransform::Identity();
-  for (int i = 0; i < request->terms_size(); ++i) {
-    absl::StatusOr<RigidTransform> term =
-        EvaluateTerm(**snapshot, request->terms(i), absl::StrCat("terms[", i, "]"));
-    if (!term.ok()) return Finish(context, Method::kCompose, term.status());
-    X = X * *term;
-  }
-  ToProto(X.Normalized(), response->mutable_transform());
-  response->set_revision((*snapshot)->revision());
-  return Finish(context, Method::kCompose, absl::OkStatus());
+  return ReadAt(context, Method::kCompose, request->at_revision(),
+                [this, request, response](const Snapshot& snapshot) {
+                  RigidTransform X = RigidTransform::Identity();
+                  for (int i = 0; i < request->terms_size(); ++i) {
+                    absl::StatusOr<RigidTransform> term =
+                        EvaluateTerm(snapshot, request->terms(i), absl::StrCat("terms[", i, "]"));
+                    if (!term.ok()) return term.status();
+                    X = X * *term;
+                  }
+                  ToProto(X.Normalized(), response->mutable_transform());
+                  response->set_revision(snapshot.revision());
+                  return absl::OkStatus();
+                });
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* context,
@@ -904,30 +950,33 @@ grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* c
       return fail(InvalidField(absl::StrCat("vectors[", i, "]"), "", "not finite"));
     }
   }
-  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(request->at_revision());
-  if (!snapshot.ok()) return fail(snapshot.status());
-  absl::StatusOr<RigidTransform> X_AB = EvaluateTerm(**snapshot, request->transform(), "transform");
-  if (!X_AB.ok()) return fail(X_AB.status());
-  std::vector<RigidTransform> poses;
-  poses.reserve(request->poses_size());
-  for (int i = 0; i < request->poses_size(); ++i) {
-    absl::StatusOr<RigidTransform> X_BC =
-        FromProto(request->poses(i), absl::StrCat("poses[", i, "]"));
-    if (!X_BC.ok()) return fail(X_BC.status());
-    poses.push_back(*X_BC);
-  }
-  response->mutable_points()->Resize(request->points_size(), 0.0);
-  TransformPackedPoints(
-      *X_AB, absl::MakeConstSpan(request->points().data(), request->points_size()),
-      absl::MakeSpan(response->mutable_points()->mutable_data(), response->points_size()));
-  response->mutable_vectors()->Resize(request->vectors_size(), 0.0);
-  RotatePackedVectors(
-      *X_AB, absl::MakeConstSpan(request->vectors().data(), request->vectors_size()),
-      absl::MakeSpan(response->mutable_vectors()->mutable_data(), response->vectors_size()));
-  for (const RigidTransform& X_BC : poses) ToProto(*X_AB * X_BC, response->add_poses());
-  ToProto(*X_AB, response->mutable_transform());
-  response->set_revision((*snapshot)->revision());
-  return fail(absl::OkStatus());
+  return ReadAt(
+      context, Method::kApply, request->at_revision(),
+      [this, request, response](const Snapshot& snapshot) -> absl::Status {
+        FRAMETREE_ASSIGN_OR_RETURN(const RigidTransform X_AB,
+                                   EvaluateTerm(snapshot, request->transform(), "transform"));
+        std::vector<RigidTransform> poses;
+        poses.reserve(request->poses_size());
+        for (int i = 0; i < request->poses_size(); ++i) {
+          FRAMETREE_ASSIGN_OR_RETURN(const RigidTransform X_BC,
+                                     FromProto(request->poses(i), absl::StrCat("poses[", i, "]")));
+          poses.push_back(X_BC);
+        }
+        response->mutable_points()->Resize(request->points_size(), 0.0);
+        TransformPackedPoints(
+            X_AB, absl::MakeConstSpan(request->points().data(), request->points_size()),
+            absl::MakeSpan(response->mutable_points()->mutable_data(), response->points_size()));
+        response->mutable_vectors()->Resize(request->vectors_size(), 0.0);
+        RotatePackedVectors(
+            X_AB, absl::MakeConstSpan(request->vectors().data(), request->vectors_size()),
+            absl::MakeSpan(response->mutable_vectors()->mutable_data(), response->vectors_size()));
+        for (const RigidTransform& X_BC : poses) {
+          ToProto(X_AB * X_BC, response->add_poses());
+        }
+        ToProto(X_AB, response->mutable_transform());
+        response->set_revision(snapshot.revision());
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerWriteReactor<v1::WatchTreeEvent>* FrameTreeService::WatchTree(

@@ -27,6 +27,7 @@
 #include "server/arena_allocator.h"
 #include "server/auth.h"
 #include "server/convert.h"
+#include "server/revision_waiters.h"
 #include "server/write_path.h"
 #include "store/store.h"
 
@@ -140,6 +141,13 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
   void FinishWrite(grpc::ServerUnaryReactor* reactor, Method method, const absl::Status& status);
   // The snapshot at `revision` (0: the newest).
   absl::StatusOr<std::shared_ptr<const Snapshot>> SnapshotFor(int64_t revision) const;
+  // Runs `read` (absl::Status(const Snapshot&), which fills the response) on the snapshot at
+  // `revision` and finishes the call with its status. On a replica asked for a revision it has
+  // not applied yet, the read is parked (no thread waits) until the revision arrives or
+  // replica_read_wait passes.
+  template <typename Read>
+  grpc::ServerUnaryReactor* ReadAt(grpc::CallbackServerContext* context, Method method,
+                                   int64_t revision, Read read);
   FrameTreeService(ServiceOptions options, std::unique_ptr<FrameTree> tree,
                    std::unique_ptr<store::Store> store);
   // X for a Compose/Apply term.
@@ -151,6 +159,7 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
   std::unique_ptr<store::Store> store_;
   std::unique_ptr<FrameTree> tree_;
   std::unique_ptr<WatchHub> hub_;
+  std::unique_ptr<RevisionWaiters> waiters_;  // replicated stores only
   std::unique_ptr<WritePath> writes_;
   absl::Time start_time_;
   std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> calls_{};

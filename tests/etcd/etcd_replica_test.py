@@ -62,12 +62,39 @@ class ReplicaTest(unittest.TestCase):
                                                    at_revision=r2 + 1000), timeout=10)
                 self.assertEqual(e.exception.code(), grpc.StatusCode.OUT_OF_RANGE)
                 self.assertGreaterEqual(time.monotonic() - t0, 1.5)
+                # Waiting reads hold no server thread: with 32 of them parked (more than gRPC's
+                # callback threads), B still answers other calls, and a parked read runs as
+                # soon as its revision arrives.
+                lookup = pb.LookupRequest(target_frame="world", source_frame="arm")
+                parked = [b.stub.Lookup.future(pb.LookupRequest(
+                    target_frame="world", source_frame="arm", at_revision=r2 + 1000), timeout=10)
+                    for _ in range(32)]
+                soon = b.stub.Lookup.future(pb.LookupRequest(
+                    target_frame="world", source_frame="arm", at_revision=r2 + 1), timeout=10)
+                time.sleep(0.3)
+                t0 = time.monotonic()
+                for _ in range(20):
+                    self.assertEqual(b.stub.Lookup(lookup, timeout=5).transform.translation.x, 3.0)
+                self.assertLess(time.monotonic() - t0, 1.0)
+                self.assertFalse(soon.done(), "a read at a revision not committed yet answered")
+                self.assertFalse(any(f.done() for f in parked))
+                a.stub.PutFrames(pb.PutFramesRequest(operations=[upsert("arm", 3.5)]), timeout=10)
+                got = soon.result(timeout=5)  # as of revision r2 + 1, whatever A's revision is
+                self.assertGreater(got.revision, r2 - 1)
+                self.assertIn(got.transform.translation.x, (3.0, 3.5))
+                wait_for(lambda: b.stub.Lookup(lookup, timeout=5).transform.translation.x == 3.5,
+                         10, "B to apply A's write")
+                for f in parked:
+                    with self.assertRaises(grpc.RpcError) as e:
+                        f.result(timeout=10)
+                    self.assertEqual(e.exception.code(), grpc.StatusCode.OUT_OF_RANGE)
+                    self.assertIn("at_revision", e.exception.details())
                 # Health follows the watch: etcd down -> NOT_SERVING (reads still answered
                 # from the last applied revision), etcd back -> SERVING.
                 cluster.kill(0)
                 wait_for(lambda: not b.healthy(), 15, "B NOT_SERVING with etcd down")
                 got = b.stub.Lookup(pb.LookupRequest(target_frame="world", source_frame="arm"), timeout=5)
-                self.assertEqual(got.transform.translation.x, 3.0)
+                self.assertEqual(got.transform.translation.x, 3.5)
                 cluster.start(0)
                 wait_for(b.healthy, 20, "B SERVING again")
                 r3 = b.stub.PutFrames(pb.PutFramesRequest(operations=[upsert("arm", 4.0)]),

@@ -376,7 +376,7 @@ TEST_F(FrameTreeServiceTest, AtRevisionReadsOldSnapshotsUntilCompacted) {
   request.set_at_revision(1);
   grpc::ClientContext context;
   EXPECT_GRPC_ERROR(stub_->Lookup(&context, request, &response), StatusCode::OUT_OF_RANGE,
-                    "compacted");
+                    "at_revision: revision 1 was compacted");
 }
 
 TEST_F(FrameTreeServiceTest, ListAndGetFrames) {
