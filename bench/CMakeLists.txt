@@ -35,6 +35,9 @@ else()
 endif()
 # ---- END tree_bench ----
 
+# tf2's networked path, for the table beside frametree-load's unary Lookup.
+add_subdirectory(tf2_ros)
+
 # ---- BEGIN frametree-load (owned by the load-generator engineer) ----
 add_subdirectory(load)
 # ---- END frametree-load ----

@@ -20,6 +20,7 @@ RUNTIME_PKGS=(
 )
 BENCH_PKGS=(
   libbenchmark-dev libeigen3-dev libtf2-dev valgrind etcd-server etcd-client
+  ros-core libtf2-ros-dev
 )
 FUZZ_PKGS=(
   clang libclang-rt-14-dev

@@ -278,6 +278,27 @@ def parse_memory(text):
     return out
 
 
+def tf2_ros_targets(t, tf2_ros, load):
+    """tf2's networked path (BufferClient -> BufferServer over ROS 1) beside frametree's unary
+    Lookup of the same chain at the same concurrency (clients vs calls in flight)."""
+    area = "tf2 networked (tf2_ros_bench)"
+    if not tf2_ros:
+        t.add(area, "BufferClient lookups beside unary Lookup (reported)", None, None, None, None,
+              None, "not run: needs Debian ros-core and libtf2-ros-dev")
+        return
+    ours = {row["in_flight"]: row["service"] for row in (load or {}).get("lookup", [])}
+    for n, r in sorted(tf2_ros.get("clients", {}).items(), key=lambda kv: int(kv[0])):
+        s = ours.get(int(n))
+        t.add(area,
+              f"tf2_ros BufferClient, {n} client process(es) (reported; value: frametree / tf2)",
+              f"{fmt(r['lookups_per_s'])} lookups/s (p50 {fmt(r['p50_us'])} us, p99 {fmt(r['p99_us'])} us)",
+              (f"frametree unary Lookup, {n} in flight: {fmt(s['calls_per_s'])} req/s "
+               f"(p50 {fmt(s['p50_us'])}, p99 {fmt(s['p99_us'])})") if s else "not measured",
+              s["calls_per_s"] / r["lookups_per_s"] if s and r["lookups_per_s"] else None,
+              None, None,
+              "each repeat: " + ", ".join(f"{x:.0f}" for x in r.get("each_repeat", [])))
+
+
 def markdown(meta, targets, load):
     lines = [f"Machine: {meta['machine']}  ",
              f"Date: {meta['date']}  ",
@@ -304,6 +325,7 @@ def main():
     ap.add_argument("--core")
     ap.add_argument("--tree")
     ap.add_argument("--tree-memory")
+    ap.add_argument("--tf2-ros")
     ap.add_argument("--durable-note", default="")
     ap.add_argument("--machine", required=True)
     ap.add_argument("--date", required=True)
@@ -330,13 +352,15 @@ def main():
     load_targets(t, load, a.durable_note)
     core_targets(t, core)
     tree_targets(t, tree, memory)
+    tf2_ros = load_json(a.tf2_ros)
+    tf2_ros_targets(t, tf2_ros, load)
     meta = {"machine": a.machine, "date": a.date, "commit": a.commit, "command": a.command,
             "elapsed": a.elapsed}
     if load:
         for row in load.get("mixed", {}).get("service", {}), load.get("mixed", {}).get("echo", {}):
             row.pop("per_process", None)
     doc = {"meta": meta, "targets": t.rows, "load": load, "core_bench": list(core.values()),
-           "tree_bench": list(tree.values()), "tree_memory": memory}
+           "tree_bench": list(tree.values()), "tree_memory": memory, "tf2_ros": tf2_ros}
     with open(a.out_json, "w") as f:
         json.dump(doc, f, indent=1)
         f.write("\n")
