@@ -85,6 +85,77 @@ int ChangeRank(ChangeKind kind) {
   return 0;
 }
 
+// A dynamic edge's samples as one revision sees them: the node's view plus the slots appended
+// after it (by commits that changed no node) whose revision tag is <= that revision, trimmed
+// by the edge's limits as each of those commits trimmed it.
+struct EdgeView {
+  const SampleBuffer* buffer = nullptr;
+  uint32_t begin = 0;
+  uint32_t end = 0;
+
+  uint32_t size() const { return end - begin; }
+  bool empty() const { return end == begin; }
+  const TimeNs* stamps() const { return buffer->stamps() + begin; }
+  TimeNs stamp(uint32_t i) const { return buffer->stamps()[begin + i]; }
+  const RigidTransform& pose(uint32_t i) const { return buffer->poses()[begin + i]; }
+  TimeNs oldest() const { return stamp(0); }
+  TimeNs newest() const { return stamp(size() - 1); }
+  // The last slot's revision and commit time (only when it is past the node's view).
+  int64_t newest_revision() const { return buffer->revision(end - 1); }
+  TimeNs newest_arrival() const { return buffer->arrivals()[end - 1]; }
+};
+
+// The end of the slots of `h` visible at `revision`, given the buffer's current size: slots
+// after h.end carry increasing tags, so the visible ones are a prefix of them.
+inline uint32_t VisibleEnd(const HistoryView& h, uint32_t size, int64_t revision) {
+  const SampleBuffer* b = h.buffer.get();
+  if (size == h.end || b->revision(size - 1) <= revision) return size;
+  uint32_t lo = h.end, hi = size - 1;  // the first slot with a tag > revision is in [lo, hi]
+  while (lo < hi) {
+    const uint32_t mid = lo + (hi - lo) / 2;
+    if (b->revision(mid) <= revision) {
+      lo = mid + 1;
+    } else {
+      hi = mid;
+    }
+  }
+  return lo;
+}
+
+// The window and count trim of a view whose newest slot is end - 1 (stamps strictly increase
+// after the node's view, so trimming once equals trimming after every append).
+inline uint32_t TrimmedBegin(const SampleBuffer* b, uint32_t begin, uint32_t end,
+                             const HistoryLimits& limits) {
+  const TimeNs* stamps = b->stamps();
+  const TimeNs cutoff = SaturatingSub(stamps[end - 1], limits.window_ns);
+  begin = static_cast<uint32_t>(std::lower_bound(stamps + begin, stamps + end, cutoff) - stamps);
+  const uint32_t max = static_cast<uint32_t>(limits.max_samples);
+  if (end - begin > max) begin = end - max;
+  return begin;
+}
+
+EdgeView ResolveHistory(const FrameNode& n, int64_t revision) {
+  const HistoryView& h = n.history;
+  EdgeView v;
+  if (!h.buffer) return v;
+  v.buffer = h.buffer.get();
+  v.begin = h.begin;
+  v.end = h.end;
+  const uint32_t size = v.buffer->size();
+  if (size == h.end) return v;
+  v.end = VisibleEnd(h, size, revision);
+  if (v.end != h.end) v.begin = TrimmedBegin(v.buffer, h.begin, v.end, n.info->history);
+  return v;
+}
+
+// The frame's last modifying revision and last pose arrival as `revision` sees them.
+int64_t ModifiedAt(const FrameNode& n, const EdgeView& v) {
+  return v.end > n.history.end ? v.newest_revision() : n.modified_revision;
+}
+TimeNs ArrivalAt(const FrameNode& n, const EdgeView& v) {
+  return v.end > n.history.end ? v.newest_arrival() : n.last_arrival_ns;
+}
+
 }  // namespace
 
 std::optional<OutOfRangeDetail> GetOutOfRangeDetail(const absl::Status& status) {
@@ -116,7 +187,9 @@ absl::Status Snapshot::NotFound(absl::string_view name, absl::string_view role) 
 int64_t Snapshot::ModifiedRevision(FrameId id) const {
   if (id < 0 || id >= nodes_.size()) return 0;
   const FrameNode& n = nodes_[id];
-  return n.alive ? n.modified_revision : 0;
+  if (!n.alive) return 0;
+  return n.kind == FrameKind::kDynamic ? ModifiedAt(n, ResolveHistory(n, revision_))
+                                       : n.modified_revision;
 }
 
 namespace {
@@ -204,21 +277,21 @@ DualQuaternion SlerpLerpDq(const DualQuaternion& a, const DualQuaternion& b, dou
   return DualQuaternion(r, Quaternion(-0.5 * t.Dot(u), (t * r.w() + t.Cross(u)) * 0.5));
 }
 
-// X_PC of an edge at `time`, or false if it has no sample there.
-inline bool EdgeValue(const FrameNode& node, const LookupTime& time, Interpolation interpolation,
-                      DualQuaternion* X_PC) {
+// X_PC of an edge at `time`, or false if it has no sample there (`h`: its samples at the
+// snapshot's revision, for a dynamic edge).
+inline bool EdgeValue(const FrameNode& node, const EdgeView& h, const LookupTime& time,
+                      Interpolation interpolation, DualQuaternion* X_PC) {
   if (node.kind == FrameKind::kStatic) {
     *X_PC = node.static_X_PC().dual_quaternion();
     return true;
   }
-  const HistoryView& h = node.history;
   const uint32_t n = h.size();
   if (n == 0) return false;
   if (time.mode != LookupTime::Mode::kAt) {
     *X_PC = h.pose(n - 1).dual_quaternion();
     return true;
   }
-  const TimeNs* stamps = h.buffer->stamps() + h.begin;
+  const TimeNs* stamps = h.stamps();
   const TimeNs t = time.time_ns;
   if (t < stamps[0] || t > stamps[n - 1]) return false;
   const uint32_t i = static_cast<uint32_t>(std::lower_bound(stamps, stamps + n, t) - stamps);
@@ -415,14 +488,25 @@ bool Snapshot::ComposeFast(FrameId target, FrameId source, const LookupTime& tim
       return true;
     }
     if (!at) {
-      if (node->newest_pose == nullptr) return false;
+      const SampleBuffer* b = node->history.buffer.get();
+      if (b == nullptr) return false;
+      const uint32_t size = b->size();
       any_dynamic = true;
-      newest_min = std::min(newest_min, node->newest_stamp);
-      *slot = &node->newest_pose->dual_quaternion();
+      if (size == node->history.end) {  // nothing appended since the node was built
+        newest_min = std::min(newest_min, node->newest_stamp);
+        *slot = &node->newest_pose->dual_quaternion();
+      } else {
+        const uint32_t end = VisibleEnd(node->history, size, revision_);
+        newest_min = std::min(newest_min, b->stamps()[end - 1]);
+        *slot = &b->poses()[end - 1].dual_quaternion();
+      }
       return true;
     }
-    if (node->history.empty()) return false;
-    if (!EdgeValue(*node, time, interpolation, &scratch->value)) return false;
+    if (!node->history.buffer) return false;
+    if (!EdgeValue(*node, ResolveHistory(*node, revision_), time, interpolation,
+                   &scratch->value)) {
+      return false;
+    }
     *slot = &scratch->value;
     return true;
   };
@@ -522,11 +606,12 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
       for (FrameId e : *side) {
         const FrameNode& n = nodes_[e];
         if (n.kind != FrameKind::kDynamic) continue;
-        if (n.history.empty()) {
+        const EdgeView h = ResolveHistory(n, revision_);
+        if (h.empty()) {
           empty_edge = true;
           continue;
         }
-        const TimeNs newest = n.history.newest();
+        const TimeNs newest = h.newest();
         if (!newest_min.has_value() || newest < *newest_min) newest_min = newest;
       }
     }
@@ -545,14 +630,16 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
   DualQuaternion X_PC;
   if (!empty_edge) {
     for (FrameId e : up_s) {
-      if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
+      if (EdgeValue(nodes_[e], ResolveHistory(nodes_[e], revision_), eval, options.interpolation,
+                    &X_PC)) {
         values_s.push_back(X_PC);
       } else {
         offending.push_back(e);
       }
     }
     for (FrameId e : up_t) {
-      if (EdgeValue(nodes_[e], eval, options.interpolation, &X_PC)) {
+      if (EdgeValue(nodes_[e], ResolveHistory(nodes_[e], revision_), eval, options.interpolation,
+                    &X_PC)) {
         values_t.push_back(X_PC);
       } else {
         offending.push_back(e);
@@ -561,7 +648,8 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
   } else {
     for (const EdgeList* side : {&up_s, &up_t}) {
       for (FrameId e : *side) {
-        if (nodes_[e].kind == FrameKind::kDynamic && nodes_[e].history.empty()) {
+        if (nodes_[e].kind == FrameKind::kDynamic &&
+            ResolveHistory(nodes_[e], revision_).empty()) {
           offending.push_back(e);
         }
       }
@@ -569,6 +657,7 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
   }
   if (!offending.empty()) {
     const FrameNode& n = nodes_[offending[0]];
+    const EdgeView h = ResolveHistory(n, revision_);
     const std::string& edge = Name(offending[0]);
     const std::string parent = n.parent == kNoFrame ? "" : Name(n.parent);
     std::string message = absl::StrCat("lookup of X_", Name(target), "_", Name(source));
@@ -584,10 +673,10 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
                       time.mode == LookupTime::Mode::kLatest ? "latest" : "latest common", ")");
     }
     absl::StrAppend(&message, ": edge '", edge, "' (parent '", parent, "') ");
-    if (n.history.empty()) {
+    if (h.empty()) {
       absl::StrAppend(&message, "has no samples");
     } else {
-      const TimeNs first = n.history.oldest(), last = n.history.newest();
+      const TimeNs first = h.oldest(), last = h.newest();
       absl::StrAppend(&message, "has samples in [", first, ", ", last, "] ns; t is ",
                       eval.time_ns < first ? "before its first" : "after its last", " sample by ",
                       eval.time_ns < first ? SaturatingSub(first, eval.time_ns)
@@ -681,19 +770,22 @@ FrameRecord MakeRecord(const Snapshot& snap, const FrameNode& n, bool with_sampl
   r.name = n.info->name;
   r.parent = n.parent == kNoFrame ? "" : snap.Name(n.parent);
   r.kind = n.kind;
+  r.modified_revision = n.modified_revision;
+  r.last_arrival_ns = n.last_arrival_ns;
   if (n.kind == FrameKind::kStatic) {
     r.samples.push_back(Sample{0, n.static_X_PC()});
-  } else if (with_samples) {
-    r.samples.reserve(n.history.size());
-    for (uint32_t i = 0; i < n.history.size(); ++i) {
-      r.samples.push_back(Sample{n.history.stamp(i), n.history.pose(i)});
+  } else {
+    const EdgeView h = ResolveHistory(n, snap.revision());
+    r.modified_revision = ModifiedAt(n, h);
+    r.last_arrival_ns = ArrivalAt(n, h);
+    if (with_samples) {
+      r.samples.reserve(h.size());
+      for (uint32_t i = 0; i < h.size(); ++i) r.samples.push_back(Sample{h.stamp(i), h.pose(i)});
     }
   }
   r.ttl_ns = n.info->ttl_ns;
   r.history = n.info->history;
   r.authority = n.info->authority;
-  r.modified_revision = n.modified_revision;
-  r.last_arrival_ns = n.last_arrival_ns;
   r.depth = n.depth;
   r.child_count = n.child_count;
   return r;
@@ -712,9 +804,10 @@ std::optional<Sample> Snapshot::NewestSample(absl::string_view name) const {
   if (id == kNoFrame) return std::nullopt;
   const FrameNode& n = nodes_[id];
   if (n.kind == FrameKind::kStatic) return Sample{0, n.static_X_PC()};
-  if (n.history.size() == 0) return std::nullopt;
-  const uint32_t last = n.history.size() - 1;
-  return Sample{n.history.stamp(last), n.history.pose(last)};
+  const EdgeView h = ResolveHistory(n, revision_);
+  if (h.empty()) return std::nullopt;
+  const uint32_t last = h.size() - 1;
+  return Sample{h.stamp(last), h.pose(last)};
 }
 
 absl::StatusOr<std::vector<FrameRecord>> Snapshot::ListFrames(absl::string_view subtree_root,
@@ -784,11 +877,17 @@ absl::Status CheckName(absl::string_view name, const FieldName& field, absl::str
   return ValidateFrameName(name, absl::StrCat(field.str(), suffix));
 }
 
+// In-place appends to sample buffers shared with the base, with each buffer's size before the
+// append, so that discarded staged revisions can be undone (FrameTree::DiscardStaged).
+using AppendLog = std::vector<std::pair<tree_internal::SampleRef, uint32_t>>;
+
 class TreeWriter {
  public:
   TreeWriter(const Snapshot& base, const FrameTreeOptions& options, std::vector<FrameId>* free_ids,
-             int64_t revision, TimeNs commit_time, absl::string_view authority, bool expiry)
+             int64_t revision, TimeNs commit_time, absl::string_view authority, bool expiry,
+             AppendLog* append_log = nullptr)
       : options_(options),
+        append_log_(append_log),
         free_ids_(free_ids),
         nodes_(base.nodes_),
         names_(base.names_),
@@ -811,7 +910,8 @@ class TreeWriter {
     for (FrameId i = 0; i < nodes_.size(); ++i) {
       const FrameNode& n = nodes_.Get(i);
       if (!n.alive || n.kind != FrameKind::kDynamic || !n.info->ttl_ns.has_value()) continue;
-      if (SaturatingSub(now, n.last_arrival_ns) >= *n.info->ttl_ns) expired.push_back(i);
+      const TimeNs arrival = ArrivalAt(n, ResolveHistory(n, std::numeric_limits<int64_t>::max()));
+      if (SaturatingSub(now, arrival) >= *n.info->ttl_ns) expired.push_back(i);
     }
     for (FrameId id : expired) {
       if (!nodes_.Get(id).alive) continue;  // already gone with an expired ancestor
@@ -841,7 +941,7 @@ class TreeWriter {
     info->history = r.history;
     FRAMETREE_RETURN_IF_ERROR(ValidateLimits(info->history, r.name));
     const FrameId id = Create(r.name, parent, r.kind, std::move(info));
-    FrameNode& n = nodes_.Mutable(id);
+    FrameNode& n = MutableNode(id);
     n.modified_revision = r.modified_revision;
     n.last_arrival_ns = r.last_arrival_ns;
     if (r.kind == FrameKind::kStatic) {
@@ -852,17 +952,92 @@ class TreeWriter {
       n.set_static_X_PC(r.samples[0].X_PC);
     } else if (!r.samples.empty()) {
       auto buf = SampleBuffer::Create(
-          GrownCapacity(static_cast<uint32_t>(r.samples.size()), n.info->history.max_samples));
+          GrownCapacity(static_cast<uint32_t>(r.samples.size()), n.info->history.max_samples),
+          revision_);
       for (std::size_t i = 0; i < r.samples.size(); ++i) {
         if (i > 0 && r.samples[i].stamp_ns <= r.samples[i - 1].stamp_ns) {
           return absl::InvalidArgumentError(
               absl::StrCat("samples of frame '", r.name, "' are not strictly increasing"));
         }
-        buf->Append(r.samples[i].stamp_ns, r.samples[i].X_PC);
+        buf->Append(r.samples[i].stamp_ns, r.samples[i].X_PC, revision_, r.last_arrival_ns);
       }
       n.history = HistoryView{std::move(buf), 0, static_cast<uint32_t>(r.samples.size())};
     }
     return absl::OkStatus();
+  }
+
+  // The fast path of a batch that only appends samples to existing dynamic frames (same
+  // parent and kind, the same settings and authority, every stamp newer than the frame's
+  // newest, room in its buffer, each frame once): no node changes, so the next snapshot shares
+  // the base's nodes and names, and each new sample is appended in place tagged with
+  // `revision` (older snapshots do not see it). Returns nullptr, having changed nothing, when
+  // the batch does not qualify (the general writer then applies it, with the same result).
+  static std::shared_ptr<Snapshot> FastAppend(const Snapshot& base, WriteBatch& batch,
+                                              int64_t revision, TimeNs now, AppendLog* log,
+                                              std::vector<FrameChange>* changes) {
+    absl::InlinedVector<SampleBuffer*, 16> buffers;
+    absl::InlinedVector<FrameId, 16> ids;
+    for (const FrameOp& op : batch.ops) {
+      const PutFrame* put = std::get_if<PutFrame>(&op);
+      if (put == nullptr || put->kind != FrameKind::kDynamic || put->poses.empty()) {
+        return nullptr;
+      }
+      const FrameId id = base.names_->Find(put->name);
+      if (id == kNoFrame) return nullptr;
+      const FrameNode& n = base.nodes_[id];
+      if (n.kind != FrameKind::kDynamic) return nullptr;
+      if (n.parent == kNoFrame ? !put->parent.empty() : base.Name(n.parent) != put->parent) {
+        return nullptr;
+      }
+      const FrameInfo& info = *n.info;
+      if (info.authority != batch.authority) return nullptr;
+      if (put->ttl_ns.has_value()) {
+        if (*put->ttl_ns < 0) return nullptr;
+        const std::optional<TimeNs> ttl =
+            *put->ttl_ns > 0 ? put->ttl_ns : std::optional<TimeNs>();
+        if (ttl != info.ttl_ns) return nullptr;
+      }
+      if (put->history.has_value() && (put->history->window_ns != info.history.window_ns ||
+                                       put->history->max_samples != info.history.max_samples)) {
+        return nullptr;
+      }
+      SampleBuffer* b = n.history.buffer.get();
+      if (b == nullptr || !b->CanTag(revision)) return nullptr;
+      const uint32_t size = b->size();  // the writer sees every slot
+      if (static_cast<uint64_t>(size) + put->poses.size() > b->capacity()) return nullptr;
+      TimeNs newest = b->stamps()[size - 1];
+      for (const PoseInput& p : put->poses) {
+        const TimeNs t = p.stamp_ns.value_or(now);
+        if (t <= newest) return nullptr;
+        newest = t;
+      }
+      ids.push_back(id);
+      buffers.push_back(b);
+    }
+    if (ids.size() > 1) {
+      absl::InlinedVector<FrameId, 16> sorted = ids;
+      std::sort(sorted.begin(), sorted.end());
+      if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end()) return nullptr;
+    }
+    // Nothing below can fail.
+    changes->reserve(batch.ops.size());
+    for (std::size_t i = 0; i < batch.ops.size(); ++i) {
+      PutFrame& put = std::get<PutFrame>(batch.ops[i]);
+      SampleBuffer* b = buffers[i];
+      if (log != nullptr) log->emplace_back(base.nodes_[ids[i]].history.buffer, b->size());
+      for (PoseInput& p : put.poses) {
+        if (!p.stamp_ns.has_value()) p.stamp_ns = now;  // recorded in the event
+        b->Append(*p.stamp_ns, p.X_PC, revision, now);
+      }
+      changes->push_back(FrameChange{put.name, ChangeKind::kUpdated, put.parent});
+    }
+    auto snap = std::make_shared<Snapshot>(Snapshot::Key());
+    snap->revision_ = revision;
+    snap->commit_time_ns_ = now;
+    snap->frame_count_ = base.frame_count_;
+    snap->nodes_ = base.nodes_;
+    snap->names_ = base.names_;
+    return snap;
   }
 
   std::vector<FrameChange> TakeChanges() {
@@ -912,6 +1087,22 @@ class TreeWriter {
   FrameId Find(absl::string_view name) const {
     return owned_names_ ? owned_names_->Find(name) : names_->Find(name);
   }
+  // Brings a node's view up to the writer's base revision: the slots appended after it (by
+  // commits that changed no node) join it, with the trim they caused and the revision and
+  // commit time of the last of them. Every slot of a buffer is visible to the writer (the
+  // slots of discarded staged revisions are truncated when they are discarded).
+  static void Normalize(FrameNode& n) {
+    if (!n.alive || n.kind != FrameKind::kDynamic || !n.history.buffer) return;
+    HistoryView& h = n.history;
+    const uint32_t size = h.buffer->size();
+    if (size == h.end) return;
+    n.modified_revision = h.buffer->revision(size - 1);
+    n.last_arrival_ns = h.buffer->arrivals()[size - 1];
+    h.begin = TrimmedBegin(h.buffer.get(), h.begin, size, n.info->history);
+    h.end = size;
+  }
+  // A writable node (normalized when its chunk is first copied, before any change).
+  FrameNode& MutableNode(FrameId id) { return nodes_.Mutable(id, Normalize); }
   NameIndex& MutableNames() {
     if (!owned_names_) owned_names_ = std::make_shared<NameIndex>(*names_);
     return *owned_names_;
@@ -978,7 +1169,7 @@ class TreeWriter {
     } else {
       id = nodes_.Grow();
     }
-    FrameNode& n = nodes_.Mutable(id);
+    FrameNode& n = MutableNode(id);
     n = FrameNode();
     n.parent = parent;
     n.depth = parent == kNoFrame ? 0 : nodes_.Get(parent).depth + 1;
@@ -987,7 +1178,7 @@ class TreeWriter {
     n.modified_revision = revision_;
     n.last_arrival_ns = commit_time_;
     n.info = std::move(info);
-    if (parent != kNoFrame) ++nodes_.Mutable(parent).child_count;
+    if (parent != kNoFrame) ++MutableNode(parent).child_count;
     MutableNames().Set(name, id);
     ++frame_count_;
     return id;
@@ -1019,10 +1210,10 @@ class TreeWriter {
 
   void Remove(FrameId id) {
     const std::string name = NameOf(id);
-    FrameNode& n = nodes_.Mutable(id);
+    FrameNode& n = MutableNode(id);
     const FrameId parent = n.parent;
     n = FrameNode();  // releases the history and the info
-    if (parent != kNoFrame && nodes_.Get(parent).alive) --nodes_.Mutable(parent).child_count;
+    if (parent != kNoFrame && nodes_.Get(parent).alive) --MutableNode(parent).child_count;
     MutableNames().Erase(name);
     freed_ids_.push_back(id);
     --frame_count_;
@@ -1046,15 +1237,18 @@ class TreeWriter {
     const HistoryLimits& limits = n.info->history;
     HistoryView& h = n.history;
     if (h.empty()) {
-      h = HistoryView{SampleBuffer::Create(GrownCapacity(0, limits.max_samples)), 0, 0};
-      h.buffer->Append(stamp, X_PC);
+      h = HistoryView{SampleBuffer::Create(GrownCapacity(0, limits.max_samples), revision_), 0, 0};
+      h.buffer->Append(stamp, X_PC, revision_, commit_time_);
       h.end = 1;
       return absl::OkStatus();
     }
     const TimeNs newest = h.newest();
     if (stamp > newest) {
-      if (h.end == h.buffer->size() && h.end < h.buffer->capacity()) {
-        h.buffer->Append(stamp, X_PC);  // past every published view: in place
+      if (h.end == h.buffer->size() && h.end < h.buffer->capacity() &&
+          h.buffer->CanTag(revision_)) {
+        // Past every published view, tagged with this revision: in place.
+        if (append_log_ != nullptr) append_log_->emplace_back(h.buffer, h.end);
+        h.buffer->Append(stamp, X_PC, revision_, commit_time_);
         ++h.end;
       } else {
         Rebuild(h, limits, h.size(), &stamp, &X_PC, false);
@@ -1079,18 +1273,19 @@ class TreeWriter {
 
   // Copies the view into a new buffer, inserting (or, with `replace`, overwriting) the sample
   // at position `pos`.
-  static void Rebuild(HistoryView& h, const HistoryLimits& limits, uint32_t pos,
-                      const TimeNs* stamp, const RigidTransform* X_PC, bool replace) {
+  void Rebuild(HistoryView& h, const HistoryLimits& limits, uint32_t pos, const TimeNs* stamp,
+               const RigidTransform* X_PC, bool replace) {
     const uint32_t live = h.size() + (replace ? 0 : 1);
-    auto buf = SampleBuffer::Create(GrownCapacity(live, limits.max_samples));
+    auto buf = SampleBuffer::Create(GrownCapacity(live, limits.max_samples), revision_);
+    const TimeNs* arrivals = h.buffer->arrivals() + h.begin;
     for (uint32_t i = 0; i < h.size(); ++i) {
       if (i == pos) {
-        buf->Append(*stamp, *X_PC);
+        buf->Append(*stamp, *X_PC, revision_, commit_time_);
         if (replace) continue;
       }
-      buf->Append(h.stamp(i), h.pose(i));
+      buf->Append(h.stamp(i), h.pose(i), revision_, arrivals[i]);
     }
-    if (pos == h.size()) buf->Append(*stamp, *X_PC);
+    if (pos == h.size()) buf->Append(*stamp, *X_PC, revision_, commit_time_);
     h = HistoryView{std::move(buf), 0, live};
   }
 
@@ -1179,19 +1374,19 @@ class TreeWriter {
         const FrameId old_parent = old.parent;
         const int32_t old_depth = old.depth;
         const int32_t new_depth = parent == kNoFrame ? 0 : nodes_.Get(parent).depth + 1;
-        if (old_parent != kNoFrame) --nodes_.Mutable(old_parent).child_count;
-        if (parent != kNoFrame) ++nodes_.Mutable(parent).child_count;
-        FrameNode& n = nodes_.Mutable(id);
+        if (old_parent != kNoFrame) --MutableNode(old_parent).child_count;
+        if (parent != kNoFrame) ++MutableNode(parent).child_count;
+        FrameNode& n = MutableNode(id);
         n.parent = parent;
         n.depth = new_depth;
         if (n.child_count > 0 && new_depth != old_depth) {
-          for (FrameId d : Descendants(id)) nodes_.Mutable(d).depth += new_depth - old_depth;
+          for (FrameId d : Descendants(id)) MutableNode(d).depth += new_depth - old_depth;
         }
         kind = ChangeKind::kReparented;
       } else if (retype) {
         kind = ChangeKind::kRetyped;
       }
-      FrameNode& n = nodes_.Mutable(id);
+      FrameNode& n = MutableNode(id);
       if (reparent || retype) n.history = HistoryView();  // history is cleared
       n.kind = op.kind;
       // Frame settings.
@@ -1218,7 +1413,7 @@ class TreeWriter {
       }
       n.modified_revision = revision_;
     }
-    FrameNode& n = nodes_.Mutable(id);
+    FrameNode& n = MutableNode(id);
     if (op.kind == FrameKind::kStatic) {
       n.set_static_X_PC(op.poses[0].X_PC);
     } else {
@@ -1240,7 +1435,7 @@ class TreeWriter {
       return absl::NotFoundError(
           absl::StrCat(field.str(), ".name: frame '", op.name, "' to move does not exist"));
     }
-    FrameNode& n = nodes_.Mutable(id);
+    FrameNode& n = MutableNode(id);
     const auto moved = [&](const RigidTransform& X_PC) {
       return op.side == MoveFrame::Side::kInParent ? op.delta * X_PC : X_PC * op.delta;
     };
@@ -1287,6 +1482,7 @@ class TreeWriter {
   }
 
   const FrameTreeOptions& options_;
+  AppendLog* append_log_;
   std::vector<FrameId>* free_ids_;
   std::size_t taken_ids_ = 0;
   std::vector<FrameId> freed_ids_;
@@ -1414,7 +1610,8 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Publish(
   return event;
 }
 
-absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteBatch batch) {
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteBatch batch,
+                                                                          bool undoable) {
   std::shared_ptr<const Snapshot> base = StagedBaseLocked();
   if (batch.ops.empty()) return absl::InvalidArgumentError("ops: the batch has no operations");
   if (batch.expected_revision.has_value() && *batch.expected_revision != base->revision()) {
@@ -1425,8 +1622,21 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
   const TimeNs now = options_.clock();
   const int64_t revision = base->revision() + 1;
   auto event = std::make_shared<ChangeEvent>();
+  AppendLog* log = undoable ? &staged_appends_ : nullptr;
+  if (std::shared_ptr<Snapshot> fast =
+          TreeWriter::FastAppend(*base, batch, revision, now, log, &event->changes)) {
+    event->revision = revision;
+    event->commit_time_ns = now;
+    event->source = EventSource::kBatch;
+    event->authority = batch.authority;
+    event->batch = std::move(batch);
+    fast->event_ = event;
+    if (undoable && staged_.empty()) free_ids_before_staging_ = free_ids_;
+    staged_.push_back(std::move(fast));
+    return std::shared_ptr<const ChangeEvent>(std::move(event));
+  }
   {
-    TreeWriter writer(*base, options_, &free_ids_, revision, now, batch.authority, false);
+    TreeWriter writer(*base, options_, &free_ids_, revision, now, batch.authority, false, log);
     for (std::size_t i = 0; i < batch.ops.size(); ++i) {
       FRAMETREE_RETURN_IF_ERROR(writer.Apply(batch.ops[i], i));
     }
@@ -1445,7 +1655,8 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiryLocked(TimeNs now_ns) {
   std::shared_ptr<const Snapshot> base = StagedBaseLocked();
   const int64_t revision = base->revision() + 1;
-  TreeWriter writer(*base, options_, &free_ids_, revision, now_ns, options_.expiry_authority, true);
+  TreeWriter writer(*base, options_, &free_ids_, revision, now_ns, options_.expiry_authority, true,
+                    &staged_appends_);
   auto event = std::make_shared<ChangeEvent>();
   writer.Expire(now_ns, &event->batch.ops);
   if (writer.empty()) return std::shared_ptr<const ChangeEvent>();
@@ -1466,7 +1677,8 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Commit(WriteBatch 
     return absl::FailedPreconditionError(
         "Commit: revisions are staged; publish or discard them first");
   }
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = StageLocked(std::move(batch));
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
+      StageLocked(std::move(batch), /*undoable=*/false);
   if (event.ok()) PublishStagedLocked();
   return event;
 }
@@ -1484,7 +1696,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::ExpireStale(TimeNs
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Stage(WriteBatch batch) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
-  return StageLocked(std::move(batch));
+  return StageLocked(std::move(batch), /*undoable=*/true);
 }
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiry(TimeNs now_ns) {
@@ -1506,6 +1718,7 @@ std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
 
 void FrameTree::PublishStagedLocked() {
   free_ids_before_staging_.clear();
+  staged_appends_.clear();
   for (std::shared_ptr<Snapshot>& next : staged_) Publish(std::move(next)).IgnoreError();
   staged_.clear();  // keeps its capacity: the next commit does not allocate it again
 }
@@ -1518,6 +1731,12 @@ void FrameTree::PublishStaged() {
 void FrameTree::DiscardStaged() {
   std::lock_guard<std::mutex> write_lock(write_mu_);
   if (staged_.empty()) return;
+  // Forget the samples the staged revisions appended to shared buffers, newest first: their
+  // revision numbers will be used again by the next commits.
+  for (auto it = staged_appends_.rbegin(); it != staged_appends_.rend(); ++it) {
+    it->first->Truncate(it->second);
+  }
+  staged_appends_.clear();
   staged_.clear();
   free_ids_ = std::move(free_ids_before_staging_);
   free_ids_before_staging_.clear();

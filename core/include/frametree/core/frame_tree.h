@@ -207,7 +207,8 @@ class FrameTree {
   friend class SnapshotReader;
   // Require write_mu_.
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> Publish(std::shared_ptr<Snapshot> next);
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch batch);
+  // `undoable`: log in-place appends so that DiscardStaged can undo them (Stage, not Commit).
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch batch, bool undoable);
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
   void PublishStagedLocked();
   std::shared_ptr<const Snapshot> StagedBaseLocked() const;
@@ -223,6 +224,9 @@ class FrameTree {
   // Staged, unpublished revisions, oldest first, and free_ids_ as it was before the first.
   std::vector<std::shared_ptr<Snapshot>> staged_;  // guarded by write_mu_
   std::vector<FrameId> free_ids_before_staging_;   // guarded by write_mu_
+  // In-place appends of the staged revisions to shared sample buffers, with each buffer's size
+  // before the append (undone by DiscardStaged).
+  std::vector<std::pair<tree_internal::SampleRef, uint32_t>> staged_appends_;  // write_mu_
   mutable std::mutex mu_;  // guards the two below; held only to copy a pointer
   // Written under both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
   std::shared_ptr<const Snapshot> current_;

@@ -60,54 +60,87 @@ class SampleRef {
 };
 
 // Contiguous sample storage of one dynamic edge, shared by the snapshots that see it: one
-// heap block holding the count, the poses and the stamps (separate arrays: binary search
-// touches only stamps). The capacity is fixed at creation. Only the (single) writer appends,
-// and only past every published view's end: a snapshot sees the slots [begin, end) of its
-// HistoryView, which never change once published, so readers need no lock.
+// heap block holding the header, the poses, the stamps, the commit times and the revision tags
+// (separate arrays: binary search touches only stamps). The capacity is fixed at creation.
+// Only the (single) writer appends, and only past every published view's end; each slot is
+// tagged with the revision that appended it, so a snapshot sees the slots of its node's view
+// [begin, end) plus the slots after `end` whose tag is <= its revision (see
+// Snapshot's ResolveHistory): a commit that only appends samples shares every node with the
+// revision before it. The slots below the published size() never change while a snapshot that
+// can see them exists; readers need no lock.
 class SampleBuffer {
  public:
-  static SampleRef Create(uint32_t capacity) {
+  static SampleRef Create(uint32_t capacity, int64_t base_revision) {
     void* block = ::operator new(BlockBytes(capacity));
-    return SampleRef(new (block) SampleBuffer(capacity));
+    return SampleRef(new (block) SampleBuffer(capacity, base_revision));
   }
   SampleBuffer(const SampleBuffer&) = delete;
   SampleBuffer& operator=(const SampleBuffer&) = delete;
 
   uint32_t capacity() const { return capacity_; }
-  // Writer only.
-  uint32_t size() const { return size_; }
-  void Append(TimeNs stamp, const RigidTransform& X_PC) {  // precondition: size() < capacity()
-    new (&mutable_poses()[size_]) RigidTransform(X_PC);
-    mutable_stamps()[size_] = stamp;
-    ++size_;
+  // The number of slots written (published with release; the writer's own view).
+  uint32_t size() const { return size_.load(std::memory_order_acquire); }
+  // Whether a slot can carry the tag `revision` (tags are 32-bit offsets from the base).
+  bool CanTag(int64_t revision) const {
+    return revision >= base_revision_ &&
+           static_cast<uint64_t>(revision - base_revision_) <= 0xffffffffull;
   }
+  // Writer only. Preconditions: size() < capacity(), CanTag(revision).
+  void Append(TimeNs stamp, const RigidTransform& X_PC, int64_t revision, TimeNs arrival) {
+    const uint32_t i = size_.load(std::memory_order_relaxed);
+    new (&mutable_poses()[i]) RigidTransform(X_PC);
+    mutable_stamps()[i] = stamp;
+    mutable_arrivals()[i] = arrival;
+    tags()[i].store(static_cast<uint32_t>(revision - base_revision_), std::memory_order_relaxed);
+    size_.store(i + 1, std::memory_order_release);
+  }
+  // Writer only: forgets the slots from `n` on (appended by staged revisions that were
+  // discarded; no published snapshot can see them, their tags are above its revision).
+  void Truncate(uint32_t n) { size_.store(n, std::memory_order_release); }
+
   const TimeNs* stamps() const { return reinterpret_cast<const TimeNs*>(poses() + capacity_); }
   const RigidTransform* poses() const {
     return reinterpret_cast<const RigidTransform*>(reinterpret_cast<const char*>(this) +
                                                    kPosesOffset);
   }
+  // The commit time of the batch that wrote each slot.
+  const TimeNs* arrivals() const { return stamps() + capacity_; }
+  // The revision that wrote slot i.
+  int64_t revision(uint32_t i) const {
+    return base_revision_ + tags()[i].load(std::memory_order_relaxed);
+  }
   std::size_t AllocatedBytes() const { return BlockBytes(capacity_); }
 
  private:
   friend class SampleRef;
+  using Tag = std::atomic<uint32_t>;
   static_assert(std::is_trivially_destructible_v<RigidTransform>);
   static_assert(alignof(RigidTransform) <= 16 && alignof(TimeNs) <= alignof(RigidTransform));
-  static constexpr std::size_t kPosesOffset = 16;  // after the header, 16-byte aligned
+  static_assert(sizeof(Tag) == 4 && std::is_trivially_destructible_v<Tag>);
+  static constexpr std::size_t kPosesOffset = 32;  // after the header, 16-byte aligned
   static std::size_t BlockBytes(uint32_t capacity) {
-    return kPosesOffset +
-           static_cast<std::size_t>(capacity) * (sizeof(RigidTransform) + sizeof(TimeNs));
+    return kPosesOffset + static_cast<std::size_t>(capacity) *
+                              (sizeof(RigidTransform) + 2 * sizeof(TimeNs) + sizeof(Tag));
   }
-  explicit SampleBuffer(uint32_t capacity) : capacity_(capacity) {}
+  SampleBuffer(uint32_t capacity, int64_t base_revision)
+      : capacity_(capacity), base_revision_(base_revision) {
+    for (uint32_t i = 0; i < capacity; ++i) new (&tags()[i]) Tag(0);
+  }
   RigidTransform* mutable_poses() {
     return reinterpret_cast<RigidTransform*>(reinterpret_cast<char*>(this) + kPosesOffset);
   }
   TimeNs* mutable_stamps() { return reinterpret_cast<TimeNs*>(mutable_poses() + capacity_); }
+  TimeNs* mutable_arrivals() { return mutable_stamps() + capacity_; }
+  Tag* tags() const {
+    return reinterpret_cast<Tag*>(const_cast<TimeNs*>(arrivals() + capacity_));
+  }
 
   std::atomic<uint32_t> refs_{1};
   uint32_t capacity_;
-  uint32_t size_ = 0;
+  std::atomic<uint32_t> size_{0};
+  int64_t base_revision_;
 };
-static_assert(sizeof(SampleBuffer) <= 16);
+static_assert(sizeof(SampleBuffer) <= 32);
 
 inline void SampleRef::Retain() const {
   if (p_ != nullptr) p_->refs_.fetch_add(1, std::memory_order_relaxed);
@@ -120,7 +153,9 @@ inline void SampleRef::Release() {
   p_ = nullptr;
 }
 
-// The samples [begin, end) of a buffer, oldest first.
+// The samples [begin, end) of a buffer, oldest first, as of the revision that built the node
+// (later appends tagged with their revision follow `end`; a writer first brings the view up
+// to date, see TreeWriter::Normalize).
 struct HistoryView {
   SampleRef buffer;
   uint32_t begin = 0;
@@ -150,7 +185,8 @@ struct FrameNode {
   FrameKind kind = FrameKind::kStatic;
   int32_t child_count = 0;
   // The pose a latest lookup uses: a static frame's X_PC, or a dynamic frame's newest sample
-  // (nullptr when its history is empty) and its stamp, so the walk reads one node per edge.
+  // in `history` (nullptr when its history is empty) and its stamp, so the walk reads one node
+  // per edge (and the buffer's size, to see appends made after the node was built).
   // Derived: set by TreeWriter::Finish for every node the write touched (see
   // PersistentTable::Builder::ForEachOwned).
   const RigidTransform* newest_pose = nullptr;
@@ -167,8 +203,8 @@ struct FrameNode {
     return static_pose ? static_pose->poses()[0] : kIdentity;
   }
   void set_static_X_PC(const RigidTransform& X_PC) {
-    static_pose = SampleBuffer::Create(1);
-    static_pose->Append(0, X_PC);
+    static_pose = SampleBuffer::Create(1, 0);
+    static_pose->Append(0, X_PC, 0, 0);
   }
 };
 
@@ -195,7 +231,7 @@ class PersistentTable {
   const T& operator[](FrameId i) const {
     // The first group is cached: for trees of up to 256 frames a read is two dependent loads.
     const Group* group =
-        i < kItemsPerGroup ? first_group_ : groups_[i >> (kChunkBits + kGroupBits)].get();
+        i < kItemsPerGroup ? first_group_ : (*groups_)[i >> (kChunkBits + kGroupBits)].get();
     return group->chunks[(i >> kChunkBits) & (kGroupSize - 1)]->items[i & (kChunkSize - 1)];
   }
 
@@ -203,7 +239,9 @@ class PersistentTable {
   class Builder {
    public:
     explicit Builder(const PersistentTable& base)
-        : groups_(base.groups_), owned_groups_(base.groups_.size(), nullptr), size_(base.size_) {}
+        : groups_(base.groups_ ? *base.groups_ : std::vector<std::shared_ptr<const Group>>()),
+          owned_groups_(groups_.size(), nullptr),
+          size_(base.size_) {}
     // (owned_groups_ is inline for trees of up to 4 groups: no allocation for it.)
 
     int32_t size() const { return size_; }
@@ -212,8 +250,10 @@ class PersistentTable {
           ->chunks[(i >> kChunkBits) & (kGroupSize - 1)]
           ->items[i & (kChunkSize - 1)];
     }
-    // A writable item, copying its chunk and group on first use.
-    T& Mutable(FrameId i) {
+    // A writable item, copying its chunk and group on first use; `on_copy(T&)` is called on
+    // every item of a chunk when this builder copies it (before any change).
+    template <typename OnCopy>
+    T& Mutable(FrameId i, OnCopy on_copy) {
       const std::size_t g = static_cast<std::size_t>(i >> (kChunkBits + kGroupBits));
       Group* group = owned_groups_[g];
       if (group == nullptr) {
@@ -234,6 +274,7 @@ class PersistentTable {
         std::shared_ptr<const Chunk>& slot = group->chunks[chunk_key & (kGroupSize - 1)];
         auto copy = slot ? std::make_shared<Chunk>(*slot) : std::make_shared<Chunk>();
         chunk = copy.get();
+        for (T& item : chunk->items) on_copy(item);
         slot = std::move(copy);
         owned_chunks_.emplace_back(chunk_key, chunk);
       }
@@ -258,8 +299,9 @@ class PersistentTable {
     }
     PersistentTable Build() && {
       PersistentTable t;
-      t.groups_ = std::move(groups_);
-      t.first_group_ = t.groups_.empty() ? nullptr : t.groups_[0].get();
+      t.first_group_ = groups_.empty() ? nullptr : groups_[0].get();
+      t.groups_ = std::make_shared<const std::vector<std::shared_ptr<const Group>>>(
+          std::move(groups_));
       t.size_ = size_;
       return t;
     }
@@ -272,14 +314,16 @@ class PersistentTable {
   };
 
   std::size_t AllocatedBytes() const {
-    return groups_.capacity() * sizeof(std::shared_ptr<const Group>) +
-           groups_.size() * sizeof(Group) +
+    if (!groups_) return 0;
+    return groups_->capacity() * sizeof(std::shared_ptr<const Group>) +
+           groups_->size() * sizeof(Group) +
            static_cast<std::size_t>((size_ + kChunkSize - 1) / kChunkSize) * sizeof(Chunk);
   }
 
  private:
-  std::vector<std::shared_ptr<const Group>> groups_;
-  const Group* first_group_ = nullptr;  // groups_[0], owned by it
+  // Shared by the snapshots of revisions that changed no frame node (a copy is one count).
+  std::shared_ptr<const std::vector<std::shared_ptr<const Group>>> groups_;
+  const Group* first_group_ = nullptr;  // (*groups_)[0], owned by it
   int32_t size_ = 0;
 };
 
