@@ -227,17 +227,20 @@ void BM_TimeTravel_Tf2(benchmark::State& state) {
 // ---- inserts ----
 
 // One sample per iteration onto the leaf of a depth-16 chain, stamps 1 ms apart (after 10 s
-// of them both sides are trimming their 10 s window).
+// of them both sides are trimming their 10 s window). The frametree side builds its WriteBatch
+// every iteration (as the server does from each request), copying the two frame names from
+// strings made once before the loop, as BM_InsertOne_Tf2BuildMessage does with its parent.
 void BM_InsertOne_FrameTree(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);
   const RigidTransform X = ToRigid(RandomPose(rng));
   TimeNs t = kT0 + kStamps * kStep;
+  const std::string parent = Name('a', 15);
   for (auto _ : state) {
     WriteBatch b;
     PutFrame f;
     f.name = c.leaf_a;
-    f.parent = Name('a', 15);
+    f.parent = parent;
     f.kind = FrameKind::kDynamic;
     f.poses.push_back(PoseInput{t, X});
     b.ops.push_back(std::move(f));
@@ -593,11 +596,12 @@ int RunCount(const std::string& workload, long n) {
   TimeNs t = kT0 + kStamps * kStep;
   if (workload == "insert_one_frametree") {  // the loop of BM_InsertOne_FrameTree
     Chains c(16);
+    const std::string parent = Name('a', 15);
     return Count(n, [&] {
       WriteBatch b;
       PutFrame f;
       f.name = c.leaf_a;
-      f.parent = Name('a', 15);
+      f.parent = parent;
       f.kind = FrameKind::kDynamic;
       f.poses.push_back(PoseInput{t, X});
       b.ops.push_back(std::move(f));

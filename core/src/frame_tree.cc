@@ -972,9 +972,11 @@ class TreeWriter {
   // the base's nodes and names, and each new sample is appended in place tagged with
   // `revision` (older snapshots do not see it). Returns nullptr, having changed nothing, when
   // the batch does not qualify (the general writer then applies it, with the same result).
+  // `id_cache`: the frame ids the previous batches' ops had, by position (a hint, checked).
   static std::shared_ptr<Snapshot> FastAppend(const Snapshot& base, WriteBatch& batch,
                                               int64_t revision, TimeNs now, AppendLog* log,
-                                              std::vector<FrameChange>* changes) {
+                                              std::vector<FrameChange>* changes,
+                                              std::vector<FrameId>* id_cache) {
     absl::InlinedVector<SampleBuffer*, 16> buffers;
     absl::InlinedVector<FrameId, 16> ids;
     for (const FrameOp& op : batch.ops) {
@@ -982,8 +984,18 @@ class TreeWriter {
       if (put == nullptr || put->kind != FrameKind::kDynamic || put->poses.empty()) {
         return nullptr;
       }
-      const FrameId id = base.names_->Find(put->name);
-      if (id == kNoFrame) return nullptr;
+      const std::size_t k = ids.size();
+      FrameId id = k < id_cache->size() ? (*id_cache)[k] : kNoFrame;
+      if (id == kNoFrame || id >= base.nodes_.size() || !base.nodes_[id].alive ||
+          base.nodes_[id].info->name != put->name) {
+        id = base.names_->Find(put->name);
+        if (id == kNoFrame) return nullptr;
+        if (k < id_cache->size()) {
+          (*id_cache)[k] = id;
+        } else if (k < 256) {
+          id_cache->push_back(id);
+        }
+      }
       const FrameNode& n = base.nodes_[id];
       if (n.kind != FrameKind::kDynamic) return nullptr;
       if (n.parent == kNoFrame ? !put->parent.empty() : base.Name(n.parent) != put->parent) {
@@ -1277,15 +1289,11 @@ class TreeWriter {
                const RigidTransform* X_PC, bool replace) {
     const uint32_t live = h.size() + (replace ? 0 : 1);
     auto buf = SampleBuffer::Create(GrownCapacity(live, limits.max_samples), revision_);
-    const TimeNs* arrivals = h.buffer->arrivals() + h.begin;
-    for (uint32_t i = 0; i < h.size(); ++i) {
-      if (i == pos) {
-        buf->Append(*stamp, *X_PC, revision_, commit_time_);
-        if (replace) continue;
-      }
-      buf->Append(h.stamp(i), h.pose(i), revision_, arrivals[i]);
-    }
-    if (pos == h.size()) buf->Append(*stamp, *X_PC, revision_, commit_time_);
+    const SampleBuffer& src = *h.buffer.get();
+    buf->AppendCopies(src, h.begin, pos);
+    buf->Append(*stamp, *X_PC, revision_, commit_time_);
+    const uint32_t rest = pos + (replace ? 1 : 0);
+    buf->AppendCopies(src, h.begin + rest, h.size() - rest);
     h = HistoryView{std::move(buf), 0, live};
   }
 
@@ -1591,9 +1599,7 @@ int64_t FrameTree::AwaitRevisionAfter(int64_t after_revision, absl::Time deadlin
   return current_->revision();
 }
 
-absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Publish(
-    std::shared_ptr<Snapshot> next) {
-  std::shared_ptr<const ChangeEvent> event = next->event();
+void FrameTree::Publish(std::shared_ptr<Snapshot> next) {
   // Destroyed outside the lock (one per publication unless K shrank).
   absl::InlinedVector<std::shared_ptr<const Snapshot>, 1> dropped;
   {
@@ -1607,12 +1613,12 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Publish(
     published_revision_.store(current_->revision(), std::memory_order_release);
   }
   published_.notify_all();
-  return event;
 }
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteBatch batch,
                                                                           bool undoable) {
-  std::shared_ptr<const Snapshot> base = StagedBaseLocked();
+  // Kept alive by current_ or staged_ (both change only under write_mu_).
+  const Snapshot* base = staged_.empty() ? current_.get() : staged_.back().get();
   if (batch.ops.empty()) return absl::InvalidArgumentError("ops: the batch has no operations");
   if (batch.expected_revision.has_value() && *batch.expected_revision != base->revision()) {
     return absl::AbortedError(absl::StrCat("expected_revision ", *batch.expected_revision,
@@ -1624,7 +1630,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
   auto event = std::make_shared<ChangeEvent>();
   AppendLog* log = undoable ? &staged_appends_ : nullptr;
   if (std::shared_ptr<Snapshot> fast =
-          TreeWriter::FastAppend(*base, batch, revision, now, log, &event->changes)) {
+          TreeWriter::FastAppend(*base, batch, revision, now, log, &event->changes, &id_cache_)) {
     event->revision = revision;
     event->commit_time_ns = now;
     event->source = EventSource::kBatch;
@@ -1719,7 +1725,7 @@ std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
 void FrameTree::PublishStagedLocked() {
   free_ids_before_staging_.clear();
   staged_appends_.clear();
-  for (std::shared_ptr<Snapshot>& next : staged_) Publish(std::move(next)).IgnoreError();
+  for (std::shared_ptr<Snapshot>& next : staged_) Publish(std::move(next));
   staged_.clear();  // keeps its capacity: the next commit does not allocate it again
 }
 
@@ -1763,7 +1769,7 @@ absl::Status FrameTree::Replay(const ChangeEvent& recorded, bool allow_gap) {
     FRAMETREE_RETURN_IF_ERROR(writer.Apply(event->batch.ops[i], i));
   }
   event->changes = writer.TakeChanges();
-  FRAMETREE_RETURN_IF_ERROR(Publish(writer.Finish(event)).status());
+  Publish(writer.Finish(event));
   return absl::OkStatus();
 }
 

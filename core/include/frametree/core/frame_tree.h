@@ -206,7 +206,7 @@ class FrameTree {
  private:
   friend class SnapshotReader;
   // Require write_mu_.
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Publish(std::shared_ptr<Snapshot> next);
+  void Publish(std::shared_ptr<Snapshot> next);
   // `undoable`: log in-place appends so that DiscardStaged can undo them (Stage, not Commit).
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch batch, bool undoable);
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
@@ -227,6 +227,7 @@ class FrameTree {
   // In-place appends of the staged revisions to shared sample buffers, with each buffer's size
   // before the append (undone by DiscardStaged).
   std::vector<std::pair<tree_internal::SampleRef, uint32_t>> staged_appends_;  // write_mu_
+  std::vector<FrameId> id_cache_;  // write_mu_: the fast path's ids of the last batch's ops
   mutable std::mutex mu_;  // guards the two below; held only to copy a pointer
   // Written under both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
   std::shared_ptr<const Snapshot> current_;

@@ -94,6 +94,19 @@ class SampleBuffer {
     tags()[i].store(static_cast<uint32_t>(revision - base_revision_), std::memory_order_relaxed);
     size_.store(i + 1, std::memory_order_release);
   }
+  // Writer only, on a new buffer: appends the slots [from, from + n) of `src`, tagged with
+  // this buffer's base revision. Precondition: size() + n <= capacity().
+  void AppendCopies(const SampleBuffer& src, uint32_t from, uint32_t n) {
+    const uint32_t i = size_.load(std::memory_order_relaxed);
+    CopyWords(reinterpret_cast<Word*>(&mutable_poses()[i]),
+              reinterpret_cast<const Word*>(&src.poses()[from]),
+              n * (sizeof(RigidTransform) / sizeof(uint64_t)));
+    CopyWords(reinterpret_cast<Word*>(&mutable_stamps()[i]),
+              reinterpret_cast<const Word*>(&src.stamps()[from]), n);
+    CopyWords(reinterpret_cast<Word*>(&mutable_arrivals()[i]),
+              reinterpret_cast<const Word*>(&src.arrivals()[from]), n);
+    size_.store(i + n, std::memory_order_release);  // (the new slots' tags are 0: the base)
+  }
   // Writer only: forgets the slots from `n` on (appended by staged revisions that were
   // discarded; no published snapshot can see them, their tags are above its revision).
   void Truncate(uint32_t n) { size_.store(n, std::memory_order_release); }
@@ -125,6 +138,14 @@ class SampleBuffer {
   SampleBuffer(uint32_t capacity, int64_t base_revision)
       : capacity_(capacity), base_revision_(base_revision) {
     for (uint32_t i = 0; i < capacity; ++i) new (&tags()[i]) Tag(0);
+  }
+  // A plain word loop (vectorised) rather than memcpy, whose `rep movsb` for large blocks is
+  // fast but counts one instruction per byte under callgrind, hiding the rest of a profile.
+  typedef uint64_t Word __attribute__((may_alias));
+  static_assert(sizeof(RigidTransform) % sizeof(Word) == 0 && sizeof(TimeNs) == sizeof(Word));
+  __attribute__((optimize("no-tree-loop-distribute-patterns"))) static void CopyWords(
+      Word* to, const Word* from, std::size_t n) {
+    for (std::size_t k = 0; k < n; ++k) to[k] = from[k];
   }
   RigidTransform* mutable_poses() {
     return reinterpret_cast<RigidTransform*>(reinterpret_cast<char*>(this) + kPosesOffset);
