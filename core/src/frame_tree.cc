@@ -503,8 +503,7 @@ bool Snapshot::ComposeFast(FrameId target, FrameId source, const LookupTime& tim
       return true;
     }
     if (!node->history.buffer) return false;
-    if (!EdgeValue(*node, ResolveHistory(*node, revision_), time, interpolation,
-                   &scratch->value)) {
+    if (!EdgeValue(*node, ResolveHistory(*node, revision_), time, interpolation, &scratch->value)) {
       return false;
     }
     *slot = &scratch->value;
@@ -648,8 +647,7 @@ absl::StatusOr<LookupResult> Snapshot::LookupResolved(FrameId target, FrameId so
   } else {
     for (const EdgeList* side : {&up_s, &up_t}) {
       for (FrameId e : *side) {
-        if (nodes_[e].kind == FrameKind::kDynamic &&
-            ResolveHistory(nodes_[e], revision_).empty()) {
+        if (nodes_[e].kind == FrameKind::kDynamic && ResolveHistory(nodes_[e], revision_).empty()) {
           offending.push_back(e);
         }
       }
@@ -1005,8 +1003,7 @@ class TreeWriter {
       if (info.authority != batch.authority) return nullptr;
       if (put->ttl_ns.has_value()) {
         if (*put->ttl_ns < 0) return nullptr;
-        const std::optional<TimeNs> ttl =
-            *put->ttl_ns > 0 ? put->ttl_ns : std::optional<TimeNs>();
+        const std::optional<TimeNs> ttl = *put->ttl_ns > 0 ? put->ttl_ns : std::optional<TimeNs>();
         if (ttl != info.ttl_ns) return nullptr;
       }
       if (put->history.has_value() && (put->history->window_ns != info.history.window_ns ||
@@ -1637,6 +1634,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
     event->authority = batch.authority;
     event->batch = std::move(batch);
     fast->event_ = event;
+    ++fast_path_revisions_;
     if (undoable && staged_.empty()) free_ids_before_staging_ = free_ids_;
     staged_.push_back(std::move(fast));
     return std::shared_ptr<const ChangeEvent>(std::move(event));

@@ -202,6 +202,13 @@ class FrameTree {
   int64_t AwaitRevisionAfter(int64_t after_revision, absl::Time deadline) const;
 
   const FrameTreeOptions& options() const { return options_; }
+  // How many revisions were staged by the fast path (batches that only append samples to
+  // existing dynamic frames, sharing every node with the revision before), for tests and
+  // benchmarks.
+  int64_t fast_path_revisions() const {
+    std::lock_guard<std::mutex> write_lock(write_mu_);
+    return fast_path_revisions_;
+  }
 
  private:
   friend class SnapshotReader;
@@ -227,8 +234,9 @@ class FrameTree {
   // In-place appends of the staged revisions to shared sample buffers, with each buffer's size
   // before the append (undone by DiscardStaged).
   std::vector<std::pair<tree_internal::SampleRef, uint32_t>> staged_appends_;  // write_mu_
-  std::vector<FrameId> id_cache_;  // write_mu_: the fast path's ids of the last batch's ops
-  mutable std::mutex mu_;  // guards the two below; held only to copy a pointer
+  std::vector<FrameId> id_cache_;    // write_mu_: the fast path's ids of the last batch's ops
+  int64_t fast_path_revisions_ = 0;  // write_mu_
+  mutable std::mutex mu_;            // guards the two below; held only to copy a pointer
   // Written under both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
   std::shared_ptr<const Snapshot> current_;
   std::deque<std::shared_ptr<const Snapshot>> retained_;

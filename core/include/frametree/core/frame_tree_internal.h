@@ -152,9 +152,7 @@ class SampleBuffer {
   }
   TimeNs* mutable_stamps() { return reinterpret_cast<TimeNs*>(mutable_poses() + capacity_); }
   TimeNs* mutable_arrivals() { return mutable_stamps() + capacity_; }
-  Tag* tags() const {
-    return reinterpret_cast<Tag*>(const_cast<TimeNs*>(arrivals() + capacity_));
-  }
+  Tag* tags() const { return reinterpret_cast<Tag*>(const_cast<TimeNs*>(arrivals() + capacity_)); }
 
   std::atomic<uint32_t> refs_{1};
   uint32_t capacity_;
@@ -321,8 +319,8 @@ class PersistentTable {
     PersistentTable Build() && {
       PersistentTable t;
       t.first_group_ = groups_.empty() ? nullptr : groups_[0].get();
-      t.groups_ = std::make_shared<const std::vector<std::shared_ptr<const Group>>>(
-          std::move(groups_));
+      t.groups_ =
+          std::make_shared<const std::vector<std::shared_ptr<const Group>>>(std::move(groups_));
       t.size_ = size_;
       return t;
     }
