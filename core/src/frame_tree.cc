@@ -1065,6 +1065,10 @@ class TreeWriter {
     return std::move(changes_);
   }
   bool empty() const { return changes_.empty(); }
+  void ReserveChanges(std::size_t n) {
+    changes_.reserve(n);
+    change_ids_.reserve(n);
+  }
 
   std::shared_ptr<Snapshot> Finish(std::shared_ptr<const ChangeEvent> event) {
     nodes_.ForEachOwned([](FrameNode& n) {
@@ -1641,6 +1645,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
   }
   {
     TreeWriter writer(*base, options_, &free_ids_, revision, now, batch.authority, false, log);
+    writer.ReserveChanges(batch.ops.size());  // (retained with the event: no growth slack)
     for (std::size_t i = 0; i < batch.ops.size(); ++i) {
       FRAMETREE_RETURN_IF_ERROR(writer.Apply(batch.ops[i], i));
     }
@@ -1763,6 +1768,7 @@ absl::Status FrameTree::Replay(const ChangeEvent& recorded, bool allow_gap) {
   const bool expiry = recorded.source == EventSource::kExpiry;
   TreeWriter writer(*base, options_, &free_ids_, recorded.revision, recorded.commit_time_ns,
                     recorded.authority, expiry);
+  writer.ReserveChanges(event->batch.ops.size());
   for (std::size_t i = 0; i < event->batch.ops.size(); ++i) {
     FRAMETREE_RETURN_IF_ERROR(writer.Apply(event->batch.ops[i], i));
   }
