@@ -1070,7 +1070,22 @@ class TreeWriter {
     change_ids_.reserve(n);
   }
 
+  // A writer abandoned on an error undoes its in-place appends: their slots carry the
+  // revision number the next commit will use.
+  ~TreeWriter() {
+    for (auto it = own_appends_.rbegin(); it != own_appends_.rend(); ++it) {
+      it->first->Truncate(it->second);
+    }
+  }
+  TreeWriter(const TreeWriter&) = delete;
+  TreeWriter& operator=(const TreeWriter&) = delete;
+
   std::shared_ptr<Snapshot> Finish(std::shared_ptr<const ChangeEvent> event) {
+    // The appends stay; a staged revision's are logged so that DiscardStaged can undo them.
+    if (append_log_ != nullptr) {
+      for (auto& a : own_appends_) append_log_->push_back(std::move(a));
+    }
+    own_appends_.clear();
     nodes_.ForEachOwned([](FrameNode& n) {
       n.newest_pose = nullptr;
       n.newest_stamp = 0;
@@ -1260,7 +1275,7 @@ class TreeWriter {
       if (h.end == h.buffer->size() && h.end < h.buffer->capacity() &&
           h.buffer->CanTag(revision_)) {
         // Past every published view, tagged with this revision: in place.
-        if (append_log_ != nullptr) append_log_->emplace_back(h.buffer, h.end);
+        own_appends_.emplace_back(h.buffer, h.end);
         h.buffer->Append(stamp, X_PC, revision_, commit_time_);
         ++h.end;
       } else {
@@ -1492,6 +1507,7 @@ class TreeWriter {
 
   const FrameTreeOptions& options_;
   AppendLog* append_log_;
+  AppendLog own_appends_;  // in-place appends to buffers shared with the base
   std::vector<FrameId>* free_ids_;
   std::size_t taken_ids_ = 0;
   std::vector<FrameId> freed_ids_;

@@ -357,6 +357,37 @@ TEST(FastAppend, OtherBatchesTakeTheGeneralPath) {
   EXPECT_EQ(tree.fast_path_revisions(), 1);
 }
 
+// A rejected batch leaves nothing in the buffers either: the general writer appends in place
+// (past every published view) before a later operation fails, and the next revision, with
+// the same number, must not see that sample.
+TEST(FastAppend, ARejectedBatchLeavesNoSampleBehind) {
+  for (bool staged : {false, true}) {
+    SCOPED_TRACE(staged ? "staged" : "committed");
+    FrameTree tree;
+    MustCommit(tree, Batch(Static("world", "", RigidTransform::Identity()),
+                           Static("x", "world", RigidTransform::Identity()),
+                           Seeded("a", "world", 100, -98 * kMs, kMs)));
+    WriteBatch bad = Batch(Static("x", "world", Translation(1, 0, 0)),  // the general path
+                           Dynamic("a", "world", {{5 * kMs, Pose(5)}}),
+                           Dynamic("nope", "missing", {{5 * kMs, Pose(5)}}));
+    EXPECT_TRUE(
+        HasCode(staged ? tree.Stage(std::move(bad)).status() : tree.Commit(std::move(bad)).status(),
+                absl::StatusCode::kNotFound, "missing"));
+    // The next revision touches only x (general path) and then a (fast path).
+    MustCommit(tree, Batch(Static("x", "world", Translation(2, 0, 0))));
+    auto a = tree.snapshot()->GetFrame("a");
+    ASSERT_EQ(a->samples.size(), 100u);
+    EXPECT_EQ(a->samples.back().stamp_ns, kMs);
+    EXPECT_EQ(a->modified_revision, 1);
+    MustCommit(tree, Batch(Dynamic("a", "world", {{6 * kMs, Pose(6)}})));
+    a = tree.snapshot()->GetFrame("a");
+    ASSERT_EQ(a->samples.size(), 101u);
+    EXPECT_EQ(a->samples[99].stamp_ns, kMs);
+    EXPECT_EQ(a->samples[100].stamp_ns, 6 * kMs);
+    EXPECT_EQ(tree.fast_path_revisions(), 1);
+  }
+}
+
 TEST(FastAppend, AppendsKeepATtlFrameAlive) {
   FakeClock clock;
   FrameTreeOptions options;
