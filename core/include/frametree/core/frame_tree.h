@@ -202,12 +202,20 @@ class FrameTree {
   int64_t AwaitRevisionAfter(int64_t after_revision, absl::Time deadline) const;
 
   const FrameTreeOptions& options() const { return options_; }
+  // How many revisions were staged by the fast path (batches that only append samples to
+  // existing dynamic frames, sharing every node with the revision before), for tests and
+  // benchmarks.
+  int64_t fast_path_revisions() const {
+    std::lock_guard<std::mutex> write_lock(write_mu_);
+    return fast_path_revisions_;
+  }
 
  private:
   friend class SnapshotReader;
   // Require write_mu_.
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Publish(std::shared_ptr<Snapshot> next);
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch batch);
+  void Publish(std::shared_ptr<Snapshot> next);
+  // `undoable`: log in-place appends so that DiscardStaged can undo them (Stage, not Commit).
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch batch, bool undoable);
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
   void PublishStagedLocked();
   std::shared_ptr<const Snapshot> StagedBaseLocked() const;
@@ -223,7 +231,12 @@ class FrameTree {
   // Staged, unpublished revisions, oldest first, and free_ids_ as it was before the first.
   std::vector<std::shared_ptr<Snapshot>> staged_;  // guarded by write_mu_
   std::vector<FrameId> free_ids_before_staging_;   // guarded by write_mu_
-  mutable std::mutex mu_;  // guards the two below; held only to copy a pointer
+  // In-place appends of the staged revisions to shared sample buffers, with each buffer's size
+  // before the append (undone by DiscardStaged).
+  std::vector<std::pair<tree_internal::SampleRef, uint32_t>> staged_appends_;  // write_mu_
+  std::vector<FrameId> id_cache_;    // write_mu_: the fast path's ids of the last batch's ops
+  int64_t fast_path_revisions_ = 0;  // write_mu_
+  mutable std::mutex mu_;            // guards the two below; held only to copy a pointer
   // Written under both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
   std::shared_ptr<const Snapshot> current_;
   std::deque<std::shared_ptr<const Snapshot>> retained_;
