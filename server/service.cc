@@ -958,7 +958,7 @@ grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext
   }
   response->set_samples(samples);
   response->set_oldest_retained_revision(tree_->oldest_retained_revision());
-  response->set_retained_revisions(snapshot->revision() - tree_->oldest_retained_revision() + 1);
+  response->set_retained_revisions(tree_->retained_count());
   response->set_watchers(hub_->count());
   *response->mutable_start_time() = ToTimestamp(absl::ToUnixNanos(start_time_));
   // This call counts itself, so a client sees at least one GetStats call.

@@ -2,8 +2,12 @@
 """Benchmarks of frametree replicas on a 3-member etcd cluster (all on loopback, started here,
 ended by pid):
 
-* lookups: frametree-load's lookup workload against a replica (--store=etcd://...) and against
-  the same binary with --store=memory, alternating, medians of --repeats;
+* lookups: frametree-load's lookup_pair workload: the same unary Lookup on a replica
+  (--store=etcd://...) and on the same binary with --store=memory, from one client process,
+  alternating run by run (each side first in half of the --repeats pairs); the ratio is the
+  median of the pairs' own ratios. A control row runs the same workload between two
+  --store=memory servers, which shows how far two equal servers read apart on this machine.
+  (--legacy_lookups adds the older method: separate frametree-load processes per side.)
 * write latency: sequential PutFrames of a 10-frame batch through a replica, p50/p99, beside
   etcd's own Txn latency for the same batch (a Txn comparing one key and putting 11 keys with
   values the size frametree writes), both from this Python client;
@@ -92,6 +96,17 @@ def lookups(load, target, args):
     return {r["in_flight"]: r["service"]["calls_per_s"] for r in rows}
 
 
+def lookup_pair(load, target, baseline, args):
+    with tempfile.NamedTemporaryFile(suffix=".json") as f:
+        subprocess.run([load, f"--target={target}", f"--baseline_target={baseline}",
+                        "--workloads=lookup_pair", f"--out={f.name}", f"--duration={args.duration}",
+                        "--warmup=300ms", f"--repeats={args.repeats}"],
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                       timeout=900)
+        data = json.load(open(f.name))
+    return data["lookup_pair"]
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--build", default=os.path.join(ROOT, "build-bench"))
@@ -100,6 +115,8 @@ def main():
     ap.add_argument("--duration", default="1s")
     ap.add_argument("--writes", type=int, default=300)
     ap.add_argument("--out", default="")
+    ap.add_argument("--legacy_lookups", action="store_true",
+                    help="also the older lookup comparison (one frametree-load process per run)")
     args = ap.parse_args()
     args.build = os.path.abspath(args.build)
     server_bin = os.path.join(args.build, "frametree-server")
@@ -111,21 +128,38 @@ def main():
         a = Server(server_bin, spec)
         b = Server(server_bin, spec)
         m = Server(server_bin, "memory")
+        m2 = Server(server_bin, "memory")
         try:
-            # ---- lookups: replica vs memory, alternating
-            per = {"memory": [], "replica": []}
-            # The order alternates too, so that neither side always runs first.
-            for i in range(args.repeats):
-                order = [("memory", m), ("replica", a)]
-                for kind, server in (order if i % 2 == 0 else order[::-1]):
-                    per[kind].append(lookups(load_bin, server.address, args))
+            # ---- lookups: replica vs memory in one client, alternating; memory vs memory
             rows = []
-            for k in sorted(per["memory"][0]):
-                mem = statistics.median(r[k] for r in per["memory"])
-                rep = statistics.median(r[k] for r in per["replica"])
-                rows.append({"in_flight": k, "memory_calls_per_s": mem, "replica_calls_per_s": rep,
-                             "ratio": rep / mem})
+            for r in lookup_pair(load_bin, a.address, m.address, args):
+                rows.append({"in_flight": r["in_flight"],
+                             "memory_calls_per_s": r["echo"]["calls_per_s"],
+                             "replica_calls_per_s": r["service"]["calls_per_s"],
+                             "ratio": r["ratio"], "ratio_each_pair": r["ratio_each_repeat"]})
             result["lookup"] = rows
+            rows = []
+            for r in lookup_pair(load_bin, m2.address, m.address, args):
+                rows.append({"in_flight": r["in_flight"],
+                             "memory_calls_per_s": r["echo"]["calls_per_s"],
+                             "memory2_calls_per_s": r["service"]["calls_per_s"],
+                             "ratio": r["ratio"], "ratio_each_pair": r["ratio_each_repeat"]})
+            result["lookup_control_memory_vs_memory"] = rows
+            if args.legacy_lookups:
+                # ---- lookups: replica vs memory, alternating
+                per = {"memory": [], "replica": []}
+                # The order alternates too, so that neither side always runs first.
+                for i in range(args.repeats):
+                    order = [("memory", m), ("replica", a)]
+                    for kind, server in (order if i % 2 == 0 else order[::-1]):
+                        per[kind].append(lookups(load_bin, server.address, args))
+                rows = []
+                for k in sorted(per["memory"][0]):
+                    mem = statistics.median(r[k] for r in per["memory"])
+                    rep = statistics.median(r[k] for r in per["replica"])
+                    rows.append({"in_flight": k, "memory_calls_per_s": mem,
+                                 "replica_calls_per_s": rep, "ratio": rep / mem})
+                result["lookup_legacy"] = rows
 
             # ---- write latency: 10 frames per PutFrames through a replica vs etcd's Txn
             a.stub.PutFrames(pb.PutFramesRequest(operations=[
@@ -188,7 +222,7 @@ def main():
                 "after_ack_on_A": {"p50": pct(from_ack, 50), "p99": pct(from_ack, 99)},
                 "delivered": len(from_call), "sent": len(sends)}
         finally:
-            for s in (a, b, m):
+            for s in (a, b, m, m2):
                 s.close()
     result["load_after"] = open("/proc/loadavg").read().split()[:3]
     text = json.dumps(result, indent=2)

@@ -71,6 +71,9 @@ ABSL_FLAG(std::string, tls_target, "",
 ABSL_FLAG(std::string, tls_ca, "", "PEM CA that signed --tls_target's certificate.");
 ABSL_FLAG(std::string, tls_server_name, "localhost", "The name in --tls_target's certificate.");
 ABSL_FLAG(int, mixed_index, 0, "mixed_child: this process's index (its own frames).");
+ABSL_FLAG(std::string, baseline_target, "",
+          "A second frametree-server for the 'lookup_pair' workload: the same unary Lookup on "
+          "--target and on this one, alternating (e.g. a replica against --store=memory).");
 
 namespace {
 
@@ -674,6 +677,7 @@ struct Env {
   std::shared_ptr<grpc::Channel> service_channel, echo_channel;
   std::unique_ptr<ft::FrameTree::Stub> service;
   std::unique_ptr<fb::Echo::Stub> echo_stub;
+  std::unique_ptr<ft::FrameTree::Stub> baseline_service;  // lookup_pair
 };
 
 json Ratio(const json& service, const json& baseline, const char* field) {
@@ -684,13 +688,19 @@ json Ratio(const json& service, const json& baseline, const char* field) {
 // Runs the service and its echo baseline alternately --repeats times, so that a noisy
 // neighbour hits both alike. The ratio is the median of the repeats' own ratios (each compares
 // two runs a second apart); "service" and "echo" are each side's run with the median `field`.
+// With `alternate`, odd repeats run the baseline first, so that neither side always goes first.
 json Paired(const std::function<json()>& service, const std::function<json()>& echo,
-            const char* field, const std::string& baseline) {
+            const char* field, const std::string& baseline, bool alternate = false) {
   std::vector<json> s, e;
   std::vector<double> ratios;
   for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
-    s.push_back(service());
-    e.push_back(echo());
+    if (alternate && r % 2 == 1) {
+      e.push_back(echo());
+      s.push_back(service());
+    } else {
+      s.push_back(service());
+      e.push_back(echo());
+    }
     const json ratio = Ratio(s.back(), e.back(), field);
     if (ratio.is_number()) ratios.push_back(ratio.get<double>());
   }
@@ -711,11 +721,11 @@ json Paired(const std::function<json()>& service, const std::function<json()>& e
 // One Paired row of calls/s per in-flight count: `ours(n)` beside `baseline(n)`.
 json InFlightRows(const char* label, std::initializer_list<int> in_flights,
                   const std::function<json(int)>& ours, const std::function<json(int)>& baseline,
-                  const std::string& baseline_name) {
+                  const std::string& baseline_name, bool alternate = false) {
   json rows = json::array();
   for (int in_flight : in_flights) {
     json row = Paired([&] { return ours(in_flight); }, [&] { return baseline(in_flight); },
-                      "calls_per_s", baseline_name);
+                      "calls_per_s", baseline_name, alternate);
     row["in_flight"] = in_flight;
     std::fprintf(stderr, "%s in_flight=%d: %.0f/s vs baseline %.0f/s\n", label, in_flight,
                  row["service"]["calls_per_s"].get<double>(),
@@ -743,6 +753,17 @@ json LookupWorkload(Env& env) {
                                                &fb::Echo::Stub::async_interface::Empty, &empty));
       },
       "Echo.Empty (empty message), same in flight, one connection");
+}
+
+// The lookup workload's unary Lookup on --target beside the same Lookup on --baseline_target,
+// alternating run by run (each side first in half of the repeats): two servers compared under
+// the same client and the same background load, a second apart.
+json LookupPairWorkload(Env& env) {
+  const ft::LookupRequest request = ChainLookup(kChainDepth, 0);
+  return InFlightRows("lookup pair", {1, 4, 16, 64}, LookupsOn(env.service.get(), &request),
+                      LookupsOn(env.baseline_service.get(), &request),
+                      "Lookup on --baseline_target, same request, same in flight, alternating",
+                      /*alternate=*/true);
 }
 
 // LookupBatch of N lookups (items = lookups) beside an echo of N x 8 packed doubles both ways
@@ -1088,6 +1109,10 @@ int RunClient() {
                                                      absl::GetFlag(FLAGS_tls_server_name)));
     SetUpTree(env.tls_service.get());
   }
+  if (const std::string baseline = absl::GetFlag(FLAGS_baseline_target); !baseline.empty()) {
+    env.baseline_service = ft::FrameTree::NewStub(Connect(baseline, 0));
+    SetUpTree(env.baseline_service.get());
+  }
   if (!env.durable_target.empty()) {
     auto durable = ft::FrameTree::NewStub(Connect(env.durable_target, 0));
     SetUpTree(durable.get());
@@ -1104,9 +1129,15 @@ int RunClient() {
     workloads.insert(std::string(w));
   }
   const std::pair<const char*, json (*)(Env&)> all[] = {
-      {"lookup", &LookupWorkload},   {"batch", &BatchWorkload}, {"apply", &ApplyWorkload},
-      {"put", &PutWorkload},         {"watch", &WatchWorkload}, {"mixed", &MixedWorkload},
-      {"durable", &DurableWorkload}, {"tls", &TlsWorkload}};
+      {"lookup", &LookupWorkload},         {"batch", &BatchWorkload},
+      {"apply", &ApplyWorkload},           {"put", &PutWorkload},
+      {"watch", &WatchWorkload},           {"mixed", &MixedWorkload},
+      {"durable", &DurableWorkload},       {"tls", &TlsWorkload},
+      {"lookup_pair", &LookupPairWorkload}};
+  if (workloads.count("lookup_pair") != 0 && env.baseline_service == nullptr) {
+    std::fprintf(stderr, "frametree-load: the lookup_pair workload needs --baseline_target\n");
+    return 2;
+  }
   for (const auto& [name, run] : all) {
     if (workloads.count(name) != 0) out[name] = run(env);
   }

@@ -1326,6 +1326,11 @@ int64_t FrameTree::oldest_retained_revision() const {
   return retained_.front()->revision();
 }
 
+int64_t FrameTree::retained_count() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return static_cast<int64_t>(retained_.size());
+}
+
 absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTree::SnapshotAt(int64_t revision) const {
   std::lock_guard<std::mutex> lock(mu_);
   const int64_t current = current_->revision();

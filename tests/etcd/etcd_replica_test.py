@@ -55,6 +55,14 @@ class ReplicaTest(unittest.TestCase):
                                                      at_revision=r2), timeout=10)
                 self.assertEqual(got.revision, r2)
                 self.assertEqual(got.transform.translation.x, 3.0)
+                # GetStats on B counts its retained snapshots (the empty start and A's three
+                # batches), not the span of etcd revision numbers they cover.
+                stats = b.stub.GetStats(pb.GetStatsRequest(), timeout=5)
+                self.assertEqual(stats.revision, r2)
+                self.assertEqual(stats.oldest_retained_revision, 0)
+                self.assertEqual(stats.retained_revisions, 4)
+                # (the revision numbers have gaps: etcd's first one is 2, so the span is larger)
+                self.assertGreater(stats.revision - stats.oldest_retained_revision + 1, 4)
                 # A revision nobody committed: OUT_OF_RANGE after the bounded wait.
                 t0 = time.monotonic()
                 with self.assertRaises(grpc.RpcError) as e:

@@ -193,6 +193,9 @@ class FrameTree {
   absl::StatusOr<std::shared_ptr<const Snapshot>> SnapshotAt(int64_t revision) const;
   int64_t revision() const { return published_revision_.load(std::memory_order_acquire); }
   int64_t oldest_retained_revision() const;
+  // How many snapshots are retained (at most K). Not newest - oldest + 1 where revisions have
+  // gaps (Replay with allow_gap, e.g. a replica's etcd revisions).
+  int64_t retained_count() const;
 
   // The events of revisions after `after_revision`, in order, with no gap (empty if none).
   // OUT_OF_RANGE if some of them were compacted or after_revision is in the future.
