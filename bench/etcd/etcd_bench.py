@@ -131,20 +131,16 @@ def main():
         m2 = Server(server_bin, "memory")
         try:
             # ---- lookups: replica vs memory in one client, alternating; memory vs memory
-            rows = []
-            for r in lookup_pair(load_bin, a.address, m.address, args):
-                rows.append({"in_flight": r["in_flight"],
-                             "memory_calls_per_s": r["echo"]["calls_per_s"],
-                             "replica_calls_per_s": r["service"]["calls_per_s"],
-                             "ratio": r["ratio"], "ratio_each_pair": r["ratio_each_repeat"]})
-            result["lookup"] = rows
-            rows = []
-            for r in lookup_pair(load_bin, m2.address, m.address, args):
-                rows.append({"in_flight": r["in_flight"],
-                             "memory_calls_per_s": r["echo"]["calls_per_s"],
-                             "memory2_calls_per_s": r["service"]["calls_per_s"],
-                             "ratio": r["ratio"], "ratio_each_pair": r["ratio_each_repeat"]})
-            result["lookup_control_memory_vs_memory"] = rows
+            # ratio: the median of the pairs' own ratios (each pair two runs a second apart);
+            # the calls/s are each side's median run.
+            for key, target, name in (("lookup", a, "replica"),
+                                      ("lookup_control_memory_vs_memory", m2, "memory2")):
+                result[key] = [{"in_flight": r["in_flight"],
+                                "memory_calls_per_s": r["echo"]["calls_per_s"],
+                                f"{name}_calls_per_s": r["service"]["calls_per_s"],
+                                "ratio": statistics.median(r["ratio_each_repeat"]),
+                                "ratio_each_pair": r["ratio_each_repeat"]}
+                               for r in lookup_pair(load_bin, target.address, m.address, args)]
             if args.legacy_lookups:
                 # ---- lookups: replica vs memory, alternating
                 per = {"memory": [], "replica": []}
