@@ -13,6 +13,7 @@
 #include "absl/flags/usage_config.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "server/log.h"
 #include "server/server.h"
@@ -181,6 +182,12 @@ int Run() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Debian builds Abseil without NDEBUG, which leaves absl::Mutex's deadlock detection on: every
+  // lock in the process, gRPC's included, then takes one global spin lock and updates a graph
+  // of lock orders. It is a debugging aid (the tests that link the library keep it); the
+  // server turns it off before any thread starts.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+
   // Block the stop signals before any gRPC thread exists, so every thread inherits the mask.
   sigset_t set;
   sigemptyset(&set);
