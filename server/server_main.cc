@@ -13,6 +13,7 @@
 #include "absl/flags/usage_config.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "server/log.h"
 #include "server/server.h"
@@ -188,6 +189,10 @@ int main(int argc, char** argv) {
   sigaddset(&set, SIGINT);
   sigaddset(&set, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
+  // Debian's Abseil is built without NDEBUG, so every absl::Mutex::Lock (ours and gRPC's own)
+  // would run the deadlock detector: a global graph updated under a global lock, about 14% of
+  // the server's instructions in a WatchTransform fan-out (callgrind). The tests keep it on.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
 
   // --help lists this program's own flags (abseil's default filter matches on the binary name).
   absl::FlagsUsageConfig usage_config;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <set>
 #include <string>
@@ -33,17 +34,47 @@ class Watcher {
 };
 
 // The lookups of the WatchTransform streams at the newest revision, one per distinct request:
-// 100 streams watching the same pair share one lookup and one event per commit.
+// 100 streams watching the same pair share, per commit, one path signature, one lookup and one
+// serialized event (written as the same bytes to every stream).
 class SharedLookups {
  public:
-  struct Entry {
-    absl::StatusOr<LookupResult> result;
-    v1::WatchTransformEvent event;  // what a stream sends for `result`
+  class Entry {
+   public:
+    Entry(const Snapshot& snapshot, absl::string_view target, absl::string_view source)
+        : signature_(PairSignature::At(snapshot, target, source)) {}
+    // What the pair's transform depends on at the entry's revision.
+    const PairSignature& signature() const { return signature_; }
+    // The lookup at the entry's revision (`snapshot`), made by the first stream that needs it
+    // (a stream whose path did not change needs none).
+    const absl::StatusOr<LookupResult>& result(const Snapshot& snapshot,
+                                               const LookupSpec& spec) const {
+      std::call_once(once_, [&] {
+        result_ = RunLookup(snapshot, spec);
+        v1::WatchTransformEvent event;
+        if (result_.ok()) {
+          ToProto(*result_, event.mutable_value());
+        } else {
+          *event.mutable_error() = DetailOf(result_.status());
+          event.mutable_error()->set_revision(snapshot.revision());
+        }
+        grpc::Slice slice(event.SerializeAsString());
+        bytes_ = grpc::ByteBuffer(&slice, 1);
+      });
+      return result_;
+    }
+    // The WatchTransformEvent for result(), serialized; valid once result() has run.
+    const grpc::ByteBuffer& bytes() const { return bytes_; }
+
+   private:
+    const PairSignature signature_;
+    mutable std::once_flag once_;
+    mutable absl::StatusOr<LookupResult> result_;
+    mutable grpc::ByteBuffer bytes_;
   };
-  // The entry of `key` (a serialized LookupRequest) at `snapshot`, computed by the first
-  // caller for that revision.
+  // The entry of `key` (a serialized LookupRequest of `target` and `source`) at `snapshot`,
+  // made by the first caller for that revision.
   std::shared_ptr<const Entry> Get(const Snapshot& snapshot, const std::string& key,
-                                   const LookupSpec& spec) {
+                                   absl::string_view target, absl::string_view source) {
     {
       absl::MutexLock lock(&mu_);
       if (revision_ == snapshot.revision()) {
@@ -51,20 +82,16 @@ class SharedLookups {
         if (it != entries_.end()) return it->second;
       }
     }
-    auto entry = std::make_shared<Entry>();
-    entry->result = RunLookup(snapshot, spec);
-    if (entry->result.ok()) {
-      ToProto(*entry->result, entry->event.mutable_value());
-    } else {
-      *entry->event.mutable_error() = DetailOf(entry->result.status());
-      entry->event.mutable_error()->set_revision(snapshot.revision());
-    }
+    auto entry = std::make_shared<const Entry>(snapshot, target, source);
     absl::MutexLock lock(&mu_);
     if (snapshot.revision() > revision_) {
       revision_ = snapshot.revision();
       entries_.clear();
     }
-    if (snapshot.revision() == revision_) entries_.emplace(key, entry);
+    if (snapshot.revision() == revision_) {
+      // Another stream may have made it meanwhile: share that one.
+      return entries_.emplace(key, entry).first->second;
+    }
     return entry;
   }
 
@@ -425,7 +452,9 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
   v1::WatchTreeEvent first_ ABSL_GUARDED_BY(mu_);
 };
 
-class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> {
+// Writes pre-serialized WatchTransformEvents (SharedLookups::Entry::bytes): the method is
+// registered raw, so a commit serializes its event once, not once per stream.
+class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
  public:
   TransformWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
                    const v1::WatchTransformRequest& request, const absl::StatusOr<Caller>& caller)
@@ -433,7 +462,8 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
         tree_(tree),
         lookups_(hub->lookups()),
         key_(request.lookup().SerializeAsString()),
-        pair_(request.lookup().target_frame(), request.lookup().source_frame()) {
+        target_(request.lookup().target_frame()),
+        source_(request.lookup().source_frame()) {
     RegisterOrFinish(caller.ok() ? Start(request, *caller) : caller.status());
   }
 
@@ -469,9 +499,13 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
     std::shared_ptr<const Snapshot> snapshot = tree_->snapshot();
     if (snapshot->revision() == seen_revision_) return;
     seen_revision_ = snapshot->revision();
-    if (!pair_.Changed(*snapshot)) return;
-    std::shared_ptr<const SharedLookups::Entry> entry = lookups_->Get(*snapshot, key_, spec_);
-    const absl::StatusOr<LookupResult>& result = entry->result;
+    std::shared_ptr<const SharedLookups::Entry> entry =
+        lookups_->Get(*snapshot, key_, target_, source_);
+    // Has anything on the path changed since the entry this stream saw last?
+    const bool changed = seen_ == nullptr || entry->signature() != seen_->signature();
+    seen_ = entry;
+    if (!changed) return;
+    const absl::StatusOr<LookupResult>& result = entry->result(*snapshot, spec_);
     if (result.ok() && last_sent_ && !last_error_ &&
         last_sent_->RotationAngleTo(result->X_TS) <= deadband_angle_ &&
         last_sent_->TranslationDistanceTo(result->X_TS) <= deadband_distance_ &&
@@ -482,7 +516,7 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
     if (min_interval_ > absl::ZeroDuration() && now < last_write_time_ + min_interval_) {
       // Too soon: wait, then send the newest value (coalescing what came meanwhile).
       seen_revision_ = -1;
-      pair_ = PairWatch(pair_.target(), pair_.source());
+      seen_ = nullptr;
       alarm_pending_ = true;
       alarm_.Set(absl::ToChronoTime(last_write_time_ + min_interval_), [this](bool) {
         bool remove = false;
@@ -504,7 +538,7 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
     } else {
       last_error_ = true;
     }
-    Write(entry->event);
+    Write(entry->bytes());
   }
 
   bool ReadyToDelete() override {
@@ -517,9 +551,11 @@ class TransformWatcher final : public StreamingWatcher<v1::WatchTransformEvent> 
   FrameTree* const tree_;
   SharedLookups* const lookups_;
   const std::string key_;  // the serialized lookup request: streams sharing it share lookups
+  const std::string target_, source_;
   LookupSpec spec_;
   bool on_done_called_ ABSL_GUARDED_BY(mu_) = false;
-  PairWatch pair_ ABSL_GUARDED_BY(mu_);
+  // The entry of the last revision this stream looked at (its path signature).
+  std::shared_ptr<const SharedLookups::Entry> seen_ ABSL_GUARDED_BY(mu_);
   int64_t seen_revision_ ABSL_GUARDED_BY(mu_) = -1;
   std::optional<RigidTransform> last_sent_ ABSL_GUARDED_BY(mu_);
   bool last_error_ ABSL_GUARDED_BY(mu_) = false;
@@ -936,10 +972,24 @@ grpc::ServerWriteReactor<v1::WatchTreeEvent>* FrameTreeService::WatchTree(
                          Authorize(*context, Method::kWatchTree));
 }
 
-grpc::ServerWriteReactor<v1::WatchTransformEvent>* FrameTreeService::WatchTransform(
-    grpc::CallbackServerContext* context, const v1::WatchTransformRequest* request) {
-  return new TransformWatcher(this, tree_.get(), hub_.get(), *request,
-                              Authorize(*context, Method::kWatchTransform));
+grpc::ServerWriteReactor<grpc::ByteBuffer>* FrameTreeService::WatchTransform(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request_bytes) {
+  absl::StatusOr<Caller> caller = Authorize(*context, Method::kWatchTransform);
+  v1::WatchTransformRequest request;
+  if (caller.ok()) {
+    // The method is registered raw (see TransformWatcher): the request is parsed here.
+    std::vector<grpc::Slice> slices;
+    std::string bytes;
+    if (request_bytes->Dump(&slices).ok()) {
+      for (const grpc::Slice& slice : slices) {
+        bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+      }
+    }
+    if (!request.ParseFromString(bytes)) {
+      caller = InvalidField("request", "", "is not a valid frametree.v1.WatchTransformRequest");
+    }
+  }
+  return new TransformWatcher(this, tree_.get(), hub_.get(), request, caller);
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext* context,

@@ -70,7 +70,10 @@ Role RequiredRole(Method method);
 
 class WatchHub;
 
-class FrameTreeService final : public v1::FrameTree::CallbackService {
+// WatchTransform is registered raw (its events are serialized once per commit and written as
+// bytes to every stream); its wire format is the proto's, as for every other method.
+class FrameTreeService final
+    : public v1::FrameTree::WithRawCallbackMethod_WatchTransform<v1::FrameTree::CallbackService> {
  public:
   // Loads the store's last committed revision into a new tree. Fails if the store cannot be
   // read or its contents do not form a valid tree.
@@ -113,8 +116,9 @@ class FrameTreeService final : public v1::FrameTree::CallbackService {
                                   v1::ApplyResponse* response) override;
   grpc::ServerWriteReactor<v1::WatchTreeEvent>* WatchTree(
       grpc::CallbackServerContext* context, const v1::WatchTreeRequest* request) override;
-  grpc::ServerWriteReactor<v1::WatchTransformEvent>* WatchTransform(
-      grpc::CallbackServerContext* context, const v1::WatchTransformRequest* request) override;
+  // Streams frametree.v1.WatchTransformEvent messages for a frametree.v1.WatchTransformRequest.
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* WatchTransform(
+      grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) override;
   grpc::ServerUnaryReactor* GetStats(grpc::CallbackServerContext* context,
                                      const v1::GetStatsRequest* request,
                                      v1::GetStatsResponse* response) override;

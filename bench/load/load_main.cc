@@ -38,6 +38,7 @@
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "bench/load/echo.grpc.pb.h"
 #include "frametree/v1/frametree.grpc.pb.h"
@@ -1125,6 +1126,9 @@ int RunClient() {
 
 int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
+  // As in frametree-server (server_main.cc): gRPC's own absl::Mutex locks skip Debian's
+  // deadlock detector, in the client and in the echo server alike.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   const std::string role = absl::GetFlag(FLAGS_role);
   if (role == "echo_server") return RunEchoServer();
   if (role == "mixed_child") return RunMixedChild();

@@ -1618,20 +1618,25 @@ absl::Status FrameTree::Reset(int64_t revision, TimeNs commit_time_ns,
 
 // ---------------------------------------------------------------------------------------------
 
-bool PairWatch::Changed(const Snapshot& snapshot) {
-  absl::StatusOr<std::vector<FrameId>> edges = snapshot.PathEdges(target_, source_);
-  std::vector<std::pair<FrameId, int64_t>> signature;
+PairSignature PairSignature::At(const Snapshot& snapshot, absl::string_view target,
+                                absl::string_view source) {
+  PairSignature signature;
+  absl::StatusOr<std::vector<FrameId>> edges = snapshot.PathEdges(target, source);
+  signature.code_ = edges.status().code();
   if (edges.ok()) {
-    for (FrameId e : *edges) signature.emplace_back(e, snapshot.ModifiedRevision(e));
+    signature.edges_.reserve(edges->size() + 2);
+    for (FrameId e : *edges) signature.edges_.emplace_back(e, snapshot.ModifiedRevision(e));
     // The endpoints themselves (an empty path still depends on them existing).
-    signature.emplace_back(snapshot.Find(target_), -1);
-    signature.emplace_back(snapshot.Find(source_), -2);
+    signature.edges_.emplace_back(snapshot.Find(target), -1);
+    signature.edges_.emplace_back(snapshot.Find(source), -2);
   }
-  const absl::StatusCode code = edges.status().code();
-  const bool changed = !seen_ || code != last_code_ || signature != signature_;
-  seen_ = true;
-  last_code_ = code;
-  signature_ = std::move(signature);
+  return signature;
+}
+
+bool PairWatch::Changed(const Snapshot& snapshot) {
+  PairSignature signature = PairSignature::At(snapshot, target_, source_);
+  const bool changed = !last_.has_value() || signature != *last_;
+  last_ = std::move(signature);
   return changed;
 }
 

@@ -251,6 +251,22 @@ class SnapshotReader {
   std::shared_ptr<const Snapshot> cached_;
 };
 
+// What the transform between a target and a source depends on at one snapshot: the edges on
+// the path with the revisions that last modified them, the endpoints, and whether the path
+// exists. Two equal signatures mean the same transform; computed once, it can be shared by
+// every watcher of the pair at that revision.
+class PairSignature {
+ public:
+  static PairSignature At(const Snapshot& snapshot, absl::string_view target,
+                          absl::string_view source);
+  bool operator==(const PairSignature& other) const = default;
+
+ private:
+  absl::StatusCode code_ = absl::StatusCode::kOk;
+  // (edge id, modified revision) along the path, in walk order, then the endpoints.
+  std::vector<std::pair<FrameId, int64_t>> edges_;
+};
+
 // Watches the path between a target and a source: Changed(snapshot) is true when any edge on
 // the path, or the path itself (re-parenting, frames appearing or disappearing), differs from
 // what the previous call saw. The first call is always true.
@@ -265,10 +281,7 @@ class PairWatch {
  private:
   std::string target_;
   std::string source_;
-  bool seen_ = false;
-  absl::StatusCode last_code_ = absl::StatusCode::kOk;
-  // (edge id, modified revision) along the path, in walk order.
-  std::vector<std::pair<FrameId, int64_t>> signature_;
+  std::optional<PairSignature> last_;
 };
 
 }  // namespace frametree
