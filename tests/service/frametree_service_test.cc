@@ -1,8 +1,11 @@
 // Service tests: every RPC and every error code of frametree.v1.FrameTree, through a real gRPC
 // channel to the real server assembly (in-process).
+#include <grpcpp/generic/generic_stub.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <future>
 #include <limits>
 #include <map>
 #include <string>
@@ -646,6 +649,98 @@ TEST_F(FrameTreeServiceTest, WatchTransformRejectsBadRequests) {
   v1::WatchTransformEvent event;
   EXPECT_FALSE(reader->Read(&event));
   EXPECT_GRPC_ERROR(reader->Finish(), StatusCode::INVALID_ARGUMENT, "lookup");
+}
+
+// Streams of one pair share each commit's lookup and serialized event on the server; each
+// stream still gets every path change, its own deadband, and a stream of another pair its own
+// value.
+TEST_F(FrameTreeServiceTest, WatchTransformStreamsOfOnePairEachGetEveryChange) {
+  PutSmallTree();
+  constexpr int kStreams = 8;
+  struct Stream {
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientReader<v1::WatchTransformEvent>> reader;
+  };
+  auto open = [this](Stream& s, const std::string& target, const std::string& source,
+                     double deadband_m) {
+    v1::WatchTransformRequest request;
+    request.mutable_lookup()->set_target_frame(target);
+    request.mutable_lookup()->set_source_frame(source);
+    request.set_deadband_distance_m(deadband_m);
+    if (deadband_m > 0) request.set_deadband_angle_rad(0.1);
+    s.reader = stub_->WatchTransform(&s.context, request);
+  };
+  std::vector<Stream> same(kStreams);
+  for (Stream& s : same) open(s, "world", "arm", 0);
+  Stream banded, other;
+  open(banded, "world", "arm", 5.0);  // the same pair, a 5 m (and 0.1 rad) deadband
+  open(other, "base", "arm", 0);      // another pair, below base: never changes here
+  v1::WatchTransformEvent event;
+  for (Stream* s : {&banded, &other}) {
+    ASSERT_TRUE(s->reader->Read(&event));
+    EXPECT_EQ(event.value().revision(), 1);
+  }
+  EXPECT_NEAR(event.value().transform().translation().x(), 1, kTol);  // base <- arm
+  for (Stream& s : same) {
+    ASSERT_TRUE(s.reader->Read(&event));
+    EXPECT_EQ(event.value().revision(), 1);
+    EXPECT_NEAR(event.value().transform().translation().x(), 2, kTol);
+  }
+  // One commit at a time (so that no stream coalesces): moves of base give world <- arm
+  // x = 11, 12, 20 (revisions 2..4), a change off the path (5), then x = 31 (6). Every stream of
+  // the pair reads each path change and nothing for revision 5; the deadband stream skips
+  // revision 3 (1 m from the 11 it was sent).
+  struct Step {
+    double base_x;  // base's new x (0: the commit off the path)
+    int64_t revision;
+    double arm_x;  // world <- arm then
+    bool banded;   // does the deadband stream get it
+  };
+  for (const Step& step : {Step{10, 2, 11, true}, Step{11, 3, 12, false}, Step{19, 4, 20, true},
+                           Step{0, 5, 0, false}, Step{30, 6, 31, true}}) {
+    if (step.base_x == 0) {
+      EXPECT_GRPC_OK(Put(Static("elsewhere", "moon", Translation(1, 1, 1))));
+      continue;
+    }
+    EXPECT_GRPC_OK(Put(Static("base", "world", Translation(step.base_x, 2, 3))));
+    for (Stream& s : same) {
+      ASSERT_TRUE(s.reader->Read(&event));
+      EXPECT_EQ(event.value().revision(), step.revision);
+      EXPECT_NEAR(event.value().transform().translation().x(), step.arm_x, kTol);
+    }
+    if (step.banded) {
+      ASSERT_TRUE(banded.reader->Read(&event));
+      EXPECT_EQ(event.value().revision(), step.revision);
+    }
+  }
+  for (Stream* s : {&banded, &other}) s->context.TryCancel();
+  for (Stream& s : same) s.context.TryCancel();
+  // The other pair's path (base <- arm) never changed: its stream got nothing more.
+  EXPECT_FALSE(other.reader->Read(&event));
+  for (Stream* s : {&banded, &other}) s->reader->Finish();
+  for (Stream& s : same) {
+    while (s.reader->Read(&event)) {
+    }
+    s.reader->Finish();
+  }
+}
+
+// The method is registered raw on the server: a request that is not a WatchTransformRequest
+// is refused with INVALID_ARGUMENT naming the request.
+TEST_F(FrameTreeServiceTest, WatchTransformRejectsUndecodableRequestBytes) {
+  grpc::GenericStub generic(server_->grpc_server().InProcessChannel({}));
+  const std::string garbage = "\x0a\x7f\x01";  // field 1, 127 bytes announced, 1 present
+  grpc::Slice slice(garbage);
+  grpc::ByteBuffer request(&slice, 1);
+  grpc::ByteBuffer response;
+  grpc::ClientContext context;
+  std::promise<grpc::Status> done;
+  generic.UnaryCall(&context, "/frametree.v1.FrameTree/WatchTransform", grpc::StubOptions(),
+                    &request, &response, [&done](grpc::Status s) { done.set_value(s); });
+  auto future = done.get_future();
+  ASSERT_EQ(future.wait_for(std::chrono::seconds(10)), std::future_status::ready);
+  EXPECT_GRPC_ERROR(future.get(), StatusCode::INVALID_ARGUMENT,
+                    "request: is not a valid frametree.v1.WatchTransformRequest");
 }
 
 TEST_F(FrameTreeServiceTest, TooManyWatchersIsResourceExhausted) {
