@@ -436,20 +436,22 @@ class Hub {
   std::set<Subscriber*> subscribers_;
 };
 
-class Subscriber final : public grpc::ServerWriteReactor<fb::Tick> {
+// Subscribe is registered raw, as frametree-server registers WatchTransform: a Publish
+// serializes its Tick once and every stream writes the same bytes.
+class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
   explicit Subscriber(Hub* hub) : hub_(hub) {
     hub_->Add(this);
     StartSendInitialMetadata();
   }
-  void Push(int64_t sequence) {
+  void Push(const grpc::ByteBuffer& tick) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       if (finished_) return;
-      queue_.push_back(sequence);
+      queue_.push_back(tick);
       if (writing_) return;
       writing_ = true;
-      current_.set_sequence(queue_.front());
+      current_ = std::move(queue_.front());
       queue_.pop_front();
     }
     StartWrite(&current_);
@@ -461,7 +463,7 @@ class Subscriber final : public grpc::ServerWriteReactor<fb::Tick> {
         writing_ = false;
         return;
       }
-      current_.set_sequence(queue_.front());
+      current_ = std::move(queue_.front());
       queue_.pop_front();
     }
     StartWrite(&current_);
@@ -480,18 +482,23 @@ class Subscriber final : public grpc::ServerWriteReactor<fb::Tick> {
  private:
   Hub* hub_;
   std::mutex mu_;
-  std::deque<int64_t> queue_;
+  std::deque<grpc::ByteBuffer> queue_;
   bool writing_ = false;
   bool finished_ = false;
-  fb::Tick current_;
+  grpc::ByteBuffer current_;
 };
 
 void Hub::Publish(int64_t sequence) {
+  fb::Tick tick;
+  tick.set_sequence(sequence);
+  grpc::Slice slice(tick.SerializeAsString());
+  const grpc::ByteBuffer bytes(&slice, 1);
   std::lock_guard<std::mutex> lock(mu_);
-  for (Subscriber* s : subscribers_) s->Push(sequence);
+  for (Subscriber* s : subscribers_) s->Push(bytes);
 }
 
-class EchoService final : public fb::Echo::CallbackService {
+class EchoService final
+    : public fb::Echo::WithRawCallbackMethod_Subscribe<fb::Echo::CallbackService> {
  public:
   grpc::ServerUnaryReactor* Empty(grpc::CallbackServerContext* context, const fb::Empty*,
                                   fb::Empty*) override {
@@ -507,8 +514,8 @@ class EchoService final : public fb::Echo::CallbackService {
     reactor->Finish(grpc::Status::OK);
     return reactor;
   }
-  grpc::ServerWriteReactor<fb::Tick>* Subscribe(grpc::CallbackServerContext*,
-                                                const fb::Empty*) override {
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* Subscribe(grpc::CallbackServerContext*,
+                                                        const grpc::ByteBuffer*) override {
     return new Subscriber(&hub_);
   }
   grpc::ServerUnaryReactor* Publish(grpc::CallbackServerContext* context, const fb::Tick* request,
