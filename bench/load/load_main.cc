@@ -59,6 +59,8 @@ ABSL_FLAG(double, put_rate, 2000, "PutFrames calls/s of the target-rate run.");
 ABSL_FLAG(int, put_batch, 10, "Frame updates per PutFrames call of the target-rate run.");
 ABSL_FLAG(int, watch_streams, 100, "WatchTransform streams of the fan-out run.");
 ABSL_FLAG(double, watch_rate, 200, "Commits/s on the watched path during the fan-out run.");
+ABSL_FLAG(int, watch_connections, 4,
+          "Connections the fan-out run's streams are spread over (round robin), on each side.");
 ABSL_FLAG(int, mixed_processes, 2, "Client processes of the mixed read/write run.");
 ABSL_FLAG(int, mixed_in_flight, 8, "Lookups in flight per mixed client process.");
 ABSL_FLAG(double, mixed_write_rate, 500, "PutFrames calls/s per mixed client process.");
@@ -599,8 +601,8 @@ class StreamReader final : public grpc::ClientReadReactor<Event> {
   grpc::Status status_;
 };
 
-// Fans `streams` readers over 4 connections, runs `publish(i)` (which returns the key of the
-// event it causes and records its send time) at `rate` for the window, then measures
+// Fans `streams` readers over the connections `open` picks, runs `publish(i)` (which returns the
+// key of the event it causes and records its send time) at `rate` for the window, then measures
 // publish-send → event-receive for every (stream, event).
 template <class Event>
 json RunFanOut(int streams, double rate, const std::function<void(StreamReader<Event>*, int)>& open,
@@ -638,7 +640,14 @@ json RunFanOut(int streams, double rate, const std::function<void(StreamReader<E
   for (auto& r : readers) r->context.TryCancel();
   for (auto& r : readers) r->Await();
   std::vector<int64_t> send_to_receive, commit_to_receive;
+  // A stream may coalesce (WatchTransform sends the newest revision when it falls behind):
+  // the streams that ended up with the last commit of the window are counted apart.
+  const int64_t last_key = sent.empty() ? 0 : sent.rbegin()->first;
+  int64_t streams_up_to_date = 0;
   for (auto& r : readers) {
+    int64_t newest = -1;
+    for (const auto& [k, received_ns] : r->received()) newest = std::max(newest, k);
+    if (!sent.empty() && newest >= last_key) ++streams_up_to_date;
     for (const auto& [k, received_ns] : r->received()) {
       auto it = sent.find(k);
       if (it == sent.end()) continue;
@@ -656,6 +665,7 @@ json RunFanOut(int streams, double rate, const std::function<void(StreamReader<E
   const double expected = static_cast<double>(sent.size()) * streams;
   j["delivered_fraction"] =
       expected > 0 ? static_cast<double>(send_to_receive.size()) / expected : 0.0;
+  j["streams_with_last_commit"] = streams_up_to_date;
   j["events_per_s"] =
       static_cast<double>(send_to_receive.size()) / (static_cast<double>(w.end - w.begin) * 1e-9);
   j["p50_us"] = Percentile(send_to_receive, 0.5) * 1e-3;
@@ -861,7 +871,8 @@ json WatchWorkload(Env& env) {
   std::vector<std::shared_ptr<grpc::Channel>> service_channels, echo_channels;
   std::vector<std::unique_ptr<ft::FrameTree::Stub>> service_stubs;
   std::vector<std::unique_ptr<fb::Echo::Stub>> echo_stubs;
-  for (int c = 0; c < 4; ++c) {
+  const int connections = std::max(1, absl::GetFlag(FLAGS_watch_connections));
+  for (int c = 0; c < connections; ++c) {
     service_channels.push_back(Connect(env.target, 100 + c));
     service_stubs.push_back(ft::FrameTree::NewStub(service_channels.back()));
     echo_channels.push_back(Connect(env.echo, 100 + c));
@@ -872,7 +883,7 @@ json WatchWorkload(Env& env) {
   json service = RunFanOut<ft::WatchTransformEvent>(
       streams, rate,
       [&](StreamReader<ft::WatchTransformEvent>* r, int i) {
-        service_stubs[i % 4]->async()->WatchTransform(&r->context, &watch, r);
+        service_stubs[i % connections]->async()->WatchTransform(&r->context, &watch, r);
         r->Begin();
       },
       &WatchKey,
@@ -892,7 +903,7 @@ json WatchWorkload(Env& env) {
   json echo = RunFanOut<fb::Tick>(
       streams, rate,
       [&](StreamReader<fb::Tick>* r, int i) {
-        echo_stubs[i % 4]->async()->Subscribe(&r->context, &empty, r);
+        echo_stubs[i % connections]->async()->Subscribe(&r->context, &empty, r);
         r->Begin();
       },
       &TickKey,
@@ -910,6 +921,7 @@ json WatchWorkload(Env& env) {
                service.value("commit_to_delivery_p99_us", 0.0), echo["p99_us"].get<double>());
   return {{"service", service},
           {"echo", echo},
+          {"connections", connections},
           {"baseline", "Echo.Publish fanned out to as many Echo.Subscribe streams"},
           {"ratio_field", "p99_us"},
           {"ratio", Ratio(service, echo, "p99_us")}};

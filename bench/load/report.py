@@ -212,8 +212,11 @@ def load_targets(t, load, durable_note):
         t.add(area, f"WatchTransform, {s['streams']} streams: p99 commit-to-delivery <= 2 ms",
               f"send-to-receive p99 {fmt(s['p99_us'])} us (p50 {fmt(s['p50_us'])}); "
               f"commit_time-to-receive p99 {fmt(s.get('commit_to_delivery_p99_us'))} us; "
-              f"delivered {s['delivered_fraction']:.3f} of {s['commits']} commits x {s['streams']}",
-              f"echo fan-out p99 {fmt(e['p99_us'])} us (p50 {fmt(e['p50_us'])})",
+              f"delivered {s['delivered_fraction']:.3f} of {s['commits']} commits x {s['streams']}"
+              + (f", last commit reached {s['streams_with_last_commit']}/{s['streams']} streams"
+                 if "streams_with_last_commit" in s else ""),
+              f"echo fan-out p99 {fmt(e['p99_us'])} us (p50 {fmt(e['p50_us'])}), delivered "
+              f"{e['delivered_fraction']:.3f}",
               judged / 1000.0, 2.0, "max",
               f"judged on {judged_on}, ms; {s['commits_per_s']:.0f} commits/s")
     p = load.get("put")
