@@ -26,11 +26,17 @@ namespace frametree::server {
 // A live watch stream, woken after every commit.
 class Watcher {
  public:
+  // `connection`: the client's address (ServerContext::peer()), one per HTTP/2 connection.
+  explicit Watcher(std::string connection) : connection_(std::move(connection)) {}
   virtual ~Watcher() = default;
+  const std::string& connection() const { return connection_; }
   // A new revision may be available (called with the hub's lock held: never blocks).
   virtual void Poke() = 0;
   // Ends the stream with `status` (server shutdown).
   virtual void Stop(const grpc::Status& status) = 0;
+
+ private:
+  const std::string connection_;
 };
 
 // The lookups of the WatchTransform streams at the newest revision, one per distinct request:
@@ -142,7 +148,16 @@ class WatchHub {
  private:
   SharedLookups lookups_;
   absl::Mutex mu_;
-  std::set<Watcher*> watchers_ ABSL_GUARDED_BY(mu_);
+  // Ordered by connection, so that a commit writes to the streams of one connection one after
+  // another: while gRPC is still busy with one connection's write, the next writes to it
+  // queue behind it and leave in the same flush.
+  struct ByConnection {
+    bool operator()(const Watcher* a, const Watcher* b) const {
+      if (a->connection() != b->connection()) return a->connection() < b->connection();
+      return a < b;
+    }
+  };
+  std::set<Watcher*, ByConnection> watchers_ ABSL_GUARDED_BY(mu_);
   bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
   const int max_watchers_;
 };
@@ -154,8 +169,9 @@ namespace {
 template <typename Event>
 class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher {
  public:
-  StreamingWatcher(FrameTreeService* service, WatchHub* hub, Method method)
-      : service_(service), hub_(hub), method_(method) {}
+  StreamingWatcher(FrameTreeService* service, WatchHub* hub, Method method,
+                   const grpc::CallbackServerContext& context)
+      : Watcher(context.peer()), service_(service), hub_(hub), method_(method) {}
 
   void Poke() override {
     absl::MutexLock lock(&mu_);
@@ -329,8 +345,9 @@ absl::Status CheckTerm(const Caller& caller, const v1::ComposeTerm& term, absl::
 class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
  public:
   TreeWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
-              const v1::WatchTreeRequest& request, const absl::StatusOr<Caller>& caller)
-      : StreamingWatcher(service, hub, Method::kWatchTree),
+              const grpc::CallbackServerContext& context, const v1::WatchTreeRequest& request,
+              const absl::StatusOr<Caller>& caller)
+      : StreamingWatcher(service, hub, Method::kWatchTree, context),
         tree_(tree),
         root_(request.root()),
         caller_(caller.ok() ? *caller : Caller()) {
@@ -457,8 +474,9 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
 class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
  public:
   TransformWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
+                   const grpc::CallbackServerContext& context,
                    const v1::WatchTransformRequest& request, const absl::StatusOr<Caller>& caller)
-      : StreamingWatcher(service, hub, Method::kWatchTransform),
+      : StreamingWatcher(service, hub, Method::kWatchTransform, context),
         tree_(tree),
         lookups_(hub->lookups()),
         key_(request.lookup().SerializeAsString()),
@@ -968,7 +986,7 @@ grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* c
 
 grpc::ServerWriteReactor<v1::WatchTreeEvent>* FrameTreeService::WatchTree(
     grpc::CallbackServerContext* context, const v1::WatchTreeRequest* request) {
-  return new TreeWatcher(this, tree_.get(), hub_.get(), *request,
+  return new TreeWatcher(this, tree_.get(), hub_.get(), *context, *request,
                          Authorize(*context, Method::kWatchTree));
 }
 
@@ -989,7 +1007,7 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* FrameTreeService::WatchTransform(
       caller = InvalidField("request", "", "is not a valid frametree.v1.WatchTransformRequest");
     }
   }
-  return new TransformWatcher(this, tree_.get(), hub_.get(), request, caller);
+  return new TransformWatcher(this, tree_.get(), hub_.get(), *context, request, caller);
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext* context,
