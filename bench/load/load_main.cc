@@ -434,15 +434,19 @@ class Hub {
   void Publish(int64_t sequence);
 
  private:
+  // By connection, as frametree-server orders its watch streams (server/service.cc).
+  struct ByConnection {
+    bool operator()(const Subscriber* a, const Subscriber* b) const;
+  };
   std::mutex mu_;
-  std::set<Subscriber*> subscribers_;
+  std::set<Subscriber*, ByConnection> subscribers_;
 };
 
 // Subscribe is registered raw, as frametree-server registers WatchTransform: a Publish
 // serializes its Tick once and every stream writes the same bytes.
 class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
-  explicit Subscriber(Hub* hub) : hub_(hub) {
+  Subscriber(Hub* hub, std::string connection) : connection(std::move(connection)), hub_(hub) {
     hub_->Add(this);
     StartSendInitialMetadata();
   }
@@ -480,6 +484,7 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     hub_->Remove(this);
     delete this;
   }
+  const std::string connection;  // the client's address (one per connection)
 
  private:
   Hub* hub_;
@@ -489,6 +494,11 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   bool finished_ = false;
   grpc::ByteBuffer current_;
 };
+
+bool Hub::ByConnection::operator()(const Subscriber* a, const Subscriber* b) const {
+  if (a->connection != b->connection) return a->connection < b->connection;
+  return a < b;
+}
 
 void Hub::Publish(int64_t sequence) {
   fb::Tick tick;
@@ -516,9 +526,9 @@ class EchoService final
     reactor->Finish(grpc::Status::OK);
     return reactor;
   }
-  grpc::ServerWriteReactor<grpc::ByteBuffer>* Subscribe(grpc::CallbackServerContext*,
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* Subscribe(grpc::CallbackServerContext* context,
                                                         const grpc::ByteBuffer*) override {
-    return new Subscriber(&hub_);
+    return new Subscriber(&hub_, context->peer());
   }
   grpc::ServerUnaryReactor* Publish(grpc::CallbackServerContext* context, const fb::Tick* request,
                                     fb::Empty*) override {
