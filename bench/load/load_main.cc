@@ -38,6 +38,7 @@
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "bench/load/echo.grpc.pb.h"
 #include "frametree/v1/frametree.grpc.pb.h"
@@ -58,6 +59,8 @@ ABSL_FLAG(double, put_rate, 2000, "PutFrames calls/s of the target-rate run.");
 ABSL_FLAG(int, put_batch, 10, "Frame updates per PutFrames call of the target-rate run.");
 ABSL_FLAG(int, watch_streams, 100, "WatchTransform streams of the fan-out run.");
 ABSL_FLAG(double, watch_rate, 200, "Commits/s on the watched path during the fan-out run.");
+ABSL_FLAG(int, watch_connections, 4,
+          "Connections the fan-out run's streams are spread over (round robin), on each side.");
 ABSL_FLAG(int, mixed_processes, 2, "Client processes of the mixed read/write run.");
 ABSL_FLAG(int, mixed_in_flight, 8, "Lookups in flight per mixed client process.");
 ABSL_FLAG(double, mixed_write_rate, 500, "PutFrames calls/s per mixed client process.");
@@ -434,24 +437,30 @@ class Hub {
   void Publish(int64_t sequence);
 
  private:
+  // By connection, as frametree-server orders its watch streams (server/service.cc).
+  struct ByConnection {
+    bool operator()(const Subscriber* a, const Subscriber* b) const;
+  };
   std::mutex mu_;
-  std::set<Subscriber*> subscribers_;
+  std::set<Subscriber*, ByConnection> subscribers_;
 };
 
-class Subscriber final : public grpc::ServerWriteReactor<fb::Tick> {
+// Subscribe is registered raw, as frametree-server registers WatchTransform: a Publish
+// serializes its Tick once and every stream writes the same bytes.
+class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
-  explicit Subscriber(Hub* hub) : hub_(hub) {
+  Subscriber(Hub* hub, std::string connection) : connection(std::move(connection)), hub_(hub) {
     hub_->Add(this);
     StartSendInitialMetadata();
   }
-  void Push(int64_t sequence) {
+  void Push(const grpc::ByteBuffer& tick) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       if (finished_) return;
-      queue_.push_back(sequence);
+      queue_.push_back(tick);
       if (writing_) return;
       writing_ = true;
-      current_.set_sequence(queue_.front());
+      current_ = std::move(queue_.front());
       queue_.pop_front();
     }
     StartWrite(&current_);
@@ -463,7 +472,7 @@ class Subscriber final : public grpc::ServerWriteReactor<fb::Tick> {
         writing_ = false;
         return;
       }
-      current_.set_sequence(queue_.front());
+      current_ = std::move(queue_.front());
       queue_.pop_front();
     }
     StartWrite(&current_);
@@ -478,22 +487,33 @@ class Subscriber final : public grpc::ServerWriteReactor<fb::Tick> {
     hub_->Remove(this);
     delete this;
   }
+  const std::string connection;  // the client's address (one per connection)
 
  private:
   Hub* hub_;
   std::mutex mu_;
-  std::deque<int64_t> queue_;
+  std::deque<grpc::ByteBuffer> queue_;
   bool writing_ = false;
   bool finished_ = false;
-  fb::Tick current_;
+  grpc::ByteBuffer current_;
 };
 
-void Hub::Publish(int64_t sequence) {
-  std::lock_guard<std::mutex> lock(mu_);
-  for (Subscriber* s : subscribers_) s->Push(sequence);
+bool Hub::ByConnection::operator()(const Subscriber* a, const Subscriber* b) const {
+  if (a->connection != b->connection) return a->connection < b->connection;
+  return a < b;
 }
 
-class EchoService final : public fb::Echo::CallbackService {
+void Hub::Publish(int64_t sequence) {
+  fb::Tick tick;
+  tick.set_sequence(sequence);
+  grpc::Slice slice(tick.SerializeAsString());
+  const grpc::ByteBuffer bytes(&slice, 1);
+  std::lock_guard<std::mutex> lock(mu_);
+  for (Subscriber* s : subscribers_) s->Push(bytes);
+}
+
+class EchoService final
+    : public fb::Echo::WithRawCallbackMethod_Subscribe<fb::Echo::CallbackService> {
  public:
   grpc::ServerUnaryReactor* Empty(grpc::CallbackServerContext* context, const fb::Empty*,
                                   fb::Empty*) override {
@@ -509,9 +529,9 @@ class EchoService final : public fb::Echo::CallbackService {
     reactor->Finish(grpc::Status::OK);
     return reactor;
   }
-  grpc::ServerWriteReactor<fb::Tick>* Subscribe(grpc::CallbackServerContext*,
-                                                const fb::Empty*) override {
-    return new Subscriber(&hub_);
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* Subscribe(grpc::CallbackServerContext* context,
+                                                        const grpc::ByteBuffer*) override {
+    return new Subscriber(&hub_, context->peer());
   }
   grpc::ServerUnaryReactor* Publish(grpc::CallbackServerContext* context, const fb::Tick* request,
                                     fb::Empty*) override {
@@ -594,8 +614,8 @@ class StreamReader final : public grpc::ClientReadReactor<Event> {
   grpc::Status status_;
 };
 
-// Fans `streams` readers over 4 connections, runs `publish(i)` (which returns the key of the
-// event it causes and records its send time) at `rate` for the window, then measures
+// Fans `streams` readers over the connections `open` picks, runs `publish(i)` (which returns the
+// key of the event it causes and records its send time) at `rate` for the window, then measures
 // publish-send → event-receive for every (stream, event).
 template <class Event>
 json RunFanOut(int streams, double rate, const std::function<void(StreamReader<Event>*, int)>& open,
@@ -633,7 +653,14 @@ json RunFanOut(int streams, double rate, const std::function<void(StreamReader<E
   for (auto& r : readers) r->context.TryCancel();
   for (auto& r : readers) r->Await();
   std::vector<int64_t> send_to_receive, commit_to_receive;
+  // A stream may coalesce (WatchTransform sends the newest revision when it falls behind):
+  // the streams that ended up with the last commit of the window are counted apart.
+  const int64_t last_key = sent.empty() ? 0 : sent.rbegin()->first;
+  int64_t streams_up_to_date = 0;
   for (auto& r : readers) {
+    int64_t newest = -1;
+    for (const auto& [k, received_ns] : r->received()) newest = std::max(newest, k);
+    if (!sent.empty() && newest >= last_key) ++streams_up_to_date;
     for (const auto& [k, received_ns] : r->received()) {
       auto it = sent.find(k);
       if (it == sent.end()) continue;
@@ -651,6 +678,7 @@ json RunFanOut(int streams, double rate, const std::function<void(StreamReader<E
   const double expected = static_cast<double>(sent.size()) * streams;
   j["delivered_fraction"] =
       expected > 0 ? static_cast<double>(send_to_receive.size()) / expected : 0.0;
+  j["streams_with_last_commit"] = streams_up_to_date;
   j["events_per_s"] =
       static_cast<double>(send_to_receive.size()) / (static_cast<double>(w.end - w.begin) * 1e-9);
   j["p50_us"] = Percentile(send_to_receive, 0.5) * 1e-3;
@@ -874,7 +902,8 @@ json WatchWorkload(Env& env) {
   std::vector<std::shared_ptr<grpc::Channel>> service_channels, echo_channels;
   std::vector<std::unique_ptr<ft::FrameTree::Stub>> service_stubs;
   std::vector<std::unique_ptr<fb::Echo::Stub>> echo_stubs;
-  for (int c = 0; c < 4; ++c) {
+  const int connections = std::max(1, absl::GetFlag(FLAGS_watch_connections));
+  for (int c = 0; c < connections; ++c) {
     service_channels.push_back(Connect(env.target, 100 + c));
     service_stubs.push_back(ft::FrameTree::NewStub(service_channels.back()));
     echo_channels.push_back(Connect(env.echo, 100 + c));
@@ -885,7 +914,7 @@ json WatchWorkload(Env& env) {
   json service = RunFanOut<ft::WatchTransformEvent>(
       streams, rate,
       [&](StreamReader<ft::WatchTransformEvent>* r, int i) {
-        service_stubs[i % 4]->async()->WatchTransform(&r->context, &watch, r);
+        service_stubs[i % connections]->async()->WatchTransform(&r->context, &watch, r);
         r->Begin();
       },
       &WatchKey,
@@ -905,7 +934,7 @@ json WatchWorkload(Env& env) {
   json echo = RunFanOut<fb::Tick>(
       streams, rate,
       [&](StreamReader<fb::Tick>* r, int i) {
-        echo_stubs[i % 4]->async()->Subscribe(&r->context, &empty, r);
+        echo_stubs[i % connections]->async()->Subscribe(&r->context, &empty, r);
         r->Begin();
       },
       &TickKey,
@@ -923,6 +952,7 @@ json WatchWorkload(Env& env) {
                service.value("commit_to_delivery_p99_us", 0.0), echo["p99_us"].get<double>());
   return {{"service", service},
           {"echo", echo},
+          {"connections", connections},
           {"baseline", "Echo.Publish fanned out to as many Echo.Subscribe streams"},
           {"ratio_field", "p99_us"},
           {"ratio", Ratio(service, echo, "p99_us")}};
@@ -1156,6 +1186,9 @@ int RunClient() {
 
 int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
+  // As in frametree-server (server_main.cc): gRPC's own absl::Mutex locks skip Debian's
+  // deadlock detector, in the client and in the echo server alike.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   const std::string role = absl::GetFlag(FLAGS_role);
   if (role == "echo_server") return RunEchoServer();
   if (role == "mixed_child") return RunMixedChild();
