@@ -194,8 +194,9 @@ int Run() {
 int main(int argc, char** argv) {
   // Debian builds Abseil without NDEBUG, which leaves absl::Mutex's deadlock detection on: every
   // lock in the process, gRPC's included, then takes one global spin lock and updates a graph
-  // of lock orders. It is a debugging aid (the tests that link the library keep it); the
-  // server turns it off before any thread starts.
+  // of lock orders (about 14% of the server's instructions in a WatchTransform fan-out, 17% of
+  // a unary Lookup's: callgrind). It is a debugging aid (the tests that link the library keep
+  // it); the server turns it off before any thread starts.
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
 
   // Block the stop signals before any gRPC thread exists, so every thread inherits the mask.
@@ -205,10 +206,6 @@ int main(int argc, char** argv) {
   sigaddset(&set, SIGINT);
   sigaddset(&set, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
-  // Debian's Abseil is built without NDEBUG, so every absl::Mutex::Lock (ours and gRPC's own)
-  // would run the deadlock detector: a global graph updated under a global lock, about 14% of
-  // the server's instructions in a WatchTransform fan-out (callgrind). The tests keep it on.
-  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
 
   // --help lists this program's own flags (abseil's default filter matches on the binary name).
   absl::FlagsUsageConfig usage_config;
