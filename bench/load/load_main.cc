@@ -1103,6 +1103,29 @@ json TlsWorkload(Env& env) {
                       "plaintext Lookup on --target (same build, --store=memory), same in flight");
 }
 
+// gRPC 1.51 (without a background poller) runs callback-API completions on a process-wide
+// completion queue with its own "nexting" threads, created by the first channel that makes a
+// callback call and torn down when the last such channel is destroyed. A workload that destroys
+// all of its channels (Writers) and creates new ones then races that teardown: the process
+// crashed in grpc_completion_queue_next in about 1 run in 3 of `--workloads=durable` (a nexting
+// thread of the torn-down queue still running). One callback call on the channel that lives for
+// the whole run keeps the queue up until exit.
+void PinCallbackQueue(ft::FrameTree::Stub* stub) {
+  grpc::ClientContext context;
+  ft::GetStatsRequest request;
+  ft::GetStatsResponse response;
+  std::mutex mu;
+  std::condition_variable cv;
+  bool done = false;
+  stub->async()->GetStats(&context, &request, &response, [&](grpc::Status) {
+    std::lock_guard<std::mutex> lock(mu);
+    done = true;
+    cv.notify_all();
+  });
+  std::unique_lock<std::mutex> lock(mu);
+  cv.wait(lock, [&] { return done; });
+}
+
 int RunClient() {
   Env env;
   env.target = absl::GetFlag(FLAGS_target);
@@ -1128,6 +1151,7 @@ int RunClient() {
   env.service = ft::FrameTree::NewStub(env.service_channel);
   env.echo_stub = fb::Echo::NewStub(env.echo_channel);
   SetUpTree(env.service.get());
+  PinCallbackQueue(env.service.get());
   env.tls_target = absl::GetFlag(FLAGS_tls_target);
   if (!env.tls_target.empty()) {
     std::ifstream ca_file(absl::GetFlag(FLAGS_tls_ca));
