@@ -522,6 +522,16 @@ void Report(const char* what, size_t one, size_t full) {
               static_cast<double>(full) / 1e6, per_sample, per_frame);
 }
 
+// The same fleet measured only in steady state: per sample from the growth between 50 and 100
+// samples per frame, per frame from what 100 samples per frame leave beyond that.
+void ReportSteady(const char* what, size_t half, size_t full) {
+  const double per_sample =
+      static_cast<double>(full - half) / (static_cast<double>(kMemFrames) * (kMemSamples / 2));
+  const double per_frame = static_cast<double>(full) / kMemFrames - per_sample * kMemSamples;
+  std::printf("%-50s heap %8.1f MB: %6.1f B/sample, %7.1f B/frame beyond its samples\n", what,
+              static_cast<double>(full) / 1e6, per_sample, per_frame);
+}
+
 int RunMemory() {
   std::printf("memory at %d frames x %d samples (glibc mallinfo2 heap in use, deltas)\n",
               kMemFrames, kMemSamples);
@@ -534,6 +544,9 @@ int RunMemory() {
   Report("frametree, K=1, 10,000-frame batches, settled", FrameTreeHeap(1, 1, kMemFrames, true),
          FrameTreeHeap(kMemSamples, 1, kMemFrames, true));
   Report("tf2::BufferCore", Tf2Heap(1), Tf2Heap(kMemSamples));
+  ReportSteady("steady: frametree, K=64 (default), 100-frame batches",
+               FrameTreeHeap(kMemSamples / 2, 64, 100), FrameTreeHeap(kMemSamples, 64, 100));
+  ReportSteady("steady: tf2::BufferCore", Tf2Heap(kMemSamples / 2), Tf2Heap(kMemSamples));
   return 0;
 }
 

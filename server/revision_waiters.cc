@@ -30,13 +30,11 @@ void RevisionWaiters::RunAt(int64_t revision, absl::Time deadline, Run run) {
 }
 
 void RevisionWaiters::Notify() {
-  std::vector<Run> due;
-  {
-    absl::MutexLock lock(&mu_);
-    if (parked_.empty()) return;
-    TakeDueLocked(revision_(), absl::InfinitePast(), false, &due);
-  }
-  for (Run& r : due) std::move(r)();
+  // Only wakes the timer thread, which runs what is due: the caller is the thread that applies
+  // revisions (a replica's follower, sometimes under its store's locks), and a parked read may
+  // be a whole LookupBatch.
+  absl::MutexLock lock(&mu_);
+  if (!parked_.empty()) ++changes_;
 }
 
 void RevisionWaiters::Shutdown() {
@@ -69,18 +67,22 @@ void RevisionWaiters::TakeDueLocked(int64_t revision, absl::Time now, bool all,
 void RevisionWaiters::TimerLoop() {
   mu_.Lock();
   while (!stopping_) {
+    // What is due first (a Notify() or a deadline may have come while the last ones ran), then
+    // wait for the next deadline or a change, with mu_ held from the check to the wait.
+    std::vector<Run> due;
+    TakeDueLocked(revision_(), absl::Now(), false, &due);
+    if (!due.empty()) {
+      mu_.Unlock();
+      for (Run& r : due) std::move(r)();
+      mu_.Lock();
+      continue;
+    }
     absl::Time next = absl::InfiniteFuture();
     for (const auto& [revision, parked] : parked_) next = std::min(next, parked.deadline);
     const int64_t seen = changes_;
     auto changed = [this, seen]()
                        ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return stopping_ || changes_ != seen; };
     mu_.AwaitWithDeadline(absl::Condition(&changed), next);
-    std::vector<Run> due;
-    TakeDueLocked(revision_(), absl::Now(), false, &due);
-    if (due.empty()) continue;
-    mu_.Unlock();
-    for (Run& r : due) std::move(r)();
-    mu_.Lock();
   }
   mu_.Unlock();
 }

@@ -2,8 +2,8 @@
 // for a revision another replica committed that is still on its way here; the read then waits,
 // bounded, until this replica has applied it. Blocking a gRPC callback thread for that long
 // would stall every other call the server answers, so the read is parked here instead and run
-// when the revision arrives (from Notify(), on the thread that applied it) or when its deadline
-// passes (from this object's timer thread), whichever comes first, exactly once.
+// by this object's own thread when the revision arrives (Notify() wakes it) or when its deadline
+// passes, whichever comes first, exactly once.
 #ifndef FRAMETREE_SERVER_REVISION_WAITERS_H_
 #define FRAMETREE_SERVER_REVISION_WAITERS_H_
 
@@ -32,7 +32,8 @@ class RevisionWaiters {
   // Runs `run` once revision() >= `revision` or at `deadline`; at once (on the caller's thread)
   // if either holds already or after Shutdown().
   void RunAt(int64_t revision, absl::Time deadline, Run run);
-  // After each applied revision: runs every parked read that revision satisfies.
+  // After each applied revision: wakes the thread that runs the parked reads it satisfies
+  // (never runs them on the caller's thread).
   void Notify();
   // Runs every parked read now (a server going down answers them rather than wait), and runs
   // later ones at once.

@@ -643,6 +643,7 @@ FrameTreeService::~FrameTreeService() {
 
 void FrameTreeService::BeginShutdown(absl::Time deadline) {
   hub_->ShutdownAll();
+  shutting_down_ = true;
   if (waiters_) waiters_->Shutdown();  // parked reads answer now rather than hold the shutdown
   // Let the UNAVAILABLE statuses reach the clients before the transports close.
   while (hub_->count() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(2));
@@ -727,23 +728,35 @@ grpc::ServerUnaryReactor* FrameTreeService::ReadAt(grpc::CallbackServerContext* 
     return Finish(context, method, run());
   }
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  waiters_->RunAt(revision, absl::Now() + options_.replica_read_wait,
-                  [this, reactor, method, revision, run = std::move(run)]() mutable {
-                    absl::Status status = run();
-                    if (!status.ok() && revision > tree_->revision()) {
-                      absl::Status waited(
-                          status.code(),
-                          absl::StrCat(status.message(), "; this replica waited ",
-                                       absl::FormatDuration(options_.replica_read_wait),
-                                       " for it (--replica_read_wait)"));
-                      status.ForEachPayload([&](absl::string_view url, const absl::Cord& payload) {
-                        waited.SetPayload(url, payload);
-                      });
-                      status = std::move(waited);
-                    }
-                    Count(method, status.ok());
-                    reactor->Finish(ToGrpcStatus(status));
-                  });
+  const absl::Time deadline = absl::Now() + options_.replica_read_wait;
+  waiters_->RunAt(
+      revision, deadline,
+      [this, reactor, method, revision, deadline, run = std::move(run)]() mutable {
+        absl::Status status;
+        if (revision > tree_->revision() && shutting_down_.load()) {
+          // Parked reads are answered at once when the server goes down: say so, with a code that
+          // tells the client to try another replica.
+          status = absl::UnavailableError(
+              absl::StrCat("at_revision: revision ", revision,
+                           " is not applied on this replica yet and the server is shutting down; "
+                           "retry on another replica"));
+        } else {
+          status = run();
+          if (!status.ok() && revision > tree_->revision() && absl::Now() >= deadline &&
+              options_.replica_read_wait > absl::ZeroDuration()) {
+            absl::Status waited(status.code(),
+                                absl::StrCat(status.message(), "; this replica waited ",
+                                             absl::FormatDuration(options_.replica_read_wait),
+                                             " for it (--replica_read_wait)"));
+            status.ForEachPayload([&](absl::string_view url, const absl::Cord& payload) {
+              waited.SetPayload(url, payload);
+            });
+            status = std::move(waited);
+          }
+        }
+        Count(method, status.ok());
+        reactor->Finish(ToGrpcStatus(status));
+      });
   return reactor;
 }
 

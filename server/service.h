@@ -164,6 +164,7 @@ class FrameTreeService final
   std::unique_ptr<FrameTree> tree_;
   std::unique_ptr<WatchHub> hub_;
   std::unique_ptr<RevisionWaiters> waiters_;  // replicated stores only
+  std::atomic<bool> shutting_down_{false};    // BeginShutdown ran
   std::unique_ptr<WritePath> writes_;
   absl::Time start_time_;
   std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> calls_{};

@@ -15,5 +15,5 @@ add_library(frametree_store_etcd STATIC etcd_store.cc)
 add_library(frametree::store_etcd ALIAS frametree_store_etcd)
 target_include_directories(frametree_store_etcd PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_store_etcd PUBLIC frametree::store frametree::etcd_proto
-  absl::status absl::statusor absl::strings absl::synchronization absl::time)
+  absl::cleanup absl::status absl::statusor absl::strings absl::synchronization absl::time)
 frametree_target_options(frametree_store_etcd)

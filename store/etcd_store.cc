@@ -13,6 +13,7 @@
 #include <variant>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -734,8 +735,11 @@ class EtcdStore final : public ReplicatedStore {
     }
     if (!event.ok()) return event.status();
     if (*event == nullptr) return std::optional<etcdserverpb::TxnRequest>();
+    // The staged snapshot is read while the revision is still staged: discarding it undoes
+    // the in-place sample appends that snapshot shares with the tree (the fast path), after
+    // which it would show the frames' previous newest samples.
     std::shared_ptr<const Snapshot> after = tree_->staged_snapshot();
-    tree_->DiscardStaged();
+    absl::Cleanup discard = [this] { tree_->DiscardStaged(); };
     etcdserverpb::TxnRequest txn;
     etcdserverpb::Compare* cmp = txn.add_compare();
     cmp->set_result(etcdserverpb::Compare::EQUAL);

@@ -152,15 +152,24 @@ def tree_targets(t, rows, memory):
     t.add(area, "2 readers >= 1.7x one reader's lookups/s, writer at 1,000 batches/s",
           f"{fmt(rate(two))} lookups/s (2 readers)" if two else None,
           f"{fmt(rate(one))}/s (1 reader)" if one else None, v, 1.7, "min", note)
-    mem = None
-    for m in memory:
-        if m["what"].startswith("frametree") and "default" in m["what"]:
-            mem = m
-            break
-    if mem is None and memory:
-        mem = next((m for m in memory if m["what"].startswith("frametree")), None)
-    tf2m = next((m for m in memory if m["what"].startswith("tf2")), None)
+    # Judged on the steady-state split (growth from 50 to 100 samples per frame gives the cost
+    # of a sample; what 100 samples leave beyond that, the cost of a frame). The older split
+    # from 1 to 100 samples is shown beside it: its 1-sample point still holds the 64 retained
+    # events that created the frames, which later ones replace, so it moves ~200 B/frame of
+    # transient change records from the samples' slope into the frames' intercept.
+    def pick(prefix, *words):
+        return next((m for m in memory if m["what"].startswith(prefix)
+                     and all(w in m["what"] for w in words)), None)
+    mem = pick("steady: frametree") or pick("frametree", "default") or pick("frametree")
+    old = pick("frametree", "default", "100-frame")
+    tf2m = pick("steady: tf2") or pick("tf2")
     mnote = f"({mem['what']})" if mem else "tree_bench --memory did not run"
+    if mem and old and old is not mem:
+        mnote += (f"; split from 1 to 100 samples instead: {old['bytes_per_sample']:.1f} B/sample, "
+                  f"{old['bytes_per_frame']:.1f} B/frame")
+    if mem:
+        total = mem["heap_mb"] * 1e6 / 10000
+        mnote += f"; whole heap {total:.0f} B per frame with its 100 samples (budget 100 x 100 + 300 = 10300)"
     if tf2m:
         mnote += f"; tf2: {tf2m['bytes_per_sample']:.1f} B/sample, {tf2m['bytes_per_frame']:.1f} B/frame"
     t.add(area, "memory <= 100 B/sample at 10,000 frames x 100 samples",

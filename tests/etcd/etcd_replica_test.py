@@ -110,6 +110,17 @@ class ReplicaTest(unittest.TestCase):
                 got = a.stub.Lookup(pb.LookupRequest(target_frame="world", source_frame="arm",
                                                      at_revision=r3), timeout=10)
                 self.assertEqual(got.transform.translation.x, 4.0)
+                # A read parked when its replica shuts down is answered at once, UNAVAILABLE
+                # (try another replica), not OUT_OF_RANGE after the wait.
+                parked = a.stub.Lookup.future(pb.LookupRequest(
+                    target_frame="world", source_frame="arm", at_revision=r3 + 1000), timeout=10)
+                time.sleep(0.3)
+                self.assertFalse(parked.done())
+                self.assertEqual(a.proc.stop(), 0)
+                with self.assertRaises(grpc.RpcError) as e:
+                    parked.result(timeout=5)
+                self.assertEqual(e.exception.code(), grpc.StatusCode.UNAVAILABLE)
+                self.assertIn("shutting down", e.exception.details())
             finally:
                 a.close()
                 b.close()

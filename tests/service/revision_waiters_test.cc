@@ -1,5 +1,6 @@
 // RevisionWaiters: a parked read runs exactly once, when its revision arrives or its deadline
-// passes, whichever is first; at once when it is due already; and at Shutdown.
+// passes, whichever is first, on the waiters' own thread; at once when it is due already; and
+// at Shutdown.
 #include "server/revision_waiters.h"
 
 #include <atomic>
@@ -15,6 +16,16 @@ namespace {
 
 class RevisionWaitersTest : public ::testing::Test {
  protected:
+  // Parked reads run on the waiters' own thread: wait (bounded) until `done` holds.
+  template <typename Done>
+  static bool Eventually(Done done) {
+    for (const absl::Time end = absl::Now() + absl::Seconds(10); absl::Now() < end;) {
+      if (done()) return true;
+      absl::SleepFor(absl::Milliseconds(1));
+    }
+    return done();
+  }
+
   std::atomic<int64_t> revision_{5};
   RevisionWaiters waiters_{[this] { return revision_.load(); }};
 };
@@ -28,21 +39,40 @@ TEST_F(RevisionWaitersTest, RunsAtOnceWhenTheRevisionIsThere) {
 }
 
 TEST_F(RevisionWaitersTest, RunsWhenTheRevisionArrivesAndOnlyThen) {
+  absl::Mutex mu;
   std::vector<int> order;
-  waiters_.RunAt(7, absl::InfiniteFuture(), [&] { order.push_back(7); });
-  waiters_.RunAt(6, absl::InfiniteFuture(), [&] { order.push_back(6); });
-  waiters_.RunAt(9, absl::InfiniteFuture(), [&] { order.push_back(9); });
+  auto record = [&](int r) {
+    return [&, r] {
+      absl::MutexLock lock(&mu);
+      order.push_back(r);
+    };
+  };
+  auto seen = [&] {
+    absl::MutexLock lock(&mu);
+    return order;
+  };
+  const std::thread::id caller = std::this_thread::get_id();
+  std::atomic<bool> ran_on_caller{false};
+  waiters_.RunAt(7, absl::InfiniteFuture(), record(7));
+  waiters_.RunAt(6, absl::InfiniteFuture(), [&] {
+    if (std::this_thread::get_id() == caller) ran_on_caller = true;
+    record(6)();
+  });
+  waiters_.RunAt(9, absl::InfiniteFuture(), record(9));
   EXPECT_EQ(waiters_.parked(), 3);
   waiters_.Notify();  // nothing new applied
-  EXPECT_TRUE(order.empty());
+  absl::SleepFor(absl::Milliseconds(20));
+  EXPECT_TRUE(seen().empty());
   revision_ = 7;
   waiters_.Notify();
-  EXPECT_EQ(order, (std::vector<int>{6, 7}));
+  ASSERT_TRUE(Eventually([&] { return seen().size() == 2; }));
+  EXPECT_EQ(seen(), (std::vector<int>{6, 7}));
+  EXPECT_FALSE(ran_on_caller.load()) << "a parked read ran on the notifying thread";
   revision_ = 9;
   waiters_.Notify();
   waiters_.Notify();
-  EXPECT_EQ(order, (std::vector<int>{6, 7, 9}));
-  EXPECT_EQ(waiters_.parked(), 0);
+  ASSERT_TRUE(Eventually([&] { return waiters_.parked() == 0 && seen().size() == 3; }));
+  EXPECT_EQ(seen(), (std::vector<int>{6, 7, 9}));
 }
 
 TEST_F(RevisionWaitersTest, RunsAtTheDeadlineWhenTheRevisionNeverComes) {
@@ -62,7 +92,7 @@ TEST_F(RevisionWaitersTest, RunsAtTheDeadlineWhenTheRevisionNeverComes) {
   EXPECT_EQ(waiters_.parked(), 1);
   revision_ = 100;
   waiters_.Notify();
-  EXPECT_EQ(late.load(), 1);
+  EXPECT_TRUE(Eventually([&] { return late.load() == 1; }));
 }
 
 TEST_F(RevisionWaitersTest, ShutdownRunsWhatIsParkedAndLaterOnesAtOnce) {
@@ -106,6 +136,14 @@ TEST_F(RevisionWaitersTest, EveryReadRunsExactlyOnceUnderConcurrency) {
   writer.join();
   revision_ = 1 << 30;
   waiters_.Notify();
+  ASSERT_TRUE(Eventually([&] { return waiters_.parked() == 0; }));
+  // The last reads taken may still be running: wait for their counts too.
+  ASSERT_TRUE(Eventually([&] {
+    for (int i = 0; i < kReads; ++i) {
+      if (runs[i].load() == 0) return false;
+    }
+    return true;
+  }));
   for (int i = 0; i < kReads; ++i) ASSERT_EQ(runs[i].load(), 1) << "read " << i;
   EXPECT_EQ(early.load(), 0);
   EXPECT_EQ(waiters_.parked(), 0);

@@ -212,6 +212,41 @@ TEST_F(EtcdStoreTest, UnreachableEtcdIsUnavailable) {
   EXPECT_EQ(OpenEtcdStore(o).status().code(), absl::StatusCode::kUnavailable);
 }
 
+// Batches that only add samples take the frame tree's fast path (in-place appends); the frame
+// keys they write must still carry each frame's newest sample, or a replica that loads the
+// prefix later (a new one, or one reloading after compaction) starts from stale poses.
+TEST_F(EtcdStoreTest, AReplicaStartedAfterSampleOnlyWritesLoadsTheNewestSamples) {
+  auto a = Replica::Open(Options());
+  ASSERT_TRUE(a);
+  ASSERT_TRUE(a->Write(BatchOf({StaticAt("world", "", 0)})).ok());
+  auto sample = [](double x, TimeNs stamp) {
+    PutFrame f;
+    f.name = "arm";
+    f.parent = "world";
+    f.kind = FrameKind::kDynamic;
+    f.poses.push_back(PoseInput{stamp, RigidTransform::FromTranslation(Vector3(x, 0, 0))});
+    return f;
+  };
+  ASSERT_TRUE(a->Write(BatchOf({sample(1, 1'000)})).ok());
+  const int64_t fast_before = a->tree->fast_path_revisions();
+  int64_t last = 0;
+  for (int i = 2; i <= 5; ++i) {
+    auto e = a->Write(BatchOf({sample(i, i * 1'000)}));
+    ASSERT_TRUE(e.ok()) << e.status();
+    last = (*e)->revision;
+  }
+  // The test is about the fast path: make sure it was taken.
+  EXPECT_GT(a->tree->fast_path_revisions(), fast_before);
+  EXPECT_EQ(Contents(*a->tree).at("arm").second, 5);
+  auto b = Replica::Open(Options());
+  ASSERT_TRUE(b);
+  ASSERT_TRUE(b->AwaitRevision(last));
+  EXPECT_EQ(Contents(*b->tree), Contents(*a->tree));
+  auto record = b->tree->snapshot()->GetFrame("arm", /*with_samples=*/false);
+  ASSERT_TRUE(record.ok()) << record.status();
+  EXPECT_EQ(record->last_arrival_ns, a->tree->snapshot()->GetFrame("arm", false)->last_arrival_ns);
+}
+
 TEST_F(EtcdStoreTest, TwoReplicasWritingConcurrentlyConvergeWithoutInterleaving) {
   auto a = Replica::Open(Options());
   auto b = Replica::Open(Options());

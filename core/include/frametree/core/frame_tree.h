@@ -164,7 +164,9 @@ class FrameTree {
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(WriteBatch batch);
   // ExpireStale's staged form: nullptr (nothing staged) when nothing expired.
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiry(TimeNs now_ns);
-  // The snapshot after the newest staged revision, or the newest published one.
+  // The snapshot after the newest staged revision, or the newest published one. Read it before
+  // DiscardStaged(): a staged snapshot shares the samples its revision appended in place, which
+  // the discard forgets, so afterwards it no longer shows them.
   std::shared_ptr<const Snapshot> staged_snapshot() const;
   void PublishStaged();
   void DiscardStaged();
