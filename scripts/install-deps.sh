@@ -64,7 +64,11 @@ linter_ok() {
 
 # etcd's own .proto files, for the descriptor comparison test (etcd.protos): unpacked from
 # Debian's Go source packages, not installed (see scripts/fetch-etcd-protos).
-if [ $want_linter -eq 1 ]; then bash "$(dirname "$0")/fetch-etcd-protos"; fi
+# Not fatal: without them that one test is skipped, saying why.
+if [ $want_linter -eq 1 ]; then
+  bash "$(dirname "$0")/fetch-etcd-protos" ||
+    echo "install-deps.sh: could not fetch etcd's protos; ctest etcd.protos will be skipped" >&2
+fi
 
 missing=()
 for p in "${want[@]}"; do
