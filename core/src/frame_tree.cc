@@ -1,6 +1,7 @@
 #include "frametree/core/frame_tree.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -14,7 +15,6 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
-#include "absl/time/clock.h"
 #include "frametree/core/frame_name.h"
 #include "frametree/core/status_macros.h"
 
@@ -971,10 +971,13 @@ class TreeWriter {
   // `revision` (older snapshots do not see it). Returns nullptr, having changed nothing, when
   // the batch does not qualify (the general writer then applies it, with the same result).
   // `id_cache`: the frame ids the previous batches' ops had, by position (a hint, checked).
+  // `spares`: snapshots to reuse (one is taken when the batch qualifies). `changes` may hold
+  // a reused event's entries: they are overwritten in place (their strings keep capacity).
   static std::shared_ptr<Snapshot> FastAppend(const Snapshot& base, WriteBatch& batch,
                                               int64_t revision, TimeNs now, AppendLog* log,
                                               std::vector<FrameChange>* changes,
-                                              std::vector<FrameId>* id_cache) {
+                                              std::vector<FrameId>* id_cache,
+                                              std::vector<std::shared_ptr<Snapshot>>* spares) {
     absl::InlinedVector<SampleBuffer*, 16> buffers;
     absl::InlinedVector<FrameId, 16> ids;
     for (const FrameOp& op : batch.ops) {
@@ -1029,8 +1032,11 @@ class TreeWriter {
       if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end()) return nullptr;
     }
     // Nothing below can fail.
-    changes->reserve(batch.ops.size());
-    for (std::size_t i = 0; i < batch.ops.size(); ++i) {
+    const std::size_t n = batch.ops.size();
+    const std::size_t reused = std::min(changes->size(), n);
+    changes->resize(reused);
+    if (changes->capacity() < n) changes->reserve(n);
+    for (std::size_t i = 0; i < n; ++i) {
       PutFrame& put = std::get<PutFrame>(batch.ops[i]);
       SampleBuffer* b = buffers[i];
       if (log != nullptr) log->emplace_back(base.nodes_[ids[i]].history.buffer, b->size());
@@ -1038,9 +1044,22 @@ class TreeWriter {
         if (!p.stamp_ns.has_value()) p.stamp_ns = now;  // recorded in the event
         b->Append(*p.stamp_ns, p.X_PC, revision, now);
       }
-      changes->push_back(FrameChange{put.name, ChangeKind::kUpdated, put.parent});
+      if (i < reused) {
+        FrameChange& c = (*changes)[i];
+        c.frame.assign(put.name);
+        c.kind = ChangeKind::kUpdated;
+        c.parent.assign(put.parent);
+      } else {
+        changes->push_back(FrameChange{put.name, ChangeKind::kUpdated, put.parent});
+      }
     }
-    auto snap = std::make_shared<Snapshot>(Snapshot::Key());
+    std::shared_ptr<Snapshot> snap;
+    if (!spares->empty()) {
+      snap = std::move(spares->back());
+      spares->pop_back();
+    } else {
+      snap = std::make_shared<Snapshot>(Snapshot::Key());
+    }
     snap->revision_ = revision;
     snap->commit_time_ns_ = now;
     snap->frame_count_ = base.frame_count_;
@@ -1528,7 +1547,15 @@ class TreeWriter {
 // FrameTree: publication, retention, change feed.
 
 FrameTree::FrameTree(FrameTreeOptions options) : options_(std::move(options)) {
-  if (!options_.clock) options_.clock = [] { return absl::GetCurrentTimeNanos(); };
+  if (!options_.clock) {
+    // The system clock (CLOCK_REALTIME, a vDSO call): cheaper per commit than
+    // absl::GetCurrentTimeNanos, which interpolates a cycle counter.
+    options_.clock = [] {
+      return static_cast<TimeNs>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                     std::chrono::system_clock::now().time_since_epoch())
+                                     .count());
+    };
+  }
   if (options_.retained_revisions < 1) options_.retained_revisions = 1;
   auto empty = std::make_shared<Snapshot>(Snapshot::Key());
   empty->names_ = std::make_shared<const NameIndex>();
@@ -1635,9 +1662,51 @@ void FrameTree::Publish(std::shared_ptr<Snapshot> next) {
     published_revision_.store(current_->revision(), std::memory_order_release);
   }
   published_.notify_all();
+  for (std::shared_ptr<const Snapshot>& s : dropped) RecycleLocked(std::move(s));
 }
 
-absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteBatch batch,
+namespace {
+// At most this many evicted snapshots (and events) are kept: one commit publishes one
+// revision and evicts one, so a couple suffice; more would only hold memory.
+constexpr std::size_t kMaxSpares = 2;
+// A kept event's change list is kept (to be overwritten) only up to this many entries.
+constexpr std::size_t kMaxKeptChanges = 16;
+}  // namespace
+
+void FrameTree::RecycleLocked(std::shared_ptr<const Snapshot> evicted) {
+  // use_count() == 1: `evicted` is the only reference, and none can appear (the tree hands
+  // out no weak_ptr, and every holder's copy is gone). Its load is relaxed, so a reader's
+  // last accesses to the object are ordered before the reuse by copying the pointer once:
+  // libstdc++ counts with acq_rel read-modify-writes, which read from the readers' releases
+  // (ThreadSanitizer sees this edge; it would not see a fence).
+  if (evicted == nullptr || evicted.use_count() != 1 || spare_snapshots_.size() >= kMaxSpares) {
+    return;
+  }
+  { std::shared_ptr<const Snapshot> acquire = evicted; }
+  std::shared_ptr<Snapshot> snap = std::const_pointer_cast<Snapshot>(std::move(evicted));
+  std::shared_ptr<const ChangeEvent> event = std::move(snap->event_);
+  snap->event_ = nullptr;
+  snap->nodes_ = tree_internal::PersistentTable<tree_internal::FrameNode>();
+  snap->names_ = nullptr;
+  spare_snapshots_.push_back(std::move(snap));
+  ++recycled_snapshots_;
+  if (event == nullptr || event.use_count() != 1 || spare_events_.size() >= kMaxSpares) return;
+  { std::shared_ptr<const ChangeEvent> acquire = event; }
+  std::shared_ptr<ChangeEvent> e = std::const_pointer_cast<ChangeEvent>(std::move(event));
+  e->batch = WriteBatch();  // the caller's operations: freed now, not held by the spare
+  if (e->changes.size() > kMaxKeptChanges) std::vector<FrameChange>().swap(e->changes);
+  spare_events_.push_back(std::move(e));
+  ++recycled_events_;
+}
+
+std::shared_ptr<ChangeEvent> FrameTree::NewEventLocked() {
+  if (spare_events_.empty()) return std::make_shared<ChangeEvent>();
+  std::shared_ptr<ChangeEvent> e = std::move(spare_events_.back());
+  spare_events_.pop_back();
+  return e;
+}
+
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteBatch&& batch,
                                                                           bool undoable) {
   // Kept alive by current_ or staged_ (both change only under write_mu_).
   const Snapshot* base = staged_.empty() ? current_.get() : staged_.back().get();
@@ -1649,10 +1718,10 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
   }
   const TimeNs now = options_.clock();
   const int64_t revision = base->revision() + 1;
-  auto event = std::make_shared<ChangeEvent>();
+  std::shared_ptr<ChangeEvent> event = NewEventLocked();  // every field is set below
   AppendLog* log = undoable ? &staged_appends_ : nullptr;
-  if (std::shared_ptr<Snapshot> fast =
-          TreeWriter::FastAppend(*base, batch, revision, now, log, &event->changes, &id_cache_)) {
+  if (std::shared_ptr<Snapshot> fast = TreeWriter::FastAppend(
+          *base, batch, revision, now, log, &event->changes, &id_cache_, &spare_snapshots_)) {
     event->revision = revision;
     event->commit_time_ns = now;
     event->source = EventSource::kBatch;

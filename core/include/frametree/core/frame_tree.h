@@ -214,13 +214,27 @@ class FrameTree {
     std::lock_guard<std::mutex> write_lock(write_mu_);
     return fast_path_revisions_;
   }
+  // How many snapshots and change events that fell out of the retention window were reused
+  // for later revisions (kept only when nobody else held them), for tests and benchmarks.
+  int64_t recycled_snapshots() const {
+    std::lock_guard<std::mutex> write_lock(write_mu_);
+    return recycled_snapshots_;
+  }
+  int64_t recycled_events() const {
+    std::lock_guard<std::mutex> write_lock(write_mu_);
+    return recycled_events_;
+  }
 
  private:
   friend class SnapshotReader;
   // Require write_mu_.
   void Publish(std::shared_ptr<Snapshot> next);
+  // Keeps an evicted snapshot (and its event) for reuse when no one else holds it, else lets
+  // it go; NewEventLocked takes a kept event (its fields to be overwritten) or makes one.
+  void RecycleLocked(std::shared_ptr<const Snapshot> evicted);
+  std::shared_ptr<ChangeEvent> NewEventLocked();
   // `undoable`: log in-place appends so that DiscardStaged can undo them (Stage, not Commit).
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch batch, bool undoable);
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch&& batch, bool undoable);
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
   void PublishStagedLocked();
   std::shared_ptr<const Snapshot> StagedBaseLocked() const;
@@ -241,7 +255,13 @@ class FrameTree {
   std::vector<std::pair<tree_internal::SampleRef, uint32_t>> staged_appends_;  // write_mu_
   std::vector<FrameId> id_cache_;    // write_mu_: the fast path's ids of the last batch's ops
   int64_t fast_path_revisions_ = 0;  // write_mu_
-  mutable std::mutex mu_;            // guards the two below; held only to copy a pointer
+  // Evicted snapshots and events that nobody else held, kept for reuse (write_mu_); a
+  // snapshot here holds no nodes, names or event, an event no batch.
+  std::vector<std::shared_ptr<Snapshot>> spare_snapshots_;
+  std::vector<std::shared_ptr<ChangeEvent>> spare_events_;
+  int64_t recycled_snapshots_ = 0;  // write_mu_
+  int64_t recycled_events_ = 0;     // write_mu_
+  mutable std::mutex mu_;           // guards the two below; held only to copy a pointer
   // Written under both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
   std::shared_ptr<const Snapshot> current_;
   std::deque<std::shared_ptr<const Snapshot>> retained_;
