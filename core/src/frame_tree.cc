@@ -1045,10 +1045,12 @@ class TreeWriter {
         b->Append(*p.stamp_ns, p.X_PC, revision, now);
       }
       if (i < reused) {
+        // A publisher sends the same frames every tick, so a reused entry often names them
+        // already (comparing is cheaper than copying).
         FrameChange& c = (*changes)[i];
-        c.frame.assign(put.name);
+        if (c.frame != put.name) c.frame.assign(put.name);
         c.kind = ChangeKind::kUpdated;
-        c.parent.assign(put.parent);
+        if (c.parent != put.parent) c.parent.assign(put.parent);
       } else {
         changes->push_back(FrameChange{put.name, ChangeKind::kUpdated, put.parent});
       }
@@ -1725,7 +1727,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
     event->revision = revision;
     event->commit_time_ns = now;
     event->source = EventSource::kBatch;
-    event->authority = batch.authority;
+    if (event->authority != batch.authority) event->authority = batch.authority;  // (reused)
     event->batch = std::move(batch);
     fast->event_ = event;
     ++fast_path_revisions_;
