@@ -1672,7 +1672,7 @@ namespace {
 // revision and evicts one, so a couple suffice; more would only hold memory.
 constexpr std::size_t kMaxSpares = 2;
 // A kept event's change list is kept (to be overwritten) only up to this many entries.
-constexpr std::size_t kMaxKeptChanges = 16;
+constexpr std::size_t kMaxKeptChanges = 256;
 }  // namespace
 
 void FrameTree::RecycleLocked(std::shared_ptr<const Snapshot> evicted) {
