@@ -226,6 +226,34 @@ void BM_TimeTravel_Tf2(benchmark::State& state) {
 
 // ---- inserts ----
 
+// The batches the insert benchmarks and their --count loops commit, built afresh each call (as
+// the server builds one from each request).
+WriteBatch OneSampleBatch(const std::string& name, const std::string& parent, TimeNs t,
+                          const RigidTransform& X) {
+  WriteBatch b;
+  PutFrame f;
+  f.name = name;
+  f.parent = parent;
+  f.kind = FrameKind::kDynamic;
+  f.poses.push_back(PoseInput{t, X});
+  b.ops.push_back(std::move(f));
+  return b;
+}
+// A publisher's tick on the 64-edge chain: one sample for each of a1..a64.
+WriteBatch Tick64Batch(TimeNs t, const RigidTransform& X) {
+  WriteBatch b;
+  b.ops.reserve(64);
+  for (int i = 1; i <= 64; ++i) {
+    PutFrame f;
+    f.name = Name('a', i);
+    f.parent = Name('a', i - 1);
+    f.kind = FrameKind::kDynamic;
+    f.poses.push_back(PoseInput{t, X});
+    b.ops.push_back(std::move(f));
+  }
+  return b;
+}
+
 // One sample per iteration onto the leaf of a depth-16 chain, stamps 1 ms apart (after 10 s
 // of them both sides are trimming their 10 s window). The frametree side builds its WriteBatch
 // every iteration (as the server does from each request), copying the two frame names from
@@ -237,15 +265,8 @@ void BM_InsertOne_FrameTree(benchmark::State& state) {
   TimeNs t = kT0 + kStamps * kStep;
   const std::string parent = Name('a', 15);
   for (auto _ : state) {
-    WriteBatch b;
-    PutFrame f;
-    f.name = c.leaf_a;
-    f.parent = parent;
-    f.kind = FrameKind::kDynamic;
-    f.poses.push_back(PoseInput{t, X});
-    b.ops.push_back(std::move(f));
+    Check(c.tree.Commit(OneSampleBatch(c.leaf_a, parent, t, X)).ok());
     t += 1'000'000;
-    Check(c.tree.Commit(std::move(b)).ok());
   }
 }
 void BM_InsertOne_Tf2(benchmark::State& state) {
@@ -280,18 +301,8 @@ void BM_InsertTick64_FrameTree(benchmark::State& state) {
   const RigidTransform X = ToRigid(RandomPose(rng));
   TimeNs t = kT0 + kStamps * kStep;
   for (auto _ : state) {
-    WriteBatch b;
-    b.ops.reserve(64);
-    for (int i = 1; i <= 64; ++i) {
-      PutFrame f;
-      f.name = Name('a', i);
-      f.parent = Name('a', i - 1);
-      f.kind = FrameKind::kDynamic;
-      f.poses.push_back(PoseInput{t, X});
-      b.ops.push_back(std::move(f));
-    }
+    Check(c.tree.Commit(Tick64Batch(t, X)).ok());
     t += 1'000'000;
-    Check(c.tree.Commit(std::move(b)).ok());
   }
   state.SetItemsProcessed(state.iterations() * 64);
 }
@@ -611,15 +622,8 @@ int RunCount(const std::string& workload, long n) {
     Chains c(16);
     const std::string parent = Name('a', 15);
     return Count(n, [&] {
-      WriteBatch b;
-      PutFrame f;
-      f.name = c.leaf_a;
-      f.parent = parent;
-      f.kind = FrameKind::kDynamic;
-      f.poses.push_back(PoseInput{t, X});
-      b.ops.push_back(std::move(f));
+      Check(c.tree.Commit(OneSampleBatch(c.leaf_a, parent, t, X)).ok());
       t += 1'000'000;
-      Check(c.tree.Commit(std::move(b)).ok());
     });
   }
   if (workload == "insert_one_tf2") {  // BM_InsertOne_Tf2
@@ -641,18 +645,8 @@ int RunCount(const std::string& workload, long n) {
   if (workload == "insert_tick64_frametree") {  // BM_InsertTick64_FrameTree: one 64-op batch
     Chains c(64);
     return Count(n, [&] {
-      WriteBatch b;
-      b.ops.reserve(64);
-      for (int i = 1; i <= 64; ++i) {
-        PutFrame f;
-        f.name = Name('a', i);
-        f.parent = Name('a', i - 1);
-        f.kind = FrameKind::kDynamic;
-        f.poses.push_back(PoseInput{t, X});
-        b.ops.push_back(std::move(f));
-      }
+      Check(c.tree.Commit(Tick64Batch(t, X)).ok());
       t += 1'000'000;
-      Check(c.tree.Commit(std::move(b)).ok());
     });
   }
   if (workload == "insert_tick64_tf2") {  // BM_InsertTick64_Tf2: 64 setTransform calls
