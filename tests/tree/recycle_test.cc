@@ -7,6 +7,7 @@
 #include <thread>
 #include <vector>
 
+#include "absl/time/clock.h"
 #include "frametree/core/frame_tree.h"
 #include "gtest/gtest.h"
 #include "tree_test_util.h"
@@ -203,7 +204,14 @@ TEST(Recycle, ReadersDroppingRevisionsWhileTheWriterReusesThem) {
     }
   };
   std::thread a(reader), b(reader);
-  for (int i = 1; i <= 3000; ++i) MustCommit(tree, Tick(i));
+  // 3,000 commits take a few milliseconds, which a loaded machine may spend before the readers
+  // are scheduled at all: go on committing (bounded) until they have read something.
+  int i = 1;
+  for (; i <= 3000; ++i) MustCommit(tree, Tick(i));
+  for (const absl::Time end = absl::Now() + absl::Seconds(10);
+       reads.load() < 100 && absl::Now() < end; ++i) {
+    MustCommit(tree, Tick(i));
+  }
   stop = true;
   a.join();
   b.join();
