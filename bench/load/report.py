@@ -39,6 +39,20 @@ def bench_rows(doc):
     return rows
 
 
+def repetition_rates(doc, pattern):
+    """items/s of each repetition (iteration rows) of the benchmark whose name matches."""
+    rx = re.compile(pattern)
+    return [b["items_per_second"] for b in (doc or {}).get("benchmarks", [])
+            if b.get("run_type", "iteration") == "iteration" and rx.search(b["name"])
+            and b.get("items_per_second")]
+
+
+def median(xs):
+    xs = sorted(xs)
+    n = len(xs)
+    return None if n == 0 else (xs[n // 2] if n % 2 else (xs[n // 2 - 1] + xs[n // 2]) / 2)
+
+
 def find(rows, pattern):
     """The first benchmark whose name matches the regex `pattern`."""
     rx = re.compile(pattern)
@@ -122,7 +136,7 @@ def core_targets(t, rows):
           f"{fmt(rate(ours))} points/s", f"{fmt(rate(eig))}/s", v, 2.0, "max")
 
 
-def tree_targets(t, rows, memory):
+def tree_targets(t, rows, memory, readers=None):
     area = "tree (tree_bench)"
     why = "" if rows else "tree_bench not built/run (needs libtf2-dev)"
     for depth in (16, 64):
@@ -143,15 +157,29 @@ def tree_targets(t, rows, memory):
     t.add(area, "insert <= 0.5x tf2 time",
           f"{fmt(rate(ours))} inserts/s" if ours else None,
           f"{fmt(rate(tf2))}/s" if tf2 else None, v, 0.5, "max", why)
+    # Judged on the repeated run when there is one (scripts/bench: 5 repetitions of each
+    # thread count in random order, the median of each), else on the suite's single run.
     one = find(rows, r"^BM_ReadersWithWriter_FrameTree/.*threads:1")
     two = find(rows, r"^BM_ReadersWithWriter_FrameTree/.*threads:2")
-    v = rate(two) / rate(one) if one and two else None
+    r1 = repetition_rates(readers, r"^BM_ReadersWithWriter_FrameTree/.*threads:1$")
+    r2 = repetition_rates(readers, r"^BM_ReadersWithWriter_FrameTree/.*threads:2$")
+    rate1, rate2 = rate(one), rate(two)
     note = why
-    if two is not None and "writer_batches_per_s" in two:
+    if r1 and r2:
+        rate1, rate2 = median(r1), median(r2)
+        note = (f"medians of {len(r1)} and {len(r2)} repetitions in random order; 1 reader: "
+                + ", ".join(fmt(x) for x in r1) + "; 2 readers: " + ", ".join(fmt(x) for x in r2))
+        writer = [b["writer_batches_per_s"] for b in readers.get("benchmarks", [])
+                  if b.get("run_type", "iteration") == "iteration" and "writer_batches_per_s" in b
+                  and "ReadersWithWriter_FrameTree/" in b["name"]]
+        if writer:
+            note += f"; the writer committed {min(writer):.0f} to {max(writer):.0f} batches/s"
+    elif two is not None and "writer_batches_per_s" in two:
         note = f"writer committed {two['writer_batches_per_s']:.0f} batches/s during the 2-reader run"
+    v = rate2 / rate1 if rate1 and rate2 else None
     t.add(area, "2 readers >= 1.7x one reader's lookups/s, writer at 1,000 batches/s",
-          f"{fmt(rate(two))} lookups/s (2 readers)" if two else None,
-          f"{fmt(rate(one))}/s (1 reader)" if one else None, v, 1.7, "min", note)
+          f"{fmt(rate2)} lookups/s (2 readers)" if rate2 else None,
+          f"{fmt(rate1)}/s (1 reader)" if rate1 else None, v, 1.7, "min", note)
     # Judged on the steady-state split (growth from 50 to 100 samples per frame gives the cost
     # of a sample; what 100 samples leave beyond that, the cost of a frame). The older split
     # from 1 to 100 samples is shown beside it: its 1-sample point still holds the 64 retained
@@ -337,6 +365,7 @@ def main():
     ap.add_argument("--core")
     ap.add_argument("--tree")
     ap.add_argument("--tree-memory")
+    ap.add_argument("--tree-readers")
     ap.add_argument("--tf2-ros")
     ap.add_argument("--durable-note", default="")
     ap.add_argument("--machine", required=True)
@@ -363,7 +392,7 @@ def main():
     t = Targets()
     load_targets(t, load, a.durable_note)
     core_targets(t, core)
-    tree_targets(t, tree, memory)
+    tree_targets(t, tree, memory, load_json(a.tree_readers))
     tf2_ros = load_json(a.tf2_ros)
     tf2_ros_targets(t, tf2_ros, load)
     meta = {"machine": a.machine, "date": a.date, "commit": a.commit, "command": a.command,
