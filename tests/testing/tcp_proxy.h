@@ -96,12 +96,13 @@ class TcpProxy {
         close(client_fd);
         continue;
       }
-      auto conn = std::make_unique<Conn>();
+      // Listed before its first byte is forwarded: a DropAll() made once the client has been
+      // answered through this connection always finds it (it once ran between the two).
+      absl::MutexLock lock(&mu_);
+      auto& conn = conns_.emplace_back(std::make_unique<Conn>());
       conn->client_fd = client_fd;
       conn->server_fd = server_fd;
       conn->thread = std::thread([this, client_fd, server_fd] { Pump(client_fd, server_fd); });
-      absl::MutexLock lock(&mu_);
-      conns_.push_back(std::move(conn));
     }
   }
 
