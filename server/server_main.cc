@@ -42,6 +42,9 @@ ABSL_FLAG(int, max_batch, 10000,
           "in one LookupBatch and terms in one Compose.");
 ABSL_FLAG(int, max_watchers, 1000,
           "Most concurrent WatchTree + WatchTransform streams; more fail with RESOURCE_EXHAUSTED.");
+ABSL_FLAG(int, watch_fanout_threads, 1,
+          "Threads that write each commit's events to the watch streams, each taking the "
+          "streams of whole client connections (1: the committing thread alone).");
 ABSL_FLAG(std::string, store, "frametree.db",
           "Where committed revisions are kept: PATH of the embedded SQLite store (created if "
           "missing; every acknowledged write is on disk), 'memory' (lost on exit), or "
@@ -85,6 +88,7 @@ int Run() {
   options.tree.retained_revisions = absl::GetFlag(FLAGS_retained_revisions);
   options.service.max_frames = absl::GetFlag(FLAGS_max_frames);
   options.service.max_watchers = absl::GetFlag(FLAGS_max_watchers);
+  options.service.watch_fanout_threads = absl::GetFlag(FLAGS_watch_fanout_threads);
   options.service.replica_read_wait = absl::GetFlag(FLAGS_replica_read_wait);
   if (options.service.replica_read_wait < absl::ZeroDuration() ||
       options.service.replica_read_wait > absl::Minutes(1)) {
@@ -108,6 +112,7 @@ int Run() {
            IntRange{"--max_frames", absl::GetFlag(FLAGS_max_frames), 1, 1 << 30},
            IntRange{"--max_batch", max_batch, 1, 1 << 24},
            IntRange{"--max_watchers", absl::GetFlag(FLAGS_max_watchers), 0, 1 << 20},
+           IntRange{"--watch_fanout_threads", absl::GetFlag(FLAGS_watch_fanout_threads), 1, 16},
            IntRange{"--history_window (ns)", options.tree.default_history.window_ns, 1, INT64_MAX},
        }) {
     if (r.value < r.lo || r.value > r.hi) {

@@ -2,7 +2,9 @@
 
 #include <grpcpp/alarm.h>
 
+#include <algorithm>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -30,7 +32,8 @@ class Watcher {
   explicit Watcher(std::string connection) : connection_(std::move(connection)) {}
   virtual ~Watcher() = default;
   const std::string& connection() const { return connection_; }
-  // A new revision may be available (called with the hub's lock held: never blocks).
+  // A new revision may be available (called while the hub's lock is held, on the notifying
+  // thread or on one of the hub's fan-out threads: never blocks).
   virtual void Poke() = 0;
   // Ends the stream with `status` (server shutdown).
   virtual void Stop(const grpc::Status& status) = 0;
@@ -107,11 +110,75 @@ class SharedLookups {
   std::map<std::string, std::shared_ptr<const Entry>> entries_ ABSL_GUARDED_BY(mu_);
 };
 
+// Runs the parts of a fan-out on `threads` threads: the caller's and threads - 1 of its own.
+class FanOutPool {
+ public:
+  explicit FanOutPool(int threads) {
+    for (int i = 1; i < threads; ++i) workers_.push_back(std::make_unique<Worker>());
+  }
+  ~FanOutPool() {
+    for (auto& w : workers_) {
+      {
+        absl::MutexLock lock(&w->mu);
+        w->stopping = true;
+      }
+      w->thread.join();
+    }
+  }
+  int threads() const { return static_cast<int>(workers_.size()) + 1; }
+  // Calls run(i) for every i in [0, parts) (parts <= threads()), part 0 on the calling thread,
+  // and returns when all have returned.
+  void Run(int parts, const std::function<void(int)>& run) {
+    for (int i = 1; i < parts; ++i) {
+      Worker& w = *workers_[i - 1];
+      absl::MutexLock lock(&w.mu);
+      w.task = [&run, i] { run(i); };
+    }
+    run(0);
+    for (int i = 1; i < parts; ++i) {
+      Worker& w = *workers_[i - 1];
+      absl::MutexLock lock(&w.mu);
+      w.mu.Await(absl::Condition(
+          +[](Worker* w) ABSL_NO_THREAD_SAFETY_ANALYSIS { return w->task == nullptr; }, &w));
+    }
+  }
+
+ private:
+  struct Worker {
+    Worker() : thread([this] { Loop(); }) {}
+    void Loop() {
+      absl::MutexLock lock(&mu);
+      while (true) {
+        mu.Await(absl::Condition(
+            +[](Worker* w)
+                 ABSL_NO_THREAD_SAFETY_ANALYSIS { return w->task != nullptr || w->stopping; },
+            this));
+        if (task == nullptr) return;  // stopping, nothing left to run
+        {
+          // The caller waits for this part (and keeps what it refers to alive) until `task`
+          // is reset.
+          std::function<void()> run = task;
+          mu.Unlock();
+          run();
+          mu.Lock();
+        }
+        task = nullptr;
+      }
+    }
+    absl::Mutex mu;
+    std::function<void()> task ABSL_GUARDED_BY(mu);
+    bool stopping ABSL_GUARDED_BY(mu) = false;
+    std::thread thread;  // last: starts once the rest is initialized
+  };
+  std::vector<std::unique_ptr<Worker>> workers_;
+};
+
 // The registry of live watch streams. Lock order: hub, then a watcher's own lock; a watcher
 // never calls into the hub while holding its own lock.
 class WatchHub {
  public:
-  explicit WatchHub(int max_watchers) : max_watchers_(max_watchers) {}
+  WatchHub(int max_watchers, int fanout_threads)
+      : max_watchers_(max_watchers), pool_(std::max(1, fanout_threads)) {}
 
   absl::Status Add(Watcher* watcher) {
     absl::MutexLock lock(&mu_);
@@ -121,15 +188,24 @@ class WatchHub {
           "too many watch streams: the server's limit is ", max_watchers_, " (--max_watchers)"));
     }
     watchers_.insert(watcher);
+    parts_dirty_ = true;
     return absl::OkStatus();
   }
   void Remove(Watcher* watcher) {
     absl::MutexLock lock(&mu_);
     watchers_.erase(watcher);
+    parts_dirty_ = true;
   }
+  // Pokes every watcher. The streams of different connections are poked from up to
+  // fanout_threads threads at once (each connection's streams from one thread, one after
+  // another); the hub's lock is held meanwhile, so no watcher is removed.
   void NotifyAll() {
     absl::MutexLock lock(&mu_);
-    for (Watcher* w : watchers_) w->Poke();
+    if (parts_dirty_) Partition();
+    pool_.Run(static_cast<int>(parts_.size()), [this](int part) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+      const auto [begin, end] = parts_[part];
+      for (size_t i = begin; i < end; ++i) ordered_[i]->Poke();
+    });
   }
   void ShutdownAll() {
     absl::MutexLock lock(&mu_);
@@ -146,6 +222,32 @@ class WatchHub {
   SharedLookups* lookups() { return &lookups_; }
 
  private:
+  // Splits the watchers, in connection order, into at most pool_.threads() runs of whole
+  // connections of about equal size.
+  void Partition() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    ordered_.assign(watchers_.begin(), watchers_.end());
+    parts_.clear();
+    const size_t n = ordered_.size();
+    const size_t threads = static_cast<size_t>(pool_.threads());
+    size_t begin = 0;
+    for (size_t t = 1; t < threads && begin < n; ++t) {
+      // This part ends at the connection boundary nearest to its ideal end.
+      const size_t ideal = begin + (n - begin) / (threads - t + 1);
+      auto distance = [ideal](size_t i) { return i > ideal ? i - ideal : ideal - i; };
+      size_t end = n;  // none found yet
+      for (size_t i = begin + 1; i < n; ++i) {
+        if (ordered_[i - 1]->connection() == ordered_[i]->connection()) continue;
+        if (end == n || distance(i) < distance(end)) end = i;
+        if (i >= ideal) break;
+      }
+      if (end == n) break;  // one connection left: it stays on one thread
+      parts_.emplace_back(begin, end);
+      begin = end;
+    }
+    if (begin < n || parts_.empty()) parts_.emplace_back(begin, n);
+    parts_dirty_ = false;
+  }
+
   SharedLookups lookups_;
   absl::Mutex mu_;
   // Ordered by connection, so that a commit writes to the streams of one connection one after
@@ -158,8 +260,13 @@ class WatchHub {
     }
   };
   std::set<Watcher*, ByConnection> watchers_ ABSL_GUARDED_BY(mu_);
+  // watchers_ as a vector, cut into parts_ ([begin, end) of ordered_), one per thread.
+  std::vector<Watcher*> ordered_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::pair<size_t, size_t>> parts_ ABSL_GUARDED_BY(mu_);
+  bool parts_dirty_ ABSL_GUARDED_BY(mu_) = true;
   bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
   const int max_watchers_;
+  FanOutPool pool_;
 };
 
 namespace {
@@ -184,6 +291,7 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   void OnWriteDone(bool ok) override {
     absl::MutexLock lock(&mu_);
     writing_ = false;
+    event_owner_.reset();
     if (finish_wanted_) {
       FinishNow(*finish_wanted_);
     } else if (!ok) {
@@ -226,6 +334,15 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
     writing_ = true;
     this->StartWrite(&event_);
   }
+  // Writes `*event` without a copy: `owner` keeps it alive and unchanged until the write is
+  // done. (A grpc::ByteBuffer has no move: every copy and destruction of one is a call into
+  // gRPC core, about 650 instructions a stream per commit for the two that Write makes.)
+  void WriteShared(const Event* event, std::shared_ptr<const void> owner)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    event_owner_ = std::move(owner);
+    writing_ = true;
+    this->StartWrite(event);
+  }
   void FinishLocked(const grpc::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (done_) return;
     done_ = true;
@@ -255,6 +372,7 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   std::optional<grpc::Status> finish_wanted_ ABSL_GUARDED_BY(mu_);
   bool final_ok_ = true;
   Event event_ ABSL_GUARDED_BY(mu_);
+  std::shared_ptr<const void> event_owner_ ABSL_GUARDED_BY(mu_);  // of a WriteShared event
 };
 
 // Is `name` in the subtree of `root` in `snapshot`?
@@ -525,9 +643,9 @@ class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
     if (!changed) return;
     const absl::StatusOr<LookupResult>& result = entry->result(*snapshot, spec_);
     if (result.ok() && last_sent_ && !last_error_ &&
+        (deadband_angle_ > 0 || deadband_distance_ > 0) &&
         last_sent_->RotationAngleTo(result->X_TS) <= deadband_angle_ &&
-        last_sent_->TranslationDistanceTo(result->X_TS) <= deadband_distance_ &&
-        (deadband_angle_ > 0 || deadband_distance_ > 0)) {
+        last_sent_->TranslationDistanceTo(result->X_TS) <= deadband_distance_) {
       return;  // inside the deadband: nothing to tell
     }
     const absl::Time now = absl::Now();
@@ -556,7 +674,8 @@ class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
     } else {
       last_error_ = true;
     }
-    Write(entry->bytes());
+    const grpc::ByteBuffer* bytes = &entry->bytes();
+    WriteShared(bytes, std::move(entry));
   }
 
   bool ReadyToDelete() override {
@@ -614,7 +733,7 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
     : options_(options),
       store_(std::move(store)),
       tree_(std::move(tree)),
-      hub_(std::make_unique<WatchHub>(options.max_watchers)),
+      hub_(std::make_unique<WatchHub>(options.max_watchers, options.watch_fanout_threads)),
       waiters_(dynamic_cast<const store::ReplicatedStore*>(store_.get()) == nullptr
                    ? nullptr
                    : std::make_unique<RevisionWaiters>([this] { return tree_->revision(); })),

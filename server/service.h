@@ -39,6 +39,9 @@ struct ServiceOptions {
   int max_frames = 1'000'000;
   // Most concurrent WatchTree + WatchTransform streams; more fail with RESOURCE_EXHAUSTED.
   int max_watchers = 1'000;
+  // Threads that write a commit's events to the watch streams, each taking the streams of
+  // whole connections (1: the committing thread alone).
+  int watch_fanout_threads = 1;
   // How often frames whose time-to-live ran out are deleted (0: never, for tests).
   absl::Duration ttl_sweep_interval = absl::Milliseconds(100);
   // Who may call what (server/auth.h); nullptr: every caller may do everything.

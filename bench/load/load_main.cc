@@ -61,6 +61,9 @@ ABSL_FLAG(int, watch_streams, 100, "WatchTransform streams of the fan-out run.")
 ABSL_FLAG(double, watch_rate, 200, "Commits/s on the watched path during the fan-out run.");
 ABSL_FLAG(int, watch_connections, 4,
           "Connections the fan-out run's streams are spread over (round robin), on each side.");
+ABSL_FLAG(int, watch_fanout_threads, 1,
+          "The echo server's fan-out threads for Echo.Publish (whole connections per thread), as "
+          "frametree-server's --watch_fanout_threads: give both the same value.");
 ABSL_FLAG(int, mixed_processes, 2, "Client processes of the mixed read/write run.");
 ABSL_FLAG(int, mixed_in_flight, 8, "Lookups in flight per mixed client process.");
 ABSL_FLAG(double, mixed_write_rate, 500, "PutFrames calls/s per mixed client process.");
@@ -424,25 +427,95 @@ void Reap(Child& child) {
 
 class Subscriber;
 
+// Runs run(i) for i in [0, parts) on the calling thread (part 0) and threads - 1 workers of its
+// own, returning when all have returned: the echo server's copy of frametree-server's watch
+// fan-out pool (server/service.cc), so that the baseline fans out the same way.
+class FanOutPool {
+ public:
+  explicit FanOutPool(int threads) {
+    for (int i = 1; i < threads; ++i) workers_.push_back(std::make_unique<Worker>());
+  }
+  ~FanOutPool() {
+    for (auto& w : workers_) {
+      {
+        std::lock_guard<std::mutex> lock(w->mu);
+        w->stopping = true;
+      }
+      w->cv.notify_all();
+      w->thread.join();
+    }
+  }
+  int threads() const { return static_cast<int>(workers_.size()) + 1; }
+  void Run(int parts, const std::function<void(int)>& run) {
+    for (int i = 1; i < parts; ++i) {
+      Worker& w = *workers_[i - 1];
+      {
+        std::lock_guard<std::mutex> lock(w.mu);
+        w.task = [&run, i] { run(i); };
+      }
+      w.cv.notify_all();
+    }
+    run(0);
+    for (int i = 1; i < parts; ++i) {
+      Worker& w = *workers_[i - 1];
+      std::unique_lock<std::mutex> lock(w.mu);
+      w.cv.wait(lock, [&w] { return w.task == nullptr; });
+    }
+  }
+
+ private:
+  struct Worker {
+    Worker() : thread([this] { Loop(); }) {}
+    void Loop() {
+      std::unique_lock<std::mutex> lock(mu);
+      while (true) {
+        cv.wait(lock, [this] { return task != nullptr || stopping; });
+        if (task == nullptr) return;
+        std::function<void()> run = task;
+        lock.unlock();
+        run();
+        lock.lock();
+        task = nullptr;
+        cv.notify_all();
+      }
+    }
+    std::mutex mu;
+    std::condition_variable cv;
+    std::function<void()> task;
+    bool stopping = false;
+    std::thread thread;  // last: starts once the rest is initialized
+  };
+  std::vector<std::unique_ptr<Worker>> workers_;
+};
+
 class Hub {
  public:
+  explicit Hub(int fanout_threads) : pool_(std::max(1, fanout_threads)) {}
   void Add(Subscriber* s) {
     std::lock_guard<std::mutex> lock(mu_);
     subscribers_.insert(s);
+    parts_dirty_ = true;
   }
   void Remove(Subscriber* s) {
     std::lock_guard<std::mutex> lock(mu_);
     subscribers_.erase(s);
+    parts_dirty_ = true;
   }
   void Publish(int64_t sequence);
 
  private:
+  // As frametree-server's watch hub: whole connections per thread, about equal parts.
+  void Partition();
   // By connection, as frametree-server orders its watch streams (server/service.cc).
   struct ByConnection {
     bool operator()(const Subscriber* a, const Subscriber* b) const;
   };
   std::mutex mu_;
   std::set<Subscriber*, ByConnection> subscribers_;
+  std::vector<Subscriber*> ordered_;
+  std::vector<std::pair<size_t, size_t>> parts_;
+  bool parts_dirty_ = true;
+  FanOutPool pool_;
 };
 
 // Subscribe is registered raw, as frametree-server registers WatchTransform: a Publish
@@ -453,7 +526,10 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     hub_->Add(this);
     StartSendInitialMetadata();
   }
-  void Push(const grpc::ByteBuffer& tick) {
+  // `tick` is shared by every stream and written without a copy, as frametree-server writes
+  // its shared serialized events (a grpc::ByteBuffer copy is a call into gRPC core).
+  void Push(const std::shared_ptr<const grpc::ByteBuffer>& tick) {
+    const grpc::ByteBuffer* next = nullptr;
     {
       std::lock_guard<std::mutex> lock(mu_);
       if (finished_) return;
@@ -462,20 +538,24 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
       writing_ = true;
       current_ = std::move(queue_.front());
       queue_.pop_front();
+      next = current_.get();
     }
-    StartWrite(&current_);
+    StartWrite(next);
   }
   void OnWriteDone(bool ok) override {
+    const grpc::ByteBuffer* next = nullptr;
     {
       std::lock_guard<std::mutex> lock(mu_);
       if (!ok || queue_.empty()) {
         writing_ = false;
+        current_.reset();
         return;
       }
       current_ = std::move(queue_.front());
       queue_.pop_front();
+      next = current_.get();
     }
-    StartWrite(&current_);
+    StartWrite(next);
   }
   void OnCancel() override {
     std::lock_guard<std::mutex> lock(mu_);
@@ -492,10 +572,10 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  private:
   Hub* hub_;
   std::mutex mu_;
-  std::deque<grpc::ByteBuffer> queue_;
+  std::deque<std::shared_ptr<const grpc::ByteBuffer>> queue_;
   bool writing_ = false;
   bool finished_ = false;
-  grpc::ByteBuffer current_;
+  std::shared_ptr<const grpc::ByteBuffer> current_;  // being written
 };
 
 bool Hub::ByConnection::operator()(const Subscriber* a, const Subscriber* b) const {
@@ -503,18 +583,45 @@ bool Hub::ByConnection::operator()(const Subscriber* a, const Subscriber* b) con
   return a < b;
 }
 
+void Hub::Partition() {
+  ordered_.assign(subscribers_.begin(), subscribers_.end());
+  parts_.clear();
+  const size_t n = ordered_.size();
+  const size_t threads = static_cast<size_t>(pool_.threads());
+  size_t begin = 0;
+  for (size_t t = 1; t < threads && begin < n; ++t) {
+    const size_t ideal = begin + (n - begin) / (threads - t + 1);
+    auto distance = [ideal](size_t i) { return i > ideal ? i - ideal : ideal - i; };
+    size_t end = n;
+    for (size_t i = begin + 1; i < n; ++i) {
+      if (ordered_[i - 1]->connection == ordered_[i]->connection) continue;
+      if (end == n || distance(i) < distance(end)) end = i;
+      if (i >= ideal) break;
+    }
+    if (end == n) break;
+    parts_.emplace_back(begin, end);
+    begin = end;
+  }
+  if (begin < n || parts_.empty()) parts_.emplace_back(begin, n);
+  parts_dirty_ = false;
+}
+
 void Hub::Publish(int64_t sequence) {
   fb::Tick tick;
   tick.set_sequence(sequence);
   grpc::Slice slice(tick.SerializeAsString());
-  const grpc::ByteBuffer bytes(&slice, 1);
+  const auto bytes = std::make_shared<const grpc::ByteBuffer>(&slice, 1);
   std::lock_guard<std::mutex> lock(mu_);
-  for (Subscriber* s : subscribers_) s->Push(bytes);
+  if (parts_dirty_) Partition();
+  pool_.Run(static_cast<int>(parts_.size()), [this, &bytes](int part) {
+    for (size_t i = parts_[part].first; i < parts_[part].second; ++i) ordered_[i]->Push(bytes);
+  });
 }
 
 class EchoService final
     : public fb::Echo::WithRawCallbackMethod_Subscribe<fb::Echo::CallbackService> {
  public:
+  explicit EchoService(int fanout_threads) : hub_(fanout_threads) {}
   grpc::ServerUnaryReactor* Empty(grpc::CallbackServerContext* context, const fb::Empty*,
                                   fb::Empty*) override {
     grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
@@ -546,7 +653,7 @@ class EchoService final
 };
 
 int RunEchoServer() {
-  EchoService service;
+  EchoService service(absl::GetFlag(FLAGS_watch_fanout_threads));
   grpc::ServerBuilder builder;
   builder.RegisterService(&service);
   // The same settings as frametree-server (server/server.cc, defaults of server_main.cc).
@@ -1137,7 +1244,9 @@ int RunClient() {
   Child echo_child;
   env.echo = absl::GetFlag(FLAGS_echo);
   if (env.echo.empty()) {
-    echo_child = Spawn({"--role=echo_server"});
+    echo_child =
+        Spawn({"--role=echo_server",
+               absl::StrCat("--watch_fanout_threads=", absl::GetFlag(FLAGS_watch_fanout_threads))});
     const std::string line = ReadLine(echo_child.out);
     int port = 0;
     if (std::sscanf(line.c_str(), "PORT %d", &port) != 1 || port <= 0) {

@@ -12,6 +12,7 @@
 #include <thread>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "service_test_util.h"
 
 namespace frametree::testing {
@@ -722,6 +723,69 @@ TEST_F(FrameTreeServiceTest, WatchTransformStreamsOfOnePairEachGetEveryChange) {
     while (s.reader->Read(&event)) {
     }
     s.reader->Finish();
+  }
+}
+
+// Streams over several TCP connections, fanned out by 1, 2 and 3 threads (each thread takes the
+// streams of whole connections, --watch_fanout_threads): every stream reads every change, in
+// order, whichever thread writes to it, also after one of them has ended.
+TEST_F(FrameTreeServiceTest, WatchTransformFanOutOverConnectionsDeliversEveryChange) {
+  for (int threads : {1, 2, 3}) {
+    SCOPED_TRACE(absl::StrCat(threads, " fan-out thread(s)"));
+    server::ServerOptions options;
+    options.service.watch_fanout_threads = threads;
+    StartServer(options);
+    PutSmallTree();
+    constexpr int kConnections = 3;
+    constexpr int kStreams = 12;
+    std::vector<std::unique_ptr<v1::FrameTree::Stub>> stubs;
+    for (int c = 0; c < kConnections; ++c) {
+      grpc::ChannelArguments args;
+      args.SetInt("frametree.test.connection", c);  // a distinct argument: a connection of its own
+      stubs.push_back(v1::FrameTree::NewStub(grpc::CreateCustomChannel(
+          absl::StrCat("127.0.0.1:", server_->port()), grpc::InsecureChannelCredentials(), args)));
+    }
+    struct Stream {
+      grpc::ClientContext context;
+      std::unique_ptr<grpc::ClientReader<v1::WatchTransformEvent>> reader;
+      bool open = true;
+    };
+    std::vector<Stream> streams(kStreams);
+    v1::WatchTransformRequest request;
+    request.mutable_lookup()->set_target_frame("world");
+    request.mutable_lookup()->set_source_frame("arm");
+    for (int i = 0; i < kStreams; ++i) {
+      streams[i].reader = stubs[i % kConnections]->WatchTransform(&streams[i].context, request);
+    }
+    v1::WatchTransformEvent event;
+    for (Stream& s : streams) {
+      ASSERT_TRUE(s.reader->Read(&event));
+      EXPECT_EQ(event.value().revision(), 1);
+    }
+    for (int step = 1; step <= 6; ++step) {
+      if (step == 3) {
+        // One stream ends; the others go on.
+        streams[4].context.TryCancel();
+        while (streams[4].reader->Read(&event)) {
+        }
+        EXPECT_EQ(streams[4].reader->Finish().error_code(), StatusCode::CANCELLED);
+        streams[4].open = false;
+      }
+      EXPECT_GRPC_OK(Put(Static("base", "world", Translation(10.0 * step, 2, 3))));
+      for (Stream& s : streams) {
+        if (!s.open) continue;
+        ASSERT_TRUE(s.reader->Read(&event));
+        EXPECT_EQ(event.value().revision(), 1 + step);
+        EXPECT_NEAR(event.value().transform().translation().x(), 10.0 * step + 1, kTol);
+      }
+    }
+    for (Stream& s : streams) {
+      if (!s.open) continue;
+      s.context.TryCancel();
+      while (s.reader->Read(&event)) {
+      }
+      s.reader->Finish();
+    }
   }
 }
 
