@@ -336,7 +336,7 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   }
   // Writes `*event` without a copy: `owner` keeps it alive and unchanged until the write is
   // done. (A grpc::ByteBuffer has no move: every copy and destruction of one is a call into
-  // gRPC core, about 650 instructions a stream per commit for the two that Write makes.)
+  // gRPC core; the two copies Write makes cost about 1.3k instructions a stream per commit.)
   void WriteShared(const Event* event, std::shared_ptr<const void> owner)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     event_owner_ = std::move(owner);
