@@ -255,10 +255,29 @@ WriteBatch Tick64Batch(TimeNs t, const RigidTransform& X) {
 }
 
 // One sample per iteration onto the leaf of a depth-16 chain, stamps 1 ms apart (after 10 s
-// of them both sides are trimming their 10 s window). The frametree side builds its WriteBatch
-// every iteration (as the server does from each request), copying the two frame names from
-// strings made once before the loop, as BM_InsertOne_Tf2BuildMessage does with its parent.
+// of them both sides are trimming their 10 s window; the edge keeps its newest 1,000 samples).
+// BM_InsertOne_FrameTree and BM_InsertOne_Tf2 are the judged pair, both prepared: frametree's
+// side commits a PreparedSample (frame, parent and authority given once, before the loop) with
+// a new stamp each iteration, FrameTree::CommitSample; tf2's side re-sends one prepared
+// geometry_msgs::TransformStamped with a new stamp each iteration, BufferCore::setTransform.
+// Each CommitSample is a full commit: a new revision, readable as a snapshot (the last 64
+// retained), with its change event in ChangesSince.
 void BM_InsertOne_FrameTree(benchmark::State& state) {
+  Chains c(16);
+  std::mt19937_64 rng(7);
+  const RigidTransform X = ToRigid(RandomPose(rng));
+  TimeNs t = kT0 + kStamps * kStep;
+  PreparedSample prepared(c.leaf_a, Name('a', 15));
+  for (auto _ : state) {
+    Check(c.tree.CommitSample(prepared, PoseInput{t, X}).ok());
+    t += 1'000'000;
+  }
+}
+// Reported beside it, not judged: the same inserts, the caller building a one-op WriteBatch
+// (strings, vector of ops, PutFrame, vector of poses) every iteration and committing it with
+// FrameTree::Commit (as the server builds one from each request), copying the two frame names
+// from strings made once before the loop, as BM_InsertOne_Tf2BuildMessage does with its parent.
+void BM_InsertOne_FrameTreeBuildBatch(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);
   const RigidTransform X = ToRigid(RandomPose(rng));
@@ -280,8 +299,8 @@ void BM_InsertOne_Tf2(benchmark::State& state) {
     t += 1'000'000;
   }
 }
-// The same, building the message for every call (as a publisher does; the frametree side
-// builds its PutFrame every iteration too).
+// Reported, not judged: tf2 building the message for every call (as a publisher does), the
+// counterpart of BM_InsertOne_FrameTreeBuildBatch.
 void BM_InsertOne_Tf2BuildMessage(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);
@@ -440,6 +459,7 @@ BENCHMARK(BM_Interp_LeafToLeaf_Tf2)->DEPTHS;
 BENCHMARK(BM_TimeTravel_FrameTree)->DEPTHS;
 BENCHMARK(BM_TimeTravel_Tf2)->DEPTHS;
 BENCHMARK(BM_InsertOne_FrameTree);
+BENCHMARK(BM_InsertOne_FrameTreeBuildBatch);
 BENCHMARK(BM_InsertOne_Tf2);
 BENCHMARK(BM_InsertOne_Tf2BuildMessage);
 BENCHMARK(BM_InsertTick64_FrameTree);
@@ -620,6 +640,14 @@ int RunCount(const std::string& workload, long n) {
   TimeNs t = kT0 + kStamps * kStep;
   if (workload == "insert_one_frametree") {  // the loop of BM_InsertOne_FrameTree
     Chains c(16);
+    PreparedSample prepared(c.leaf_a, Name('a', 15));
+    return Count(n, [&] {
+      Check(c.tree.CommitSample(prepared, PoseInput{t, X}).ok());
+      t += 1'000'000;
+    });
+  }
+  if (workload == "insert_one_frametree_build") {  // BM_InsertOne_FrameTreeBuildBatch
+    Chains c(16);
     const std::string parent = Name('a', 15);
     return Count(n, [&] {
       Check(c.tree.Commit(OneSampleBatch(c.leaf_a, parent, t, X)).ok());
@@ -660,8 +688,8 @@ int RunCount(const std::string& workload, long n) {
   }
   std::fprintf(stderr,
                "workloads: latest16_frametree latest16_tf2 latest64_frametree latest64_tf2 "
-               "interp16_frametree interp16_tf2 insert_one_frametree insert_one_tf2 "
-               "insert_one_tf2_build insert_tick64_frametree insert_tick64_tf2\n");
+               "interp16_frametree interp16_tf2 insert_one_frametree insert_one_frametree_build "
+               "insert_one_tf2 insert_one_tf2_build insert_tick64_frametree insert_tick64_tf2\n");
   return workload == "list" ? 0 : 2;
 }
 

@@ -1695,7 +1695,13 @@ void FrameTree::RecycleLocked(std::shared_ptr<const Snapshot> evicted) {
   if (event == nullptr || event.use_count() != 1 || spare_events_.size() >= kMaxSpares) return;
   { std::shared_ptr<const ChangeEvent> acquire = event; }
   std::shared_ptr<ChangeEvent> e = std::const_pointer_cast<ChangeEvent>(std::move(event));
-  e->batch = WriteBatch();  // the caller's operations: freed now, not held by the spare
+  // The batch is kept when it is one operation with at most one pose (what CommitSample
+  // writes into, in place); a larger one is the caller's operations, freed now rather than
+  // held by the spare.
+  const bool small_batch =
+      e->batch.ops.size() == 1 && (!std::holds_alternative<PutFrame>(e->batch.ops[0]) ||
+                                   std::get<PutFrame>(e->batch.ops[0]).poses.size() <= 1);
+  if (!small_batch) e->batch = WriteBatch();
   if (e->changes.size() > kMaxKeptChanges) std::vector<FrameChange>().swap(e->changes);
   spare_events_.push_back(std::move(e));
   ++recycled_events_;
@@ -1782,6 +1788,116 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Commit(WriteBatch 
       StageLocked(std::move(batch), /*undoable=*/false);
   if (event.ok()) PublishStagedLocked();
   return event;
+}
+
+WriteBatch PreparedSample::ToBatch(const PoseInput& pose) const {
+  WriteBatch batch;
+  PutFrame put;
+  put.name = frame_;
+  put.parent = parent_;
+  put.kind = FrameKind::kDynamic;
+  put.poses.push_back(pose);
+  batch.ops.push_back(std::move(put));
+  batch.authority = authority_;
+  return batch;
+}
+
+namespace {
+// Assigns only when different: a reused string that already holds the value is left alone
+// (comparing is cheaper than copying, and keeps its capacity either way).
+inline void AssignIfDifferent(std::string& to, const std::string& from) {
+  if (to != from) to.assign(from);
+}
+}  // namespace
+
+absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const PoseInput& pose) {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  if (!staged_.empty()) {
+    return absl::FailedPreconditionError(
+        "CommitSample: revisions are staged; publish or discard them first");
+  }
+  const Snapshot& base = *current_;
+  const TimeNs now = options_.clock();
+  const int64_t revision = base.revision() + 1;
+  const TimeNs stamp = pose.stamp_ns.value_or(now);
+  // The conditions of TreeWriter::FastAppend for this one operation: an existing dynamic frame
+  // with the same parent and the frame's last authority, a stamp newer than its newest, room
+  // in its buffer. (No TTL or history change: the batch sets neither.)
+  SampleBuffer* buffer = nullptr;
+  {
+    FrameId id = prepared.tree_ == this ? prepared.id_ : kNoFrame;
+    if (id == kNoFrame || id >= base.nodes_.size() || !base.nodes_[id].alive ||
+        base.nodes_[id].info->name != prepared.frame_) {
+      id = base.names_->Find(prepared.frame_);
+      prepared.tree_ = this;
+      prepared.id_ = id;
+    }
+    if (id != kNoFrame) {
+      const FrameNode& n = base.nodes_[id];
+      SampleBuffer* b = n.history.buffer.get();
+      if (n.kind == FrameKind::kDynamic && b != nullptr &&
+          (n.parent == kNoFrame ? prepared.parent_.empty()
+                                : base.Name(n.parent) == prepared.parent_) &&
+          n.info->authority == prepared.authority_ && b->CanTag(revision)) {
+        const uint32_t size = b->size();  // the writer sees every slot
+        if (size > 0 && size < b->capacity() && stamp > b->stamps()[size - 1]) buffer = b;
+      }
+    }
+  }
+  if (buffer == nullptr) {
+    // Everything else, as the batch it stands for.
+    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
+        StageLocked(prepared.ToBatch(pose), /*undoable=*/false);
+    if (!event.ok()) return event.status();
+    PublishStagedLocked();
+    return revision;
+  }
+  // Nothing below can fail.
+  buffer->Append(stamp, pose.X_PC, revision, now);
+  std::shared_ptr<ChangeEvent> event = NewEventLocked();  // every field is set below
+  event->revision = revision;
+  event->commit_time_ns = now;
+  event->source = EventSource::kBatch;
+  AssignIfDifferent(event->authority, prepared.authority_);
+  // The batch as applied, in the reused event's storage when it has the same shape.
+  WriteBatch& batch = event->batch;
+  batch.expected_revision.reset();
+  AssignIfDifferent(batch.authority, prepared.authority_);
+  PutFrame* put = batch.ops.size() == 1 ? std::get_if<PutFrame>(&batch.ops[0]) : nullptr;
+  if (put == nullptr) {
+    batch.ops.clear();
+    put = &std::get<PutFrame>(batch.ops.emplace_back(std::in_place_type<PutFrame>));
+  }
+  AssignIfDifferent(put->name, prepared.frame_);
+  AssignIfDifferent(put->parent, prepared.parent_);
+  put->kind = FrameKind::kDynamic;
+  put->ttl_ns.reset();
+  put->history.reset();
+  if (put->poses.size() != 1) put->poses.resize(1);
+  put->poses[0].stamp_ns = stamp;
+  put->poses[0].X_PC = pose.X_PC;
+  if (event->changes.size() != 1) event->changes.resize(1);
+  FrameChange& change = event->changes[0];
+  AssignIfDifferent(change.frame, prepared.frame_);
+  change.kind = ChangeKind::kUpdated;
+  AssignIfDifferent(change.parent, prepared.parent_);
+  // A snapshot sharing every node and name with the base.
+  std::shared_ptr<Snapshot> snap;
+  if (!spare_snapshots_.empty()) {
+    snap = std::move(spare_snapshots_.back());
+    spare_snapshots_.pop_back();
+  } else {
+    snap = std::make_shared<Snapshot>(Snapshot::Key());
+  }
+  snap->revision_ = revision;
+  snap->commit_time_ns_ = now;
+  snap->frame_count_ = base.frame_count_;
+  snap->nodes_ = base.nodes_;
+  snap->names_ = base.names_;
+  snap->event_ = std::move(event);
+  ++fast_path_revisions_;
+  Publish(std::move(snap));
+  return revision;
 }
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::ExpireStale(TimeNs now_ns) {

@@ -136,6 +136,40 @@ struct FrameTreeOptions {
   std::string expiry_authority = "frametree/ttl";
 };
 
+class FrameTree;
+
+// A one-sample write prepared once and committed many times with a new pose: the hot path of a
+// publisher that sends one dynamic frame's pose at a time (tf2's setTransform with a prepared
+// message). FrameTree::CommitSample(prepared, pose) commits exactly the batch ToBatch(pose),
+//   {ops = {PutFrame{frame, parent, kDynamic, {pose}}}, authority = authority},
+// with everything Commit does for it (validation, errors, the new revision, its snapshot and
+// change event), but builds no WriteBatch: when the sample only extends an existing dynamic
+// frame with that parent and authority (stamp newer than its newest, room in its buffer) it is
+// appended in place and the event is written into reused storage; anything else (a new frame,
+// a late sample, a correction, another parent or authority, a full buffer) is committed as
+// ToBatch(pose) by the general writer. It caches the frame's id in the tree it was last
+// committed to (checked on every use, so frames deleted and re-created are found again).
+// Not thread-safe itself: one per writing thread, like a prepared message.
+class PreparedSample {
+ public:
+  PreparedSample(std::string frame, std::string parent, std::string authority = "")
+      : frame_(std::move(frame)), parent_(std::move(parent)), authority_(std::move(authority)) {}
+
+  const std::string& frame() const { return frame_; }
+  const std::string& parent() const { return parent_; }
+  const std::string& authority() const { return authority_; }
+  // The batch CommitSample(*this, pose) commits (and records in its change event).
+  WriteBatch ToBatch(const PoseInput& pose) const;
+
+ private:
+  friend class FrameTree;
+  std::string frame_;
+  std::string parent_;  // "" = a root
+  std::string authority_;
+  const FrameTree* tree_ = nullptr;  // the tree `id_` belongs to
+  FrameId id_ = kNoFrame;            // a hint, checked against the frame's name
+};
+
 // The mutable owner of the snapshots. Commit, ExpireStale and Replay are serialised among
 // themselves; reads (snapshot(), SnapshotAt, ChangesSince) only copy a pointer under a short
 // lock and never wait for a commit in progress.
@@ -152,6 +186,11 @@ class FrameTree {
   // move of a dynamic frame with no sample), OUT_OF_RANGE (sample older than the window),
   // ABORTED (expected_revision mismatch).
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(WriteBatch batch);
+  // Commits prepared.ToBatch(pose) as the next revision (see PreparedSample) and returns that
+  // revision; its event is SnapshotAt(revision)->event() and in ChangesSince. The errors are
+  // Commit's for that batch (e.g. NOT_FOUND for an unknown parent, OUT_OF_RANGE for a stamp
+  // older than the window, FAILED_PRECONDITION while revisions are staged).
+  absl::StatusOr<int64_t> CommitSample(PreparedSample& prepared, const PoseInput& pose);
   // Deletes every dynamic frame with a TTL whose last pose arrived at or before now - ttl,
   // with its subtree, as one revision (source kExpiry). Returns nullptr (and commits nothing)
   // when nothing expired.
