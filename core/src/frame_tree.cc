@@ -26,6 +26,18 @@
 #define FRAMETREE_TREE_AVX2 0
 #endif
 
+// Whether ThreadSanitizer instruments this build (GCC's macro, or Clang's feature test).
+#if defined(__SANITIZE_THREAD__)
+#define FRAMETREE_TREE_TSAN 1
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define FRAMETREE_TREE_TSAN 1
+#endif
+#endif
+#ifndef FRAMETREE_TREE_TSAN
+#define FRAMETREE_TREE_TSAN 0
+#endif
+
 // The vector helpers of the lookup (below) take and return vectors by value inside this file
 // only (they are inlined into one AVX2 function); GCC's warning that an AVX vector argument
 // changes the calling convention does not apply to them.
@@ -1562,13 +1574,12 @@ FrameTree::FrameTree(FrameTreeOptions options) : options_(std::move(options)) {
   auto empty = std::make_shared<Snapshot>(Snapshot::Key());
   empty->names_ = std::make_shared<const NameIndex>();
   std::lock_guard<std::mutex> lock(mu_);
-  current_ = empty;
   retained_.push_back(std::move(empty));
 }
 
 std::shared_ptr<const Snapshot> FrameTree::snapshot() const {
   std::lock_guard<std::mutex> lock(mu_);
-  return current_;
+  return retained_.back();
 }
 
 int64_t FrameTree::oldest_retained_revision() const {
@@ -1583,7 +1594,7 @@ int64_t FrameTree::retained_count() const {
 
 absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTree::SnapshotAt(int64_t revision) const {
   std::lock_guard<std::mutex> lock(mu_);
-  const int64_t current = current_->revision();
+  const int64_t current = retained_.back()->revision();
   const int64_t oldest = retained_.front()->revision();
   if (revision > current) {
     return absl::OutOfRangeError(absl::StrCat(
@@ -1617,7 +1628,7 @@ absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> FrameTree::Chang
         absl::StrCat("after_revision must be >= 0, got ", after_revision));
   }
   std::lock_guard<std::mutex> lock(mu_);
-  const int64_t current = current_->revision();
+  const int64_t current = retained_.back()->revision();
   const int64_t oldest = retained_.front()->revision();
   if (after_revision > current) {
     return absl::OutOfRangeError(absl::StrCat("revision ", after_revision,
@@ -1646,25 +1657,34 @@ absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> FrameTree::Chang
 int64_t FrameTree::AwaitRevisionAfter(int64_t after_revision, absl::Time deadline) const {
   std::unique_lock<std::mutex> lock(mu_);
   published_.wait_until(lock, absl::ToChronoTime(deadline),
-                        [&] { return current_->revision() > after_revision; });
-  return current_->revision();
+                        [&] { return retained_.back()->revision() > after_revision; });
+  return retained_.back()->revision();
 }
 
 void FrameTree::Publish(std::shared_ptr<Snapshot> next) {
-  // Destroyed outside the lock (one per publication unless K shrank).
-  absl::InlinedVector<std::shared_ptr<const Snapshot>, 1> dropped;
+  // Destroyed (or kept for reuse) outside the lock: one per publication, more only when a
+  // Reset left more than K.
+  std::shared_ptr<const Snapshot> dropped;
+  const int64_t revision = next->revision();
   {
     std::lock_guard<std::mutex> lock(mu_);
-    current_ = next;
     retained_.push_back(std::move(next));
-    while (retained_.size() > static_cast<std::size_t>(options_.retained_revisions)) {
-      dropped.push_back(std::move(retained_.front()));
+    if (retained_.size() > static_cast<std::size_t>(options_.retained_revisions)) {
+      dropped = std::move(retained_.front());
       retained_.pop_front();
     }
-    published_revision_.store(current_->revision(), std::memory_order_release);
+    published_revision_.store(revision, std::memory_order_release);
   }
   published_.notify_all();
-  for (std::shared_ptr<const Snapshot>& s : dropped) RecycleLocked(std::move(s));
+  RecycleLocked(std::move(dropped));
+  while (retained_.size() > static_cast<std::size_t>(options_.retained_revisions)) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      dropped = std::move(retained_.front());
+      retained_.pop_front();
+    }
+    RecycleLocked(std::move(dropped));
+  }
 }
 
 namespace {
@@ -1675,25 +1695,48 @@ constexpr std::size_t kMaxSpares = 2;
 constexpr std::size_t kMaxKeptChanges = 256;
 }  // namespace
 
+namespace {
+// Orders every access a former holder made to an object before the writer reuses it, once
+// use_count() (a relaxed load) has read 1: libstdc++ drops a reference with an acq_rel
+// read-modify-write, so an acquire fence after that load synchronizes with the last holder's
+// release. ThreadSanitizer does not model fences: under it, the same edge is made by copying
+// the pointer once (an acq_rel increment and decrement that read from that release).
+template <typename T>
+inline void AcquireSoleOwnership(const std::shared_ptr<T>& p) {
+#if FRAMETREE_TREE_TSAN
+  { std::shared_ptr<T> acquire = p; }
+#else
+  (void)p;
+  std::atomic_thread_fence(std::memory_order_acquire);
+#endif
+}
+}  // namespace
+
 void FrameTree::RecycleLocked(std::shared_ptr<const Snapshot> evicted) {
   // use_count() == 1: `evicted` is the only reference, and none can appear (the tree hands
-  // out no weak_ptr, and every holder's copy is gone). Its load is relaxed, so a reader's
-  // last accesses to the object are ordered before the reuse by copying the pointer once:
-  // libstdc++ counts with acq_rel read-modify-writes, which read from the readers' releases
-  // (ThreadSanitizer sees this edge; it would not see a fence).
+  // out no weak_ptr, and every holder's copy is gone).
   if (evicted == nullptr || evicted.use_count() != 1 || spare_snapshots_.size() >= kMaxSpares) {
     return;
   }
-  { std::shared_ptr<const Snapshot> acquire = evicted; }
+  AcquireSoleOwnership(evicted);
   std::shared_ptr<Snapshot> snap = std::const_pointer_cast<Snapshot>(std::move(evicted));
   std::shared_ptr<const ChangeEvent> event = std::move(snap->event_);
   snap->event_ = nullptr;
-  snap->nodes_ = tree_internal::PersistentTable<tree_internal::FrameNode>();
-  snap->names_ = nullptr;
+  const uint64_t filled_by = snap->event_sample_serial_;
+  snap->event_sample_serial_ = 0;
+  // The node table and names are kept when they are the newest revision's (the common case
+  // while commits take the fast path, which shares them): reusing the spare for the next such
+  // commit then assigns the same pointers, with no reference counting. Otherwise they are
+  // released now, so a spare never holds what the newest revision does not.
+  const Snapshot& newest = *retained_.back();
+  if (!snap->nodes_.SharesWith(newest.nodes_) || snap->names_ != newest.names_) {
+    snap->nodes_ = tree_internal::PersistentTable<tree_internal::FrameNode>();
+    snap->names_ = nullptr;
+  }
   spare_snapshots_.push_back(std::move(snap));
   ++recycled_snapshots_;
   if (event == nullptr || event.use_count() != 1 || spare_events_.size() >= kMaxSpares) return;
-  { std::shared_ptr<const ChangeEvent> acquire = event; }
+  AcquireSoleOwnership(event);
   std::shared_ptr<ChangeEvent> e = std::const_pointer_cast<ChangeEvent>(std::move(event));
   // The batch is kept when it is one operation with at most one pose (what CommitSample
   // writes into, in place); a larger one is the caller's operations, freed now rather than
@@ -1703,21 +1746,32 @@ void FrameTree::RecycleLocked(std::shared_ptr<const Snapshot> evicted) {
                                    std::get<PutFrame>(e->batch.ops[0]).poses.size() <= 1);
   if (!small_batch) e->batch = WriteBatch();
   if (e->changes.size() > kMaxKeptChanges) std::vector<FrameChange>().swap(e->changes);
-  spare_events_.push_back(std::move(e));
+  spare_events_.emplace_back(std::move(e), filled_by);
   ++recycled_events_;
 }
 
-std::shared_ptr<ChangeEvent> FrameTree::NewEventLocked() {
-  if (spare_events_.empty()) return std::make_shared<ChangeEvent>();
-  std::shared_ptr<ChangeEvent> e = std::move(spare_events_.back());
+void FrameTree::ReleaseSpareTablesLocked() {
+  for (std::shared_ptr<Snapshot>& s : spare_snapshots_) {
+    s->nodes_ = tree_internal::PersistentTable<tree_internal::FrameNode>();
+    s->names_ = nullptr;
+  }
+}
+
+std::shared_ptr<ChangeEvent> FrameTree::NewEventLocked(uint64_t* filled_by) {
+  if (spare_events_.empty()) {
+    if (filled_by != nullptr) *filled_by = 0;
+    return std::make_shared<ChangeEvent>();
+  }
+  std::shared_ptr<ChangeEvent> e = std::move(spare_events_.back().first);
+  if (filled_by != nullptr) *filled_by = spare_events_.back().second;
   spare_events_.pop_back();
   return e;
 }
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteBatch&& batch,
                                                                           bool undoable) {
-  // Kept alive by current_ or staged_ (both change only under write_mu_).
-  const Snapshot* base = staged_.empty() ? current_.get() : staged_.back().get();
+  // Kept alive by retained_ or staged_ (both change only under write_mu_).
+  const Snapshot* base = staged_.empty() ? retained_.back().get() : staged_.back().get();
   if (batch.ops.empty()) return absl::InvalidArgumentError("ops: the batch has no operations");
   if (batch.expected_revision.has_value() && *batch.expected_revision != base->revision()) {
     return absl::AbortedError(absl::StrCat("expected_revision ", *batch.expected_revision,
@@ -1736,6 +1790,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
     if (event->authority != batch.authority) event->authority = batch.authority;  // (reused)
     event->batch = std::move(batch);
     fast->event_ = event;
+    fast->event_sample_serial_ = 0;
     ++fast_path_revisions_;
     if (undoable && staged_.empty()) free_ids_before_staging_ = free_ids_;
     staged_.push_back(std::move(fast));
@@ -1755,6 +1810,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
     event->batch = std::move(batch);
     if (staged_.empty()) free_ids_before_staging_ = free_ids_;
     staged_.push_back(writer.Finish(event));
+    ReleaseSpareTablesLocked();  // the newest tables change
     return staged_.back()->event();
   }
 }
@@ -1775,6 +1831,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiryLocked(
   event->changes = writer.TakeChanges();
   if (staged_.empty()) free_ids_before_staging_ = free_ids_;
   staged_.push_back(writer.Finish(event));
+  ReleaseSpareTablesLocked();
   return staged_.back()->event();
 }
 
@@ -1810,13 +1867,48 @@ inline void AssignIfDifferent(std::string& to, const std::string& from) {
 }
 }  // namespace
 
+uint64_t PreparedSample::NextSerial() {
+  static std::atomic<uint64_t> next{1};
+  return next.fetch_add(1, std::memory_order_relaxed);
+}
+
+const FrameNode* FrameTree::SampleTargetLocked(const Snapshot& base,
+                                               PreparedSample& prepared) const {
+  // The cached check: the same settings objects on the frame and its parent (see
+  // PreparedSample::info_).
+  if (prepared.tree_ == this && prepared.id_ != kNoFrame && prepared.id_ < base.nodes_.size()) {
+    const FrameNode& n = base.nodes_[prepared.id_];
+    if (n.alive && n.info == prepared.info_ && n.parent == prepared.parent_id_ &&
+        (n.parent == kNoFrame || base.nodes_[n.parent].info == prepared.parent_info_)) {
+      return &n;
+    }
+  }
+  // The full check, by name: an existing frame with that parent and that last authority.
+  prepared.tree_ = this;
+  prepared.id_ = kNoFrame;
+  prepared.info_.reset();
+  prepared.parent_info_.reset();
+  const FrameId id = base.names_->Find(prepared.frame_);
+  if (id == kNoFrame) return nullptr;
+  const FrameNode& n = base.nodes_[id];
+  if (n.parent == kNoFrame ? !prepared.parent_.empty() : base.Name(n.parent) != prepared.parent_) {
+    return nullptr;
+  }
+  if (n.info->authority != prepared.authority_) return nullptr;
+  prepared.id_ = id;
+  prepared.parent_id_ = n.parent;
+  prepared.info_ = n.info;
+  if (n.parent != kNoFrame) prepared.parent_info_ = base.nodes_[n.parent].info;
+  return &n;
+}
+
 absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const PoseInput& pose) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
   if (!staged_.empty()) {
     return absl::FailedPreconditionError(
         "CommitSample: revisions are staged; publish or discard them first");
   }
-  const Snapshot& base = *current_;
+  const Snapshot& base = *retained_.back();  // (changes only under write_mu_)
   const TimeNs now = options_.clock();
   const int64_t revision = base.revision() + 1;
   const TimeNs stamp = pose.stamp_ns.value_or(now);
@@ -1824,24 +1916,12 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
   // with the same parent and the frame's last authority, a stamp newer than its newest, room
   // in its buffer. (No TTL or history change: the batch sets neither.)
   SampleBuffer* buffer = nullptr;
-  {
-    FrameId id = prepared.tree_ == this ? prepared.id_ : kNoFrame;
-    if (id == kNoFrame || id >= base.nodes_.size() || !base.nodes_[id].alive ||
-        base.nodes_[id].info->name != prepared.frame_) {
-      id = base.names_->Find(prepared.frame_);
-      prepared.tree_ = this;
-      prepared.id_ = id;
-    }
-    if (id != kNoFrame) {
-      const FrameNode& n = base.nodes_[id];
-      SampleBuffer* b = n.history.buffer.get();
-      if (n.kind == FrameKind::kDynamic && b != nullptr &&
-          (n.parent == kNoFrame ? prepared.parent_.empty()
-                                : base.Name(n.parent) == prepared.parent_) &&
-          n.info->authority == prepared.authority_ && b->CanTag(revision)) {
-        const uint32_t size = b->size();  // the writer sees every slot
-        if (size > 0 && size < b->capacity() && stamp > b->stamps()[size - 1]) buffer = b;
-      }
+  if (const FrameNode* n = SampleTargetLocked(base, prepared);
+      n != nullptr && n->kind == FrameKind::kDynamic) {
+    SampleBuffer* b = n->history.buffer.get();
+    if (b != nullptr && b->CanTag(revision)) {
+      const uint32_t size = b->size();  // the writer sees every slot
+      if (size > 0 && size < b->capacity() && stamp > b->stamps()[size - 1]) buffer = b;
     }
   }
   if (buffer == nullptr) {
@@ -1854,33 +1934,38 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
   }
   // Nothing below can fail.
   buffer->Append(stamp, pose.X_PC, revision, now);
-  std::shared_ptr<ChangeEvent> event = NewEventLocked();  // every field is set below
+  uint64_t filled_by = 0;
+  std::shared_ptr<ChangeEvent> event = NewEventLocked(&filled_by);  // every field is set below
   event->revision = revision;
   event->commit_time_ns = now;
   event->source = EventSource::kBatch;
-  AssignIfDifferent(event->authority, prepared.authority_);
-  // The batch as applied, in the reused event's storage when it has the same shape.
   WriteBatch& batch = event->batch;
-  batch.expected_revision.reset();
-  AssignIfDifferent(batch.authority, prepared.authority_);
-  PutFrame* put = batch.ops.size() == 1 ? std::get_if<PutFrame>(&batch.ops[0]) : nullptr;
-  if (put == nullptr) {
-    batch.ops.clear();
-    put = &std::get<PutFrame>(batch.ops.emplace_back(std::in_place_type<PutFrame>));
+  if (filled_by != prepared.serial_) {
+    // The batch as applied, in the reused event's storage when it has the same shape.
+    AssignIfDifferent(event->authority, prepared.authority_);
+    batch.expected_revision.reset();
+    AssignIfDifferent(batch.authority, prepared.authority_);
+    PutFrame* put = batch.ops.size() == 1 ? std::get_if<PutFrame>(&batch.ops[0]) : nullptr;
+    if (put == nullptr) {
+      batch.ops.clear();
+      put = &std::get<PutFrame>(batch.ops.emplace_back(std::in_place_type<PutFrame>));
+    }
+    AssignIfDifferent(put->name, prepared.frame_);
+    AssignIfDifferent(put->parent, prepared.parent_);
+    put->kind = FrameKind::kDynamic;
+    put->ttl_ns.reset();
+    put->history.reset();
+    if (put->poses.size() != 1) put->poses.resize(1);
+    if (event->changes.size() != 1) event->changes.resize(1);
+    FrameChange& change = event->changes[0];
+    AssignIfDifferent(change.frame, prepared.frame_);
+    change.kind = ChangeKind::kUpdated;
+    AssignIfDifferent(change.parent, prepared.parent_);
   }
-  AssignIfDifferent(put->name, prepared.frame_);
-  AssignIfDifferent(put->parent, prepared.parent_);
-  put->kind = FrameKind::kDynamic;
-  put->ttl_ns.reset();
-  put->history.reset();
-  if (put->poses.size() != 1) put->poses.resize(1);
-  put->poses[0].stamp_ns = stamp;
-  put->poses[0].X_PC = pose.X_PC;
-  if (event->changes.size() != 1) event->changes.resize(1);
-  FrameChange& change = event->changes[0];
-  AssignIfDifferent(change.frame, prepared.frame_);
-  change.kind = ChangeKind::kUpdated;
-  AssignIfDifferent(change.parent, prepared.parent_);
+  // (Else this PreparedSample filled the event last: every field but these is as it left it.)
+  PoseInput& recorded = std::get<PutFrame>(batch.ops[0]).poses[0];
+  recorded.stamp_ns = stamp;
+  recorded.X_PC = pose.X_PC;
   // A snapshot sharing every node and name with the base.
   std::shared_ptr<Snapshot> snap;
   if (!spare_snapshots_.empty()) {
@@ -1895,6 +1980,7 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
   snap->nodes_ = base.nodes_;
   snap->names_ = base.names_;
   snap->event_ = std::move(event);
+  snap->event_sample_serial_ = prepared.serial_;
   ++fast_path_revisions_;
   Publish(std::move(snap));
   return revision;
@@ -1923,9 +2009,9 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageExpiry(TimeNs
 
 std::shared_ptr<const Snapshot> FrameTree::StagedBaseLocked() const {
   if (!staged_.empty()) return staged_.back();
-  // current_ changes only under write_mu_, which the caller holds, so it can be read without
-  // mu_ (readers only copy it).
-  return current_;
+  // retained_ changes only under write_mu_, which the caller holds, so it can be read without
+  // mu_ (readers only copy from it).
+  return retained_.back();
 }
 
 std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
@@ -1982,6 +2068,7 @@ absl::Status FrameTree::Replay(const ChangeEvent& recorded, bool allow_gap) {
   }
   event->changes = writer.TakeChanges();
   Publish(writer.Finish(event));
+  ReleaseSpareTablesLocked();
   return absl::OkStatus();
 }
 
@@ -2025,7 +2112,6 @@ absl::StatusOr<std::unique_ptr<FrameTree>> FrameTree::Restore(
   std::shared_ptr<Snapshot> snap = writer.Finish(nullptr);
   {
     std::lock_guard<std::mutex> lock(tree->mu_);
-    tree->current_ = snap;
     tree->retained_.clear();
     tree->retained_.push_back(snap);
     tree->published_revision_.store(revision, std::memory_order_release);
@@ -2043,9 +2129,9 @@ absl::Status FrameTree::Reset(int64_t revision, TimeNs commit_time_ns,
         "Reset: revisions are staged; publish or discard them first");
   }
   free_ids_ = std::move(fresh->free_ids_);
+  ReleaseSpareTablesLocked();
   {
     std::lock_guard<std::mutex> lock(mu_);
-    current_ = fresh->current_;
     retained_ = std::move(fresh->retained_);
     published_revision_.store(revision, std::memory_order_release);
   }

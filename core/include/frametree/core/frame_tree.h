@@ -122,6 +122,9 @@ class Snapshot {
   tree_internal::PersistentTable<tree_internal::FrameNode> nodes_;
   std::shared_ptr<const tree_internal::NameIndex> names_;
   std::shared_ptr<const ChangeEvent> event_;
+  // The PreparedSample (its serial) whose frame, parent and authority event_'s strings hold,
+  // written by CommitSample's in-place path; 0 when unknown.
+  uint64_t event_sample_serial_ = 0;
 };
 
 struct FrameTreeOptions {
@@ -153,7 +156,40 @@ class FrameTree;
 class PreparedSample {
  public:
   PreparedSample(std::string frame, std::string parent, std::string authority = "")
-      : frame_(std::move(frame)), parent_(std::move(parent)), authority_(std::move(authority)) {}
+      : frame_(std::move(frame)),
+        parent_(std::move(parent)),
+        authority_(std::move(authority)),
+        serial_(NextSerial()) {}
+  PreparedSample(const PreparedSample&) = default;
+  PreparedSample& operator=(const PreparedSample&) = default;
+  // A moved-from PreparedSample is valid but unspecified (use it only to assign to it).
+  PreparedSample(PreparedSample&& o) noexcept
+      : frame_(std::move(o.frame_)),
+        parent_(std::move(o.parent_)),
+        authority_(std::move(o.authority_)),
+        serial_(o.serial_),
+        tree_(o.tree_),
+        id_(o.id_),
+        parent_id_(o.parent_id_),
+        info_(std::move(o.info_)),
+        parent_info_(std::move(o.parent_info_)) {
+    o.Forget();
+  }
+  PreparedSample& operator=(PreparedSample&& o) noexcept {
+    if (this != &o) {
+      frame_ = std::move(o.frame_);
+      parent_ = std::move(o.parent_);
+      authority_ = std::move(o.authority_);
+      serial_ = o.serial_;
+      tree_ = o.tree_;
+      id_ = o.id_;
+      parent_id_ = o.parent_id_;
+      info_ = std::move(o.info_);
+      parent_info_ = std::move(o.parent_info_);
+      o.Forget();
+    }
+    return *this;
+  }
 
   const std::string& frame() const { return frame_; }
   const std::string& parent() const { return parent_; }
@@ -163,11 +199,30 @@ class PreparedSample {
 
  private:
   friend class FrameTree;
+  // A process-wide unique number, shared only by copies (which hold the same strings): a
+  // change event the tree filled from it needs no string compared when it is reused for it.
+  static uint64_t NextSerial();
+  void Forget() {
+    serial_ = NextSerial();
+    tree_ = nullptr;
+    id_ = kNoFrame;
+    info_.reset();
+    parent_info_.reset();
+  }
+
   std::string frame_;
   std::string parent_;  // "" = a root
   std::string authority_;
-  const FrameTree* tree_ = nullptr;  // the tree `id_` belongs to
-  FrameId id_ = kNoFrame;            // a hint, checked against the frame's name
+  uint64_t serial_;
+  // What the last full check found in tree_: the frame's id, its parent's id and both frames'
+  // (immutable, shared) settings. Held, so no other settings object can take their address:
+  // while the frame's node still points to `info_` and its parent's to `parent_info_`, the
+  // frame has this name, authority and parent, with no string compared.
+  const FrameTree* tree_ = nullptr;
+  FrameId id_ = kNoFrame;
+  FrameId parent_id_ = kNoFrame;
+  std::shared_ptr<const tree_internal::FrameInfo> info_;
+  std::shared_ptr<const tree_internal::FrameInfo> parent_info_;
 };
 
 // The mutable owner of the snapshots. Commit, ExpireStale and Replay are serialised among
@@ -271,7 +326,16 @@ class FrameTree {
   // Keeps an evicted snapshot (and its event) for reuse when no one else holds it, else lets
   // it go; NewEventLocked takes a kept event (its fields to be overwritten) or makes one.
   void RecycleLocked(std::shared_ptr<const Snapshot> evicted);
-  std::shared_ptr<ChangeEvent> NewEventLocked();
+  // `filled_by`, when given, is set to the event's PreparedSample serial (0 if none; see
+  // Snapshot::event_sample_serial_).
+  std::shared_ptr<ChangeEvent> NewEventLocked(uint64_t* filled_by = nullptr);
+  // CommitSample's check of the frame `prepared` writes to (refreshing its cache): the node
+  // when the sample can be appended in place at `revision` but for the stamp and room checks,
+  // else nullptr.
+  const tree_internal::FrameNode* SampleTargetLocked(const Snapshot& base,
+                                                     PreparedSample& prepared) const;
+  // Drops the node tables and names the spare snapshots hold (when the newest ones change).
+  void ReleaseSpareTablesLocked();
   // `undoable`: log in-place appends so that DiscardStaged can undo them (Stage, not Commit).
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch&& batch, bool undoable);
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
@@ -295,14 +359,16 @@ class FrameTree {
   std::vector<FrameId> id_cache_;    // write_mu_: the fast path's ids of the last batch's ops
   int64_t fast_path_revisions_ = 0;  // write_mu_
   // Evicted snapshots and events that nobody else held, kept for reuse (write_mu_); a
-  // snapshot here holds no nodes, names or event, an event no batch.
+  // snapshot here holds no event, and no nodes or names but the newest revision's; an event
+  // no batch but a one-operation one.
   std::vector<std::shared_ptr<Snapshot>> spare_snapshots_;
-  std::vector<std::shared_ptr<ChangeEvent>> spare_events_;
+  // (with their Snapshot::event_sample_serial_)
+  std::vector<std::pair<std::shared_ptr<ChangeEvent>, uint64_t>> spare_events_;
   int64_t recycled_snapshots_ = 0;  // write_mu_
   int64_t recycled_events_ = 0;     // write_mu_
   mutable std::mutex mu_;           // guards the two below; held only to copy a pointer
-  // Written under both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
-  std::shared_ptr<const Snapshot> current_;
+  // The retained snapshots, oldest first; back() is the newest (never empty). Written under
+  // both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
   std::deque<std::shared_ptr<const Snapshot>> retained_;
   mutable std::condition_variable published_;  // signalled (with mu_) on every new revision
   std::atomic<int64_t> published_revision_{0};

@@ -247,6 +247,8 @@ class PersistentTable {
   };
 
   int32_t size() const { return size_; }
+  // Whether both are the same table (a copy of one another, no write between).
+  bool SharesWith(const PersistentTable& o) const { return groups_ == o.groups_; }
   const T& operator[](FrameId i) const {
     // The first group is cached: for trees of up to 256 frames a read is two dependent loads.
     const Group* group =
