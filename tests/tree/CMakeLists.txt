@@ -9,6 +9,7 @@ add_executable(frametree_tree_test
   snapshot_test.cc
   replay_gap_test.cc
   fast_append_test.cc
+  commit_sample_test.cc
   recycle_test.cc
 )
 target_link_libraries(frametree_tree_test PRIVATE frametree::core GTest::gtest_main)
