@@ -140,9 +140,20 @@ def tree_targets(t, rows, memory):
           f"{fmt(rate(tf2))}/s" if tf2 else None, v, 1.0, "max", why)
     ours, tf2 = find(rows, r"^BM_InsertOne_FrameTree$"), find(rows, r"^BM_InsertOne_Tf2$")
     v = rate(tf2) / rate(ours) if ours and tf2 else None
+    # Judged prepared against prepared: FrameTree::CommitSample of a PreparedSample (new stamp
+    # each time) against tf2 re-sending one prepared TransformStamped. The forms that build
+    # their input every time are reported beside it, not judged.
     t.add(area, "insert <= 0.5x tf2 time",
           f"{fmt(rate(ours))} inserts/s" if ours else None,
-          f"{fmt(rate(tf2))}/s" if tf2 else None, v, 0.5, "max", why)
+          f"{fmt(rate(tf2))}/s" if tf2 else None, v, 0.5, "max",
+          why or "both prepared: CommitSample vs setTransform of a prepared message")
+    ours = find(rows, r"^BM_InsertOne_FrameTreeBuildBatch$")
+    tf2 = find(rows, r"^BM_InsertOne_Tf2BuildMessage$")
+    v = rate(tf2) / rate(ours) if ours and tf2 else None
+    t.add(area, "insert, both building their input every time (reported)",
+          f"{fmt(rate(ours))} inserts/s (a WriteBatch per Commit)" if ours else None,
+          f"{fmt(rate(tf2))}/s (a message per setTransform)" if tf2 else None, v, None, None,
+          why or "value: time / tf2's time")
     one = find(rows, r"^BM_ReadersWithWriter_FrameTree/.*threads:1")
     two = find(rows, r"^BM_ReadersWithWriter_FrameTree/.*threads:2")
     v = rate(two) / rate(one) if one and two else None

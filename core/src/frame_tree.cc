@@ -1656,8 +1656,10 @@ absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> FrameTree::Chang
 
 int64_t FrameTree::AwaitRevisionAfter(int64_t after_revision, absl::Time deadline) const {
   std::unique_lock<std::mutex> lock(mu_);
+  ++waiters_;
   published_.wait_until(lock, absl::ToChronoTime(deadline),
                         [&] { return retained_.back()->revision() > after_revision; });
+  --waiters_;
   return retained_.back()->revision();
 }
 
@@ -1666,6 +1668,7 @@ void FrameTree::Publish(std::shared_ptr<Snapshot> next) {
   // Reset left more than K.
   std::shared_ptr<const Snapshot> dropped;
   const int64_t revision = next->revision();
+  bool waited_for;
   {
     std::lock_guard<std::mutex> lock(mu_);
     retained_.push_back(std::move(next));
@@ -1674,8 +1677,11 @@ void FrameTree::Publish(std::shared_ptr<Snapshot> next) {
       retained_.pop_front();
     }
     published_revision_.store(revision, std::memory_order_release);
+    // A waiter registers under mu_ before it checks the revision, so one that is not counted
+    // here will see this revision before it waits.
+    waited_for = waiters_ > 0;
   }
-  published_.notify_all();
+  if (waited_for) published_.notify_all();
   RecycleLocked(std::move(dropped));
   while (retained_.size() > static_cast<std::size_t>(options_.retained_revisions)) {
     {

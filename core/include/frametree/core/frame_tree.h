@@ -366,11 +366,12 @@ class FrameTree {
   std::vector<std::pair<std::shared_ptr<ChangeEvent>, uint64_t>> spare_events_;
   int64_t recycled_snapshots_ = 0;  // write_mu_
   int64_t recycled_events_ = 0;     // write_mu_
-  mutable std::mutex mu_;           // guards the two below; held only to copy a pointer
+  mutable std::mutex mu_;           // guards retained_ and waiters_; held only to copy a pointer
   // The retained snapshots, oldest first; back() is the newest (never empty). Written under
   // both write_mu_ and mu_, so a writer (holding write_mu_) reads it without mu_.
   std::deque<std::shared_ptr<const Snapshot>> retained_;
-  mutable std::condition_variable published_;  // signalled (with mu_) on every new revision
+  mutable std::condition_variable published_;  // signalled on every new revision with waiters
+  mutable int waiters_ = 0;                    // mu_: threads in AwaitRevisionAfter
   std::atomic<int64_t> published_revision_{0};
 };
 
