@@ -254,14 +254,17 @@ WriteBatch Tick64Batch(TimeNs t, const RigidTransform& X) {
   return b;
 }
 
-// One sample per iteration onto the leaf of a depth-16 chain, stamps 1 ms apart (after 10 s
-// of them both sides are trimming their 10 s window; the edge keeps its newest 1,000 samples).
-// BM_InsertOne_FrameTree and BM_InsertOne_Tf2 are the judged pair, both prepared: frametree's
-// side commits a PreparedSample (frame, parent and authority given once, before the loop) with
-// a new stamp each iteration, FrameTree::CommitSample; tf2's side re-sends one prepared
-// geometry_msgs::TransformStamped with a new stamp each iteration, BufferCore::setTransform.
-// Each CommitSample is a full commit: a new revision, readable as a snapshot (the last 64
-// retained), with its change event in ChangesSince.
+// One sample per iteration onto the leaf a16 of a depth-16 chain, stamps 1 ms apart, each side
+// with its default history: frametree keeps the edge's newest 1,000 samples (its count limit,
+// reached after 1 s of stamps), tf2 its 10 s cache. BM_InsertOne_FrameTree and
+// BM_InsertOne_Tf2 are the judged pair (bench/load/report.py), both prepared:
+//  * frametree: FrameTree::CommitSample of one PreparedSample (frame a16, parent a15, the
+//    frames' authority ""), made once before the loop, with a new stamp and the same pose each
+//    iteration. Each call is a full commit: it reads the commit-time clock (the default system
+//    clock), makes a new revision readable as a snapshot (the last 64 retained) with its change
+//    event in ChangesSince, and its sample goes through the same rules as a PutFrame's.
+//  * tf2: BufferCore::setTransform of one geometry_msgs::TransformStamped prepared before the
+//    loop, only its stamp changed each iteration.
 void BM_InsertOne_FrameTree(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);
@@ -277,6 +280,8 @@ void BM_InsertOne_FrameTree(benchmark::State& state) {
 // (strings, vector of ops, PutFrame, vector of poses) every iteration and committing it with
 // FrameTree::Commit (as the server builds one from each request), copying the two frame names
 // from strings made once before the loop, as BM_InsertOne_Tf2BuildMessage does with its parent.
+// The tree then frees a batch per commit too (the event of the revision that falls out of the
+// last 64 holds the caller's batch).
 void BM_InsertOne_FrameTreeBuildBatch(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);
