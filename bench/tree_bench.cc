@@ -254,11 +254,35 @@ WriteBatch Tick64Batch(TimeNs t, const RigidTransform& X) {
   return b;
 }
 
-// One sample per iteration onto the leaf of a depth-16 chain, stamps 1 ms apart (after 10 s
-// of them both sides are trimming their 10 s window). The frametree side builds its WriteBatch
-// every iteration (as the server does from each request), copying the two frame names from
-// strings made once before the loop, as BM_InsertOne_Tf2BuildMessage does with its parent.
+// One sample per iteration onto the leaf a16 of a depth-16 chain, stamps 1 ms apart, each side
+// with its default history: frametree keeps the edge's newest 1,000 samples (its count limit,
+// reached after 1 s of stamps), tf2 its 10 s cache. BM_InsertOne_FrameTree and
+// BM_InsertOne_Tf2 are the judged pair (bench/load/report.py), both prepared:
+//  * frametree: FrameTree::CommitSample of one PreparedSample (frame a16, parent a15, the
+//    frames' authority ""), made once before the loop, with a new stamp and the same pose each
+//    iteration. Each call is a full commit: it reads the commit-time clock (the default system
+//    clock), makes a new revision readable as a snapshot (the last 64 retained) with its change
+//    event in ChangesSince, and its sample goes through the same rules as a PutFrame's.
+//  * tf2: BufferCore::setTransform of one geometry_msgs::TransformStamped prepared before the
+//    loop, only its stamp changed each iteration.
 void BM_InsertOne_FrameTree(benchmark::State& state) {
+  Chains c(16);
+  std::mt19937_64 rng(7);
+  const RigidTransform X = ToRigid(RandomPose(rng));
+  TimeNs t = kT0 + kStamps * kStep;
+  PreparedSample prepared(c.leaf_a, Name('a', 15));
+  for (auto _ : state) {
+    Check(c.tree.CommitSample(prepared, PoseInput{t, X}).ok());
+    t += 1'000'000;
+  }
+}
+// Reported beside it, not judged: the same inserts, the caller building a one-op WriteBatch
+// (strings, vector of ops, PutFrame, vector of poses) every iteration and committing it with
+// FrameTree::Commit (as the server builds one from each request), copying the two frame names
+// from strings made once before the loop, as BM_InsertOne_Tf2BuildMessage does with its parent.
+// The tree then frees a batch per commit too (the event of the revision that falls out of the
+// last 64 holds the caller's batch).
+void BM_InsertOne_FrameTreeBuildBatch(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);
   const RigidTransform X = ToRigid(RandomPose(rng));
@@ -280,8 +304,8 @@ void BM_InsertOne_Tf2(benchmark::State& state) {
     t += 1'000'000;
   }
 }
-// The same, building the message for every call (as a publisher does; the frametree side
-// builds its PutFrame every iteration too).
+// Reported, not judged: tf2 building the message for every call (as a publisher does), the
+// counterpart of BM_InsertOne_FrameTreeBuildBatch.
 void BM_InsertOne_Tf2BuildMessage(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);
@@ -440,6 +464,7 @@ BENCHMARK(BM_Interp_LeafToLeaf_Tf2)->DEPTHS;
 BENCHMARK(BM_TimeTravel_FrameTree)->DEPTHS;
 BENCHMARK(BM_TimeTravel_Tf2)->DEPTHS;
 BENCHMARK(BM_InsertOne_FrameTree);
+BENCHMARK(BM_InsertOne_FrameTreeBuildBatch);
 BENCHMARK(BM_InsertOne_Tf2);
 BENCHMARK(BM_InsertOne_Tf2BuildMessage);
 BENCHMARK(BM_InsertTick64_FrameTree);
@@ -620,6 +645,14 @@ int RunCount(const std::string& workload, long n) {
   TimeNs t = kT0 + kStamps * kStep;
   if (workload == "insert_one_frametree") {  // the loop of BM_InsertOne_FrameTree
     Chains c(16);
+    PreparedSample prepared(c.leaf_a, Name('a', 15));
+    return Count(n, [&] {
+      Check(c.tree.CommitSample(prepared, PoseInput{t, X}).ok());
+      t += 1'000'000;
+    });
+  }
+  if (workload == "insert_one_frametree_build") {  // BM_InsertOne_FrameTreeBuildBatch
+    Chains c(16);
     const std::string parent = Name('a', 15);
     return Count(n, [&] {
       Check(c.tree.Commit(OneSampleBatch(c.leaf_a, parent, t, X)).ok());
@@ -660,8 +693,8 @@ int RunCount(const std::string& workload, long n) {
   }
   std::fprintf(stderr,
                "workloads: latest16_frametree latest16_tf2 latest64_frametree latest64_tf2 "
-               "interp16_frametree interp16_tf2 insert_one_frametree insert_one_tf2 "
-               "insert_one_tf2_build insert_tick64_frametree insert_tick64_tf2\n");
+               "interp16_frametree interp16_tf2 insert_one_frametree insert_one_frametree_build "
+               "insert_one_tf2 insert_one_tf2_build insert_tick64_frametree insert_tick64_tf2\n");
   return workload == "list" ? 0 : 2;
 }
 
