@@ -1774,8 +1774,8 @@ std::shared_ptr<ChangeEvent> FrameTree::NewEventLocked(uint64_t* filled_by) {
   return e;
 }
 
-absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteBatch&& batch,
-                                                                          bool undoable) {
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(
+    WriteBatch&& batch, bool undoable, std::optional<TimeNs> clock_read) {
   // Kept alive by retained_ or staged_ (both change only under write_mu_).
   const Snapshot* base = staged_.empty() ? retained_.back().get() : staged_.back().get();
   if (batch.ops.empty()) return absl::InvalidArgumentError("ops: the batch has no operations");
@@ -1784,7 +1784,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(WriteB
                                            " does not match: the tree is at revision ",
                                            base->revision()));
   }
-  const TimeNs now = options_.clock();
+  const TimeNs now = clock_read.has_value() ? *clock_read : options_.clock();
   const int64_t revision = base->revision() + 1;
   std::shared_ptr<ChangeEvent> event = NewEventLocked();  // every field is set below
   AppendLog* log = undoable ? &staged_appends_ : nullptr;
@@ -1933,7 +1933,7 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
   if (buffer == nullptr) {
     // Everything else, as the batch it stands for.
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
-        StageLocked(prepared.ToBatch(pose), /*undoable=*/false);
+        StageLocked(prepared.ToBatch(pose), /*undoable=*/false, now);
     if (!event.ok()) return event.status();
     PublishStagedLocked();
     return revision;

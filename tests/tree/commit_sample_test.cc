@@ -440,6 +440,7 @@ TEST(CommitSample, TheCacheSeesStructuralChanges) {
   PreparedSample on_table("cup", "table", "test");
   MustCommitSample(tree, on_world, PoseInput{2 * kMs, Pose(2)});
   EXPECT_EQ(tree.fast_path_revisions(), 1);
+  const FrameId on_world_id = tree.snapshot()->Find("cup");
   // Another parent: a re-parent, history cleared to this sample.
   MustCommitSample(tree, on_table, PoseInput{3 * kMs, Pose(3)});
   auto rec = tree.snapshot()->GetFrame("cup");
@@ -456,12 +457,16 @@ TEST(CommitSample, TheCacheSeesStructuralChanges) {
   rec = tree.snapshot()->GetFrame("cup");
   EXPECT_EQ(rec->kind, FrameKind::kDynamic);
   EXPECT_EQ(rec->samples.size(), 1u);
-  // Deleted; its id goes to a new frame "mug"; then "cup" is re-created under table.
+  // Deleted; its id goes to a new frame "mug" under world, with room in its buffer (a stale
+  // cache would append cup's sample to mug in place); then "cup" is re-created under world.
   MustCommit(tree, Batch(DeleteFrame{"cup", false}));
-  MustCommit(tree, Batch(Dynamic("mug", "world", {{kMs, Pose(8)}})));
+  WriteBatch mug = Batch(Seeded("mug", "world", 40, -40 * kMs, kMs));
+  mug.authority = "test";  // as cup's: only the frame's identity tells them apart
+  MustCommit(tree, std::move(mug));
+  ASSERT_EQ(tree.snapshot()->Find("mug"), on_world_id);  // the id was reused
   const int64_t mug_modified = tree.snapshot()->GetFrame("mug")->modified_revision;
   MustCommitSample(tree, on_world, PoseInput{6 * kMs, Pose(6)});  // creates cup again
-  EXPECT_EQ(tree.snapshot()->GetFrame("mug")->samples.size(), 1u);
+  EXPECT_EQ(tree.snapshot()->GetFrame("mug")->samples.size(), 40u);
   EXPECT_EQ(tree.snapshot()->GetFrame("mug")->modified_revision, mug_modified);
   EXPECT_EQ(tree.snapshot()->GetFrame("cup")->samples.size(), 1u);
   // Its one-sample buffer is full: 7 ms grows it (general writer), 8 ms goes in place.
@@ -671,6 +676,102 @@ TEST(CommitSample, ReadersWhileTheWriterCommitsSamples) {
   EXPECT_GT(reads.load(), 0);
   EXPECT_GT(events_read.load(), 0);
   EXPECT_GT(tree.fast_path_revisions(), kCommits * 2 / 3);
+}
+
+// A parent deleted and its id reused by another frame, which the prepared frame is then
+// re-parented under (with room in its buffer): the sample names a parent that no longer
+// exists, so it fails as the batch does (NOT_FOUND), and nothing is appended under the new one.
+TEST(CommitSample, TheCacheSeesAParentsIdReusedByAnotherFrame) {
+  FakeClock clock;
+  FrameTreeOptions options;
+  options.clock = clock.AsFunction();
+  FrameTree tree(options), twin(options);
+  for (FrameTree* t : {&tree, &twin}) {
+    MustCommit(*t, Batch(Static("world", "", RigidTransform::Identity()),
+                         Static("p", "world", Translation(1, 0, 0)),
+                         Seeded("f", "p", 40, -39 * kMs, kMs)));  // newest: 1 ms
+  }
+  PreparedSample on_p("f", "p", "test");
+  MustCommitSample(tree, on_p, PoseInput{2 * kMs, Pose(2)});  // fills the cache
+  ASSERT_TRUE(twin.Commit(on_p.ToBatch(PoseInput{2 * kMs, Pose(2)})).ok());
+  EXPECT_EQ(tree.fast_path_revisions(), 1);
+  const FrameId p_id = tree.snapshot()->Find("p");
+  for (FrameTree* t : {&tree, &twin}) {
+    MustCommit(*t, Batch(Seeded("f", "world", 3, 10 * kMs, kMs)));  // re-parented away
+    MustCommit(*t, Batch(DeleteFrame{"p", false}));
+    MustCommit(*t, Batch(Static("x", "world", Translation(0, 1, 0))));
+    MustCommit(*t, Batch(Seeded("f", "x", 40, 20 * kMs, kMs)));  // under x, room to append
+  }
+  ASSERT_EQ(tree.snapshot()->Find("x"), p_id);  // x has p's old id
+  const absl::StatusOr<int64_t> got = tree.CommitSample(on_p, PoseInput{100 * kMs, Pose(9)});
+  const absl::StatusOr<std::shared_ptr<const ChangeEvent>> want =
+      twin.Commit(on_p.ToBatch(PoseInput{100 * kMs, Pose(9)}));
+  ASSERT_FALSE(want.ok());
+  EXPECT_EQ(got.status(), want.status());
+  EXPECT_TRUE(HasCode(got.status(), absl::StatusCode::kNotFound, "'p'")) << got.status();
+  auto rec = tree.snapshot()->GetFrame("f");
+  ASSERT_TRUE(rec.ok());
+  EXPECT_EQ(rec->parent, "x");
+  EXPECT_EQ(rec->samples.size(), 40u);
+  EXPECT_EQ(tree.revision(), twin.revision());
+}
+
+// One commit reads the clock once, on either path, as Commit does: with a clock that moves on
+// every reading, CommitSample and Commit(ToBatch) give the same commit times, stamps of
+// unstamped poses and arrival times, revision by revision (creating the frame, appending in
+// place, a buffer rebuild, a re-parent).
+TEST(CommitSample, ReadsTheClockOnceACommit) {
+  TimeNs now_a = 1'000'000'000, now_b = 1'000'000'000;
+  FrameTreeOptions options_a, options_b;
+  options_a.clock = [&now_a] { return now_a += 1000; };
+  options_b.clock = [&now_b] { return now_b += 1000; };
+  FrameTree a(options_a), b(options_b);
+  for (FrameTree* t : {&a, &b}) {
+    MustCommit(*t, Batch(Static("world", "", RigidTransform::Identity()),
+                         Static("table", "world", Translation(1, 0, 0))));
+  }
+  PreparedSample on_world("cup", "world", "test");
+  PreparedSample on_table("cup", "table", "test");
+  for (int i = 1; i <= 40; ++i) {
+    PreparedSample& p = i == 30 ? on_table : on_world;
+    const PoseInput pose{std::nullopt, Pose(i)};  // stamped with the commit time
+    const int64_t r = MustCommitSample(a, p, pose);
+    ASSERT_TRUE(b.Commit(p.ToBatch(pose)).ok());
+    ASSERT_EQ(r, b.revision());
+    auto sa = a.snapshot();
+    auto sb = b.snapshot();
+    ASSERT_EQ(sa->commit_time_ns(), sb->commit_time_ns()) << "revision " << r;
+    auto ra = sa->GetFrame("cup");
+    auto rb = sb->GetFrame("cup");
+    ASSERT_TRUE(ra.ok() && rb.ok());
+    ASSERT_TRUE(SameRecord(*ra, *rb)) << "revision " << r;
+    ASSERT_EQ(ra->samples.back().stamp_ns, sa->commit_time_ns());
+  }
+  EXPECT_EQ(now_a, now_b);  // the same number of readings
+  EXPECT_GT(a.fast_path_revisions(), 10);
+}
+
+// An event a reader holds (without its snapshot) is never reused: it keeps its revision and
+// its sample however many commits follow.
+TEST(CommitSample, AHeldEventAloneIsNeverReused) {
+  FrameTreeOptions options;
+  options.retained_revisions = 2;
+  FrameTree tree(options);
+  MustCommit(tree, Batch(Static("world", "", RigidTransform::Identity()),
+                         Seeded("a", "world", 100, -99 * kMs, kMs)));  // newest: 0 ms
+  PreparedSample p("a", "world", "test");
+  const int64_t r = MustCommitSample(tree, p, PoseInput{kMs, Pose(1)});
+  std::shared_ptr<const ChangeEvent> event = (*tree.ChangesSince(r - 1))[0];
+  const ChangeEvent* address = event.get();
+  for (int i = 2; i < 50; ++i) MustCommitSample(tree, p, PoseInput{i * kMs, Pose(i)});
+  EXPECT_EQ(event->revision, r);
+  ASSERT_EQ(event->batch.ops.size(), 1u);
+  EXPECT_EQ(std::get<PutFrame>(event->batch.ops[0]).poses[0].stamp_ns, kMs);
+  EXPECT_TRUE(Same(std::get<PutFrame>(event->batch.ops[0]).poses[0].X_PC, Pose(1)));
+  for (int64_t k = tree.oldest_retained_revision(); k <= tree.revision(); ++k) {
+    EXPECT_NE((*tree.SnapshotAt(k))->event().get(), address) << "revision " << k;
+  }
+  EXPECT_GT(tree.recycled_snapshots(), 40);
 }
 
 }  // namespace

@@ -137,7 +137,10 @@ TEST(ChangeFeed, AwaitRevisionWakesOnCommit) {
     absl::SleepFor(absl::Milliseconds(20));
     MustCommit(tree, Batch(Static("f", "", RigidTransform::Identity())));
   });
-  EXPECT_EQ(tree.AwaitRevisionAfter(0, absl::Now() + absl::Seconds(30)), 1);
+  const absl::Time start = absl::Now();
+  EXPECT_EQ(tree.AwaitRevisionAfter(0, start + absl::Seconds(30)), 1);
+  // Woken by the commit, not by the deadline (which would also see revision 1).
+  EXPECT_LT(absl::Now() - start, absl::Seconds(10));
   writer.join();
 }
 

@@ -337,7 +337,10 @@ class FrameTree {
   // Drops the node tables and names the spare snapshots hold (when the newest ones change).
   void ReleaseSpareTablesLocked();
   // `undoable`: log in-place appends so that DiscardStaged can undo them (Stage, not Commit).
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(WriteBatch&& batch, bool undoable);
+  // `clock_read`: the commit time already read from the clock by the caller (CommitSample), so
+  // that one commit reads the clock once, as Commit does.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(
+      WriteBatch&& batch, bool undoable, std::optional<TimeNs> clock_read = std::nullopt);
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
   void PublishStagedLocked();
   std::shared_ptr<const Snapshot> StagedBaseLocked() const;
