@@ -141,7 +141,7 @@ class FrameTreeService final
   grpc::ServerUnaryReactor* SubmitWrite(grpc::CallbackServerContext* context, Method method,
                                         const Request& request,
                                         std::function<void(const ChangeEvent&)> answer);
-  // Answers a write submitted to the write path (from its responder thread, or inline).
+  // Answers a write submitted to the write path (from its committer thread, or inline).
   void FinishWrite(grpc::ServerUnaryReactor* reactor, Method method, const absl::Status& status);
   // The snapshot at `revision` (0: the newest).
   absl::StatusOr<std::shared_ptr<const Snapshot>> SnapshotFor(int64_t revision) const;

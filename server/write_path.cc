@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <set>
 #include <string_view>
 #include <utility>
@@ -32,7 +31,6 @@ WritePath::WritePath(FrameTree* tree, store::Store* store, int max_frames,
   }
   if (store_->durable()) {
     committer_ = std::thread([this] { RunCommitter(); });
-    responder_ = std::thread([this] { RunResponder(); });
   }
 }
 
@@ -43,15 +41,10 @@ WritePath::~WritePath() {
   }
   if (replicated_ != nullptr) replicated_->Stop();
   if (committer_.joinable()) committer_.join();
-  {
-    absl::MutexLock lock(&answers_mu_);
-    committer_done_ = true;
-  }
-  if (responder_.joinable()) responder_.join();
   if (groups_ > 0) {
     LogInfo("write path: ", jobs_, " revisions in ", groups_, " store transactions (",
             std::round(10.0 * static_cast<double>(jobs_) / static_cast<double>(groups_)) / 10,
-            " a transaction, at most ", largest_group_, "), ", syncs_, " syncs");
+            " a transaction, at most ", largest_group_, ")");
   }
 }
 
@@ -135,11 +128,6 @@ void WritePath::Flush() {
       &arg));
 }
 
-size_t WritePath::MaxGroup() const {
-  return std::clamp<size_t>(static_cast<size_t>(tree_->options().retained_revisions) / 2, 1,
-                            kMaxGroup);
-}
-
 void WritePath::RunCommitter() {
   while (true) {
     std::vector<Job> jobs;
@@ -150,82 +138,32 @@ void WritePath::RunCommitter() {
                ABSL_NO_THREAD_SAFETY_ANALYSIS { return !self->queue_.empty() || self->stopping_; },
           this));
       if (queue_.empty()) return;  // stopping, and everything answered
-      const size_t max_group = MaxGroup();
+      const size_t max_group = std::clamp<size_t>(
+          static_cast<size_t>(tree_->options().retained_revisions) / 2, 1, kMaxGroup);
       while (!queue_.empty() && jobs.size() < max_group) {
         jobs.push_back(std::move(queue_.front()));
         queue_.pop_front();
       }
     }
-    Written written = WriteGroup(jobs);
-    absl::MutexLock lock(&answers_mu_);
-    written_.push_back(std::move(written));
-    // At most one written group waits for a sync: the writes arriving meanwhile form the next
-    // group, written while the responder syncs this one (one transaction per sync, as large as
-    // the writers make it).
-    answers_mu_.Await(absl::Condition(
-        +[](WritePath* self) ABSL_NO_THREAD_SAFETY_ANALYSIS { return self->written_.empty(); },
-        this));
+    bool published = false;
+    std::vector<Answer> answers = CommitGroup(jobs, &published);
+    // Wakes the watchers, then answers the writers, on this thread: a hand-off to another
+    // thread costs more here than it saves (two wake-ups and context switches per group on
+    // a machine whose cores are busy with the calls themselves); the writes arriving
+    // meanwhile form the next group.
+    if (published) on_published_();
+    for (Answer& a : answers) a.done(std::move(a.result));
+    absl::MutexLock lock(&mu_);
+    answered_ += static_cast<int64_t>(jobs.size());
   }
 }
 
-void WritePath::RunResponder() {
-  while (true) {
-    std::deque<Written> groups;
-    {
-      absl::MutexLock lock(&answers_mu_);
-      answers_mu_.Await(absl::Condition(
-          +[](WritePath* self) ABSL_NO_THREAD_SAFETY_ANALYSIS {
-            return !self->written_.empty() || self->committer_done_;
-          },
-          this));
-      if (written_.empty()) return;  // the committer has stopped, and everything is answered
-      groups.swap(written_);
-    }
-    // One sync makes every group taken durable: each was written before it was queued here.
-    if (std::any_of(groups.begin(), groups.end(),
-                    [](const Written& w) { return w.last_revision > 0; })) {
-      if (absl::Status synced = store_->SyncAppended(); !synced.ok()) {
-        // The revisions are in the store's log but may not be on disk: neither publishing nor
-        // refusing them would be true. Stop, as a crash would; a restart serves what the
-        // store holds, and no write was acknowledged that is not durable.
-        LogError("the store could not make written revisions durable (", synced.message(),
-                 "); stopping the server: a restart serves what the store holds");
-        std::abort();
-      }
-      ++syncs_;
-    }
-    // Publishes, wakes the watchers (off the committer thread: a fan-out to many streams takes
-    // a while) and answers the writers, at most MaxGroup() jobs per wake-up, so that a watcher
-    // that was caught up still finds every revision it is woken for.
-    const size_t max_group = MaxGroup();
-    for (size_t first = 0; first < groups.size();) {
-      size_t end = first;
-      int64_t jobs = 0, last_revision = 0;
-      do {
-        jobs += groups[end].jobs;
-        last_revision = std::max(last_revision, groups[end].last_revision);
-        ++end;
-      } while (end < groups.size() && jobs + groups[end].jobs <= static_cast<int64_t>(max_group));
-      if (last_revision > 0) {
-        tree_->PublishStagedThrough(last_revision);
-        on_published_();
-      }
-      for (size_t g = first; g < end; ++g) {
-        for (Answer& a : groups[g].answers) a.done(std::move(a.result));
-      }
-      first = end;
-      absl::MutexLock lock(&mu_);
-      answered_ += jobs;
-    }
-  }
-}
-
-WritePath::Written WritePath::WriteGroup(std::vector<Job>& jobs) {
+std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<Job>& jobs, bool* published) {
   std::vector<std::shared_ptr<const ChangeEvent>> events;
   std::vector<std::shared_ptr<const Snapshot>> revisions;
   std::vector<Job*> staged;
-  // Jobs the tree refused. They were judged against earlier jobs, so they are answered only
-  // once those are durable (if this group's write fails, with the store's error).
+  // Jobs the tree refused. They were judged against the group's earlier jobs, so they are
+  // answered only once those are durable (if the store fails, with the store's error).
   std::vector<std::pair<Job*, absl::Status>> refused;
   for (Job& job : jobs) {
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = Stage(job);
@@ -238,37 +176,32 @@ WritePath::Written WritePath::WriteGroup(std::vector<Job>& jobs) {
     revisions.push_back(tree_->staged_snapshot());
     staged.push_back(&job);
   }
-  absl::Status stored = events.empty() ? absl::OkStatus() : store_->AppendUnsynced(revisions);
-  Written written;
-  written.jobs = static_cast<int64_t>(jobs.size());
-  if (!events.empty() && stored.ok()) {
-    // Sealed: the responder publishes the group once synced, and a failure of a later
-    // group's write (the earlier groups may still be staged, waiting for their sync) discards
-    // only that group's revisions.
-    tree_->MarkStaged();
-    written.last_revision = events.back()->revision;
+  absl::Status durable = events.empty() ? absl::OkStatus() : store_->Append(revisions);
+  if (!events.empty() && durable.ok()) {
+    tree_->PublishStaged();
+    *published = true;
     ++groups_;
     jobs_ += static_cast<int64_t>(events.size());
     largest_group_ = std::max(largest_group_, static_cast<int64_t>(events.size()));
   } else if (!events.empty()) {
     tree_->DiscardStaged();
   }
-  std::vector<Answer>& answers = written.answers;
+  std::vector<Answer> answers;
   answers.reserve(jobs.size());
   for (auto& [job, status] : refused) {
     if (job->done) {
-      answers.push_back({std::move(job->done), stored.ok() || staged.empty() ? status : stored});
+      answers.push_back({std::move(job->done), durable.ok() || staged.empty() ? status : durable});
     }
   }
   for (size_t i = 0; i < staged.size(); ++i) {
     if (!staged[i]->done) continue;
-    if (stored.ok()) {
+    if (durable.ok()) {
       answers.push_back({std::move(staged[i]->done), events[i]});
     } else {
-      answers.push_back({std::move(staged[i]->done), stored});
+      answers.push_back({std::move(staged[i]->done), durable});
     }
   }
-  return written;
+  return answers;
 }
 
 }  // namespace frametree::server

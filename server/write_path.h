@@ -1,20 +1,11 @@
 // The one way writes reach the tree: limits, staging on the frame tree, durability in the
 // store, publication, and waking the watchers, in that order.
 //
-// With a durable store, writes go through a two-stage pipeline (group commit):
-// - a committer thread takes every write queued meanwhile, stages them one after another on
-//   the tree and writes them to the store in one transaction without waiting for the disk
-//   (Store::AppendUnsynced), then hands the group to
-// - a responder thread, which makes every group written so far durable with one sync
-//   (Store::SyncAppended: fdatasync), then publishes them, wakes the watchers and answers
-//   each caller (finishing a gRPC call costs tens of microseconds).
-// While the responder syncs and answers group N, the committer stages and writes group N+1;
-// at most one written group waits for the responder, so the writes arriving during a sync
-// form the next group. Nothing is published or acknowledged before its sync returned.
-// A store failure while writing a group discards that group's staged revisions only (the
-// earlier groups are written, and published once synced): the served tree stays equal to the
-// stored one. A failed sync stops the process (neither publishing nor refusing the revisions
-// would be true; a restart serves what the store holds).
+// With a durable store a single committer thread takes every write queued meanwhile, stages
+// them one after another on the tree, makes them durable in one store transaction (group
+// commit: concurrent writers share one fsync), then publishes them, wakes the watchers and
+// answers each caller itself; the writes that arrive meanwhile form the next group.
+// A store failure discards the staged revisions: the served tree stays equal to the stored one.
 // With the memory store a write commits inline. Callers are answered through a callback, never
 // blocked: gRPC reactions may submit here.
 #ifndef FRAMETREE_SERVER_WRITE_PATH_H_
@@ -42,8 +33,8 @@ class WritePath {
   using Check = std::function<absl::Status(const Snapshot& base)>;
 
   // `on_published` runs after revisions are published (wakes the watchers): inline with the
-  // memory store; with a durable store on the responder thread, once for the groups published
-  // since its last call, before their writers are answered.
+  // memory store; with a durable store on the committer thread, once for each group it
+  // published, before the group's writers are answered.
   WritePath(FrameTree* tree, store::Store* store, int max_frames,
             std::function<void()> on_published);
   ~WritePath();  // drains the queue, then stops the committer
@@ -67,23 +58,15 @@ class WritePath {
   absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const;
   // Stages one job; returns its event, or nullptr for an expiry with nothing to expire.
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(Job& job);
-  // A caller's answer, made by the committer and delivered by the responder.
+  // A caller's answer, made by the committer once its group is durable (or refused).
   struct Answer {
     Done done;
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> result;
   };
-  // A group written to the store (not yet synced), or refused: its answers, how many jobs it
-  // stands for, and its newest staged revision (0 if none).
-  struct Written {
-    std::vector<Answer> answers;
-    int64_t jobs = 0;
-    int64_t last_revision = 0;
-  };
-  size_t MaxGroup() const;
   void RunCommitter();
-  void RunResponder();
-  // Stages a group and writes it to the store without waiting for the sync.
-  Written WriteGroup(std::vector<Job>& jobs);
+  // Commits a group; returns the answers of its jobs (those that have a callback) and sets
+  // `*published` if it published a revision.
+  std::vector<Answer> CommitGroup(std::vector<Job>& jobs, bool* published);
 
   FrameTree* const tree_;
   store::Store* const store_;
@@ -100,15 +83,9 @@ class WritePath {
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::thread committer_;
 
-  absl::Mutex answers_mu_;
-  // Written groups, oldest first, waiting for the responder's sync.
-  std::deque<Written> written_ ABSL_GUARDED_BY(answers_mu_);
-  bool committer_done_ ABSL_GUARDED_BY(answers_mu_) = false;
-  std::thread responder_;
-  // Statistics, logged when the write path stops: revisions written in groups_ store
-  // transactions (committer thread), and syncs (responder thread, read after both joined).
+  // Statistics of the committer thread, logged when it has stopped: revisions made durable
+  // in groups_ store transactions, and the largest group.
   int64_t jobs_ = 0, groups_ = 0, largest_group_ = 0;
-  int64_t syncs_ = 0;
 };
 
 }  // namespace frametree::server

@@ -1,10 +1,8 @@
 #include "store/sqlite_store.h"
 
-#include <fcntl.h>
 #include <sqlite3.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -237,10 +235,7 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
   }
   if (read_only) return store;
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA journal_mode = WAL"));
-  // NORMAL is FULL without the sync of the WAL at each commit: SyncAppended makes that sync
-  // (see the header), so that the committer can write the next group meanwhile. Checkpoints
-  // still sync the WAL before copying it into the database, and the database after.
-  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous = NORMAL"));
+  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous = FULL"));
   // Every frame's row stays in memory: an Append then reads no page from disk.
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA cache_size = -65536"));
   if (needs_migration) FRAMETREE_RETURN_IF_ERROR(store->MigrateFromV1());
@@ -280,11 +275,6 @@ absl::Status SqliteStore::CreateNew(const std::string& path) {
 }
 
 void SqliteStore::Close() {
-  {
-    absl::MutexLock lock(&wal_mu_);
-    if (wal_fd_ >= 0) ::close(wal_fd_);
-    wal_fd_ = -1;
-  }
   stmts_.reset();
   sqlite3_close(db_);
   db_ = nullptr;
@@ -398,44 +388,6 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
 }
 
 absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) {
-  FRAMETREE_RETURN_IF_ERROR(AppendUnsynced(revisions));
-  return revisions.empty() ? absl::OkStatus() : SyncAppended();
-}
-
-absl::Status SqliteStore::SyncAppended() {
-  absl::MutexLock lock(&wal_mu_);
-  const std::string wal = path_ + "-wal";
-  if (wal_fd_ < 0) {
-    // SQLite keeps its WAL file (never removes or replaces it) while the connection is open;
-    // it may have been created by this process, so its directory entry is synced once too.
-    const int fd = ::open(wal.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd < 0) {
-      return absl::UnavailableError(absl::StrCat("store '", path_, "': cannot open '", wal,
-                                                 "' to sync it: ", std::strerror(errno)));
-    }
-    const size_t slash = path_.find_last_of('/');
-    const std::string dir =
-        slash == std::string::npos ? std::string(".") : path_.substr(0, slash + 1);
-    const int dir_fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    const bool dir_synced = dir_fd >= 0 && ::fsync(dir_fd) == 0;
-    const int dir_errno = errno;
-    if (dir_fd >= 0) ::close(dir_fd);
-    if (!dir_synced) {
-      ::close(fd);
-      return absl::UnavailableError(absl::StrCat("store '", path_, "': cannot sync directory '",
-                                                 dir, "': ", std::strerror(dir_errno)));
-    }
-    wal_fd_ = fd;
-  }
-  if (::fdatasync(wal_fd_) != 0) {
-    return absl::UnavailableError(absl::StrCat("store '", path_, "': fdatasync of '", wal,
-                                               "' failed: ", std::strerror(errno)));
-  }
-  return absl::OkStatus();
-}
-
-absl::Status SqliteStore::AppendUnsynced(
-    absl::Span<const std::shared_ptr<const Snapshot>> revisions) {
   if (revisions.empty()) return absl::OkStatus();
   if (read_only_) {
     return absl::UnavailableError(

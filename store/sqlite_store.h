@@ -20,22 +20,16 @@
 // UNAVAILABLE. Storage that fills up fails writes with RESOURCE_EXHAUSTED (nothing of them is
 // kept, in memory or on disk) until space returns.
 //
-// Durability: WAL journal with synchronous=NORMAL plus an explicit fdatasync of the WAL
-// (SyncAppended), which is what synchronous=FULL does at each commit, split in two so that the
-// server writes the next group while the last one is synced. Append (and the server, before
-// it acknowledges a write) returns only once the transaction is on disk, so an acknowledged
-// revision survives a crash or power loss; a crash before the sync loses whole transactions
-// only (the WAL's checksums end recovery at the last complete one). Several revisions given to
-// one Append share one transaction (group commit).
+// Durability: WAL journal with synchronous=FULL: a transaction is on disk (fsync of the WAL)
+// before Append returns, so an acknowledged revision survives a crash or power loss. Several
+// revisions given to one Append share one transaction (group commit).
 #ifndef FRAMETREE_STORE_SQLITE_STORE_H_
 #define FRAMETREE_STORE_SQLITE_STORE_H_
 
 #include <memory>
 #include <string>
 
-#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
-#include "absl/synchronization/mutex.h"
 #include "store/store.h"
 
 struct sqlite3;
@@ -60,10 +54,6 @@ class SqliteStore final : public Store {
 
   absl::StatusOr<PersistedState> Load() override;
   absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) override;
-  // A transaction with SQLite's synchronous=NORMAL: written to the WAL, not yet synced.
-  absl::Status AppendUnsynced(absl::Span<const std::shared_ptr<const Snapshot>> revisions) override;
-  // fdatasync of the WAL: every transaction written so far is then durable.
-  absl::Status SyncAppended() override;
   bool durable() const override { return true; }
   std::string Describe() const override {
     return "sqlite:" + path_ + (read_only_ ? " (read-only storage: writes refused)" : "");
@@ -81,8 +71,6 @@ class SqliteStore final : public Store {
   std::string path_;
   sqlite3* db_;
   bool read_only_ = false;
-  absl::Mutex wal_mu_;
-  int wal_fd_ ABSL_GUARDED_BY(wal_mu_) = -1;  // the WAL, opened by the first SyncAppended
   struct Statements;
   std::unique_ptr<Statements> stmts_;
 };

@@ -38,17 +38,6 @@ class Store {
   // durable, all or none. Errors: UNAVAILABLE (I/O error, read-only storage),
   // RESOURCE_EXHAUSTED (storage full); nothing of them is then stored.
   virtual absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) = 0;
-  // Append in two steps, for a committer that writes the next group while the storage is
-  // still making the last one durable. AppendUnsynced stores `revisions` as Append does (all
-  // or none, the same errors), but may return before they are durable; SyncAppended then
-  // makes every revision appended so far durable. Until it has returned OK a crash may lose
-  // the newest appended groups, whole groups, never part of one. SyncAppended may run on
-  // another thread than AppendUnsynced, at the same time. If it fails, whether those
-  // revisions survive is unknown. By default Append, with nothing left to sync.
-  virtual absl::Status AppendUnsynced(absl::Span<const std::shared_ptr<const Snapshot>> revisions) {
-    return Append(revisions);
-  }
-  virtual absl::Status SyncAppended() { return absl::OkStatus(); }
   // True when Append costs I/O (the server then batches writers: group commit).
   virtual bool durable() const = 0;
   // For logs: "memory", "sqlite:/path".

@@ -1820,7 +1820,6 @@ std::shared_ptr<const Snapshot> FrameTree::staged_snapshot() const {
 void FrameTree::PublishStagedLocked() {
   free_ids_before_staging_.clear();
   staged_appends_.clear();
-  sealed_ = 0;
   for (std::shared_ptr<Snapshot>& next : staged_) Publish(std::move(next));
   staged_.clear();  // keeps its capacity: the next commit does not allocate it again
 }
@@ -1832,44 +1831,16 @@ void FrameTree::PublishStaged() {
 
 void FrameTree::DiscardStaged() {
   std::lock_guard<std::mutex> write_lock(write_mu_);
-  if (staged_.size() <= sealed_) return;  // nothing staged since the last mark
-  // Forget the samples the unsealed revisions appended to shared buffers, newest first: their
+  if (staged_.empty()) return;
+  // Forget the samples the staged revisions appended to shared buffers, newest first: their
   // revision numbers will be used again by the next commits.
   for (auto it = staged_appends_.rbegin(); it != staged_appends_.rend(); ++it) {
     it->first->Truncate(it->second);
   }
   staged_appends_.clear();
-  staged_.resize(sealed_);
+  staged_.clear();
   free_ids_ = std::move(free_ids_before_staging_);
   free_ids_before_staging_.clear();
-  // The sealed revisions left are followed by nothing: the next Stage() after a mark, or the
-  // mark itself, records the free ids again.
-  if (!staged_.empty()) free_ids_before_staging_ = free_ids_;
-}
-
-void FrameTree::MarkStaged() {
-  std::lock_guard<std::mutex> write_lock(write_mu_);
-  sealed_ = staged_.size();
-  // Sealed revisions are never undone: their appends need no undo record.
-  staged_appends_.clear();
-  // With nothing staged, the next Stage() records the free ids itself.
-  if (!staged_.empty()) free_ids_before_staging_ = free_ids_;
-}
-
-void FrameTree::PublishStagedThrough(int64_t revision) {
-  std::lock_guard<std::mutex> write_lock(write_mu_);
-  std::size_t n = 0;
-  while (n < sealed_ && staged_[n]->revision() <= revision) {
-    Publish(std::move(staged_[n]));
-    ++n;
-  }
-  if (n == 0) return;
-  staged_.erase(staged_.begin(), staged_.begin() + static_cast<std::ptrdiff_t>(n));
-  sealed_ -= n;
-  if (staged_.empty()) {
-    free_ids_before_staging_.clear();
-    staged_appends_.clear();
-  }
 }
 
 absl::Status FrameTree::Replay(const ChangeEvent& recorded, bool allow_gap) {

@@ -355,46 +355,5 @@ TEST(StoreModel, DiscardedStageLeavesTreeAndStoreAsBefore) {
   RemoveStore(path);
 }
 
-// The pipelined write: groups written unsynced, one after another, then one sync; each group
-// is its own transaction (a reopened store holds every group written), and a sync with
-// nothing new written is harmless.
-TEST(StoreModel, UnsyncedGroupsAreTransactionsMadeDurableByOneSync) {
-  const std::string path = TempPath("pipelined.db");
-  RemoveStore(path);
-  FrameTree tree;
-  {
-    auto store = SqliteStore::Open(path);
-    ASSERT_TRUE(store.ok());
-    ASSERT_TRUE(tree.Stage(Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}}))).ok());
-    ASSERT_TRUE((*store)->AppendUnsynced({tree.staged_snapshot()}).ok());
-    tree.MarkStaged();
-    std::vector<std::shared_ptr<const Snapshot>> group;
-    ASSERT_TRUE(tree.Stage(Batch(Put("a", "world", FrameKind::kStatic, {PoseInput{}}))).ok());
-    group.push_back(tree.staged_snapshot());
-    ASSERT_TRUE(tree.Stage(Batch(Put("b", "world", FrameKind::kStatic, {PoseInput{}}))).ok());
-    group.push_back(tree.staged_snapshot());
-    ASSERT_TRUE((*store)->AppendUnsynced(group).ok());
-    tree.MarkStaged();
-    ASSERT_TRUE((*store)->SyncAppended().ok());
-    ASSERT_TRUE((*store)->SyncAppended().ok());
-    tree.PublishStagedThrough(3);
-    EXPECT_EQ(tree.revision(), 3);
-    auto state = (*store)->Load();
-    ASSERT_TRUE(state.ok());
-    EXPECT_EQ(state->revision, 3);
-    EXPECT_EQ(state->frames.size(), 3u);
-  }
-  auto reopened = SqliteStore::Open(path);
-  ASSERT_TRUE(reopened.ok()) << reopened.status();
-  auto state = (*reopened)->Load();
-  ASSERT_TRUE(state.ok());
-  EXPECT_EQ(state->revision, 3);
-  ASSERT_EQ(state->frames.size(), 3u);
-  EXPECT_EQ(state->frames[0].name, "a");
-  EXPECT_EQ(state->frames[1].name, "b");
-  EXPECT_EQ(state->frames[2].name, "world");
-  RemoveStore(path);
-}
-
 }  // namespace
 }  // namespace frametree::store

@@ -319,53 +319,6 @@ TEST(FastAppend, DiscardedStagedAppendsAreForgotten) {
   EXPECT_EQ(tree.fast_path_revisions(), 5);
 }
 
-// A pipelined committer: revisions staged before MarkStaged() are sealed (published later,
-// never discarded); a discard forgets only what was staged since, samples and free frame ids
-// included; PublishStagedThrough publishes the sealed revisions up to a number, in order.
-TEST(FastAppend, MarkedStagedRevisionsSurviveADiscardOfLaterOnes) {
-  FrameTree tree;
-  MustCommit(tree, Batch(Static("world", "", RigidTransform::Identity()),
-                         Seeded("a", "world", 100, -98 * kMs, kMs),
-                         Static("gone", "world", RigidTransform::Identity())));
-  const int64_t base = tree.revision();
-  tree.MarkStaged();  // nothing staged: no effect
-  ASSERT_TRUE(tree.Stage(Batch(Dynamic("a", "world", {{2 * kMs, Pose(2)}}))).ok());
-  ASSERT_TRUE(tree.Stage(Batch(DeleteFrame{"gone", false})).ok());  // frees an id
-  tree.MarkStaged();  // the group above is sealed; the next one may be discarded
-  ASSERT_TRUE(tree.Stage(Batch(Dynamic("a", "world", {{3 * kMs, Pose(3)}}))).ok());
-  ASSERT_TRUE(tree.Stage(Batch(Static("new", "world", Pose(4)))).ok());  // takes the free id
-  EXPECT_EQ(tree.staged_snapshot()->GetFrame("a")->samples.size(), 102u);
-  tree.DiscardStaged();
-  EXPECT_EQ(tree.revision(), base);  // nothing published yet
-  EXPECT_EQ(tree.staged_snapshot()->revision(), base + 2);
-  EXPECT_EQ(tree.staged_snapshot()->GetFrame("a")->samples.size(), 101u);
-  EXPECT_FALSE(tree.staged_snapshot()->Contains("new"));
-  EXPECT_FALSE(tree.staged_snapshot()->Contains("gone"));
-  // Another group after the sealed one, then the sealed revisions published one at a time:
-  // the unsealed group is not published with them, and can still be discarded.
-  tree.MarkStaged();
-  ASSERT_TRUE(tree.Stage(Batch(Static("later", "world", Pose(5)))).ok());
-  tree.PublishStagedThrough(base + 1);
-  EXPECT_EQ(tree.revision(), base + 1);
-  EXPECT_TRUE(tree.snapshot()->Contains("gone"));
-  EXPECT_EQ(tree.snapshot()->GetFrame("a")->samples.size(), 101u);
-  tree.PublishStagedThrough(base + 10);  // stops at the mark
-  EXPECT_EQ(tree.revision(), base + 2);
-  EXPECT_FALSE(tree.snapshot()->Contains("gone"));
-  tree.DiscardStaged();
-  EXPECT_EQ(tree.staged_snapshot()->revision(), base + 2);
-  EXPECT_FALSE(tree.staged_snapshot()->Contains("later"));
-  // The tree goes on from the published revision, the freed id reused as by a plain commit.
-  MustCommit(tree,
-             Batch(Static("new", "world", Pose(6)), Dynamic("a", "world", {{4 * kMs, Pose(7)}})));
-  EXPECT_EQ(tree.revision(), base + 3);
-  auto a = tree.snapshot()->GetFrame("a");
-  ASSERT_EQ(a->samples.size(), 102u);
-  EXPECT_EQ(a->samples[100].stamp_ns, 2 * kMs);
-  EXPECT_EQ(a->samples[101].stamp_ns, 4 * kMs);
-  EXPECT_TRUE(Near(tree.snapshot()->Lookup("world", "new")->X_TS, Pose(6)));
-}
-
 // What does not qualify goes down the general path, with its usual answers.
 TEST(FastAppend, OtherBatchesTakeTheGeneralPath) {
   FrameTree tree;

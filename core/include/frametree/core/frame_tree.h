@@ -170,13 +170,6 @@ class FrameTree {
   std::shared_ptr<const Snapshot> staged_snapshot() const;
   void PublishStaged();
   void DiscardStaged();
-  // For a pipelined committer, which stages and writes the next group of revisions while the
-  // store is still making the last ones durable. MarkStaged() seals the revisions staged so
-  // far: DiscardStaged() then forgets only the revisions staged after the last mark, and the
-  // sealed ones can no longer be discarded, only published. PublishStagedThrough(r) publishes,
-  // in order, the sealed revisions numbered up to r (never one staged after the last mark).
-  void MarkStaged();
-  void PublishStagedThrough(int64_t revision);
   // Re-applies a persisted event (precondition for success: event.revision == revision() + 1,
   // or any event.revision > revision() with `allow_gap`) with its recorded commit time,
   // ignoring expected_revision. FAILED_PRECONDITION on a gap (without allow_gap) or an old
@@ -254,14 +247,11 @@ class FrameTree {
   FrameTreeOptions options_;
   mutable std::mutex write_mu_;    // serialises writers
   std::vector<FrameId> free_ids_;  // guarded by write_mu_
-  // Staged, unpublished revisions, oldest first; how many of them are sealed (staged before
-  // the last MarkStaged(), never discarded); and free_ids_ as it was before the first revision
-  // DiscardStaged() would forget.
+  // Staged, unpublished revisions, oldest first, and free_ids_ as it was before the first.
   std::vector<std::shared_ptr<Snapshot>> staged_;  // guarded by write_mu_
-  std::size_t sealed_ = 0;                         // guarded by write_mu_
   std::vector<FrameId> free_ids_before_staging_;   // guarded by write_mu_
-  // In-place appends of the unsealed staged revisions to shared sample buffers, with each
-  // buffer's size before the append (undone by DiscardStaged).
+  // In-place appends of the staged revisions to shared sample buffers, with each buffer's size
+  // before the append (undone by DiscardStaged).
   std::vector<std::pair<tree_internal::SampleRef, uint32_t>> staged_appends_;  // write_mu_
   std::vector<FrameId> id_cache_;    // write_mu_: the fast path's ids of the last batch's ops
   int64_t fast_path_revisions_ = 0;  // write_mu_
