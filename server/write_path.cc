@@ -147,9 +147,9 @@ void WritePath::RunCommitter() {
     }
     bool published = false;
     std::vector<Answer> answers = CommitGroup(jobs, &published);
-    // Wakes the watchers, then answers the writers, on this thread: a hand-off to another
-    // thread costs more here than it saves (two wake-ups and context switches per group on
-    // a machine whose cores are busy with the calls themselves); the writes arriving
+    // Wakes the watchers, then answers the writers, on this thread (one thread and one
+    // hand-off less per group than a separate responder, which measured no faster on a
+    // 2-core machine whose cores are busy with the calls themselves); the writes arriving
     // meanwhile form the next group.
     if (published) on_published_();
     for (Answer& a : answers) a.done(std::move(a.result));
