@@ -1,12 +1,14 @@
 #include "server/write_path.h"
 
 #include <algorithm>
+#include <cmath>
 #include <set>
 #include <string_view>
 #include <utility>
 #include <variant>
 
 #include "absl/strings/str_cat.h"
+#include "server/log.h"
 
 namespace frametree::server {
 namespace {
@@ -29,7 +31,6 @@ WritePath::WritePath(FrameTree* tree, store::Store* store, int max_frames,
   }
   if (store_->durable()) {
     committer_ = std::thread([this] { RunCommitter(); });
-    responder_ = std::thread([this] { RunResponder(); });
   }
 }
 
@@ -40,11 +41,11 @@ WritePath::~WritePath() {
   }
   if (replicated_ != nullptr) replicated_->Stop();
   if (committer_.joinable()) committer_.join();
-  {
-    absl::MutexLock lock(&answers_mu_);
-    committer_done_ = true;
+  if (groups_ > 0) {
+    LogInfo("write path: ", jobs_, " revisions in ", groups_, " store transactions (",
+            std::round(10.0 * static_cast<double>(jobs_) / static_cast<double>(groups_)) / 10,
+            " a transaction, at most ", largest_group_, ")");
   }
-  if (responder_.joinable()) responder_.join();
 }
 
 absl::Status WritePath::CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const {
@@ -146,38 +147,14 @@ void WritePath::RunCommitter() {
     }
     bool published = false;
     std::vector<Answer> answers = CommitGroup(jobs, &published);
-    absl::MutexLock lock(&answers_mu_);
-    answers_.emplace_back(std::move(answers), static_cast<int64_t>(jobs.size()));
-    published_ = published_ || published;
-  }
-}
-
-void WritePath::RunResponder() {
-  while (true) {
-    std::deque<std::pair<std::vector<Answer>, int64_t>> groups;
-    bool published = false;
-    {
-      absl::MutexLock lock(&answers_mu_);
-      answers_mu_.Await(absl::Condition(
-          +[](WritePath* self) ABSL_NO_THREAD_SAFETY_ANALYSIS {
-            return !self->answers_.empty() || self->committer_done_;
-          },
-          this));
-      if (answers_.empty()) return;  // the committer has stopped, and everything is answered
-      groups.swap(answers_);
-      published = published_;
-      published_ = false;
-    }
-    // Wakes the watchers once for every group published since the last wake-up (off the
-    // committer thread: a fan-out to many streams takes a while), then answers the writers.
+    // Wakes the watchers, then answers the writers, on this thread (one thread and one
+    // hand-off less per group than a separate responder, which measured no faster on a
+    // 2-core machine whose cores are busy with the calls themselves); the writes arriving
+    // meanwhile form the next group.
     if (published) on_published_();
-    int64_t jobs = 0;
-    for (auto& [answers, count] : groups) {
-      for (Answer& a : answers) a.done(std::move(a.result));
-      jobs += count;
-    }
+    for (Answer& a : answers) a.done(std::move(a.result));
     absl::MutexLock lock(&mu_);
-    answered_ += jobs;
+    answered_ += static_cast<int64_t>(jobs.size());
   }
 }
 
@@ -201,8 +178,11 @@ std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<Job>& jobs, bo
   }
   absl::Status durable = events.empty() ? absl::OkStatus() : store_->Append(revisions);
   if (!events.empty() && durable.ok()) {
-    tree_->PublishStaged();  // the watchers are woken by the responder, before it answers
+    tree_->PublishStaged();
     *published = true;
+    ++groups_;
+    jobs_ += static_cast<int64_t>(events.size());
+    largest_group_ = std::max(largest_group_, static_cast<int64_t>(events.size()));
   } else if (!events.empty()) {
     tree_->DiscardStaged();
   }

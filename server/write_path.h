@@ -3,9 +3,8 @@
 //
 // With a durable store a single committer thread takes every write queued meanwhile, stages
 // them one after another on the tree, makes them durable in one store transaction (group
-// commit: concurrent writers share one fsync), then publishes them and hands the answers to a
-// responder thread, which calls each caller's callback (finishing a gRPC call costs tens of
-// microseconds; the committer meanwhile starts the next group).
+// commit: concurrent writers share one fsync), then publishes them, wakes the watchers and
+// answers each caller itself; the writes that arrive meanwhile form the next group.
 // A store failure discards the staged revisions: the served tree stays equal to the stored one.
 // With the memory store a write commits inline. Callers are answered through a callback, never
 // blocked: gRPC reactions may submit here.
@@ -34,8 +33,8 @@ class WritePath {
   using Check = std::function<absl::Status(const Snapshot& base)>;
 
   // `on_published` runs after revisions are published (wakes the watchers): inline with the
-  // memory store; with a durable store on the responder thread, once for the groups published
-  // since its last call, before their writers are answered.
+  // memory store; with a durable store on the committer thread, once for each group it
+  // published, before the group's writers are answered.
   WritePath(FrameTree* tree, store::Store* store, int max_frames,
             std::function<void()> on_published);
   ~WritePath();  // drains the queue, then stops the committer
@@ -59,13 +58,12 @@ class WritePath {
   absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const;
   // Stages one job; returns its event, or nullptr for an expiry with nothing to expire.
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(Job& job);
-  // A caller's answer, made by the committer and delivered by the responder.
+  // A caller's answer, made by the committer once its group is durable (or refused).
   struct Answer {
     Done done;
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> result;
   };
   void RunCommitter();
-  void RunResponder();
   // Commits a group; returns the answers of its jobs (those that have a callback) and sets
   // `*published` if it published a revision.
   std::vector<Answer> CommitGroup(std::vector<Job>& jobs, bool* published);
@@ -85,13 +83,9 @@ class WritePath {
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::thread committer_;
 
-  absl::Mutex answers_mu_;
-  // Groups of answers, oldest first; the count is that of the jobs they stand for.
-  std::deque<std::pair<std::vector<Answer>, int64_t>> answers_ ABSL_GUARDED_BY(answers_mu_);
-  bool committer_done_ ABSL_GUARDED_BY(answers_mu_) = false;
-  // A group was published since the responder last woke the watchers.
-  bool published_ ABSL_GUARDED_BY(answers_mu_) = false;
-  std::thread responder_;
+  // Statistics of the committer thread, logged when it has stopped: revisions made durable
+  // in groups_ store transactions, and the largest group.
+  int64_t jobs_ = 0, groups_ = 0, largest_group_ = 0;
 };
 
 }  // namespace frametree::server
