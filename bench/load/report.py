@@ -40,11 +40,10 @@ def bench_rows(doc):
 
 
 def repetition_rates(doc, pattern):
-    """items/s of each repetition (iteration rows) of the benchmark whose name matches."""
+    """The rate (see rate()) of each repetition of the benchmark whose name matches."""
     rx = re.compile(pattern)
-    return [b["items_per_second"] for b in (doc or {}).get("benchmarks", [])
-            if b.get("run_type", "iteration") == "iteration" and rx.search(b["name"])
-            and b.get("items_per_second")]
+    return [rate(b) for b in (doc or {}).get("benchmarks", [])
+            if b.get("run_type", "iteration") == "iteration" and rx.search(b["name"])]
 
 
 def median(xs):
@@ -136,31 +135,48 @@ def core_targets(t, rows):
           f"{fmt(rate(ours))} points/s", f"{fmt(rate(eig))}/s", v, 2.0, "max")
 
 
-def tree_targets(t, rows, memory, readers=None):
+def tree_targets(t, rows, memory, judged=None):
+    """`rows`: the suite's single run. `judged` (scripts/bench's second tree_bench run): every
+    judged pair again, 5 repetitions of each benchmark in random order; a pair is judged on the
+    ratio of the two medians, and each side's repetitions are listed."""
     area = "tree (tree_bench)"
     why = "" if rows else "tree_bench not built/run (needs libtf2-dev)"
+
+    def side(pattern):
+        """(rate, repetitions) of one benchmark: the median of the repeated run, else the
+        single run's figure."""
+        reps = repetition_rates(judged, pattern)
+        if reps:
+            return median(reps), reps
+        row = find(rows, pattern)
+        return (rate(row) if row else None), []
+
+    def pair(name, unit, ours_pattern, base_pattern, target, sense, ratio, note=""):
+        ours, ours_reps = side(ours_pattern)
+        base, base_reps = side(base_pattern)
+        v = ratio(ours, base) if ours and base else None
+        if ours_reps and base_reps:
+            note = "; ".join(x for x in (note, (
+                f"medians of {len(ours_reps)} and {len(base_reps)} repetitions in random order: "
+                + ", ".join(fmt(x) for x in ours_reps) + " vs "
+                + ", ".join(fmt(x) for x in base_reps))) if x)
+        t.add(area, name, f"{fmt(ours)} {unit}" if ours else None,
+              f"{fmt(base)}/s" if base else None, v, target, sense, note or why)
+
+    time_ratio = lambda ours, base: base / ours  # our time over the baseline's
     for depth in (16, 64):
-        ours = find(rows, rf"^BM_Latest_LeafToRoot_FrameTree/{depth}$")
-        tf2 = find(rows, rf"^BM_Latest_LeafToRoot_Tf2/{depth}$")
-        v = rate(tf2) / rate(ours) if ours and tf2 else None
-        t.add(area, f"latest lookup <= 0.2x tf2 time, depth {depth}",
-              f"{fmt(rate(ours))} lookups/s" if ours else None,
-              f"{fmt(rate(tf2))}/s" if tf2 else None, v, 0.2, "max", why)
-    ours = find(rows, r"^BM_Interp_LeafToRoot_FrameTree<.*ScLerp>/16$")
-    tf2 = find(rows, r"^BM_Interp_LeafToRoot_Tf2/16$")
-    v = rate(tf2) / rate(ours) if ours and tf2 else None
-    t.add(area, "interpolated ScLERP lookup <= 1.0x tf2 slerp+lerp time, depth 16",
-          f"{fmt(rate(ours))} lookups/s" if ours else None,
-          f"{fmt(rate(tf2))}/s" if tf2 else None, v, 1.0, "max", why)
-    ours, tf2 = find(rows, r"^BM_InsertOne_FrameTree$"), find(rows, r"^BM_InsertOne_Tf2$")
-    v = rate(tf2) / rate(ours) if ours and tf2 else None
+        pair(f"latest lookup <= 0.2x tf2 time, depth {depth}", "lookups/s",
+             rf"^BM_Latest_LeafToRoot_FrameTree/{depth}$", rf"^BM_Latest_LeafToRoot_Tf2/{depth}$",
+             0.2, "max", time_ratio)
+    pair("interpolated ScLERP lookup <= 1.0x tf2 slerp+lerp time, depth 16", "lookups/s",
+         r"^BM_Interp_LeafToRoot_FrameTree<.*ScLerp>/16$", r"^BM_Interp_LeafToRoot_Tf2/16$",
+         1.0, "max", time_ratio)
     # Judged prepared against prepared: FrameTree::CommitSample of a PreparedSample (new stamp
     # each time) against tf2 re-sending one prepared TransformStamped. The forms that build
     # their input every time are reported beside it, not judged.
-    t.add(area, "insert <= 0.5x tf2 time",
-          f"{fmt(rate(ours))} inserts/s" if ours else None,
-          f"{fmt(rate(tf2))}/s" if tf2 else None, v, 0.5, "max",
-          why or "both prepared: CommitSample vs setTransform of a prepared message")
+    pair("insert <= 0.5x tf2 time", "inserts/s", r"^BM_InsertOne_FrameTree$",
+         r"^BM_InsertOne_Tf2$", 0.5, "max", time_ratio,
+         "" if why else "both prepared: CommitSample vs setTransform of a prepared message")
     ours = find(rows, r"^BM_InsertOne_FrameTreeBuildBatch$")
     tf2 = find(rows, r"^BM_InsertOne_Tf2BuildMessage$")
     v = rate(tf2) / rate(ours) if ours and tf2 else None
@@ -168,29 +184,16 @@ def tree_targets(t, rows, memory, readers=None):
           f"{fmt(rate(ours))} inserts/s (a WriteBatch per Commit)" if ours else None,
           f"{fmt(rate(tf2))}/s (a message per setTransform)" if tf2 else None, v, None, None,
           why or "value: time / tf2's time")
-    # Judged on the repeated run when there is one (scripts/bench: 5 repetitions of each
-    # thread count in random order, the median of each), else on the suite's single run.
-    one = find(rows, r"^BM_ReadersWithWriter_FrameTree/.*threads:1")
-    two = find(rows, r"^BM_ReadersWithWriter_FrameTree/.*threads:2")
-    r1 = repetition_rates(readers, r"^BM_ReadersWithWriter_FrameTree/.*threads:1$")
-    r2 = repetition_rates(readers, r"^BM_ReadersWithWriter_FrameTree/.*threads:2$")
-    rate1, rate2 = rate(one), rate(two)
-    note = why
-    if r1 and r2:
-        rate1, rate2 = median(r1), median(r2)
-        note = (f"medians of {len(r1)} and {len(r2)} repetitions in random order; 1 reader: "
-                + ", ".join(fmt(x) for x in r1) + "; 2 readers: " + ", ".join(fmt(x) for x in r2))
-        writer = [b["writer_batches_per_s"] for b in readers.get("benchmarks", [])
-                  if b.get("run_type", "iteration") == "iteration" and "writer_batches_per_s" in b
-                  and "ReadersWithWriter_FrameTree/" in b["name"]]
-        if writer:
-            note += f"; the writer committed {min(writer):.0f} to {max(writer):.0f} batches/s"
-    elif two is not None and "writer_batches_per_s" in two:
-        note = f"writer committed {two['writer_batches_per_s']:.0f} batches/s during the 2-reader run"
-    v = rate2 / rate1 if rate1 and rate2 else None
-    t.add(area, "2 readers >= 1.7x one reader's lookups/s, writer at 1,000 batches/s",
-          f"{fmt(rate2)} lookups/s (2 readers)" if rate2 else None,
-          f"{fmt(rate1)}/s (1 reader)" if rate1 else None, v, 1.7, "min", note)
+    runs = (judged or {}).get("benchmarks", []) or list(rows.values())
+    writer = [b["writer_batches_per_s"] for b in runs
+              if b.get("run_type", "iteration") == "iteration" and "writer_batches_per_s" in b
+              and b["name"].startswith("BM_ReadersWithWriter_FrameTree/")]
+    pair("2 readers >= 1.7x one reader's lookups/s, writer at 1,000 batches/s",
+         "lookups/s (2 readers)", r"^BM_ReadersWithWriter_FrameTree/.*threads:2$",
+         r"^BM_ReadersWithWriter_FrameTree/.*threads:1$", 1.7, "min",
+         lambda two, one: two / one,
+         f"the writer committed {min(writer):.0f} to {max(writer):.0f} batches/s" if writer
+         else "")
     # Judged on the steady-state split (growth from 50 to 100 samples per frame gives the cost
     # of a sample; what 100 samples leave beyond that, the cost of a frame). The older split
     # from 1 to 100 samples is shown beside it: its 1-sample point still holds the 64 retained
@@ -376,7 +379,7 @@ def main():
     ap.add_argument("--core")
     ap.add_argument("--tree")
     ap.add_argument("--tree-memory")
-    ap.add_argument("--tree-readers")
+    ap.add_argument("--tree-judged")
     ap.add_argument("--tf2-ros")
     ap.add_argument("--durable-note", default="")
     ap.add_argument("--machine", required=True)
@@ -403,7 +406,7 @@ def main():
     t = Targets()
     load_targets(t, load, a.durable_note)
     core_targets(t, core)
-    tree_targets(t, tree, memory, load_json(a.tree_readers))
+    tree_targets(t, tree, memory, load_json(a.tree_judged))
     tf2_ros = load_json(a.tf2_ros)
     tf2_ros_targets(t, tf2_ros, load)
     meta = {"machine": a.machine, "date": a.date, "commit": a.commit, "command": a.command,
