@@ -1067,6 +1067,14 @@ class TreeWriter {
         changes->push_back(FrameChange{put.name, ChangeKind::kUpdated, put.parent});
       }
     }
+    return SharingSnapshot(base, revision, now, spares);
+  }
+
+  // A snapshot at `revision` that shares `base`'s node table and names (its event still to be
+  // set): a spare one refilled, or a new one.
+  static std::shared_ptr<Snapshot> SharingSnapshot(const Snapshot& base, int64_t revision,
+                                                   TimeNs now,
+                                                   std::vector<std::shared_ptr<Snapshot>>* spares) {
     std::shared_ptr<Snapshot> snap;
     if (!spares->empty()) {
       snap = std::move(spares->back());
@@ -1973,18 +1981,8 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
   recorded.stamp_ns = stamp;
   recorded.X_PC = pose.X_PC;
   // A snapshot sharing every node and name with the base.
-  std::shared_ptr<Snapshot> snap;
-  if (!spare_snapshots_.empty()) {
-    snap = std::move(spare_snapshots_.back());
-    spare_snapshots_.pop_back();
-  } else {
-    snap = std::make_shared<Snapshot>(Snapshot::Key());
-  }
-  snap->revision_ = revision;
-  snap->commit_time_ns_ = now;
-  snap->frame_count_ = base.frame_count_;
-  snap->nodes_ = base.nodes_;
-  snap->names_ = base.names_;
+  std::shared_ptr<Snapshot> snap =
+      TreeWriter::SharingSnapshot(base, revision, now, &spare_snapshots_);
   snap->event_ = std::move(event);
   snap->event_sample_serial_ = prepared.serial_;
   ++fast_path_revisions_;
