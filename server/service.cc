@@ -173,8 +173,13 @@ class FanOutPool {
   std::vector<std::unique_ptr<Worker>> workers_;
 };
 
-// The registry of live watch streams. Lock order: hub, then a watcher's own lock; a watcher
-// never calls into the hub while holding its own lock.
+// The registry of live watch streams. Its lock is held only to read or change the registry,
+// never while a watcher is poked or stopped: a Poke's StartWrite made on a thread that is not
+// gRPC's own (the committer, a fan-out worker, the main thread at shutdown) can run the
+// handler of a call that arrived meanwhile on that connection before it returns (gRPC 1.51
+// runs such "inlineable" completions at the end of the batch), and that handler may register
+// a watch (Add) or read the count (GetStats). Lock order: hub, then a watcher's own lock; a
+// watcher never calls into the hub while holding its own lock.
 class WatchHub {
  public:
   WatchHub(int max_watchers, int fanout_threads)
@@ -191,29 +196,74 @@ class WatchHub {
     parts_dirty_ = true;
     return absl::OkStatus();
   }
+  // Unregisters `watcher`, then waits until no walk that may still reach it is running, so
+  // the caller may delete it. (Called from a reactor's OnDone, which gRPC never runs inside a
+  // batch of ours, so never from a walk's own thread.)
   void Remove(Watcher* watcher) {
     absl::MutexLock lock(&mu_);
     watchers_.erase(watcher);
     parts_dirty_ = true;
+    ++removers_waiting_;
+    mu_.Await(absl::Condition(
+        +[](WatchHub* hub) ABSL_NO_THREAD_SAFETY_ANALYSIS { return hub->walkers_ == 0; }, this));
+    --removers_waiting_;
   }
-  // Pokes every watcher. The streams of different connections are poked from up to
-  // fanout_threads threads at once (each connection's streams from one thread, one after
-  // another); the hub's lock is held meanwhile, so no watcher is removed.
+  // Pokes every watcher, without the hub's lock. One caller at a time walks: a call made
+  // meanwhile (another commit) only asks the running walk to go round once more (a Poke
+  // reads the newest revision), so no caller ever waits for another's fan-out. The streams of
+  // different connections are poked from up to fanout_threads threads at once (each
+  // connection's streams from one thread, one after another).
   void NotifyAll() {
-    absl::MutexLock lock(&mu_);
-    if (parts_dirty_) Partition();
-    pool_.Run(static_cast<int>(parts_.size()), [this](int part) ABSL_NO_THREAD_SAFETY_ANALYSIS {
-      const auto [begin, end] = parts_[part];
-      for (size_t i = begin; i < end; ++i) ordered_[i]->Poke();
-    });
+    {
+      absl::MutexLock lock(&mu_);
+      if (notifying_) {
+        again_ = true;
+        return;
+      }
+      notifying_ = true;
+    }
+    std::vector<Watcher*> ordered;
+    std::vector<std::pair<size_t, size_t>> parts;
+    while (true) {
+      {
+        absl::MutexLock lock(&mu_);
+        // Between two walks, a waiting Remove goes first (a stream of commits cannot keep it
+        // waiting).
+        mu_.Await(absl::Condition(
+            +[](WatchHub* hub)
+                 ABSL_NO_THREAD_SAFETY_ANALYSIS { return hub->removers_waiting_ == 0; },
+            this));
+        again_ = false;
+        if (parts_dirty_) Partition();
+        ordered = ordered_;
+        parts = parts_;
+        ++walkers_;
+      }
+      pool_.Run(static_cast<int>(parts.size()), [&ordered, &parts](int part) {
+        for (size_t i = parts[part].first; i < parts[part].second; ++i) ordered[i]->Poke();
+      });
+      absl::MutexLock lock(&mu_);
+      --walkers_;
+      if (!again_) {
+        notifying_ = false;
+        return;
+      }
+    }
   }
   void ShutdownAll() {
-    absl::MutexLock lock(&mu_);
-    shutting_down_ = true;
-    for (Watcher* w : watchers_) {
+    std::vector<Watcher*> all;
+    {
+      absl::MutexLock lock(&mu_);
+      shutting_down_ = true;
+      all.assign(watchers_.begin(), watchers_.end());
+      ++walkers_;
+    }
+    for (Watcher* w : all) {
       w->Stop(grpc::Status(grpc::StatusCode::UNAVAILABLE,
                            "server shutting down; reconnect and resume from the last revision"));
     }
+    absl::MutexLock lock(&mu_);
+    --walkers_;
   }
   int count() {
     absl::MutexLock lock(&mu_);
@@ -265,8 +315,14 @@ class WatchHub {
   std::vector<std::pair<size_t, size_t>> parts_ ABSL_GUARDED_BY(mu_);
   bool parts_dirty_ ABSL_GUARDED_BY(mu_) = true;
   bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
+  // Walks over a copy of the watchers running without mu_ (NotifyAll, ShutdownAll): a removed
+  // watcher is not deleted before they end.
+  int walkers_ ABSL_GUARDED_BY(mu_) = 0;
+  int removers_waiting_ ABSL_GUARDED_BY(mu_) = 0;  // Remove calls waiting for walkers_ == 0
+  bool notifying_ ABSL_GUARDED_BY(mu_) = false;    // a NotifyAll is walking
+  bool again_ ABSL_GUARDED_BY(mu_) = false;        // and was asked meanwhile to walk once more
   const int max_watchers_;
-  FanOutPool pool_;
+  FanOutPool pool_;  // used by the one NotifyAll that walks
 };
 
 namespace {

@@ -1,10 +1,12 @@
 // Service tests: every RPC and every error code of frametree.v1.FrameTree, through a real gRPC
 // channel to the real server assembly (in-process).
 #include <grpcpp/generic/generic_stub.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
 #include <future>
 #include <limits>
 #include <map>
@@ -13,6 +15,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
 #include "service_test_util.h"
 
 namespace frametree::testing {
@@ -785,6 +788,107 @@ TEST_F(FrameTreeServiceTest, WatchTransformFanOutOverConnectionsDeliversEveryCha
       while (s.reader->Read(&event)) {
       }
       s.reader->Finish();
+    }
+  }
+}
+
+// Watches opened and ended and GetStats calls, on the connections the fan-out writes to, while
+// commits go on: with the memory store and with a durable one (its committer fans out), by 1 and
+// 2 threads; every stream opened reads its first event and every call is answered. Every call
+// has a deadline, so a hang fails the test instead of stalling it. (The hub no longer holds its
+// lock while it pokes: gRPC 1.51 can run a new call's handler, which may call Add or count,
+// inside a StartWrite made on a thread of ours. That hazard was found by reading gRPC's code;
+// this test did not reproduce it against the old hub in 3 runs, so it guards these paths
+// rather than proving the fix.)
+TEST_F(FrameTreeServiceTest, WatchesOpenAndEndWhileCommitsFanOut) {
+  for (const bool durable : {false, true}) {
+    for (const int threads : {1, 2}) {
+      SCOPED_TRACE(absl::StrCat(durable ? "sqlite" : "memory", ", ", threads, " thread(s)"));
+      const std::string db =
+          absl::StrCat(::testing::TempDir(), "/frametree-fanout-", getpid(), ".db");
+      for (const char* suffix : {"", "-wal", "-shm"}) std::remove((db + suffix).c_str());
+      server::ServerOptions options;
+      options.service.watch_fanout_threads = threads;
+      if (durable) options.store = db;
+      StartServer(options);
+      PutSmallTree();
+      constexpr int kConnections = 3;
+      std::vector<std::unique_ptr<v1::FrameTree::Stub>> stubs;
+      for (int c = 0; c < kConnections; ++c) {
+        grpc::ChannelArguments args;
+        args.SetInt("frametree.test.connection", c);
+        stubs.push_back(v1::FrameTree::NewStub(
+            grpc::CreateCustomChannel(absl::StrCat("127.0.0.1:", server_->port()),
+                                      grpc::InsecureChannelCredentials(), args)));
+      }
+      v1::WatchTransformRequest request;
+      request.mutable_lookup()->set_target_frame("world");
+      request.mutable_lookup()->set_source_frame("arm");
+      // Long-lived streams on every connection, so every commit writes to each of them.
+      struct Stream {
+        grpc::ClientContext context;
+        std::unique_ptr<grpc::ClientReader<v1::WatchTransformEvent>> reader;
+      };
+      std::vector<Stream> standing(6);
+      for (size_t i = 0; i < standing.size(); ++i) {
+        standing[i].reader = stubs[i % kConnections]->WatchTransform(&standing[i].context, request);
+      }
+      std::atomic<bool> stop{false};
+      std::atomic<int> failures{0}, opened{0}, stats{0};
+      std::vector<std::thread> readers;
+      for (Stream& st : standing) {
+        readers.emplace_back([&st] {
+          v1::WatchTransformEvent event;
+          while (st.reader->Read(&event)) {
+          }
+        });
+      }
+      const absl::Time end = absl::Now() + absl::Milliseconds(1500);
+      std::thread writer([&] {
+        for (int i = 0; absl::Now() < end; ++i) {
+          v1::PutFramesRequest put;
+          *put.add_operations() = Static("base", "world", Translation(i, 2, 3));
+          grpc::ClientContext context;
+          context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(10)));
+          v1::PutFramesResponse response;
+          if (!stubs[i % kConnections]->PutFrames(&context, put, &response).ok()) ++failures;
+        }
+      });
+      std::vector<std::thread> churn;
+      for (int c = 0; c < kConnections; ++c) {
+        churn.emplace_back([&, c] {
+          while (absl::Now() < end) {
+            grpc::ClientContext context;
+            context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(10)));
+            auto reader = stubs[c]->WatchTransform(&context, request);
+            v1::WatchTransformEvent event;
+            if (!reader->Read(&event)) ++failures;
+            context.TryCancel();
+            while (reader->Read(&event)) {
+            }
+            reader->Finish();
+            ++opened;
+            grpc::ClientContext stats_context;
+            stats_context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(10)));
+            v1::GetStatsResponse response;
+            if (stubs[c]->GetStats(&stats_context, {}, &response).ok()) {
+              ++stats;
+            } else {
+              ++failures;
+            }
+          }
+        });
+      }
+      writer.join();
+      for (std::thread& t : churn) t.join();
+      for (Stream& st : standing) st.context.TryCancel();
+      for (std::thread& t : readers) t.join();
+      for (Stream& st : standing) st.reader->Finish();
+      EXPECT_EQ(failures.load(), 0);
+      EXPECT_GT(opened.load(), 0);
+      EXPECT_GT(stats.load(), 0);
+      server_.reset();
+      for (const char* suffix : {"", "-wal", "-shm"}) std::remove((db + suffix).c_str());
     }
   }
 }
