@@ -546,6 +546,13 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     const grpc::ByteBuffer* next = nullptr;
     {
       std::lock_guard<std::mutex> lock(mu_);
+      if (finish_pending_) {  // cancelled while this write was in flight
+        writing_ = false;
+        current_.reset();
+        finish_pending_ = false;
+        Finish(grpc::Status::CANCELLED);
+        return;
+      }
       if (!ok || queue_.empty()) {
         writing_ = false;
         current_.reset();
@@ -561,6 +568,12 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     std::lock_guard<std::mutex> lock(mu_);
     if (finished_) return;
     finished_ = true;
+    // A write may be starting (StartWrite is called after the lock is released): Finish only
+    // once it is done, never before a StartWrite.
+    if (writing_) {
+      finish_pending_ = true;
+      return;
+    }
     Finish(grpc::Status::CANCELLED);
   }
   void OnDone() override {
@@ -575,6 +588,7 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   std::deque<std::shared_ptr<const grpc::ByteBuffer>> queue_;
   bool writing_ = false;
   bool finished_ = false;
+  bool finish_pending_ = false;  // OnCancel came during a write: OnWriteDone finishes
   std::shared_ptr<const grpc::ByteBuffer> current_;  // being written
 };
 
