@@ -222,8 +222,6 @@ class WatchHub {
       }
       notifying_ = true;
     }
-    std::vector<Watcher*> ordered;
-    std::vector<std::pair<size_t, size_t>> parts;
     while (true) {
       {
         absl::MutexLock lock(&mu_);
@@ -235,12 +233,12 @@ class WatchHub {
             this));
         again_ = false;
         if (parts_dirty_) Partition();
-        ordered = ordered_;
-        parts = parts_;
         ++walkers_;
       }
-      pool_.Run(static_cast<int>(parts.size()), [&ordered, &parts](int part) {
-        for (size_t i = parts[part].first; i < parts[part].second; ++i) ordered[i]->Poke();
+      // ordered_ and parts_ are written only here (by the one walking NotifyAll), so the walk
+      // reads them without mu_; a watcher removed meanwhile is not deleted before it ends.
+      pool_.Run(static_cast<int>(parts_.size()), [this](int part) {
+        for (size_t i = parts_[part].first; i < parts_[part].second; ++i) ordered_[i]->Poke();
       });
       absl::MutexLock lock(&mu_);
       --walkers_;
@@ -274,6 +272,7 @@ class WatchHub {
  private:
   // Splits the watchers, in connection order, into at most pool_.threads() runs of whole
   // connections of about equal size.
+  // Called by the walking NotifyAll only.
   void Partition() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     ordered_.assign(watchers_.begin(), watchers_.end());
     parts_.clear();
@@ -311,8 +310,9 @@ class WatchHub {
   };
   std::set<Watcher*, ByConnection> watchers_ ABSL_GUARDED_BY(mu_);
   // watchers_ as a vector, cut into parts_ ([begin, end) of ordered_), one per thread.
-  std::vector<Watcher*> ordered_ ABSL_GUARDED_BY(mu_);
-  std::vector<std::pair<size_t, size_t>> parts_ ABSL_GUARDED_BY(mu_);
+  // Written (by Partition, under mu_) and read only by the walking NotifyAll (notifying_).
+  std::vector<Watcher*> ordered_;
+  std::vector<std::pair<size_t, size_t>> parts_;
   bool parts_dirty_ ABSL_GUARDED_BY(mu_) = true;
   bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
   // Walks over a copy of the watchers running without mu_ (NotifyAll, ShutdownAll): a removed
