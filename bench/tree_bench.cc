@@ -239,11 +239,11 @@ WriteBatch OneSampleBatch(const std::string& name, const std::string& parent, Ti
   b.ops.push_back(std::move(f));
   return b;
 }
-// A publisher's tick on the 64-edge chain: one sample for each of a1..a64.
-WriteBatch Tick64Batch(TimeNs t, const RigidTransform& X) {
+// A publisher's tick on chain a: one sample for each of its first `edges` edges, a1..a<edges>.
+WriteBatch TickBatch(int edges, TimeNs t, const RigidTransform& X) {
   WriteBatch b;
-  b.ops.reserve(64);
-  for (int i = 1; i <= 64; ++i) {
+  b.ops.reserve(static_cast<std::size_t>(edges));
+  for (int i = 1; i <= edges; ++i) {
     PutFrame f;
     f.name = Name('a', i);
     f.parent = Name('a', i - 1);
@@ -325,7 +325,7 @@ void BM_InsertTick64_FrameTree(benchmark::State& state) {
   const RigidTransform X = ToRigid(RandomPose(rng));
   TimeNs t = kT0 + kStamps * kStep;
   for (auto _ : state) {
-    Check(c.tree.Commit(Tick64Batch(t, X)).ok());
+    Check(c.tree.Commit(TickBatch(64, t, X)).ok());
     t += 1'000'000;
   }
   state.SetItemsProcessed(state.iterations() * 64);
@@ -388,16 +388,7 @@ void StartWriter(bool frametree_side) {
   g_writer = std::make_unique<BackgroundWriter>([c, p, X, frametree_side](int64_t k) {
     const TimeNs t = kT0 + kStamps * kStep + k * 1'000'000;
     if (frametree_side) {
-      WriteBatch b;
-      for (int i = 1; i <= 16; ++i) {
-        PutFrame f;
-        f.name = Name('a', i);
-        f.parent = Name('a', i - 1);
-        f.kind = FrameKind::kDynamic;
-        f.poses.push_back(PoseInput{t, X});
-        b.ops.push_back(std::move(f));
-      }
-      Check(c->tree.Commit(std::move(b)).ok());
+      Check(c->tree.Commit(TickBatch(16, t, X)).ok());
     } else {
       for (int i = 1; i <= 16; ++i) Check(c->tf2.Set(Name('a', i - 1), Name('a', i), t, p));
     }
@@ -678,7 +669,7 @@ int RunCount(const std::string& workload, long n) {
   if (workload == "insert_tick64_frametree") {  // BM_InsertTick64_FrameTree: one 64-op batch
     Chains c(64);
     return Count(n, [&] {
-      Check(c.tree.Commit(Tick64Batch(t, X)).ok());
+      Check(c.tree.Commit(TickBatch(64, t, X)).ok());
       t += 1'000'000;
     });
   }

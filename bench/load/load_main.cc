@@ -546,10 +546,9 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     const grpc::ByteBuffer* next = nullptr;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      if (finish_pending_) {  // cancelled while this write was in flight
+      if (finished_) {  // cancelled while this write was in flight: OnCancel left Finish here
         writing_ = false;
         current_.reset();
-        finish_pending_ = false;
         Finish(grpc::Status::CANCELLED);
         return;
       }
@@ -570,11 +569,7 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     finished_ = true;
     // A write may be starting (StartWrite is called after the lock is released): Finish only
     // once it is done, never before a StartWrite.
-    if (writing_) {
-      finish_pending_ = true;
-      return;
-    }
-    Finish(grpc::Status::CANCELLED);
+    if (!writing_) Finish(grpc::Status::CANCELLED);
   }
   void OnDone() override {
     hub_->Remove(this);
@@ -587,8 +582,7 @@ class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   std::mutex mu_;
   std::deque<std::shared_ptr<const grpc::ByteBuffer>> queue_;
   bool writing_ = false;
-  bool finished_ = false;
-  bool finish_pending_ = false;  // OnCancel came during a write: OnWriteDone finishes
+  bool finished_ = false;  // cancelled (Finish is left to OnWriteDone while writing_)
   std::shared_ptr<const grpc::ByteBuffer> current_;  // being written
 };
 

@@ -9,6 +9,7 @@ Only the Python standard library is used.
 import argparse
 import json
 import re
+import statistics
 import sys
 
 
@@ -44,12 +45,6 @@ def repetition_rates(doc, pattern):
     rx = re.compile(pattern)
     return [rate(b) for b in (doc or {}).get("benchmarks", [])
             if b.get("run_type", "iteration") == "iteration" and rx.search(b["name"])]
-
-
-def median(xs):
-    xs = sorted(xs)
-    n = len(xs)
-    return None if n == 0 else (xs[n // 2] if n % 2 else (xs[n // 2 - 1] + xs[n // 2]) / 2)
 
 
 def find(rows, pattern):
@@ -136,20 +131,16 @@ def core_targets(t, rows):
 
 
 def tree_targets(t, rows, memory, judged=None):
-    """`rows`: the suite's single run. `judged` (scripts/bench's second tree_bench run): every
-    judged pair again, 5 repetitions of each benchmark in random order; a pair is judged on the
-    ratio of the two medians, and each side's repetitions are listed."""
+    """`rows`: the suite's run of the benchmarks no target judges. `judged` (scripts/bench's
+    second tree_bench run): the judged pairs, 5 repetitions of each benchmark in random order;
+    a pair is judged on the ratio of the two medians, and each side's repetitions are listed."""
     area = "tree (tree_bench)"
-    why = "" if rows else "tree_bench not built/run (needs libtf2-dev)"
+    why = "" if rows or judged else "tree_bench not built/run (needs libtf2-dev)"
 
     def side(pattern):
-        """(rate, repetitions) of one benchmark: the median of the repeated run, else the
-        single run's figure."""
+        """(median rate, repetitions) of one benchmark of the repeated run."""
         reps = repetition_rates(judged, pattern)
-        if reps:
-            return median(reps), reps
-        row = find(rows, pattern)
-        return (rate(row) if row else None), []
+        return (statistics.median(reps) if reps else None), reps
 
     def pair(name, unit, ours_pattern, base_pattern, target, sense, ratio, note=""):
         ours, ours_reps = side(ours_pattern)
@@ -184,8 +175,7 @@ def tree_targets(t, rows, memory, judged=None):
           f"{fmt(rate(ours))} inserts/s (a WriteBatch per Commit)" if ours else None,
           f"{fmt(rate(tf2))}/s (a message per setTransform)" if tf2 else None, v, None, None,
           why or "value: time / tf2's time")
-    runs = (judged or {}).get("benchmarks", []) or list(rows.values())
-    writer = [b["writer_batches_per_s"] for b in runs
+    writer = [b["writer_batches_per_s"] for b in (judged or {}).get("benchmarks", [])
               if b.get("run_type", "iteration") == "iteration" and "writer_batches_per_s" in b
               and b["name"].startswith("BM_ReadersWithWriter_FrameTree/")]
     pair("2 readers >= 1.7x one reader's lookups/s, writer at 1,000 batches/s",
@@ -406,7 +396,8 @@ def main():
     t = Targets()
     load_targets(t, load, a.durable_note)
     core_targets(t, core)
-    tree_targets(t, tree, memory, load_json(a.tree_judged))
+    tree_judged = load_json(a.tree_judged)
+    tree_targets(t, tree, memory, tree_judged)
     tf2_ros = load_json(a.tf2_ros)
     tf2_ros_targets(t, tf2_ros, load)
     meta = {"machine": a.machine, "date": a.date, "commit": a.commit, "command": a.command,
@@ -415,7 +406,10 @@ def main():
         for row in load.get("mixed", {}).get("service", {}), load.get("mixed", {}).get("echo", {}):
             row.pop("per_process", None)
     doc = {"meta": meta, "targets": t.rows, "load": load, "core_bench": list(core.values()),
-           "tree_bench": list(tree.values()), "tree_memory": memory, "tf2_ros": tf2_ros}
+           "tree_bench": list(tree.values()),
+           "tree_bench_judged": [b for b in (tree_judged or {}).get("benchmarks", [])
+                                 if b.get("run_type", "iteration") == "iteration"],
+           "tree_memory": memory, "tf2_ros": tf2_ros}
     with open(a.out_json, "w") as f:
         json.dump(doc, f, indent=1)
         f.write("\n")
