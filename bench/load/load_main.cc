@@ -496,10 +496,13 @@ class Hub {
     subscribers_.insert(s);
     parts_dirty_ = true;
   }
+  // Waits until no Publish walk that may still reach `s` is running, so that OnDone may
+  // delete it (OnDone never runs inside a StartWrite of ours).
   void Remove(Subscriber* s) {
-    std::lock_guard<std::mutex> lock(mu_);
+    std::unique_lock<std::mutex> lock(mu_);
     subscribers_.erase(s);
     parts_dirty_ = true;
+    walk_done_.wait(lock, [this] { return !walking_; });
   }
   void Publish(int64_t sequence);
 
@@ -510,8 +513,12 @@ class Hub {
   struct ByConnection {
     bool operator()(const Subscriber* a, const Subscriber* b) const;
   };
+  std::mutex publish_mu_;  // one Publish walk at a time (held without mu_)
   std::mutex mu_;
+  std::condition_variable walk_done_;
+  bool walking_ = false;  // a Publish walks ordered_ without mu_
   std::set<Subscriber*, ByConnection> subscribers_;
+  // Written under mu_ by Publish (holding publish_mu_), read by its walk without mu_.
   std::vector<Subscriber*> ordered_;
   std::vector<std::pair<size_t, size_t>> parts_;
   bool parts_dirty_ = true;
@@ -619,11 +626,22 @@ void Hub::Publish(int64_t sequence) {
   tick.set_sequence(sequence);
   grpc::Slice slice(tick.SerializeAsString());
   const auto bytes = std::make_shared<const grpc::ByteBuffer>(&slice, 1);
-  std::lock_guard<std::mutex> lock(mu_);
-  if (parts_dirty_) Partition();
+  // As frametree-server's watch hub, the walk runs without the registry's lock: a StartWrite
+  // made here can run the handler of a new Subscribe call inline, which calls Add.
+  std::lock_guard<std::mutex> walk(publish_mu_);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (parts_dirty_) Partition();
+    walking_ = true;
+  }
   pool_.Run(static_cast<int>(parts_.size()), [this, &bytes](int part) {
     for (size_t i = parts_[part].first; i < parts_[part].second; ++i) ordered_[i]->Push(bytes);
   });
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    walking_ = false;
+  }
+  walk_done_.notify_all();
 }
 
 class EchoService final
