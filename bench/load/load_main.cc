@@ -54,7 +54,9 @@ ABSL_FLAG(std::string, workloads, "lookup,batch,apply,put,watch,mixed,durable,tl
           "Comma-separated workloads to run.");
 ABSL_FLAG(absl::Duration, duration, absl::Seconds(2), "Measured time of each run.");
 ABSL_FLAG(absl::Duration, warmup, absl::Milliseconds(300), "Unmeasured time before each run.");
-ABSL_FLAG(int, repeats, 3, "Alternating service/echo repeats of each paired run (median kept).");
+ABSL_FLAG(int, repeats, 3,
+          "Alternating service/baseline repeats of each paired, fan-out and durable run "
+          "(median kept).");
 ABSL_FLAG(double, put_rate, 2000, "PutFrames calls/s of the target-rate run.");
 ABSL_FLAG(int, put_batch, 10, "Frame updates per PutFrames call of the target-rate run.");
 ABSL_FLAG(int, watch_streams, 100, "WatchTransform streams of the fan-out run.");
@@ -879,6 +881,25 @@ json Paired(const std::function<json()>& service, const std::function<json()>& e
           {"repeats", s.size()}};
 }
 
+// The run with the median `field` of `runs` (the upper median of an even count), and every
+// run's `field` in run order.
+json MedianRun(const std::vector<json>& runs, const char* field) {
+  std::vector<json> sorted = runs;
+  std::sort(sorted.begin(), sorted.end(), [field](const json& a, const json& b) {
+    return a.value(field, 0.0) < b.value(field, 0.0);
+  });
+  return sorted[sorted.size() / 2];
+}
+json EachRun(const std::vector<json>& runs, const char* field) {
+  json each = json::array();
+  for (const json& r : runs) each.push_back(r.value(field, 0.0));
+  return each;
+}
+double MedianOf(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
 // One Paired row of calls/s per in-flight count: `ours(n)` beside `baseline(n)`.
 json InFlightRows(const char* label, std::initializer_list<int> in_flights,
                   const std::function<json(int)>& ours, const std::function<json(int)>& baseline,
@@ -1044,47 +1065,70 @@ json WatchWorkload(Env& env) {
   }
   ft::WatchTransformRequest watch;
   *watch.mutable_lookup() = ChainLookup(kChainDepth, 0);
-  json service = RunFanOut<ft::WatchTransformEvent>(
-      streams, rate,
-      [&](StreamReader<ft::WatchTransformEvent>* r, int i) {
-        service_stubs[i % connections]->async()->WatchTransform(&r->context, &watch, r);
-        r->Begin();
-      },
-      &WatchKey,
-      [&](int64_t i, int64_t* key, int64_t* commit_wall) {
-        ft::PutFramesRequest put;
-        AddSampleUpsert(&put, Link(kChainDepth / 2), Link(kChainDepth / 2 - 1),
-                        0.5 * (kChainDepth / 2) + 1e-4 * static_cast<double>(i + 1));
-        grpc::ClientContext context;
-        ft::PutFramesResponse response;
-        if (!env.service->PutFrames(&context, put, &response).ok()) return false;
-        *key = response.revision();
-        *commit_wall =
-            response.commit_time().seconds() * 1'000'000'000 + response.commit_time().nanos();
-        return true;
-      });
+  auto run_service = [&] {
+    return RunFanOut<ft::WatchTransformEvent>(
+        streams, rate,
+        [&](StreamReader<ft::WatchTransformEvent>* r, int i) {
+          service_stubs[i % connections]->async()->WatchTransform(&r->context, &watch, r);
+          r->Begin();
+        },
+        &WatchKey,
+        [&](int64_t i, int64_t* key, int64_t* commit_wall) {
+          ft::PutFramesRequest put;
+          AddSampleUpsert(&put, Link(kChainDepth / 2), Link(kChainDepth / 2 - 1),
+                          0.5 * (kChainDepth / 2) + 1e-4 * static_cast<double>(i + 1));
+          grpc::ClientContext context;
+          ft::PutFramesResponse response;
+          if (!env.service->PutFrames(&context, put, &response).ok()) return false;
+          *key = response.revision();
+          *commit_wall =
+              response.commit_time().seconds() * 1'000'000'000 + response.commit_time().nanos();
+          return true;
+        });
+  };
   const fb::Empty empty;
-  json echo = RunFanOut<fb::Tick>(
-      streams, rate,
-      [&](StreamReader<fb::Tick>* r, int i) {
-        echo_stubs[i % connections]->async()->Subscribe(&r->context, &empty, r);
-        r->Begin();
-      },
-      &TickKey,
-      [&](int64_t i, int64_t* key, int64_t*) {
-        fb::Tick tick;
-        tick.set_sequence(i + 1);
-        grpc::ClientContext context;
-        fb::Empty response;
-        if (!env.echo_stub->Publish(&context, tick, &response).ok()) return false;
-        *key = i + 1;
-        return true;
-      });
-  std::fprintf(stderr, "watch x%d: p99 %.0f us (commit->delivery p99 %.0f us) vs echo %.0f us\n",
-               streams, service["p99_us"].get<double>(),
-               service.value("commit_to_delivery_p99_us", 0.0), echo["p99_us"].get<double>());
+  auto run_echo = [&] {
+    return RunFanOut<fb::Tick>(
+        streams, rate,
+        [&](StreamReader<fb::Tick>* r, int i) {
+          echo_stubs[i % connections]->async()->Subscribe(&r->context, &empty, r);
+          r->Begin();
+        },
+        &TickKey,
+        [&](int64_t i, int64_t* key, int64_t*) {
+          fb::Tick tick;
+          tick.set_sequence(i + 1);
+          grpc::ClientContext context;
+          fb::Empty response;
+          if (!env.echo_stub->Publish(&context, tick, &response).ok()) return false;
+          *key = i + 1;
+          return true;
+        });
+  };
+  // --repeats runs of each side, alternately (the echo first in odd repeats); each side's run
+  // with the median p99 is kept (the service's by commit-to-delivery p99, the figure judged).
+  std::vector<json> services, echoes;
+  for (int r = 0; r < std::max(1, absl::GetFlag(FLAGS_repeats)); ++r) {
+    if (r % 2 == 1) {
+      echoes.push_back(run_echo());
+      services.push_back(run_service());
+    } else {
+      services.push_back(run_service());
+      echoes.push_back(run_echo());
+    }
+    std::fprintf(stderr, "watch x%d: p99 %.0f us (commit->delivery p99 %.0f us) vs echo %.0f us\n",
+                 streams, services.back()["p99_us"].get<double>(),
+                 services.back().value("commit_to_delivery_p99_us", 0.0),
+                 echoes.back()["p99_us"].get<double>());
+  }
+  const json service = MedianRun(services, "commit_to_delivery_p99_us");
+  const json echo = MedianRun(echoes, "p99_us");
   return {{"service", service},
           {"echo", echo},
+          {"repeats", services.size()},
+          {"service_commit_to_delivery_p99_each_repeat",
+           EachRun(services, "commit_to_delivery_p99_us")},
+          {"echo_p99_each_repeat", EachRun(echoes, "p99_us")},
           {"connections", connections},
           {"baseline", "Echo.Publish fanned out to as many Echo.Subscribe streams"},
           {"ratio_field", "p99_us"},
@@ -1212,15 +1256,38 @@ json DurableWorkload(Env& env) {
   };
   for (const Case& c : {Case{4, 100, "dur_b"}, Case{16, 1, "dur_s"}}) {
     json row = {{"writers", c.writers}, {"frame_updates_per_call", c.batch}};
-    row["memory"] = Writers(env.target, c.writers, c.batch, c.tag);
-    if (!env.durable_target.empty()) {
-      row["durable"] = Writers(env.durable_target, c.writers, c.batch, c.tag);
-      row["durable_over_memory"] = Ratio(row["durable"], row["memory"], "items_per_s");
+    // --repeats runs of each store, alternately (the durable one first in odd repeats); each
+    // store's run with the median updates/s is kept, the p99 judged is the median of the
+    // durable runs' p99s, and the ratio the median of the repeats' own ratios.
+    std::vector<json> memory, durable;
+    std::vector<double> ratios, p99s;
+    for (int r = 0; r < std::max(1, absl::GetFlag(FLAGS_repeats)); ++r) {
+      const bool durable_first = r % 2 == 1 && !env.durable_target.empty();
+      if (durable_first) durable.push_back(Writers(env.durable_target, c.writers, c.batch, c.tag));
+      memory.push_back(Writers(env.target, c.writers, c.batch, c.tag));
+      if (!durable_first && !env.durable_target.empty()) {
+        durable.push_back(Writers(env.durable_target, c.writers, c.batch, c.tag));
+      }
+      if (!durable.empty()) {
+        const json ratio = Ratio(durable.back(), memory.back(), "items_per_s");
+        if (ratio.is_number()) ratios.push_back(ratio.get<double>());
+        p99s.push_back(durable.back().value("p99_us", 0.0));
+      }
+    }
+    row["repeats"] = memory.size();
+    row["memory"] = MedianRun(memory, "items_per_s");
+    row["memory_items_per_s_each_repeat"] = EachRun(memory, "items_per_s");
+    if (!durable.empty()) {
+      row["durable"] = MedianRun(durable, "items_per_s");
+      row["durable_items_per_s_each_repeat"] = EachRun(durable, "items_per_s");
+      row["durable_p99_us_each_repeat"] = EachRun(durable, "p99_us");
+      row["durable_p99_median_us"] = MedianOf(p99s);
+      row["durable_over_memory"] = MedianOf(ratios);
     }
     std::fprintf(stderr, "writers=%d batch=%d: memory %.0f updates/s, durable %.0f (p99 %.0f us)\n",
                  c.writers, c.batch, row["memory"]["items_per_s"].get<double>(),
                  row.contains("durable") ? row["durable"]["items_per_s"].get<double>() : 0.0,
-                 row.contains("durable") ? row["durable"]["p99_us"].get<double>() : 0.0);
+                 row.contains("durable") ? row["durable_p99_median_us"].get<double>() : 0.0);
     rows.push_back(row);
   }
   return rows;

@@ -257,9 +257,14 @@ def load_targets(t, load, durable_note):
               + (f", last commit reached {s['streams_with_last_commit']}/{s['streams']} streams"
                  if "streams_with_last_commit" in s else ""),
               f"echo fan-out p99 {fmt(e['p99_us'])} us (p50 {fmt(e['p50_us'])}), delivered "
-              f"{e['delivered_fraction']:.3f}",
+              f"{e['delivered_fraction']:.3f}"
+              + (f"; each repeat: {', '.join(fmt(x) for x in w['echo_p99_each_repeat'])} us"
+                 if w.get("echo_p99_each_repeat") else ""),
               judged / 1000.0, 2.0, "max",
-              f"judged on {judged_on}, ms; {s['commits_per_s']:.0f} commits/s")
+              f"judged on {judged_on}, ms; {s['commits_per_s']:.0f} commits/s"
+              + (f"; the median of {w['repeats']} repeats: "
+                 + ", ".join(fmt(x) for x in w["service_commit_to_delivery_p99_each_repeat"]) + " us"
+                 if w.get("service_commit_to_delivery_p99_each_repeat") else ""))
     p = load.get("put")
     if p:
         s, e = p["service"], p["echo"]
@@ -296,18 +301,35 @@ def load_targets(t, load, durable_note):
     def mem(r):
         if not r:
             return None
-        return f"--store=memory: {fmt(r['memory']['items_per_s'])}/s, p99 {fmt(r['memory']['p99_us'])} us"
+        each = r.get("memory_items_per_s_each_repeat")
+        return (f"--store=memory: {fmt(r['memory']['items_per_s'])}/s, p99 {fmt(r['memory']['p99_us'])} us"
+                + (f" (each repeat: {', '.join(fmt(x) for x in each)})" if each else ""))
 
+    def repeats(r, key):
+        # Every repeat's figure, in run order (the judged figure is their median).
+        each = r.get(key) if r else None
+        if not each:
+            return ""
+        return f"; median of {len(each)} repeats: {', '.join(fmt(x) for x in each)}"
+
+    def p99_ms(r):
+        if not r or "durable" not in r:
+            return None
+        return r.get("durable_p99_median_us", r["durable"]["p99_us"]) / 1000.0
+
+    note = durable_note
     t.add(area, ">= 200,000 durable frame updates/s, batches of 100 from 4 writers",
-          f"{fmt(durable(b, 'items_per_s'))} updates/s, p99 {fmt(durable(b, 'p99_us'))} us" if durable(b, 'items_per_s') is not None else None,
-          mem(b), durable(b, "items_per_s"), 200000, "min", durable_note)
+          f"{fmt(durable(b, 'items_per_s'))} updates/s, p99 {fmt(durable(b, 'p99_us'))} us"
+          + repeats(b, "durable_items_per_s_each_repeat") if durable(b, 'items_per_s') is not None else None,
+          mem(b), durable(b, "items_per_s"), 200000, "min", note)
     t.add(area, ">= 20,000 durable single-frame PutFrames/s from 16 writers",
-          f"{fmt(durable(one, 'calls_per_s'))} calls/s" if durable(one, 'calls_per_s') is not None else None,
-          mem(one), durable(one, "calls_per_s"), 20000, "min", durable_note)
+          f"{fmt(durable(one, 'calls_per_s'))} calls/s"
+          + repeats(one, "durable_items_per_s_each_repeat") if durable(one, 'calls_per_s') is not None else None,
+          mem(one), durable(one, "calls_per_s"), 20000, "min", note)
     t.add(area, "p99 write latency <= 5 ms under that load (16 writers)",
-          f"p99 {fmt(durable(one, 'p99_us'))} us" if durable(one, 'p99_us') is not None else None,
-          mem(one), durable(one, "p99_us") / 1000.0 if durable(one, "p99_us") is not None else None,
-          5.0, "max", durable_note)
+          f"p99 {fmt(p99_ms(one) * 1000.0)} us" + repeats(one, "durable_p99_us_each_repeat")
+          if p99_ms(one) is not None else None,
+          mem(one), p99_ms(one), 5.0, "max", note)
 
 
 def parse_memory(text):
