@@ -5,8 +5,8 @@ find_package(SQLite3 REQUIRED)
 add_library(frametree_store STATIC sqlite_store.cc)
 add_library(frametree::store ALIAS frametree_store)
 target_include_directories(frametree_store PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(frametree_store PUBLIC frametree::core SQLite::SQLite3 absl::status
-  absl::statusor absl::strings absl::span)
+target_link_libraries(frametree_store PUBLIC frametree::core SQLite::SQLite3 absl::flat_hash_set
+  absl::status absl::statusor absl::strings absl::span)
 frametree_target_options(frametree_store)
 
 # The replicated store on etcd v3 (etcd_store.h): core + etcd's API subset + gRPC. The server

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -47,6 +48,11 @@ class Stmt {
     sqlite3_bind_null(stmt_, i);
     return *this;
   }
+  // The bytes must outlive the statement's next Run() (they are not copied).
+  Stmt& Blob(int i, absl::string_view b) {
+    sqlite3_bind_blob(stmt_, i, b.data(), static_cast<int>(b.size()), SQLITE_STATIC);
+    return *this;
+  }
   // Runs a statement that returns no rows; returns the SQLite result code.
   int Run() {
     const int rc = sqlite3_step(stmt_);
@@ -59,9 +65,10 @@ class Stmt {
   sqlite3_stmt* stmt_ = nullptr;
 };
 
-// Schema version 2: one row per frame, holding the frame's newest sample (a static frame's
-// pose at stamp 0; NULLs for a dynamic frame without a sample). Version 1 kept every sample
-// of the history window in a `samples` table; Open migrates such a file (see MigrateFromV1).
+// Schema version 3: one row per frame as of the fold revision, holding the frame's newest
+// sample (a static frame's pose at stamp 0; NULLs for a dynamic frame without a sample), and
+// the log of the groups since (kLogTable). Version 2 had no log; version 1 kept every sample
+// of the history window in a `samples` table. Open migrates both (see Migrate).
 constexpr const char* kFramesTable = R"sql(
 CREATE TABLE frames (
   name TEXT PRIMARY KEY,
@@ -87,7 +94,17 @@ CREATE TABLE meta (
 INSERT INTO meta VALUES ('revision', 0), ('commit_time_ns', 0);
 )sql";
 
-// Version 1 -> 2, in one transaction: each frame keeps its newest sample.
+// One row per group committed since the fold revision: the group's last revision, its commit
+// time and the after-images of the frames it touched (EncodeImages).
+constexpr const char* kLogTable = R"sql(
+CREATE TABLE log (
+  revision INTEGER PRIMARY KEY,
+  commit_time_ns INTEGER NOT NULL,
+  images BLOB NOT NULL
+);
+)sql";
+
+// Version 1 -> 2 (then 3, see Migrate): each frame keeps its newest sample.
 constexpr const char* kMigrateFromV1 = R"sql(
 ALTER TABLE frames RENAME TO frames_v1;
 )sql";
@@ -102,6 +119,212 @@ LEFT JOIN samples AS s ON s.frame = f.name AND s.stamp_ns =
 DROP TABLE frames_v1;
 DROP TABLE samples;
 )sql";
+
+// ------------------------------------------------------------------- log images, format 1
+//
+//   blob   := u8 format (1) · u32 count · image{count}
+//   image  := u8 tag (0: tombstone, 1: frame) · str name · [frame]
+//   frame  := str parent · u8 kind (0 static, 1 dynamic) · u8 flags (1: has ttl, 2: has sample)
+//             · [i64 ttl_ns] · i64 window_ns · i32 max_samples · str authority
+//             · i64 modified_revision · i64 last_arrival_ns
+//             · [i64 stamp_ns · f64 rw rx ry rz dw dx dy dz]
+//   str    := u32 byte length · bytes
+// Integers are little-endian two's complement, doubles IEEE-754 binary64 bit patterns
+// little-endian.
+constexpr uint8_t kImageFormat = 1;
+constexpr uint8_t kTombstone = 0;
+constexpr uint8_t kFrameImage = 1;
+constexpr uint8_t kHasTtl = 1;
+constexpr uint8_t kHasSample = 2;
+
+class ImageWriter {
+ public:
+  ImageWriter() {
+    out_.push_back(static_cast<char>(kImageFormat));
+    U32(0);  // the count, set by Finish
+  }
+  void Tombstone(absl::string_view name) {
+    ++count_;
+    U8(kTombstone);
+    Str(name);
+  }
+  void Frame(const FrameRecord& r, const std::optional<Sample>& newest) {
+    ++count_;
+    U8(kFrameImage);
+    Str(r.name);
+    Str(r.parent);
+    U8(r.kind == FrameKind::kStatic ? 0 : 1);
+    U8((r.ttl_ns ? kHasTtl : 0) | (newest ? kHasSample : 0));
+    if (r.ttl_ns) U64(static_cast<uint64_t>(*r.ttl_ns));
+    U64(static_cast<uint64_t>(r.history.window_ns));
+    U32(static_cast<uint32_t>(r.history.max_samples));
+    Str(r.authority);
+    U64(static_cast<uint64_t>(r.modified_revision));
+    U64(static_cast<uint64_t>(r.last_arrival_ns));
+    if (newest) {
+      U64(static_cast<uint64_t>(newest->stamp_ns));
+      const DualQuaternion& q = newest->X_PC.dual_quaternion();
+      for (double v : {q.real().w(), q.real().x(), q.real().y(), q.real().z(), q.dual().w(),
+                       q.dual().x(), q.dual().y(), q.dual().z()}) {
+        uint64_t bits;
+        std::memcpy(&bits, &v, sizeof(bits));
+        U64(bits);
+      }
+    }
+  }
+  // The blob, with its count.
+  const std::string& Finish() {
+    for (int i = 0; i < 4; ++i) out_[1 + i] = static_cast<char>((count_ >> (8 * i)) & 0xff);
+    return out_;
+  }
+
+ private:
+  void U8(uint8_t v) { out_.push_back(static_cast<char>(v)); }
+  void U32(uint32_t v) {
+    for (int i = 0; i < 4; ++i) out_.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+  }
+  void U64(uint64_t v) {
+    for (int i = 0; i < 8; ++i) out_.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+  }
+  void Str(absl::string_view s) {
+    U32(static_cast<uint32_t>(s.size()));
+    out_.append(s.data(), s.size());
+  }
+
+  std::string out_;
+  uint32_t count_ = 0;
+};
+
+// One decoded image: a frame's state (with its newest sample, if any) or a tombstone.
+struct Image {
+  std::string name;
+  std::optional<FrameRecord> frame;  // none: deleted or expired
+};
+
+// Reads a blob written by ImageWriter; every read checks the bytes left. Errors name the byte
+// offset and what was wrong.
+class ImageReader {
+ public:
+  explicit ImageReader(absl::string_view in) : in_(in) {}
+
+  absl::StatusOr<std::vector<Image>> ReadAll() {
+    uint8_t format = 0;
+    if (!U8(&format)) return Truncated("the format byte");
+    if (format != kImageFormat) {
+      return absl::DataLossError(absl::StrCat("unknown image format ", format,
+                                              " (this server "
+                                              "reads format ",
+                                              kImageFormat, ")"));
+    }
+    uint32_t count = 0;
+    if (!U32(&count)) return Truncated("the image count");
+    std::vector<Image> images;
+    // Every image takes at least 5 bytes: a count beyond that is not believed.
+    if (count > in_.size() / 5) {
+      return absl::DataLossError(
+          absl::StrCat("the image count ", count, " exceeds what ", in_.size(), " bytes can hold"));
+    }
+    images.reserve(count);
+    for (uint32_t i = 0; i < count; ++i) {
+      FRAMETREE_ASSIGN_OR_RETURN(Image image, ReadImage(i));
+      images.push_back(std::move(image));
+    }
+    if (pos_ != in_.size()) {
+      return absl::DataLossError(
+          absl::StrCat(in_.size() - pos_, " bytes after the last of ", count, " images"));
+    }
+    return images;
+  }
+
+ private:
+  absl::StatusOr<Image> ReadImage(uint32_t index) {
+    Image image;
+    uint8_t tag = 0;
+    const std::string what = absl::StrCat("image ", index);
+    if (!U8(&tag)) return Truncated(what);
+    if (!Str(&image.name)) return Truncated(absl::StrCat(what, "'s name"));
+    if (tag == kTombstone) return image;
+    if (tag != kFrameImage) {
+      return absl::DataLossError(absl::StrCat(what, " ('", image.name, "') has unknown tag ", tag));
+    }
+    const std::string of = absl::StrCat(what, " (frame '", image.name, "')");
+    FrameRecord r;
+    r.name = image.name;
+    uint8_t kind = 0, flags = 0;
+    uint32_t max_samples = 0;
+    uint64_t v = 0;
+    if (!Str(&r.parent) || !U8(&kind) || !U8(&flags)) return Truncated(of);
+    if (kind > 1) return absl::DataLossError(absl::StrCat(of, " has unknown kind ", kind));
+    if ((flags & ~(kHasTtl | kHasSample)) != 0) {
+      return absl::DataLossError(absl::StrCat(of, " has unknown flags ", flags));
+    }
+    r.kind = kind == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
+    if (flags & kHasTtl) {
+      if (!U64(&v)) return Truncated(of);
+      r.ttl_ns = static_cast<TimeNs>(v);
+    }
+    if (!U64(&v)) return Truncated(of);
+    r.history.window_ns = static_cast<TimeNs>(v);
+    if (!U32(&max_samples)) return Truncated(of);
+    r.history.max_samples = static_cast<int32_t>(max_samples);
+    if (!Str(&r.authority) || !U64(&v)) return Truncated(of);
+    r.modified_revision = static_cast<int64_t>(v);
+    if (!U64(&v)) return Truncated(of);
+    r.last_arrival_ns = static_cast<TimeNs>(v);
+    if (flags & kHasSample) {
+      uint64_t stamp = 0;
+      double d[8];
+      if (!U64(&stamp)) return Truncated(of);
+      for (double& x : d) {
+        if (!U64(&v)) return Truncated(of);
+        std::memcpy(&x, &v, sizeof(x));
+      }
+      absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
+          DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
+      if (!X.ok()) {
+        return absl::DataLossError(
+            absl::StrCat("the pose of ", of, " is not a rigid transform: ", X.status().message()));
+      }
+      r.samples.push_back(Sample{static_cast<TimeNs>(stamp), *X});
+    } else if (r.kind == FrameKind::kStatic) {
+      return absl::DataLossError(absl::StrCat(of, " is static and has no pose"));
+    }
+    image.frame = std::move(r);
+    return image;
+  }
+
+  absl::Status Truncated(absl::string_view what) const {
+    return absl::DataLossError(
+        absl::StrCat("truncated in ", what, " (", in_.size(), " bytes in all)"));
+  }
+  bool U8(uint8_t* v) {
+    if (in_.size() - pos_ < 1) return false;
+    *v = static_cast<uint8_t>(in_[pos_++]);
+    return true;
+  }
+  bool U32(uint32_t* v) {
+    if (in_.size() - pos_ < 4) return false;
+    *v = 0;
+    for (int i = 0; i < 4; ++i) *v |= uint32_t{static_cast<uint8_t>(in_[pos_++])} << (8 * i);
+    return true;
+  }
+  bool U64(uint64_t* v) {
+    if (in_.size() - pos_ < 8) return false;
+    *v = 0;
+    for (int i = 0; i < 8; ++i) *v |= uint64_t{static_cast<uint8_t>(in_[pos_++])} << (8 * i);
+    return true;
+  }
+  bool Str(std::string* s) {
+    uint32_t n = 0;
+    if (!U32(&n) || in_.size() - pos_ < n) return false;
+    s->assign(in_.data() + pos_, n);
+    pos_ += n;
+    return true;
+  }
+
+  absl::string_view in_;
+  size_t pos_ = 0;
+};
 
 absl::Status Refuse(const std::string& path, absl::string_view why) {
   return absl::FailedPreconditionError(
@@ -160,9 +383,11 @@ struct SqliteStore::Statements {
   Stmt begin, commit, rollback;
   Stmt set_meta;
   Stmt upsert_frame, delete_frame;
+  Stmt insert_log, clear_log;
 };
 
-absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path) {
+absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path,
+                                                               SqliteStoreOptions options) {
   struct stat st;
   const bool exists = ::stat(path.c_str(), &st) == 0;
   if (exists) {
@@ -172,7 +397,7 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
     // A new store is built under a temporary name and renamed into place once its schema is
     // committed, so a crash while creating it never leaves a half-made file at `path`.
     FRAMETREE_RETURN_IF_ERROR(CreateNew(path));
-    return Open(path);
+    return Open(path, options);
   }
   // A store on read-only storage is served read-only: reads work, writes fail (UNAVAILABLE).
   // SQLite opens it as immutable, since its WAL index cannot be created there.
@@ -201,8 +426,10 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
     return absl::UnavailableError(absl::StrCat("cannot open store '", path, "': ", message));
   }
   std::unique_ptr<SqliteStore> store(new SqliteStore(path, db));
-  bool needs_migration = false;
+  int64_t migrate_from = 0;
   store->read_only_ = read_only;
+  store->options_ = options;
+  store->options_.fold_every_groups = std::max(1, options.fold_every_groups);
   sqlite3_extended_result_codes(db, 1);
   sqlite3_busy_timeout(db, 5000);
   if (exists) {
@@ -216,16 +443,17 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
     }
     absl::StatusOr<int64_t> version = QueryInt(db, "PRAGMA user_version");
     if (!version.ok()) return Refuse(path, version.status().message());
-    if (*version != kSchemaVersion && *version != 1) {
+    if (*version != kSchemaVersion && *version != 1 && *version != 2) {
       return Refuse(path, absl::StrCat("its schema version is ", *version, ", this server reads ",
-                                       kSchemaVersion, " (and migrates 1)"));
+                                       kSchemaVersion, " (and migrates 1 and 2)"));
     }
-    if (*version == 1 && read_only) {
-      return Refuse(path,
-                    "its schema version is 1, which this server migrates to 2, but it is on "
-                    "read-only storage (open it once on writable storage)");
+    if (*version != kSchemaVersion && read_only) {
+      return Refuse(path, absl::StrCat("its schema version is ", *version,
+                                       ", which this server migrates to ", kSchemaVersion,
+                                       ", but it is on read-only storage (open it once on "
+                                       "writable storage)"));
     }
-    needs_migration = *version == 1;
+    if (*version != kSchemaVersion) migrate_from = *version;
     absl::StatusOr<std::string> check = QueryText(db, "PRAGMA quick_check");
     if (!check.ok() || *check != "ok") {
       return Refuse(path,
@@ -238,7 +466,7 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous = FULL"));
   // Every frame's row stays in memory: an Append then reads no page from disk.
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA cache_size = -65536"));
-  if (needs_migration) FRAMETREE_RETURN_IF_ERROR(store->MigrateFromV1());
+  if (migrate_from != 0) FRAMETREE_RETURN_IF_ERROR(store->Migrate(migrate_from));
   FRAMETREE_RETURN_IF_ERROR(store->Prepare());
   return store;
 }
@@ -260,6 +488,7 @@ absl::Status SqliteStore::CreateNew(const std::string& path) {
   FRAMETREE_RETURN_IF_ERROR(store.Exec("BEGIN"));
   FRAMETREE_RETURN_IF_ERROR(store.Exec(kMetaTable));
   FRAMETREE_RETURN_IF_ERROR(store.Exec(kFramesTable));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec(kLogTable));
   FRAMETREE_RETURN_IF_ERROR(
       store.Exec(absl::StrCat("PRAGMA application_id = ", kApplicationId).c_str()));
   FRAMETREE_RETURN_IF_ERROR(
@@ -275,6 +504,21 @@ absl::Status SqliteStore::CreateNew(const std::string& path) {
 }
 
 void SqliteStore::Close() {
+  // A clean close folds the log, so that the next start replays nothing (recovery does not
+  // depend on it: a crash leaves the log, which Load replays). Only after this connection
+  // wrote something: a store whose Load failed is left as it is.
+  if (stmts_ != nullptr && options_.fold_on_close && last_appended_ != nullptr && log_groups_ > 0 &&
+      !read_only_) {
+    Statements& s = *stmts_;
+    if (s.begin.Run() == SQLITE_OK) {
+      if (Fold(*last_appended_, {}).ok() && s.commit.Run() == SQLITE_OK) {
+        log_groups_ = 0;
+      } else {
+        s.rollback.Run();
+      }
+    }
+  }
+  last_appended_.reset();
   stmts_.reset();
   sqlite3_close(db_);
   db_ = nullptr;
@@ -303,17 +547,22 @@ absl::Status SqliteStore::Exec(const char* sql) {
   return rc == SQLITE_OK ? absl::OkStatus() : Error(rc, "executing SQL");
 }
 
-absl::Status SqliteStore::MigrateFromV1() {
+absl::Status SqliteStore::Migrate(int64_t from_version) {
   FRAMETREE_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE"));
-  absl::Status status = Exec(kMigrateFromV1);
-  if (status.ok()) status = Exec(kFramesTable);
-  if (status.ok()) status = Exec(kMigrateFromV1Copy);
+  absl::Status status;
+  if (from_version == 1) {
+    status = Exec(kMigrateFromV1);
+    if (status.ok()) status = Exec(kFramesTable);
+    if (status.ok()) status = Exec(kMigrateFromV1Copy);
+  }
+  // 2 -> 3: an empty log (the frames table holds everything, as of meta's revision).
+  if (status.ok()) status = Exec(kLogTable);
   if (status.ok()) status = Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str());
   if (status.ok()) status = Exec("COMMIT");
   if (!status.ok()) {
     Exec("ROLLBACK").IgnoreError();
-    return absl::Status(status.code(),
-                        absl::StrCat("migrating from schema version 1: ", status.message()));
+    return absl::Status(status.code(), absl::StrCat("migrating from schema version ", from_version,
+                                                    ": ", status.message()));
   }
   return absl::OkStatus();
 }
@@ -334,6 +583,8 @@ absl::Status SqliteStore::Prepare() {
                  "INSERT OR REPLACE INTO frames VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, "
                  "?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18)"},
            Entry{&s.delete_frame, "DELETE FROM frames WHERE name = ?1"},
+           Entry{&s.insert_log, "INSERT INTO log VALUES (?1, ?2, ?3)"},
+           Entry{&s.clear_log, "DELETE FROM log"},
        }) {
     const int rc = e.stmt->Prepare(db_, e.sql);
     if (rc != SQLITE_OK) return Error(rc, "preparing statements");
@@ -347,13 +598,14 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'revision'"));
   FRAMETREE_ASSIGN_OR_RETURN(state.commit_time_ns,
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'commit_time_ns'"));
-  Stmt frames;
-  if (int rc = frames.Prepare(db_, "SELECT * FROM frames ORDER BY name"); rc != SQLITE_OK) {
+  std::map<std::string, FrameRecord> frames;
+  Stmt select;
+  if (int rc = select.Prepare(db_, "SELECT * FROM frames"); rc != SQLITE_OK) {
     return Error(rc, "reading frames");
   }
   int rc;
-  while ((rc = sqlite3_step(frames.get())) == SQLITE_ROW) {
-    sqlite3_stmt* q = frames.get();
+  while ((rc = sqlite3_step(select.get())) == SQLITE_ROW) {
+    sqlite3_stmt* q = select.get();
     FrameRecord r;
     r.name = reinterpret_cast<const char*>(sqlite3_column_text(q, 0));
     r.parent = reinterpret_cast<const char*>(sqlite3_column_text(q, 1));
@@ -381,41 +633,81 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
       return absl::DataLossError(
           absl::StrCat("store '", path_, "': static frame '", r.name, "' has no pose"));
     }
-    state.frames.push_back(std::move(r));
+    std::string name = r.name;
+    frames.emplace(std::move(name), std::move(r));
   }
   if (rc != SQLITE_DONE) return Error(rc, "reading frames");
+  FRAMETREE_RETURN_IF_ERROR(
+      ReadLog(state.revision, &frames, &state.revision, &state.commit_time_ns));
+  state.frames.reserve(frames.size());
+  for (auto& [name, record] : frames) state.frames.push_back(std::move(record));
   return state;
 }
 
-absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) {
-  if (revisions.empty()) return absl::OkStatus();
-  if (read_only_) {
-    return absl::UnavailableError(
-        absl::StrCat("store '", path_,
-                     "' is on read-only storage: writes are refused; restart the server "
-                     "once the storage is writable"));
+absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, FrameRecord>* frames,
+                                  int64_t* revision, TimeNs* commit_time_ns) {
+  log_known_ = false;
+  log_groups_ = 0;
+  log_bytes_ = 0;
+  log_frames_.clear();
+  Stmt select;
+  if (int rc = select.Prepare(db_,
+                              "SELECT revision, commit_time_ns, images FROM log ORDER BY "
+                              "revision");
+      rc != SQLITE_OK) {
+    return Error(rc, "reading the log");
   }
+  int rc;
+  int64_t previous = fold_revision;
+  while ((rc = sqlite3_step(select.get())) == SQLITE_ROW) {
+    sqlite3_stmt* q = select.get();
+    const int64_t row_revision = sqlite3_column_int64(q, 0);
+    auto malformed = [&](absl::string_view why) {
+      return absl::DataLossError(absl::StrCat("store '", path_, "': the log row of revision ",
+                                              row_revision, " is malformed: ", why));
+    };
+    if (row_revision <= previous) {
+      return malformed(absl::StrCat(
+          "its revision is not after ", previous,
+          row_revision <= fold_revision ? " (the folded revision)" : " (the row before it)"));
+    }
+    previous = row_revision;
+    const char* data = static_cast<const char*>(sqlite3_column_blob(q, 2));
+    const absl::string_view blob(data, data == nullptr ? 0 : sqlite3_column_bytes(q, 2));
+    absl::StatusOr<std::vector<Image>> images = ImageReader(blob).ReadAll();
+    if (!images.ok()) return malformed(images.status().message());
+    for (Image& image : *images) {
+      if (frames != nullptr) {
+        if (image.frame) {
+          (*frames)[image.name] = *std::move(image.frame);
+        } else {
+          frames->erase(image.name);
+        }
+      }
+      log_frames_.insert(std::move(image.name));
+    }
+    ++log_groups_;
+    log_bytes_ += blob.size();
+    if (revision != nullptr) *revision = row_revision;
+    if (commit_time_ns != nullptr) *commit_time_ns = sqlite3_column_int64(q, 1);
+  }
+  if (rc != SQLITE_DONE) return Error(rc, "reading the log");
+  log_known_ = true;
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::Fold(const Snapshot& after, absl::Span<const absl::string_view> also) {
   Statements& s = *stmts_;
-  if (int rc = s.begin.Run(); rc != SQLITE_OK) return Error(rc, "starting a transaction");
-  auto fail = [&](int rc, const char* what) {
-    absl::Status status = Error(rc, what);
-    s.rollback.Run();
-    return status;
-  };
-  // Each frame a revision of the group changed, as it stands after the last revision, with its
-  // newest sample (or its row deleted).
-  std::vector<absl::string_view> touched;
-  for (const std::shared_ptr<const Snapshot>& revision : revisions) {
-    for (const FrameChange& change : revision->event()->changes) touched.push_back(change.frame);
-  }
-  std::sort(touched.begin(), touched.end());
-  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
-  const Snapshot& after = *revisions.back();
-  for (absl::string_view name : touched) {
+  std::vector<absl::string_view> names(also.begin(), also.end());
+  names.insert(names.end(), log_frames_.begin(), log_frames_.end());
+  // In key order: neighbouring rows share pages.
+  std::sort(names.begin(), names.end());
+  names.erase(std::unique(names.begin(), names.end()), names.end());
+  for (absl::string_view name : names) {
     absl::StatusOr<FrameRecord> record = after.GetFrame(name, /*with_samples=*/false);
     if (!record.ok()) {  // deleted or expired
       if (int rc = s.delete_frame.Text(1, name).Run(); rc != SQLITE_OK) {
-        return fail(rc, "deleting a frame");
+        return Error(rc, "deleting a frame");
       }
       continue;
     }
@@ -446,16 +738,87 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
           .Real(17, q.dual().y())
           .Real(18, q.dual().z());
     }
-    if (int rc = up.Run(); rc != SQLITE_OK) return fail(rc, "writing a frame");
+    if (int rc = up.Run(); rc != SQLITE_OK) return Error(rc, "writing a frame");
+  }
+  if (log_groups_ > 0) {
+    if (int rc = s.clear_log.Run(); rc != SQLITE_OK) return Error(rc, "clearing the log");
   }
   if (int rc = s.set_meta.Text(1, "revision").Int(2, after.revision()).Run(); rc != SQLITE_OK) {
-    return fail(rc, "writing the revision");
+    return Error(rc, "writing the revision");
   }
   if (int rc = s.set_meta.Text(1, "commit_time_ns").Int(2, after.commit_time_ns()).Run();
       rc != SQLITE_OK) {
-    return fail(rc, "writing the revision");
+    return Error(rc, "writing the revision");
   }
-  if (int rc = s.commit.Run(); rc != SQLITE_OK) return fail(rc, "committing");
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) {
+  if (revisions.empty()) return absl::OkStatus();
+  if (read_only_) {
+    return absl::UnavailableError(
+        absl::StrCat("store '", path_,
+                     "' is on read-only storage: writes are refused; restart the server "
+                     "once the storage is writable"));
+  }
+  if (!log_known_) {  // Append before Load: learn what the log holds
+    FRAMETREE_ASSIGN_OR_RETURN(int64_t fold_revision,
+                               QueryInt(db_, "SELECT value FROM meta WHERE key = 'revision'"));
+    FRAMETREE_RETURN_IF_ERROR(ReadLog(fold_revision, nullptr, nullptr, nullptr));
+  }
+  Statements& s = *stmts_;
+  // Each frame a revision of the group changed; its after-image is taken from the last
+  // revision (with its newest sample, or a tombstone).
+  std::vector<absl::string_view> touched;
+  for (const std::shared_ptr<const Snapshot>& revision : revisions) {
+    for (const FrameChange& change : revision->event()->changes) touched.push_back(change.frame);
+  }
+  std::sort(touched.begin(), touched.end());
+  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+  const std::shared_ptr<const Snapshot>& after = revisions.back();
+  const bool fold =
+      log_groups_ + 1 >= options_.fold_every_groups || log_bytes_ >= options_.fold_max_log_bytes;
+  std::string blob;
+  if (!fold) {
+    ImageWriter writer;
+    for (absl::string_view name : touched) {
+      absl::StatusOr<FrameRecord> record = after->GetFrame(name, /*with_samples=*/false);
+      if (record.ok()) {
+        writer.Frame(*record, after->NewestSample(name));
+      } else {  // deleted or expired
+        writer.Tombstone(name);
+      }
+    }
+    blob = writer.Finish();
+  }
+  if (int rc = s.begin.Run(); rc != SQLITE_OK) return Error(rc, "starting a transaction");
+  absl::Status status;
+  if (fold) {
+    status = Fold(*after, touched);
+  } else if (int rc = s.insert_log.Int(1, after->revision())
+                          .Int(2, after->commit_time_ns())
+                          .Blob(3, blob)
+                          .Run();
+             rc != SQLITE_OK) {
+    status = Error(rc, "writing the log");
+  }
+  if (status.ok()) {
+    if (int rc = s.commit.Run(); rc != SQLITE_OK) status = Error(rc, "committing");
+  }
+  if (!status.ok()) {
+    s.rollback.Run();
+    return status;
+  }
+  if (fold) {
+    log_groups_ = 0;
+    log_bytes_ = 0;
+    log_frames_.clear();
+  } else {
+    ++log_groups_;
+    log_bytes_ += blob.size();
+    for (absl::string_view name : touched) log_frames_.emplace(name);
+  }
+  last_appended_ = after;
   return absl::OkStatus();
 }
 

@@ -1,20 +1,30 @@
 // The embedded default store: one SQLite file.
 //
-// What is kept (schema version 2, checked on open; the file's application_id marks it as a
-// frametree store): one row per frame, and the last committed revision and its commit time
-// (`meta`). A frame's row holds its name, parent, kind, time-to-live, history limits, authority,
-// the revision that last changed it, its last arrival time, and its newest sample: a static
-// frame's pose, a dynamic frame's newest (highest-stamped) sample. That is what a restarted
-// server restores, so every acknowledged revision's frames and newest poses survive.
+// What is kept (schema version 3, checked on open; the file's application_id marks it as a
+// frametree store): every frame with its newest sample, and the last committed revision and its
+// commit time. A frame's state is its name, parent, kind, time-to-live, history limits,
+// authority, the revision that last changed it, its last arrival time, and its newest sample: a
+// static frame's pose, a dynamic frame's newest (highest-stamped) sample. That is what a
+// restarted server restores, so every acknowledged revision's frames and newest poses survive.
 // Not kept: revisions before the last one (at_revision and WatchTree resume only from the
 // last committed revision after a restart), and a dynamic frame's older samples (its history
-// starts again from the newest sample after a restart). Keeping one row per frame makes a
-// transaction touch one B-tree entry per changed frame (a batch's frames share pages when
-// their names share a prefix), not one per sample plus pruning deletes: see BENCHMARKS.md.
+// starts again from the newest sample after a restart).
 //
-// Schema version 1 (every sample of the history window, in a `samples` table) is migrated to
-// version 2 on open, in one transaction (each frame keeps its newest sample); other versions
-// are refused.
+// Layout: `frames` (one row per frame) and `meta` (revision, commit time) hold the state as of
+// the fold revision F; the `log` table holds one row per Append after F (a write-behind log):
+// the group's last revision, its commit time, and a blob with the after-image of every frame
+// the group touched (a tombstone for a deleted or expired one; see sqlite_store.cc for the
+// encoding). An Append writes one log row, not one `frames` row per touched frame: that is most
+// of what a durable write costs in SQLite. Every `fold_every_groups` groups, or once the log
+// holds `fold_max_log_bytes`, the group's own transaction instead writes every frame touched
+// since the last fold into `frames` (from the group's snapshot, the newest state), deletes the
+// log rows and moves `meta` to the group's revision: no extra fsync. Load() reads `frames`, then
+// replays the log rows in revision order; a malformed log row is DATA_LOSS. A clean close also
+// folds (recovery does not depend on it).
+//
+// Schema version 2 (no log) gets the empty `log` table on open, and version 1 (every sample of
+// the history window, in a `samples` table) is migrated to version 3, each frame keeping its
+// newest sample; both in one transaction. Other versions are refused.
 //
 // On read-only storage the file is opened read-only: the tree is served, writes fail with
 // UNAVAILABLE. Storage that fills up fails writes with RESOURCE_EXHAUSTED (nothing of them is
@@ -26,9 +36,13 @@
 #ifndef FRAMETREE_STORE_SQLITE_STORE_H_
 #define FRAMETREE_STORE_SQLITE_STORE_H_
 
+#include <cstddef>
+#include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/status/statusor.h"
 #include "store/store.h"
 
@@ -37,19 +51,35 @@ struct sqlite3_stmt;
 
 namespace frametree::store {
 
+struct SqliteStoreOptions {
+  // A group's transaction folds the log into `frames` when it is the fold_every_groups-th
+  // group since the last fold (1: every group writes `frames` directly, no log rows), or when
+  // the log already holds fold_max_log_bytes of images. 64 groups amortise the fold's one
+  // upsert per touched frame over 64 transactions (a publisher re-sending the same frames
+  // touches each of them once per fold, not once per group), while a restart replays at most
+  // 64 blobs; 8 MiB bounds the log (and the replay) when groups are large or touch many
+  // different frames (about 60,000 frame images).
+  int fold_every_groups = 64;
+  size_t fold_max_log_bytes = size_t{8} << 20;
+  // Fold on close, so that the next start replays nothing. Tests turn it off to close like a
+  // crash between groups.
+  bool fold_on_close = true;
+};
+
 class SqliteStore final : public Store {
  public:
-  // Schema version stored in the file (PRAGMA user_version). Version 1 is migrated on open;
-  // a file with another version is refused.
-  static constexpr int kSchemaVersion = 2;
+  // Schema version stored in the file (PRAGMA user_version). Versions 1 and 2 are migrated on
+  // open; a file with another version is refused.
+  static constexpr int kSchemaVersion = 3;
   // PRAGMA application_id of frametree stores ("FTre").
   static constexpr int kApplicationId = 0x46547265;
 
   // Opens or creates the store at `path`. Refuses (FAILED_PRECONDITION, with the reason and
   // the path) a file that is not a frametree store: not SQLite, empty or truncated, corrupt,
-  // another application's database, or a schema version other than 1 or 2. Never modifies such a
-  // file.
-  static absl::StatusOr<std::unique_ptr<SqliteStore>> Open(const std::string& path);
+  // another application's database, or a schema version other than 1, 2 or 3. Never modifies
+  // such a file.
+  static absl::StatusOr<std::unique_ptr<SqliteStore>> Open(const std::string& path,
+                                                           SqliteStoreOptions options = {});
   ~SqliteStore() override;
 
   absl::StatusOr<PersistedState> Load() override;
@@ -62,7 +92,15 @@ class SqliteStore final : public Store {
  private:
   SqliteStore(std::string path, sqlite3* db);
   static absl::Status CreateNew(const std::string& path);
-  absl::Status MigrateFromV1();
+  absl::Status Migrate(int64_t from_version);
+  // Reads and checks the log's rows in revision order (all after `fold_revision`), notes them
+  // for the next fold, and if `frames` is not null replays them onto it (the state as of the
+  // fold), setting `revision` and `commit_time_ns` to the last row's.
+  absl::Status ReadLog(int64_t fold_revision, std::map<std::string, FrameRecord>* frames,
+                       int64_t* revision, TimeNs* commit_time_ns);
+  // Inside a transaction: writes every frame the log touched, and `also`, into `frames` as
+  // they stand in `after`, deletes the log rows and sets `meta` to `after`.
+  absl::Status Fold(const Snapshot& after, absl::Span<const absl::string_view> also);
   void Close();
   absl::Status Prepare();
   absl::Status Exec(const char* sql);
@@ -71,6 +109,15 @@ class SqliteStore final : public Store {
   std::string path_;
   sqlite3* db_;
   bool read_only_ = false;
+  SqliteStoreOptions options_;
+  // The log since the last fold: its rows, the bytes of their images and every frame they
+  // touched (known once Load or the first Append read the log).
+  bool log_known_ = false;
+  int log_groups_ = 0;
+  size_t log_bytes_ = 0;
+  absl::flat_hash_set<std::string> log_frames_;
+  // The newest state made durable by this connection (for the fold on close).
+  std::shared_ptr<const Snapshot> last_appended_;
   struct Statements;
   std::unique_ptr<Statements> stmts_;
 };

@@ -1,6 +1,7 @@
-// The SQLite store: schema checks on open, and a model-based test in which random operation
-// sequences go through the frame tree (the model) and the store, with the stored contents
-// compared to the tree after every step and after reopening the file.
+// The SQLite store: schema checks and migrations on open, the write-behind log (replay, folds,
+// malformed rows), and a model-based test in which random operation sequences go through the
+// frame tree (the model) and the store, with the stored contents compared to the tree after
+// every step, after a simulated crash and after reopening the file.
 #include "store/sqlite_store.h"
 
 #include <sqlite3.h>
@@ -8,6 +9,9 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iterator>
 #include <map>
 #include <random>
 #include <string>
@@ -39,6 +43,28 @@ void SetUserVersion(const std::string& path, int version) {
                          nullptr, nullptr),
             SQLITE_OK);
   sqlite3_close(db);
+}
+
+// Runs one statement on the file with a plain SQLite connection; returns the first column of
+// the first row (0 without rows).
+int64_t SqlInt(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK)
+      << sqlite3_errmsg(db);
+  int64_t value = 0;
+  const int rc = sqlite3_step(stmt);
+  EXPECT_TRUE(rc == SQLITE_ROW || rc == SQLITE_DONE) << sqlite3_errmsg(db);
+  if (rc == SQLITE_ROW) value = sqlite3_column_int64(stmt, 0);
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
+  return value;
+}
+
+std::string ReadBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
 TEST(SqliteStore, NewStoreIsEmptyAndReopens) {
@@ -277,18 +303,53 @@ void ExpectSameState(const PersistedState& stored, const Snapshot& tree, const s
   }
 }
 
-TEST(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAndAfterReopen) {
-  const std::string path = TempPath("model.db");
+// Opens a copy of the store's files as they are on disk right now, as a restart after a crash
+// (SIGKILL, power loss) would find them: the main file and the write-ahead log, no -shm.
+absl::StatusOr<PersistedState> LoadCrashCopy(const std::string& path) {
+  const std::string copy = path + ".crash";
+  RemoveStore(copy);
+  std::filesystem::copy_file(path, copy);
+  if (std::filesystem::exists(path + "-wal")) {
+    std::filesystem::copy_file(path + "-wal", copy + "-wal");
+  }
+  absl::StatusOr<PersistedState> state;
+  {
+    auto store = SqliteStore::Open(copy);
+    if (!store.ok()) return store.status();
+    state = (*store)->Load();
+  }
+  RemoveStore(copy);
+  return state;
+}
+
+// The fold period under test: 3 groups (a fold every few steps, so that reopening finds the
+// last step folded or not, in turn), and the default.
+class StoreModel : public testing::TestWithParam<int> {
+ protected:
+  SqliteStoreOptions Options() const {
+    SqliteStoreOptions options;
+    if (GetParam() > 0) options.fold_every_groups = GetParam();
+    return options;
+  }
+};
+
+TEST_P(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAfterCrashesAndAfterReopen) {
+  const std::string path = TempPath(absl::StrCat("model-", GetParam(), ".db"));
   RemoveStore(path);
   Model model(424242);
   FrameTreeOptions options;
   options.clock = [&model] { return model.now(); };
   options.default_history = HistoryLimits{4'000'000, 5};
   FrameTree tree(options);
-  auto opened = SqliteStore::Open(path);
+  // Most closes are like a crash between groups (no fold on close); every fourth is clean.
+  SqliteStoreOptions store_options = Options();
+  store_options.fold_on_close = false;
+  auto opened = SqliteStore::Open(path, store_options);
   ASSERT_TRUE(opened.ok()) << opened.status();
   std::unique_ptr<SqliteStore> store = *std::move(opened);
   int committed = 0;
+  int folded_steps = 0, logged_steps = 0, reopens = 0;
+  int64_t max_log_rows = 0;
   for (int step = 0; step < 400; ++step) {
     // One to three batches per store transaction (group commit), some of them rejected by the
     // tree (cycles, unknown parents, ...), which must leave no trace.
@@ -311,14 +372,32 @@ TEST(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAndAfterReopen) {
     ASSERT_TRUE(state.ok()) << state.status();
     ExpectSameState(*state, *tree.snapshot(), absl::StrCat("step ", step));
     if (HasFatalFailure()) return;
-    if (step % 50 == 49) {
+    // The log holds the groups since the last fold: fewer than the fold period, and none
+    // right after a fold.
+    const int64_t log_rows = SqlInt(path, "SELECT COUNT(*) FROM log");
+    ASSERT_LT(log_rows, store_options.fold_every_groups) << "step " << step;
+    if (!group.empty()) (log_rows == 0 ? folded_steps : logged_steps)++;
+    max_log_rows = std::max(max_log_rows, log_rows);
+    {  // a crash right after this step (the files as they are on disk)
+      auto crashed = LoadCrashCopy(path);
+      ASSERT_TRUE(crashed.ok()) << crashed.status();
+      ExpectSameState(*crashed, *tree.snapshot(),
+                      absl::StrCat("after a crash at step ", step, " (", log_rows, " log rows)"));
+      if (HasFatalFailure()) return;
+    }
+    if (step % 23 == 22) {
+      const bool clean = store_options.fold_on_close;
       store.reset();
-      auto reopened = SqliteStore::Open(path);
+      EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), clean ? 0 : log_rows) << "step " << step;
+      store_options.fold_on_close = ++reopens % 4 == 3;  // the next close
+      auto reopened = SqliteStore::Open(path, store_options);
       ASSERT_TRUE(reopened.ok()) << reopened.status();
       store = *std::move(reopened);
       auto state2 = store->Load();
       ASSERT_TRUE(state2.ok());
-      ExpectSameState(*state2, *tree.snapshot(), absl::StrCat("after reopen at step ", step));
+      ExpectSameState(*state2, *tree.snapshot(),
+                      absl::StrCat("after ", clean ? "a clean close" : "closing without a fold",
+                                   " at step ", step, " (", log_rows, " log rows)"));
       // A tree rebuilt from the store answers like the original.
       auto restored =
           FrameTree::Restore(options, state2->revision, state2->commit_time_ns, state2->frames);
@@ -327,10 +406,20 @@ TEST(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAndAfterReopen) {
     }
   }
   EXPECT_GT(committed, 300);
+  // Both kinds of step happened.
+  EXPECT_GT(logged_steps, 100);
+  EXPECT_GT(folded_steps, GetParam() == 3 ? 50 : 1);
+  EXPECT_EQ(max_log_rows, store_options.fold_every_groups - 1);
   RemoveStore(path);
 }
 
-TEST(StoreModel, DiscardedStageLeavesTreeAndStoreAsBefore) {
+INSTANTIATE_TEST_SUITE_P(FoldEvery, StoreModel, testing::Values(3, 0),
+                         [](const testing::TestParamInfo<int>& info) {
+                           return info.param == 0 ? std::string("Default")
+                                                  : absl::StrCat(info.param, "Groups");
+                         });
+
+TEST(StoreStaging, DiscardedStageLeavesTreeAndStoreAsBefore) {
   const std::string path = TempPath("discard.db");
   RemoveStore(path);
   FrameTree tree;
@@ -352,6 +441,277 @@ TEST(StoreModel, DiscardedStageLeavesTreeAndStoreAsBefore) {
   ASSERT_TRUE(state.ok());
   EXPECT_EQ(state->revision, 1);
   EXPECT_EQ(state->frames.size(), 1u);
+  RemoveStore(path);
+}
+
+// A file written by schema version 2 (frames and meta, no log) gets the log table on open and
+// keeps every frame; then it takes writes like a new store.
+TEST(SqliteStore, MigratesSchemaVersion2KeepingEveryFrame) {
+  const std::string path = TempPath("v2.db");
+  RemoveStore(path);
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    const std::string sql = absl::StrCat(R"sql(
+      CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL) WITHOUT ROWID;
+      CREATE TABLE frames (name TEXT PRIMARY KEY, parent TEXT NOT NULL, kind INTEGER NOT NULL,
+        ttl_ns INTEGER, window_ns INTEGER NOT NULL, max_samples INTEGER NOT NULL,
+        authority TEXT NOT NULL, modified_revision INTEGER NOT NULL,
+        last_arrival_ns INTEGER NOT NULL, stamp_ns INTEGER,
+        rw REAL, rx REAL, ry REAL, rz REAL, dw REAL, dx REAL, dy REAL, dz REAL) WITHOUT ROWID;
+      INSERT INTO meta VALUES ('revision', 9), ('commit_time_ns', 456);
+      INSERT INTO frames VALUES
+        ('world', '', 0, NULL, 10, 1000, 'a', 1, 100, 0, 1, 0, 0, 0, 0, 0, 0, 0),
+        ('arm', 'world', 1, 5000, 10000, 3, 'b', 9, 120, 30, 1, 0, 0, 0, 0, 2, 0, 0),
+        ('idle', 'world', 1, NULL, 10, 1000, 'c', 2, 101, NULL, NULL, NULL, NULL, NULL, NULL,
+         NULL, NULL, NULL);
+      PRAGMA application_id = )sql",
+                                         SqliteStore::kApplicationId, "; PRAGMA user_version = 2;");
+    ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK)
+        << sqlite3_errmsg(db);
+    sqlite3_close(db);
+  }
+  for (int open = 0; open < 2; ++open) {  // migrates, then opens the migrated file
+    SCOPED_TRACE(open == 0 ? "first open (migration)" : "second open");
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    EXPECT_EQ(state->revision, 9);
+    EXPECT_EQ(state->commit_time_ns, 456);
+    ASSERT_EQ(state->frames.size(), 3u);
+    const FrameRecord& arm = state->frames[0];  // sorted by name
+    EXPECT_EQ(arm.name, "arm");
+    EXPECT_EQ(arm.parent, "world");
+    EXPECT_EQ(arm.kind, FrameKind::kDynamic);
+    EXPECT_EQ(arm.ttl_ns, 5000);
+    EXPECT_EQ(arm.history.window_ns, 10000);
+    EXPECT_EQ(arm.history.max_samples, 3);
+    EXPECT_EQ(arm.authority, "b");
+    EXPECT_EQ(arm.modified_revision, 9);
+    EXPECT_EQ(arm.last_arrival_ns, 120);
+    ASSERT_EQ(arm.samples.size(), 1u);
+    EXPECT_EQ(arm.samples[0].stamp_ns, 30);
+    EXPECT_TRUE(arm.samples[0].X_PC.IsApprox(
+        RigidTransform::FromRotationTranslation(Quaternion(1, 0, 0, 0), Vector3(4, 0, 0)), 1e-15,
+        1e-15));
+    EXPECT_EQ(state->frames[1].name, "idle");
+    EXPECT_TRUE(state->frames[1].samples.empty());
+    EXPECT_EQ(state->frames[2].name, "world");
+    EXPECT_EQ(state->frames[2].samples.size(), 1u);
+  }
+  EXPECT_EQ(SqlInt(path, "PRAGMA user_version"), SqliteStore::kSchemaVersion);
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM sqlite_schema WHERE name = 'log'"), 1);
+  // The migrated store takes writes, into its log, and reads them back after a reopen.
+  {
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    auto tree = FrameTree::Restore({}, state->revision, state->commit_time_ns, state->frames);
+    ASSERT_TRUE(tree.ok()) << tree.status();
+    WriteBatch batch;
+    batch.ops.push_back(Put("hand", "arm", FrameKind::kStatic, {PoseInput{}}));
+    ASSERT_TRUE((*tree)->Stage(std::move(batch)).ok());
+    ASSERT_TRUE((*store)->Append({(*tree)->staged_snapshot()}).ok());
+    EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 1);
+  }
+  auto store = SqliteStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto state = (*store)->Load();
+  ASSERT_TRUE(state.ok()) << state.status();
+  EXPECT_EQ(state->revision, 10);
+  EXPECT_EQ(state->frames.size(), 4u);
+  RemoveStore(path);
+}
+
+// ------------------------------------------------------------------------ the log
+
+// Commits `batch` to the tree and the store as one group.
+void CommitTo(FrameTree& tree, SqliteStore& store, WriteBatch batch) {
+  ASSERT_TRUE(tree.Stage(std::move(batch)).ok());
+  ASSERT_TRUE(store.Append({tree.staged_snapshot()}).ok());
+  tree.PublishStaged();
+}
+
+// Writes a store whose log holds rows (no fold yet), closing it like a crash; returns the
+// revision of the log's last row.
+int64_t WriteStoreWithLog(const std::string& path) {
+  RemoveStore(path);
+  SqliteStoreOptions options;
+  options.fold_on_close = false;
+  auto store = SqliteStore::Open(path, options);
+  EXPECT_TRUE(store.ok()) << store.status();
+  if (!store.ok()) return 0;
+  FrameTree tree;
+  CommitTo(tree, **store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  CommitTo(tree, **store,
+           Batch(Put("arm", "world", FrameKind::kStatic,
+                     {PoseInput{std::nullopt, RigidTransform::FromRotationTranslation(
+                                                  Quaternion(1, 0, 0, 0), Vector3(1, 2, 3))}})));
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 2);
+  return tree.revision();
+}
+
+// Replaces the images of the log row at `revision` with what `edit` makes of them, with a
+// plain SQLite connection (closed, so that the file holds everything and no WAL is left).
+void EditLogRow(const std::string& path, int64_t revision,
+                const std::function<std::string(std::string)>& edit) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  ASSERT_EQ(
+      sqlite3_prepare_v2(db, "SELECT images FROM log WHERE revision = ?1", -1, &stmt, nullptr),
+      SQLITE_OK);
+  sqlite3_bind_int64(stmt, 1, revision);
+  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+  std::string blob(static_cast<const char*>(sqlite3_column_blob(stmt, 0)),
+                   sqlite3_column_bytes(stmt, 0));
+  sqlite3_finalize(stmt);
+  blob = edit(std::move(blob));
+  ASSERT_EQ(
+      sqlite3_prepare_v2(db, "UPDATE log SET images = ?2 WHERE revision = ?1", -1, &stmt, nullptr),
+      SQLITE_OK);
+  sqlite3_bind_int64(stmt, 1, revision);
+  sqlite3_bind_blob(stmt, 2, blob.data(), static_cast<int>(blob.size()), SQLITE_TRANSIENT);
+  ASSERT_EQ(sqlite3_step(stmt), SQLITE_DONE);
+  sqlite3_finalize(stmt);
+  ASSERT_EQ(sqlite3_close(db), SQLITE_OK);
+}
+
+// A malformed log row: Load fails with DATA_LOSS naming the store, the row's revision and the
+// reason, and the file is left byte for byte as it was (nothing folds it away).
+TEST(SqliteLog, MalformedRowIsDataLossNamingItsRevisionAndLeavesTheFileAlone) {
+  const std::string path = TempPath("badlog.db");
+  struct Case {
+    std::string name;
+    std::function<std::string(std::string)> edit;
+    std::string reason;
+  };
+  // The last row's blob: format byte, count, one static frame image ending in its 8 doubles.
+  const std::vector<Case> cases = {
+      {"bad format byte",
+       [](std::string b) {
+         b[0] = 7;
+         return b;
+       },
+       "unknown image format 7"},
+      {"truncated", [](std::string b) { return b.substr(0, b.size() - 3); }, "truncated"},
+      {"empty", [](std::string) { return std::string(); }, "truncated"},
+      {"trailing bytes", [](std::string b) { return b + "xy"; }, "2 bytes after the last"},
+      {"bad pose",
+       [](std::string b) {
+         // The real part (first 4 of the 8 doubles) all zero: not a unit quaternion.
+         std::fill(b.end() - 64, b.end() - 32, '\0');
+         return b;
+       },
+       "the pose of image 0 (frame 'arm') is not a rigid transform"},
+      {"unknown tag",
+       [](std::string b) {
+         b[5] = 9;
+         return b;
+       },
+       "unknown tag 9"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const int64_t revision = WriteStoreWithLog(path);
+    ASSERT_EQ(revision, 2);
+    EditLogRow(path, revision, c.edit);
+    ASSERT_FALSE(std::filesystem::exists(path + "-wal"));
+    const std::string before = ReadBytes(path);
+    {
+      auto store = SqliteStore::Open(path);
+      ASSERT_TRUE(store.ok()) << store.status();
+      auto state = (*store)->Load();
+      ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
+      const std::string message(state.status().message());
+      EXPECT_NE(message.find(path), std::string::npos) << message;
+      EXPECT_NE(message.find("log row of revision 2 is malformed"), std::string::npos) << message;
+      EXPECT_NE(message.find(c.reason), std::string::npos) << message;
+    }
+    EXPECT_EQ(ReadBytes(path), before);
+    EXPECT_TRUE(!std::filesystem::exists(path + "-wal") ||
+                std::filesystem::file_size(path + "-wal") == 0);
+  }
+  // A row that is not after the folded revision (the log and meta disagree).
+  WriteStoreWithLog(path);
+  ASSERT_EQ(SqlInt(path, "UPDATE meta SET value = 5 WHERE key = 'revision'"), 0);
+  auto store = SqliteStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto state = (*store)->Load();
+  ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
+  EXPECT_NE(state.status().message().find("revision 1 is malformed: its revision is not after 5"),
+            std::string::npos)
+      << state.status();
+  store->reset();
+  RemoveStore(path);
+}
+
+// Deletes, TTL expiry and a frame deleted and re-created within one fold window: the log's
+// tombstones and images replay onto the folded frames in order.
+TEST(SqliteLog, DeletesExpiryAndRecreationReplayInOrder) {
+  const std::string path = TempPath("replay.db");
+  RemoveStore(path);
+  TimeNs now = kT0;
+  FrameTreeOptions tree_options;
+  tree_options.clock = [&now] { return now; };
+  FrameTree tree(tree_options);
+  SqliteStoreOptions options;
+  options.fold_every_groups = 4;  // folds at the 4th group, then logs again
+  options.fold_on_close = false;
+  auto opened = SqliteStore::Open(path, options);
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  std::unique_ptr<SqliteStore> store = *std::move(opened);
+  auto expect_reopened_equal = [&](const std::string& when, int64_t log_rows) {
+    SCOPED_TRACE(when);
+    EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), log_rows);
+    store.reset();  // as a crash: no fold
+    auto reopened = SqliteStore::Open(path, options);
+    ASSERT_TRUE(reopened.ok()) << reopened.status();
+    store = *std::move(reopened);
+    auto state = store->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    ExpectSameState(*state, *tree.snapshot(), when);
+  };
+  auto pose = [](double x) {
+    return RigidTransform::FromRotationTranslation(Quaternion(1, 0, 0, 0), Vector3(x, 0, 0));
+  };
+  // Group 1..3 in the log; group 4 folds.
+  CommitTo(tree, *store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  PutFrame sensor = Put("sensor", "world", FrameKind::kDynamic, {PoseInput{now, pose(1)}});
+  sensor.ttl_ns = 1'000'000'000;
+  CommitTo(tree, *store, Batch(sensor));
+  CommitTo(tree, *store, Batch(Put("x", "world", FrameKind::kStatic, {PoseInput{{}, pose(2)}})));
+  expect_reopened_equal("three groups, none folded", 3);
+  ASSERT_TRUE(store->Append({}).ok());  // nothing: no group
+  CommitTo(tree, *store, Batch(Put("y", "x", FrameKind::kStatic, {PoseInput{{}, pose(3)}})));
+  expect_reopened_equal("folded at the fourth group", 0);
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM frames"), 4);
+  // In the log: x deleted with its child y, then x re-created as a dynamic frame, then
+  // sensor's time-to-live runs out.
+  CommitTo(tree, *store, Batch(DeleteFrame{"x", /*recursive=*/true}));
+  ASSERT_FALSE(tree.snapshot()->Contains("y"));
+  CommitTo(tree, *store,
+           Batch(Put("x", "world", FrameKind::kDynamic, {PoseInput{now + 5, pose(4)}})));
+  expect_reopened_equal("x deleted and re-created within the window", 2);
+  ASSERT_EQ(tree.snapshot()->GetFrame("x")->kind, FrameKind::kDynamic);
+  now += 2'000'000'000;
+  auto expired = tree.StageExpiry(now);
+  ASSERT_TRUE(expired.ok()) << expired.status();
+  ASSERT_NE(*expired, nullptr);
+  ASSERT_TRUE(store->Append({tree.staged_snapshot()}).ok());
+  tree.PublishStaged();
+  ASSERT_FALSE(tree.snapshot()->Contains("sensor"));
+  expect_reopened_equal("sensor expired", 3);
+  // A frame created and deleted within the window never reaches `frames`.
+  CommitTo(tree, *store, Batch(Put("brief", "world", FrameKind::kStatic, {PoseInput{}})));
+  expect_reopened_equal("brief created: folded", 0);
+  CommitTo(tree, *store, Batch(Put("brief2", "world", FrameKind::kStatic, {PoseInput{}})));
+  CommitTo(tree, *store, Batch(DeleteFrame{"brief2", false}));
+  expect_reopened_equal("brief2 created and deleted", 2);
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM frames WHERE name = 'brief2'"), 0);
+  store.reset();
   RemoveStore(path);
 }
 
