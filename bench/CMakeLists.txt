@@ -35,6 +35,11 @@ else()
 endif()
 # ---- END tree_bench ----
 
+# The SQLite store's Append alone, for callgrind instruction counts (store_append.cc).
+add_executable(store_append store_append.cc)
+target_link_libraries(store_append PRIVATE frametree::store absl::strings)
+frametree_target_options(store_append)
+
 # tf2's networked path, for the table beside frametree-load's unary Lookup.
 add_subdirectory(tf2_ros)
 

@@ -139,8 +139,10 @@ constexpr uint8_t kHasSample = 2;
 
 class ImageWriter {
  public:
-  ImageWriter() {
-    out_.push_back(static_cast<char>(kImageFormat));
+  // `frames`: how many images will be written (to size the buffer once).
+  explicit ImageWriter(size_t frames) {
+    out_.reserve(5 + frames * 160);
+    U8(kImageFormat);
     U32(0);  // the count, set by Finish
   }
   void Tombstone(absl::string_view name) {
@@ -181,10 +183,14 @@ class ImageWriter {
  private:
   void U8(uint8_t v) { out_.push_back(static_cast<char>(v)); }
   void U32(uint32_t v) {
-    for (int i = 0; i < 4; ++i) out_.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+    char b[4];
+    for (int i = 0; i < 4; ++i) b[i] = static_cast<char>((v >> (8 * i)) & 0xff);
+    out_.append(b, sizeof(b));
   }
   void U64(uint64_t v) {
-    for (int i = 0; i < 8; ++i) out_.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+    char b[8];
+    for (int i = 0; i < 8; ++i) b[i] = static_cast<char>((v >> (8 * i)) & 0xff);
+    out_.append(b, sizeof(b));
   }
   void Str(absl::string_view s) {
     U32(static_cast<uint32_t>(s.size()));
@@ -769,18 +775,25 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
   Statements& s = *stmts_;
   // Each frame a revision of the group changed; its after-image is taken from the last
   // revision (with its newest sample, or a tombstone).
-  std::vector<absl::string_view> touched;
+  size_t changes = 0;
   for (const std::shared_ptr<const Snapshot>& revision : revisions) {
-    for (const FrameChange& change : revision->event()->changes) touched.push_back(change.frame);
+    changes += revision->event()->changes.size();
   }
-  std::sort(touched.begin(), touched.end());
-  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+  absl::flat_hash_set<absl::string_view> seen;
+  seen.reserve(changes);
+  std::vector<absl::string_view> touched;  // in no particular order
+  touched.reserve(changes);
+  for (const std::shared_ptr<const Snapshot>& revision : revisions) {
+    for (const FrameChange& change : revision->event()->changes) {
+      if (seen.insert(change.frame).second) touched.push_back(change.frame);
+    }
+  }
   const std::shared_ptr<const Snapshot>& after = revisions.back();
   const bool fold =
       log_groups_ + 1 >= options_.fold_every_groups || log_bytes_ >= options_.fold_max_log_bytes;
   std::string blob;
   if (!fold) {
-    ImageWriter writer;
+    ImageWriter writer(touched.size());
     for (absl::string_view name : touched) {
       absl::StatusOr<FrameRecord> record = after->GetFrame(name, /*with_samples=*/false);
       if (record.ok()) {
