@@ -4,7 +4,11 @@
 // takes one batch of each writer in turn. No gRPC: the tree stages each batch and the store
 // makes the group durable, as the server's committer does.
 //
-//   store_append PATH [GROUPS=256] [WRITERS=4] [FRAMES=100] [BATCHES_PER_GROUP=4]
+//   store_append PATH [GROUPS=256] [WRITERS=4] [FRAMES=100] [BATCHES_PER_GROUP=4] [FOLD_EVERY]
+//
+// FOLD_EVERY: SqliteStoreOptions::fold_every_groups (default: the store's default; 1 writes
+// every group into `frames` directly, as schema version 2 did). At the end it prints the log's
+// rows and bytes before the store is closed.
 //
 // Instructions per Append call, Append alone:
 //   valgrind --tool=callgrind --toggle-collect='frametree::store::SqliteStore::Append*'
@@ -12,6 +16,8 @@
 // then divide by GROUPS (per group) or GROUPS x BATCHES_PER_GROUP (per batch of FRAMES).
 // The groups are preceded by one group that creates the frames (counted too: negligible
 // against GROUPS of them).
+#include <sqlite3.h>
+
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -67,8 +73,10 @@ int main(int argc, char** argv) {
   const int writers = argc > 3 ? std::atoi(argv[3]) : 4;
   const int frames = argc > 4 ? std::atoi(argv[4]) : 100;
   const int per_group = argc > 5 ? std::atoi(argv[5]) : 4;
+  frametree::store::SqliteStoreOptions options;
+  if (argc > 6) options.fold_every_groups = std::atoi(argv[6]);
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
-  auto store = frametree::store::SqliteStore::Open(path);
+  auto store = frametree::store::SqliteStore::Open(path, options);
   if (!store.ok()) return Fail(std::string(store.status().message()));
   if (auto state = (*store)->Load(); !state.ok()) {
     return Fail(std::string(state.status().message()));
@@ -103,6 +111,18 @@ int main(int argc, char** argv) {
   }
   std::printf("%d groups of %d batches of %d frames: revision %lld\n", groups, per_group, frames,
               static_cast<long long>(tree.revision()));
+  sqlite3* db = nullptr;
+  sqlite3_stmt* stmt = nullptr;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK &&
+      sqlite3_prepare_v2(db, "SELECT COUNT(*), TOTAL(LENGTH(images)) FROM log", -1, &stmt,
+                         nullptr) == SQLITE_OK &&
+      sqlite3_step(stmt) == SQLITE_ROW) {
+    std::printf("log before close: %lld rows, %.0f bytes of images\n",
+                static_cast<long long>(sqlite3_column_int64(stmt, 0)),
+                sqlite3_column_double(stmt, 1));
+  }
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
   store->reset();
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
   return 0;
