@@ -673,8 +673,9 @@ absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, F
     sqlite3_stmt* q = select.get();
     const int64_t row_revision = sqlite3_column_int64(q, 0);
     auto malformed = [&](absl::string_view why) {
-      return absl::DataLossError(absl::StrCat("store '", path_, "': the log row of revision ",
-                                              row_revision, " is malformed: ", why));
+      return absl::DataLossError(absl::StrCat(
+          "store '", path_, "': the log row of revision ", row_revision, " is malformed: ", why,
+          ". frametree will not modify it; move it away or pass another --store"));
     };
     if (row_revision <= previous) {
       return malformed(absl::StrCat(

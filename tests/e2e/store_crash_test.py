@@ -3,8 +3,9 @@
 * Crash: several clients write batches while the server is SIGKILLed at a random moment, for
   several rounds. After each restart every acknowledged write is there with its contents, no
   batch is partly applied, and the revision never goes back.
-* Refusal: a corrupt, truncated, empty or foreign file at the store path stops the server with
-  a clear message, and the file is left byte for byte as it was.
+* Refusal: a corrupt, truncated, empty or foreign file at the store path, or one whose log holds
+  a damaged row, stops the server with a clear message, and the file is left byte for byte as
+  it was.
 """
 
 import os
@@ -147,6 +148,32 @@ class RefuseBadFileTest(unittest.TestCase):
             with open(other, "rb") as f:
                 content = f.read()
         self.refused(content, "another application's SQLite database")
+
+    def test_malformed_log_row(self):
+        # A server killed after a few writes leaves them in the store's log (a clean stop would
+        # fold them into the frames table); one log row damaged afterwards is refused.
+        import sqlite3
+        with tempfile.TemporaryDirectory() as d:
+            good = os.path.join(d, "good.db")
+            with ServerProcess(f"--store={good}") as server:
+                stub = pb_grpc.FrameTreeStub(grpc.insecure_channel(server.address))
+                stub.PutFrames(pb.PutFramesRequest(operations=[
+                    pb.FrameOperation(upsert=pb.UpsertFrame(name="world"))]), timeout=10)
+                for i in range(3):
+                    stub.PutFrames(pb.PutFramesRequest(operations=[
+                        static(f"f{i}", "world", i)]), timeout=10)
+                server.proc.send_signal(signal.SIGKILL)
+                server.proc.wait(timeout=10)
+            con = sqlite3.connect(good)
+            rows = con.execute("SELECT revision FROM log ORDER BY revision").fetchall()
+            self.assertEqual([r[0] for r in rows], [1, 2, 3, 4])
+            con.execute("UPDATE log SET images = x'07' || substr(images, 2) WHERE revision = 3")
+            con.commit()
+            con.close()
+            self.assertFalse(os.path.exists(good + "-wal"))
+            with open(good, "rb") as f:
+                content = f.read()
+        self.refused(content, "the log row of revision 3 is malformed: unknown image format 7")
 
 
 if __name__ == "__main__":
