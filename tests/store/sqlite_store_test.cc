@@ -715,5 +715,35 @@ TEST(SqliteLog, DeletesExpiryAndRecreationReplayInOrder) {
   RemoveStore(path);
 }
 
+// The byte bound folds too: with a bound of one byte, the group after any logged one folds.
+TEST(SqliteLog, LogBytesBoundFolds) {
+  const std::string path = TempPath("bytes.db");
+  RemoveStore(path);
+  SqliteStoreOptions options;
+  options.fold_every_groups = 1000;
+  options.fold_max_log_bytes = 1;
+  options.fold_on_close = false;
+  FrameTree tree;
+  std::vector<int64_t> log_rows;
+  {
+    auto store = SqliteStore::Open(path, options);
+    ASSERT_TRUE(store.ok()) << store.status();
+    CommitTo(tree, **store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+    log_rows.push_back(SqlInt(path, "SELECT COUNT(*) FROM log"));
+    for (int i = 0; i < 4; ++i) {
+      CommitTo(tree, **store,
+               Batch(Put(absl::StrCat("f", i), "world", FrameKind::kStatic, {PoseInput{}})));
+      log_rows.push_back(SqlInt(path, "SELECT COUNT(*) FROM log"));
+    }
+  }
+  EXPECT_EQ(log_rows, (std::vector<int64_t>{1, 0, 1, 0, 1}));
+  auto store = SqliteStore::Open(path, options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto state = (*store)->Load();
+  ASSERT_TRUE(state.ok()) << state.status();
+  ExpectSameState(*state, *tree.snapshot(), "after reopen");
+  store->reset();
+  RemoveStore(path);
+}
 }  // namespace
 }  // namespace frametree::store
