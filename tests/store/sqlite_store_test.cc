@@ -648,6 +648,53 @@ TEST(SqliteLog, MalformedRowIsDataLossNamingItsRevisionAndLeavesTheFileAlone) {
   RemoveStore(path);
 }
 
+// Any damage to a log row (each byte inverted in turn, each truncation) loads either as
+// before (a pose that is still rigid) or fails with DATA_LOSS naming the row; never anything
+// else, never a crash (this test runs under the sanitizers too).
+TEST(SqliteLog, EveryDamagedByteIsDataLossOrHarmless) {
+  const std::string path = TempPath("damage.db");
+  ASSERT_EQ(WriteStoreWithLog(path), 2);
+  const std::string original = ReadBytes(path);
+  const size_t size =
+      static_cast<size_t>(SqlInt(path, "SELECT LENGTH(images) FROM log WHERE revision = 2"));
+  ASSERT_GT(size, 64u);
+  int data_loss = 0, ok = 0;
+  for (size_t i = 0; i < 2 * size; ++i) {
+    SCOPED_TRACE(i < size ? absl::StrCat("byte ", i, " inverted")
+                          : absl::StrCat("truncated to ", i - size, " bytes"));
+    {
+      std::ofstream out(path, std::ios::binary | std::ios::trunc);
+      out << original;
+    }
+    EditLogRow(path, 2, [&](std::string b) {
+      if (i < size) {
+        b[i] = static_cast<char>(~b[i]);
+      } else {
+        b.resize(i - size);
+      }
+      return b;
+    });
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    if (state.ok()) {
+      ++ok;
+      EXPECT_EQ(state->revision, 2);
+    } else {
+      ++data_loss;
+      ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
+      EXPECT_NE(state.status().message().find("log row of revision 2 is malformed"),
+                std::string::npos)
+          << state.status();
+    }
+  }
+  // Every truncation and most inversions are caught; an inverted byte of a name or of the
+  // authority, or of a number nothing checks (a revision, a time), loads as it reads.
+  EXPECT_GT(data_loss, static_cast<int>(size));
+  EXPECT_GT(ok, 0);
+  RemoveStore(path);
+}
+
 // Deletes, TTL expiry and a frame deleted and re-created within one fold window: the log's
 // tombstones and images replay onto the folded frames in order.
 TEST(SqliteLog, DeletesExpiryAndRecreationReplayInOrder) {
