@@ -57,7 +57,7 @@ struct SqliteStoreOptions {
   // the log already holds fold_max_log_bytes of images. 64 groups amortise the fold's one
   // upsert per touched frame over 64 transactions (a publisher re-sending the same frames
   // touches each of them once per fold, not once per group), while a restart replays at most
-  // 64 blobs; 8 MiB bounds the log (and the replay) when groups are large or touch many
+  // 63 log rows; 8 MiB bounds the log (and the replay) when groups are large or touch many
   // different frames (about 60,000 frame images).
   int fold_every_groups = 64;
   size_t fold_max_log_bytes = size_t{8} << 20;
