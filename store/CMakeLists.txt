@@ -1,4 +1,6 @@
 find_package(SQLite3 REQUIRED)
+# zlib's crc32() checksums the log rows (Debian's zlib1g-dev).
+find_package(ZLIB REQUIRED)
 
 # Durability: the store interface, the in-memory store and the embedded SQLite store. Knows
 # core types, not gRPC.
@@ -6,7 +8,8 @@ add_library(frametree_store STATIC sqlite_store.cc)
 add_library(frametree::store ALIAS frametree_store)
 target_include_directories(frametree_store PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_store PUBLIC frametree::core SQLite::SQLite3 absl::flat_hash_set
-  absl::status absl::statusor absl::strings absl::span)
+  absl::status absl::statusor absl::strings absl::str_format absl::span)
+target_link_libraries(frametree_store PRIVATE ZLIB::ZLIB)
 frametree_target_options(frametree_store)
 
 # The replicated store on etcd v3 (etcd_store.h): core + etcd's API subset + gRPC. The server

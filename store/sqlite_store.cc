@@ -3,6 +3,7 @@
 #include <sqlite3.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -15,6 +16,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "frametree/core/status_macros.h"
 
 namespace frametree::store {
@@ -120,9 +122,9 @@ DROP TABLE frames_v1;
 DROP TABLE samples;
 )sql";
 
-// ------------------------------------------------------------------- log images, format 1
+// ------------------------------------------------------------------- log images, format 2
 //
-//   blob   := u8 format (1) · u32 count · image{count}
+//   blob   := u8 format (2) · u32 count · image{count} · u32 checksum
 //   image  := u8 tag (0: tombstone, 1: frame) · str name · [frame]
 //   frame  := str parent · u8 kind (0 static, 1 dynamic) · u8 flags (1: has ttl, 2: has sample)
 //             · [i64 ttl_ns] · i64 window_ns · i32 max_samples · str authority
@@ -130,8 +132,27 @@ DROP TABLE samples;
 //             · [i64 stamp_ns · f64 rw rx ry rz dw dx dy dz]
 //   str    := u32 byte length · bytes
 // Integers are little-endian two's complement, doubles IEEE-754 binary64 bit patterns
-// little-endian.
-constexpr uint8_t kImageFormat = 1;
+// little-endian. The checksum is zlib's CRC-32 of the row's revision and commit time (i64
+// each) followed by every byte of the blob before the checksum: a damaged blob, or a blob
+// under another row's revision, is DATA_LOSS. (Format 1, without the checksum, existed only
+// during development of schema version 3 and is not read.)
+constexpr uint8_t kImageFormat = 2;
+
+// The checksum of a log row: revision, commit time, then the blob's bytes before the checksum.
+uint32_t LogChecksum(int64_t revision, int64_t commit_time_ns, absl::string_view bytes) {
+  unsigned char head[16];
+  for (int i = 0; i < 8; ++i) {
+    head[i] = static_cast<unsigned char>((static_cast<uint64_t>(revision) >> (8 * i)) & 0xff);
+    head[8 + i] =
+        static_cast<unsigned char>((static_cast<uint64_t>(commit_time_ns) >> (8 * i)) & 0xff);
+  }
+  uLong crc = crc32(0L, Z_NULL, 0);
+  crc = crc32(crc, head, sizeof(head));
+  // zlib takes a uInt length: a blob is far below 4 GiB (SQLite's own limit is 1 GB).
+  crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data()), static_cast<uInt>(bytes.size()));
+  return static_cast<uint32_t>(crc);
+}
+
 constexpr uint8_t kTombstone = 0;
 constexpr uint8_t kFrameImage = 1;
 constexpr uint8_t kHasTtl = 1;
@@ -141,7 +162,7 @@ class ImageWriter {
  public:
   // `frames`: how many images will be written (to size the buffer once).
   explicit ImageWriter(size_t frames) {
-    out_.reserve(5 + frames * 160);
+    out_.reserve(9 + frames * 160);
     U8(kImageFormat);
     U32(0);  // the count, set by Finish
   }
@@ -174,10 +195,11 @@ class ImageWriter {
       }
     }
   }
-  // The blob, with its count.
-  const std::string& Finish() {
+  // The blob, with its count and the checksum for the row of `revision` and `commit_time_ns`.
+  std::string Finish(int64_t revision, int64_t commit_time_ns) {
     for (int i = 0; i < 4; ++i) out_[1 + i] = static_cast<char>((count_ >> (8 * i)) & 0xff);
-    return out_;
+    U32(LogChecksum(revision, commit_time_ns, out_));
+    return std::move(out_);
   }
 
  private:
@@ -207,11 +229,13 @@ struct Image {
   std::optional<FrameRecord> frame;  // none: deleted or expired
 };
 
-// Reads a blob written by ImageWriter; every read checks the bytes left. Errors name the byte
-// offset and what was wrong.
+// Reads a blob written by ImageWriter for the row of `revision` and `commit_time_ns`: checks
+// the format byte and the checksum, then decodes, every read checking the bytes left. Errors
+// say what was wrong and where.
 class ImageReader {
  public:
-  explicit ImageReader(absl::string_view in) : in_(in) {}
+  ImageReader(absl::string_view in, int64_t revision, int64_t commit_time_ns)
+      : in_(in), revision_(revision), commit_time_ns_(commit_time_ns) {}
 
   absl::StatusOr<std::vector<Image>> ReadAll() {
     uint8_t format = 0;
@@ -221,6 +245,23 @@ class ImageReader {
                                               " (this server "
                                               "reads format ",
                                               kImageFormat, ")"));
+    }
+    // format, count, checksum
+    if (in_.size() < 9) return Truncated("the image count or the checksum");
+    {
+      const size_t body = in_.size() - 4;
+      pos_ = body;
+      uint32_t stored = 0;
+      U32(&stored);
+      const uint32_t computed = LogChecksum(revision_, commit_time_ns_, in_.substr(0, body));
+      if (stored != computed) {
+        return absl::DataLossError(absl::StrFormat(
+            "checksum mismatch (stored %08x, computed %08x over the row's revision, commit time "
+            "and %d bytes of images): the row is damaged",
+            stored, computed, body));
+      }
+      in_ = in_.substr(0, body);
+      pos_ = 1;
     }
     uint32_t count = 0;
     if (!U32(&count)) return Truncated("the image count");
@@ -268,11 +309,22 @@ class ImageReader {
     if (flags & kHasTtl) {
       if (!U64(&v)) return Truncated(of);
       r.ttl_ns = static_cast<TimeNs>(v);
+      if (*r.ttl_ns < 0) {
+        return absl::DataLossError(absl::StrCat(of, " has a negative ttl_ns ", *r.ttl_ns));
+      }
     }
     if (!U64(&v)) return Truncated(of);
     r.history.window_ns = static_cast<TimeNs>(v);
+    if (r.history.window_ns < 0) {
+      return absl::DataLossError(
+          absl::StrCat(of, " has a negative history window_ns ", r.history.window_ns));
+    }
     if (!U32(&max_samples)) return Truncated(of);
     r.history.max_samples = static_cast<int32_t>(max_samples);
+    if (r.history.max_samples < 0) {
+      return absl::DataLossError(
+          absl::StrCat(of, " has a negative history max_samples ", r.history.max_samples));
+    }
     if (!Str(&r.authority) || !U64(&v)) return Truncated(of);
     r.modified_revision = static_cast<int64_t>(v);
     if (!U64(&v)) return Truncated(of);
@@ -329,6 +381,8 @@ class ImageReader {
   }
 
   absl::string_view in_;
+  const int64_t revision_;
+  const int64_t commit_time_ns_;
   size_t pos_ = 0;
 };
 
@@ -465,6 +519,26 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
       return Refuse(path,
                     absl::StrCat("it is corrupt (",
                                  check.ok() ? *check : std::string(check.status().message()), ")"));
+    }
+    // The tables of its schema version are all there (a file without them would fail later,
+    // with a less clear error).
+    std::vector<const char*> tables = {"frames", "meta"};
+    tables.push_back(*version == 1 ? "samples" : *version == 2 ? nullptr : "log");
+    for (const char* table : tables) {
+      if (table == nullptr) continue;
+      absl::StatusOr<int64_t> found = QueryInt(
+          db, absl::StrCat("SELECT COUNT(*) FROM sqlite_schema WHERE type = 'table' AND name = '",
+                           table, "'")
+                  .c_str());
+      if (!found.ok()) return Refuse(path, found.status().message());
+      if (*found != 1) {
+        return Refuse(path, absl::StrCat("its table '", table, "' is missing (schema version ",
+                                         *version, " has the tables frames, meta",
+                                         *version == 1   ? " and samples"
+                                         : *version == 3 ? " and log"
+                                                         : "",
+                                         ")"));
+      }
     }
   }
   if (read_only) return store;
@@ -685,7 +759,8 @@ absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, F
     previous = row_revision;
     const char* data = static_cast<const char*>(sqlite3_column_blob(q, 2));
     const absl::string_view blob(data, data == nullptr ? 0 : sqlite3_column_bytes(q, 2));
-    absl::StatusOr<std::vector<Image>> images = ImageReader(blob).ReadAll();
+    absl::StatusOr<std::vector<Image>> images =
+        ImageReader(blob, row_revision, sqlite3_column_int64(q, 1)).ReadAll();
     if (!images.ok()) return malformed(images.status().message());
     for (Image& image : *images) {
       if (frames != nullptr) {
@@ -794,8 +869,9 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
     }
   }
   const std::shared_ptr<const Snapshot>& after = revisions.back();
-  const bool fold =
-      log_groups_ + 1 >= options_.fold_every_groups || log_bytes_ >= options_.fold_max_log_bytes;
+  // The fold_every_groups-th group folds; so does a group whose images would take the log
+  // beyond fold_max_log_bytes (a group larger than the bound folds directly).
+  bool fold = log_groups_ + 1 >= options_.fold_every_groups;
   std::string blob;
   if (!fold) {
     ImageWriter writer(touched.size());
@@ -807,7 +883,8 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
         writer.Tombstone(name);
       }
     }
-    blob = writer.Finish();
+    blob = writer.Finish(after->revision(), after->commit_time_ns());
+    fold = log_bytes_ + blob.size() > options_.fold_max_log_bytes;
   }
   if (int rc = s.begin.Run(); rc != SQLITE_OK) return Error(rc, "starting a transaction");
   absl::Status status;

@@ -167,13 +167,18 @@ class RefuseBadFileTest(unittest.TestCase):
             con = sqlite3.connect(good)
             rows = con.execute("SELECT revision FROM log ORDER BY revision").fetchall()
             self.assertEqual([r[0] for r in rows], [1, 2, 3, 4])
-            con.execute("UPDATE log SET images = x'07' || substr(images, 2) WHERE revision = 3")
+            # One byte of a name changed ("f1" -> "g1", still a well-formed row): only the
+            # row's checksum tells.
+            blob = con.execute("SELECT images FROM log WHERE revision = 3").fetchone()[0]
+            self.assertEqual(blob[10:12], b"f1")  # after format, count, tag, length
+            con.execute("UPDATE log SET images = substr(images, 1, 10) || x'67' || "
+                        "substr(images, 12) WHERE revision = 3")
             con.commit()
             con.close()
             self.assertFalse(os.path.exists(good + "-wal"))
             with open(good, "rb") as f:
                 content = f.read()
-        self.refused(content, "the log row of revision 3 is malformed: unknown image format 7")
+        self.refused(content, "the log row of revision 3 is malformed: checksum mismatch")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,7 @@
 add_executable(store_tests sqlite_store_test.cc)
-target_link_libraries(store_tests PRIVATE frametree::store GTest::gtest_main)
+# ZLIB: the tests re-seal edited log rows with their checksum.
+find_package(ZLIB REQUIRED)
+target_link_libraries(store_tests PRIVATE frametree::store ZLIB::ZLIB GTest::gtest_main)
 frametree_target_options(store_tests)
 gtest_discover_tests(store_tests TEST_PREFIX "store.")
 

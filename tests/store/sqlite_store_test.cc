@@ -6,6 +6,7 @@
 
 #include <sqlite3.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include <cstdio>
 #include <filesystem>
@@ -553,22 +554,55 @@ int64_t WriteStoreWithLog(const std::string& path) {
   return tree.revision();
 }
 
+// The checksum a log row of format 2 ends with (see sqlite_store.cc): zlib's CRC-32 of the
+// row's revision and commit time (i64 little-endian each) and the blob's other bytes.
+uint32_t RowChecksum(int64_t revision, int64_t commit_time_ns, const std::string& body) {
+  unsigned char head[16];
+  for (int i = 0; i < 8; ++i) {
+    head[i] = static_cast<unsigned char>(static_cast<uint64_t>(revision) >> (8 * i));
+    head[8 + i] = static_cast<unsigned char>(static_cast<uint64_t>(commit_time_ns) >> (8 * i));
+  }
+  uLong crc = crc32(0L, Z_NULL, 0);
+  crc = crc32(crc, head, sizeof(head));
+  crc = crc32(crc, reinterpret_cast<const Bytef*>(body.data()), static_cast<uInt>(body.size()));
+  return static_cast<uint32_t>(crc);
+}
+
+// How EditLogRow hands the row's blob to the edit: as stored (the edit damages the checksum
+// too), or without its checksum, which is computed again for the edited bytes (so that the
+// decoder's own checks behind the checksum are reached).
+enum class Seal { kAsStored, kReseal };
+
 // Replaces the images of the log row at `revision` with what `edit` makes of them, with a
 // plain SQLite connection (closed, so that the file holds everything and no WAL is left).
 void EditLogRow(const std::string& path, int64_t revision,
-                const std::function<std::string(std::string)>& edit) {
+                const std::function<std::string(std::string)>& edit, Seal seal = Seal::kAsStored) {
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
   sqlite3_stmt* stmt = nullptr;
-  ASSERT_EQ(
-      sqlite3_prepare_v2(db, "SELECT images FROM log WHERE revision = ?1", -1, &stmt, nullptr),
-      SQLITE_OK);
+  ASSERT_EQ(sqlite3_prepare_v2(db, "SELECT images, commit_time_ns FROM log WHERE revision = ?1", -1,
+                               &stmt, nullptr),
+            SQLITE_OK);
   sqlite3_bind_int64(stmt, 1, revision);
   ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
   std::string blob(static_cast<const char*>(sqlite3_column_blob(stmt, 0)),
                    sqlite3_column_bytes(stmt, 0));
+  const int64_t commit_time_ns = sqlite3_column_int64(stmt, 1);
   sqlite3_finalize(stmt);
-  blob = edit(std::move(blob));
+  if (seal == Seal::kReseal) {
+    ASSERT_GE(blob.size(), 9u);
+    ASSERT_EQ(RowChecksum(revision, commit_time_ns, blob.substr(0, blob.size() - 4)),
+              static_cast<uint32_t>(static_cast<uint8_t>(blob[blob.size() - 4])) |
+                  static_cast<uint32_t>(static_cast<uint8_t>(blob[blob.size() - 3])) << 8 |
+                  static_cast<uint32_t>(static_cast<uint8_t>(blob[blob.size() - 2])) << 16 |
+                  static_cast<uint32_t>(static_cast<uint8_t>(blob[blob.size() - 1])) << 24)
+        << "the stored checksum is not the one this test computes";
+    blob = edit(blob.substr(0, blob.size() - 4));
+    const uint32_t crc = RowChecksum(revision, commit_time_ns, blob);
+    for (int i = 0; i < 4; ++i) blob.push_back(static_cast<char>((crc >> (8 * i)) & 0xff));
+  } else {
+    blob = edit(std::move(blob));
+  }
   ASSERT_EQ(
       sqlite3_prepare_v2(db, "UPDATE log SET images = ?2 WHERE revision = ?1", -1, &stmt, nullptr),
       SQLITE_OK);
@@ -587,17 +621,47 @@ TEST(SqliteLog, MalformedRowIsDataLossNamingItsRevisionAndLeavesTheFileAlone) {
     std::string name;
     std::function<std::string(std::string)> edit;
     std::string reason;
+    Seal seal = Seal::kReseal;
   };
-  // The last row's blob: format byte, count, one static frame image ending in its 8 doubles.
+  // The last row's blob without its checksum (resealed after the edit, unless kAsStored):
+  // format byte, count, one static frame image: tag, name "arm", parent "world", kind, flags,
+  // window_ns (bytes 24..31), max_samples (32..35), authority, revisions, stamp, 8 doubles.
+  auto set_top_bit = [](size_t byte) {
+    return [byte](std::string b) {
+      b[byte] = static_cast<char>(b[byte] | 0x80);
+      return b;
+    };
+  };
   const std::vector<Case> cases = {
       {"bad format byte",
        [](std::string b) {
          b[0] = 7;
          return b;
        },
-       "unknown image format 7"},
+       "unknown image format 7 (this server reads format 2)"},
+      {"format 1 (no checksum)",
+       [](std::string b) {
+         b[0] = 1;
+         return b;
+       },
+       "unknown image format 1 (this server reads format 2)"},
+      {"a byte changed, checksum as stored",
+       [](std::string b) {
+         b[10] = static_cast<char>(b[10] ^ 0x01);
+         return b;
+       },
+       "checksum mismatch", Seal::kAsStored},
+      {"checksum changed",
+       [](std::string b) {
+         b.back() = static_cast<char>(b.back() ^ 0x40);
+         return b;
+       },
+       "checksum mismatch", Seal::kAsStored},
       {"truncated", [](std::string b) { return b.substr(0, b.size() - 3); }, "truncated"},
-      {"empty", [](std::string) { return std::string(); }, "truncated"},
+      {"empty", [](std::string) { return std::string(); }, "truncated in the format byte",
+       Seal::kAsStored},
+      {"no room for a checksum", [](std::string b) { return b.substr(0, 6); },
+       "truncated in the image count or the checksum", Seal::kAsStored},
       {"trailing bytes", [](std::string b) { return b + "xy"; }, "2 bytes after the last"},
       {"bad pose",
        [](std::string b) {
@@ -612,12 +676,26 @@ TEST(SqliteLog, MalformedRowIsDataLossNamingItsRevisionAndLeavesTheFileAlone) {
          return b;
        },
        "unknown tag 9"},
+      {"negative window_ns", set_top_bit(31),
+       "image 0 (frame 'arm') has a negative history window_ns -"},
+      {"negative max_samples", set_top_bit(35),
+       "image 0 (frame 'arm') has a negative history max_samples -"},
+      {"negative ttl_ns",
+       [](std::string b) {
+         // The has-ttl flag, and a ttl_ns with its top bit set before window_ns.
+         std::string out = b.substr(0, 23);
+         out.push_back(static_cast<char>(b.at(23) | 1));
+         out.append("\0\0\0\0\0\0\0\x80", 8);
+         out.append(b, 24);
+         return out;
+       },
+       "image 0 (frame 'arm') has a negative ttl_ns -9223372036854775808"},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.name);
     const int64_t revision = WriteStoreWithLog(path);
     ASSERT_EQ(revision, 2);
-    EditLogRow(path, revision, c.edit);
+    EditLogRow(path, revision, c.edit, c.seal);
     ASSERT_FALSE(std::filesystem::exists(path + "-wal"));
     const std::string before = ReadBytes(path);
     {
@@ -634,6 +712,21 @@ TEST(SqliteLog, MalformedRowIsDataLossNamingItsRevisionAndLeavesTheFileAlone) {
     EXPECT_TRUE(!std::filesystem::exists(path + "-wal") ||
                 std::filesystem::file_size(path + "-wal") == 0);
   }
+  // The checksum covers the row's revision and commit time: a blob moved to another row, or a
+  // commit time changed, does not load.
+  for (const char* edit : {"UPDATE log SET commit_time_ns = commit_time_ns + 1 WHERE revision = 2",
+                           "UPDATE log SET images = (SELECT images FROM log WHERE revision = 2) "
+                           "WHERE revision = 1"}) {
+    SCOPED_TRACE(edit);
+    WriteStoreWithLog(path);
+    ASSERT_EQ(SqlInt(path, edit), 0);
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
+    EXPECT_NE(state.status().message().find("is malformed: checksum mismatch"), std::string::npos)
+        << state.status();
+  }
   // A row that is not after the folded revision (the log and meta disagree).
   WriteStoreWithLog(path);
   ASSERT_EQ(SqlInt(path, "UPDATE meta SET value = 5 WHERE key = 'revision'"), 0);
@@ -648,50 +741,53 @@ TEST(SqliteLog, MalformedRowIsDataLossNamingItsRevisionAndLeavesTheFileAlone) {
   RemoveStore(path);
 }
 
-// Any damage to a log row (each byte inverted in turn, each truncation) loads either as
-// before (a pose that is still rigid) or fails with DATA_LOSS naming the row; never anything
-// else, never a crash (this test runs under the sanitizers too).
-TEST(SqliteLog, EveryDamagedByteIsDataLossOrHarmless) {
+// Any damage to a log row (each byte inverted in turn, each truncation) fails with DATA_LOSS
+// naming the store and the row: the format byte as an unknown format, a truncation below the
+// 9 bytes of format, count and checksum as truncated, every other damage as a checksum
+// mismatch. The file is left as it was; never a crash (this test runs under the sanitizers
+// too).
+TEST(SqliteLog, EveryDamagedByteIsDataLoss) {
   const std::string path = TempPath("damage.db");
   ASSERT_EQ(WriteStoreWithLog(path), 2);
   const std::string original = ReadBytes(path);
   const size_t size =
       static_cast<size_t>(SqlInt(path, "SELECT LENGTH(images) FROM log WHERE revision = 2"));
   ASSERT_GT(size, 64u);
-  int data_loss = 0, ok = 0;
   for (size_t i = 0; i < 2 * size; ++i) {
-    SCOPED_TRACE(i < size ? absl::StrCat("byte ", i, " inverted")
-                          : absl::StrCat("truncated to ", i - size, " bytes"));
+    const bool inverted = i < size;
+    const size_t length = i - size;  // when truncated
+    SCOPED_TRACE(inverted ? absl::StrCat("byte ", i, " inverted")
+                          : absl::StrCat("truncated to ", length, " bytes"));
     {
       std::ofstream out(path, std::ios::binary | std::ios::trunc);
       out << original;
     }
     EditLogRow(path, 2, [&](std::string b) {
-      if (i < size) {
+      if (inverted) {
         b[i] = static_cast<char>(~b[i]);
       } else {
-        b.resize(i - size);
+        b.resize(length);
       }
       return b;
     });
-    auto store = SqliteStore::Open(path);
-    ASSERT_TRUE(store.ok()) << store.status();
-    auto state = (*store)->Load();
-    if (state.ok()) {
-      ++ok;
-      EXPECT_EQ(state->revision, 2);
-    } else {
-      ++data_loss;
+    ASSERT_FALSE(std::filesystem::exists(path + "-wal"));
+    const std::string damaged = ReadBytes(path);
+    {
+      auto store = SqliteStore::Open(path);
+      ASSERT_TRUE(store.ok()) << store.status();
+      auto state = (*store)->Load();
       ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
-      EXPECT_NE(state.status().message().find("log row of revision 2 is malformed"),
-                std::string::npos)
-          << state.status();
+      const std::string message(state.status().message());
+      EXPECT_NE(message.find(path), std::string::npos) << message;
+      EXPECT_NE(message.find("log row of revision 2 is malformed: "), std::string::npos) << message;
+      const char* reason = inverted && i == 0         ? "unknown image format 253"
+                           : !inverted && length == 0 ? "truncated in the format byte"
+                           : !inverted && length < 9  ? "truncated in the image count"
+                                                      : "checksum mismatch";
+      EXPECT_NE(message.find(reason), std::string::npos) << message;
     }
+    EXPECT_EQ(ReadBytes(path), damaged);
   }
-  // Every truncation and most inversions are caught; an inverted byte of a name or of the
-  // authority, or of a number nothing checks (a revision, a time), loads as it reads.
-  EXPECT_GT(data_loss, static_cast<int>(size));
-  EXPECT_GT(ok, 0);
   RemoveStore(path);
 }
 
@@ -762,35 +858,242 @@ TEST(SqliteLog, DeletesExpiryAndRecreationReplayInOrder) {
   RemoveStore(path);
 }
 
-// The byte bound folds too: with a bound of one byte, the group after any logged one folds.
-TEST(SqliteLog, LogBytesBoundFolds) {
+// The byte bound folds too, counting the group's own images: with a bound of one byte every
+// group (larger than the bound) folds directly and no log row is written; with a bound that
+// holds one of these groups' rows but not two, every other group folds.
+TEST(SqliteLog, LogBytesBoundFoldsCountingTheGroupsOwnImages) {
   const std::string path = TempPath("bytes.db");
-  RemoveStore(path);
-  SqliteStoreOptions options;
-  options.fold_every_groups = 1000;
-  options.fold_max_log_bytes = 1;
-  options.fold_on_close = false;
-  FrameTree tree;
-  std::vector<int64_t> log_rows;
-  {
+  for (const size_t bound : {size_t{1}, size_t{200}}) {
+    SCOPED_TRACE(absl::StrCat("bound ", bound, " bytes"));
+    RemoveStore(path);
+    SqliteStoreOptions options;
+    options.fold_every_groups = 1000;
+    options.fold_max_log_bytes = bound;
+    options.fold_on_close = false;
+    FrameTree tree;
+    std::vector<int64_t> log_rows;
+    {
+      auto store = SqliteStore::Open(path, options);
+      ASSERT_TRUE(store.ok()) << store.status();
+      CommitTo(tree, **store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+      log_rows.push_back(SqlInt(path, "SELECT COUNT(*) FROM log"));
+      for (int i = 0; i < 4; ++i) {
+        CommitTo(tree, **store,
+                 Batch(Put(absl::StrCat("f", i), "world", FrameKind::kStatic, {PoseInput{}})));
+        log_rows.push_back(SqlInt(path, "SELECT COUNT(*) FROM log"));
+        if (bound == 200 && log_rows.back() == 1) {
+          // One row fits the bound, two do not.
+          const int64_t row = SqlInt(path, "SELECT LENGTH(images) FROM log");
+          ASSERT_LE(row, 200);
+          ASSERT_GT(row, 100);
+        }
+      }
+    }
+    const std::vector<int64_t> expected =
+        bound == 1 ? std::vector<int64_t>{0, 0, 0, 0, 0} : std::vector<int64_t>{1, 0, 1, 0, 1};
+    EXPECT_EQ(log_rows, expected);
+    EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM frames"), bound == 1 ? 5 : 4);
+    EXPECT_EQ(SqlInt(path, "SELECT value FROM meta WHERE key = 'revision'"), bound == 1 ? 5 : 4);
     auto store = SqliteStore::Open(path, options);
     ASSERT_TRUE(store.ok()) << store.status();
-    CommitTo(tree, **store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
-    log_rows.push_back(SqlInt(path, "SELECT COUNT(*) FROM log"));
-    for (int i = 0; i < 4; ++i) {
-      CommitTo(tree, **store,
-               Batch(Put(absl::StrCat("f", i), "world", FrameKind::kStatic, {PoseInput{}})));
-      log_rows.push_back(SqlInt(path, "SELECT COUNT(*) FROM log"));
-    }
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    ExpectSameState(*state, *tree.snapshot(), "after reopen");
   }
-  EXPECT_EQ(log_rows, (std::vector<int64_t>{1, 0, 1, 0, 1}));
-  auto store = SqliteStore::Open(path, options);
+  RemoveStore(path);
+}
+
+// ------------------------------------------------------------- injected failures
+
+// Runs `sql` on the store's file through a second SQLite connection (to create or drop a
+// trigger that makes one of the store's statements fail).
+void ExecOn(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* error = nullptr;
+  const int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error);
+  EXPECT_EQ(rc, SQLITE_OK) << sql << ": " << (error != nullptr ? error : "");
+  sqlite3_free(error);
+  ASSERT_EQ(sqlite3_close(db), SQLITE_OK);
+}
+
+struct InjectedFailure {
+  std::string name;
+  // The body of CREATE TRIGGER injected ...: which statement fails.
+  std::string trigger;
+  // Groups committed before the failing one (fold period 4: 3 makes the failing group a fold).
+  int groups_before;
+};
+
+// Test names show the case's name, not its bytes.
+void PrintTo(const InjectedFailure& failure, std::ostream* os) { *os << failure.name; }
+
+class SqliteInjectedFailure : public testing::TestWithParam<InjectedFailure> {};
+
+// A statement of Append fails (a trigger raises): Append returns UNAVAILABLE, nothing of the
+// group is stored (a restart finds the state of the last successful Append, log and all), and
+// once the trigger is gone the same group and the next ones commit and fold.
+TEST_P(SqliteInjectedFailure, AppendFailsUnavailableAndLeavesTheLastCommittedState) {
+  const InjectedFailure& failure = GetParam();
+  const std::string path = TempPath(absl::StrCat("inject-", failure.name, ".db"));
+  RemoveStore(path);
+  SqliteStoreOptions options;
+  options.fold_every_groups = 4;
+  options.fold_on_close = false;
+  auto opened = SqliteStore::Open(path, options);
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  std::unique_ptr<SqliteStore> store = *std::move(opened);
+  FrameTree tree;
+  auto pose = [](double x) {
+    return RigidTransform::FromRotationTranslation(Quaternion(1, 0, 0, 0), Vector3(x, 0, 0));
+  };
+  CommitTo(tree, *store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  const std::vector<std::string> names = {"a", "b", "d", "e", "f", "g"};
+  for (int i = 1; i < failure.groups_before; ++i) {
+    CommitTo(tree, *store,
+             Batch(Put(names[i - 1], "world", FrameKind::kStatic, {PoseInput{{}, pose(i)}})));
+  }
+  ASSERT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), failure.groups_before);
+  const int64_t committed = tree.revision();
+
+  ExecOn(path, absl::StrCat("CREATE TRIGGER injected ", failure.trigger));
+  // The failing group: a new frame "c" and a new pose for "a" (a fold writes a, b, c, world in
+  // this order).
+  auto group = [&] {
+    WriteBatch batch;
+    batch.ops.push_back(Put("c", "world", FrameKind::kStatic, {PoseInput{{}, pose(7)}}));
+    batch.ops.push_back(Put("a", "world", FrameKind::kStatic, {PoseInput{{}, pose(8)}}));
+    return batch;
+  };
+  ASSERT_TRUE(tree.Stage(group()).ok());
+  absl::Status status = store->Append({tree.staged_snapshot()});
+  tree.DiscardStaged();
+  ASSERT_EQ(status.code(), absl::StatusCode::kUnavailable) << status;
+  EXPECT_NE(status.message().find(path), std::string::npos) << status;
+  EXPECT_NE(status.message().find("injected"), std::string::npos) << status;
+  EXPECT_EQ(tree.revision(), committed);
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), failure.groups_before);
+  EXPECT_EQ(SqlInt(path, "SELECT value FROM meta WHERE key = 'revision'"), 0);
+  {
+    auto crashed = LoadCrashCopy(path);
+    ASSERT_TRUE(crashed.ok()) << crashed.status();
+    ExpectSameState(*crashed, *tree.snapshot(), "after the failed Append");
+  }
+  // The same connection fails again while the trigger is there.
+  ASSERT_TRUE(tree.Stage(group()).ok());
+  EXPECT_EQ(store->Append({tree.staged_snapshot()}).code(), absl::StatusCode::kUnavailable);
+  tree.DiscardStaged();
+
+  ExecOn(path, "DROP TRIGGER injected");
+  CommitTo(tree, *store, group());
+  if (HasFatalFailure()) return;
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"),
+            failure.groups_before == 3 ? 0 : failure.groups_before + 1);
+  {
+    auto crashed = LoadCrashCopy(path);
+    ASSERT_TRUE(crashed.ok()) << crashed.status();
+    ExpectSameState(*crashed, *tree.snapshot(), "after the trigger was dropped");
+  }
+  // More groups: at least one more fold.
+  for (int i = 0; i < 5; ++i) {
+    CommitTo(tree, *store, Batch(Put("c", "world", FrameKind::kStatic, {PoseInput{{}, pose(i)}})));
+  }
+  EXPECT_GT(SqlInt(path, "SELECT value FROM meta WHERE key = 'revision'"), committed + 1);
+  store.reset();
+  auto reopened = SqliteStore::Open(path, options);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  auto state = (*reopened)->Load();
+  ASSERT_TRUE(state.ok()) << state.status();
+  ExpectSameState(*state, *tree.snapshot(), "reopened after the writes resumed");
+  reopened->reset();
+  RemoveStore(path);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Trigger, SqliteInjectedFailure,
+    testing::Values(
+        // The fold's DELETE FROM log.
+        InjectedFailure{"DeleteLogInFold",
+                        "BEFORE DELETE ON log BEGIN SELECT RAISE(FAIL, 'injected'); END", 3},
+        // The fold's upsert of "b", after "a" was written.
+        InjectedFailure{"InsertFrameMidFold",
+                        "BEFORE INSERT ON frames WHEN NEW.name = 'b' BEGIN "
+                        "SELECT RAISE(FAIL, 'injected'); END",
+                        3},
+        // The log row of a group that does not fold.
+        InjectedFailure{"InsertLog",
+                        "BEFORE INSERT ON log BEGIN SELECT RAISE(FAIL, 'injected'); END", 2},
+        // The fold's update of meta (after frames and the log were written).
+        InjectedFailure{"UpdateMetaInFold",
+                        "BEFORE UPDATE ON meta BEGIN SELECT RAISE(FAIL, 'injected'); END", 3}),
+    [](const testing::TestParamInfo<InjectedFailure>& info) { return info.param.name; });
+
+// A close-time fold that fails (the log cannot be cleared) is rolled back: the log stays as
+// it was and the next start replays it; a later clean close folds.
+TEST(SqliteCloseFold, FailedCloseTimeFoldLeavesTheLogAndItReplays) {
+  const std::string path = TempPath("inject-close.db");
+  RemoveStore(path);
+  FrameTree tree;
+  {
+    auto store = SqliteStore::Open(path);  // folds on close
+    ASSERT_TRUE(store.ok()) << store.status();
+    CommitTo(tree, **store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+    CommitTo(tree, **store, Batch(Put("a", "world", FrameKind::kStatic, {PoseInput{}})));
+    ASSERT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 2);
+    ExecOn(path,
+           "CREATE TRIGGER injected BEFORE DELETE ON log BEGIN "
+           "SELECT RAISE(FAIL, 'injected'); END");
+  }  // the fold fails
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 2);
+  EXPECT_EQ(SqlInt(path, "SELECT value FROM meta WHERE key = 'revision'"), 0);
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM frames"), 0);
+  ExecOn(path, "DROP TRIGGER injected");
+  {
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    ExpectSameState(*state, *tree.snapshot(), "replayed after the failed close-time fold");
+    CommitTo(tree, **store, Batch(Put("b", "world", FrameKind::kStatic, {PoseInput{}})));
+  }  // this close folds
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 0);
+  EXPECT_EQ(SqlInt(path, "SELECT value FROM meta WHERE key = 'revision'"), tree.revision());
+  auto store = SqliteStore::Open(path);
   ASSERT_TRUE(store.ok()) << store.status();
   auto state = (*store)->Load();
   ASSERT_TRUE(state.ok()) << state.status();
-  ExpectSameState(*state, *tree.snapshot(), "after reopen");
+  ExpectSameState(*state, *tree.snapshot(), "after the clean close");
   store->reset();
   RemoveStore(path);
 }
+
+// A version-3 file without one of its tables is refused on open, naming the table; the file
+// is left as it was.
+TEST(SqliteStore, RefusesASchemaVersion3FileMissingATable) {
+  const std::string path = TempPath("missing-table.db");
+  for (const char* table : {"log", "frames", "meta"}) {
+    SCOPED_TRACE(table);
+    RemoveStore(path);
+    {
+      auto store = SqliteStore::Open(path);
+      ASSERT_TRUE(store.ok()) << store.status();
+    }
+    ExecOn(path, absl::StrCat("DROP TABLE ", table));
+    ASSERT_FALSE(std::filesystem::exists(path + "-wal"));
+    const std::string before = ReadBytes(path);
+    auto store = SqliteStore::Open(path);
+    ASSERT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+    const std::string message(store.status().message());
+    EXPECT_NE(message.find(absl::StrCat("store '", path, "' is not usable: its table '", table,
+                                        "' is missing (schema version 3 has the tables frames, "
+                                        "meta and log)")),
+              std::string::npos)
+        << message;
+    EXPECT_NE(message.find("frametree will not modify it"), std::string::npos) << message;
+    EXPECT_EQ(ReadBytes(path), before);
+  }
+  RemoveStore(path);
+}
+
 }  // namespace
 }  // namespace frametree::store
