@@ -579,7 +579,7 @@ absl::Status SqliteStore::CreateNew(const std::string& path) {
       store.Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str()));
   FRAMETREE_RETURN_IF_ERROR(store.Exec("COMMIT"));
   FRAMETREE_RETURN_IF_ERROR(store.Exec("PRAGMA journal_mode = WAL"));
-  store.Close();
+  FRAMETREE_RETURN_IF_ERROR(store.Close());
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     return absl::UnavailableError(absl::StrCat("cannot create store '", path, "': rename from '",
                                                tmp, "' failed: ", std::strerror(errno)));
@@ -587,28 +587,46 @@ absl::Status SqliteStore::CreateNew(const std::string& path) {
   return absl::OkStatus();
 }
 
-void SqliteStore::Close() {
+absl::Status SqliteStore::Close() {
+  if (db_ == nullptr) return absl::OkStatus();
   // A clean close folds the log, so that the next start replays nothing (recovery does not
-  // depend on it: a crash leaves the log, which Load replays). Only after this connection
-  // wrote something: a store whose Load failed is left as it is.
+  // depend on it: a crash leaves the log, which Load replays). Only if this connection
+  // appended: the fold writes the frames as they stand in the last appended snapshot, which a
+  // connection that only loaded does not have (its log stays for the next start to replay),
+  // and a store whose Load failed is left as it is.
+  absl::Status status;
   if (stmts_ != nullptr && options_.fold_on_close && last_appended_ != nullptr && log_groups_ > 0 &&
       !read_only_) {
     Statements& s = *stmts_;
-    if (s.begin.Run() == SQLITE_OK) {
-      if (Fold(*last_appended_, {}).ok() && s.commit.Run() == SQLITE_OK) {
+    if (int rc = s.begin.Run(); rc != SQLITE_OK) {
+      status = Error(rc, "starting the fold on close");
+    } else {
+      status = Fold(*last_appended_, {});
+      if (status.ok()) {
+        if (int rc = s.commit.Run(); rc != SQLITE_OK) status = Error(rc, "committing the fold");
+      }
+      if (status.ok()) {
         log_groups_ = 0;
       } else {
-        s.rollback.Run();
+        s.rollback.Run();  // the log stays, and replays on the next start
       }
+    }
+    if (!status.ok()) {
+      status = absl::Status(status.code(), absl::StrCat("folding the log on close (left for the "
+                                                        "next start to replay): ",
+                                                        status.message()));
     }
   }
   last_appended_.reset();
   stmts_.reset();
   sqlite3_close(db_);
   db_ = nullptr;
+  return status;
 }
 
-SqliteStore::~SqliteStore() { Close(); }
+// store/ cannot log (it depends on core only, not on server/log.h): a failed fold on close is
+// only returned by Close(), which the destructor ignores. Nothing is lost: the log replays.
+SqliteStore::~SqliteStore() { Close().IgnoreError(); }
 
 absl::Status SqliteStore::Error(int rc, const char* what) const {
   const std::string message =
@@ -677,6 +695,8 @@ absl::Status SqliteStore::Prepare() {
 }
 
 absl::StatusOr<PersistedState> SqliteStore::Load() {
+  if (db_ == nullptr)
+    return absl::FailedPreconditionError(absl::StrCat("store '", path_, "' is closed"));
   PersistedState state;
   FRAMETREE_ASSIGN_OR_RETURN(state.revision,
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'revision'"));
@@ -841,6 +861,9 @@ absl::Status SqliteStore::Fold(const Snapshot& after, absl::Span<const absl::str
 
 absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) {
   if (revisions.empty()) return absl::OkStatus();
+  if (db_ == nullptr) {
+    return absl::FailedPreconditionError(absl::StrCat("store '", path_, "' is closed"));
+  }
   if (read_only_) {
     return absl::UnavailableError(
         absl::StrCat("store '", path_,

@@ -15,12 +15,14 @@
 // the group's last revision, its commit time, and a blob with the after-image of every frame
 // the group touched (a tombstone for a deleted or expired one; see sqlite_store.cc for the
 // encoding). An Append writes one log row, not one `frames` row per touched frame: that is most
-// of what a durable write costs in SQLite. Every `fold_every_groups` groups, or once the log
-// holds `fold_max_log_bytes`, the group's own transaction instead writes every frame touched
-// since the last fold into `frames` (from the group's snapshot, the newest state), deletes the
-// log rows and moves `meta` to the group's revision: no extra fsync. Load() reads `frames`, then
-// replays the log rows in revision order; a malformed log row is DATA_LOSS. A clean close also
-// folds (recovery does not depend on it).
+// of what a durable write costs in SQLite. Every `fold_every_groups` groups, or when a
+// group would take the log beyond `fold_max_log_bytes`, the group's own transaction instead writes
+// every frame touched since the last fold into `frames` (from the group's snapshot, the newest
+// state), deletes the log rows and moves `meta` to the group's revision: no extra fsync. Load()
+// reads `frames`, then replays the log rows in revision order; a malformed log row (its CRC-32 does
+// not match) is DATA_LOSS. A close folds too, if this connection appended since the last fold (a
+// store only opened and loaded leaves its log to be replayed again); recovery does not depend on
+// it.
 //
 // Schema version 2 (no log) gets the empty `log` table on open, and version 1 (every sample of
 // the history window, in a `samples` table) is migrated to version 3, each frame keeping its
@@ -54,15 +56,16 @@ namespace frametree::store {
 struct SqliteStoreOptions {
   // A group's transaction folds the log into `frames` when it is the fold_every_groups-th
   // group since the last fold (1: every group writes `frames` directly, no log rows), or when
-  // the log already holds fold_max_log_bytes of images. 64 groups amortise the fold's one
+  // the group's images would take the log beyond fold_max_log_bytes (a group larger than that
+  // folds directly). 64 groups amortise the fold's one
   // upsert per touched frame over 64 transactions (a publisher re-sending the same frames
   // touches each of them once per fold, not once per group), while a restart replays at most
   // 63 log rows; 8 MiB bounds the log (and the replay) when groups are large or touch many
   // different frames (about 60,000 frame images).
   int fold_every_groups = 64;
   size_t fold_max_log_bytes = size_t{8} << 20;
-  // Fold on close, so that the next start replays nothing. Tests turn it off to close like a
-  // crash between groups.
+  // Fold on close (if this connection appended), so that the next start replays nothing.
+  // Tests turn it off to close like a crash between groups.
   bool fold_on_close = true;
 };
 
@@ -80,6 +83,11 @@ class SqliteStore final : public Store {
   // such a file.
   static absl::StatusOr<std::unique_ptr<SqliteStore>> Open(const std::string& path,
                                                            SqliteStoreOptions options = {});
+  // Closes the file (the destructor does it too, ignoring the status). With fold_on_close,
+  // and if this connection appended since the last fold, first folds the log; a failed fold
+  // is rolled back (the log stays and replays on the next start) and returned, UNAVAILABLE
+  // or RESOURCE_EXHAUSTED, for the caller to report. Load and Append fail afterwards.
+  absl::Status Close();
   ~SqliteStore() override;
 
   absl::StatusOr<PersistedState> Load() override;
@@ -101,7 +109,6 @@ class SqliteStore final : public Store {
   // Inside a transaction: writes every frame the log touched, and `also`, into `frames` as
   // they stand in `after`, deletes the log rows and sets `meta` to `after`.
   absl::Status Fold(const Snapshot& after, absl::Span<const absl::string_view> also);
-  void Close();
   absl::Status Prepare();
   absl::Status Exec(const char* sql);
   absl::Status Error(int rc, const char* what) const;

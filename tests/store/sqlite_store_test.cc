@@ -1043,7 +1043,16 @@ TEST(SqliteCloseFold, FailedCloseTimeFoldLeavesTheLogAndItReplays) {
     ExecOn(path,
            "CREATE TRIGGER injected BEFORE DELETE ON log BEGIN "
            "SELECT RAISE(FAIL, 'injected'); END");
-  }  // the fold fails
+    const absl::Status closed = (*store)->Close();  // the fold fails
+    EXPECT_EQ(closed.code(), absl::StatusCode::kUnavailable) << closed;
+    EXPECT_NE(closed.message().find("folding the log on close (left for the next start to "
+                                    "replay): store '" +
+                                    path + "': clearing the log: injected"),
+              std::string::npos)
+        << closed;
+    EXPECT_EQ((*store)->Append({tree.snapshot()}).code(), absl::StatusCode::kFailedPrecondition);
+    EXPECT_TRUE((*store)->Close().ok());  // closed already
+  }
   EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 2);
   EXPECT_EQ(SqlInt(path, "SELECT value FROM meta WHERE key = 'revision'"), 0);
   EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM frames"), 0);
@@ -1054,8 +1063,19 @@ TEST(SqliteCloseFold, FailedCloseTimeFoldLeavesTheLogAndItReplays) {
     auto state = (*store)->Load();
     ASSERT_TRUE(state.ok()) << state.status();
     ExpectSameState(*state, *tree.snapshot(), "replayed after the failed close-time fold");
+  }
+  // A connection that only loaded does not fold on close (it has no snapshot to fold from):
+  // the log replays again.
+  EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 2);
+  {
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    ExpectSameState(*state, *tree.snapshot(), "replayed again");
     CommitTo(tree, **store, Batch(Put("b", "world", FrameKind::kStatic, {PoseInput{}})));
-  }  // this close folds
+    EXPECT_TRUE((*store)->Close().ok());  // this close folds
+  }
   EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 0);
   EXPECT_EQ(SqlInt(path, "SELECT value FROM meta WHERE key = 'revision'"), tree.revision());
   auto store = SqliteStore::Open(path);
