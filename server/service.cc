@@ -20,6 +20,7 @@
 #include "frametree/core/packed_points.h"
 #include "frametree/core/status_macros.h"
 #include "server/errors.h"
+#include "server/log.h"
 
 namespace frametree::server {
 
@@ -814,6 +815,11 @@ FrameTreeService::~FrameTreeService() {
   if (sweeper_.joinable()) sweeper_.join();
   writes_.reset();   // answers what is queued, then stops its thread
   waiters_.reset();  // answers parked reads, then stops its timer
+  // Nothing is appended any more. A failed close loses nothing (SQLite: the log that could not
+  // be folded is replayed on the next start), but is worth a line.
+  if (absl::Status closed = store_->Close(); !closed.ok()) {
+    LogWarning("closing the store: ", closed.ToString());
+  }
 }
 
 void FrameTreeService::BeginShutdown(absl::Time deadline) {

@@ -87,7 +87,7 @@ class SqliteStore final : public Store {
   // and if this connection appended since the last fold, first folds the log; a failed fold
   // is rolled back (the log stays and replays on the next start) and returned, UNAVAILABLE
   // or RESOURCE_EXHAUSTED, for the caller to report. Load and Append fail afterwards.
-  absl::Status Close();
+  absl::Status Close() override;
   ~SqliteStore() override;
 
   absl::StatusOr<PersistedState> Load() override;

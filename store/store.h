@@ -42,6 +42,10 @@ class Store {
   virtual bool durable() const = 0;
   // For logs: "memory", "sqlite:/path".
   virtual std::string Describe() const = 0;
+  // Closes the store once nothing more is appended (the server calls it at shutdown, after its
+  // last write; the SQLite store folds its log then). An error is the caller's to report; the
+  // store's destructor closes it too, silently.
+  virtual absl::Status Close() { return absl::OkStatus(); }
 };
 
 // Keeps nothing: the tree lives and dies with the process.
