@@ -3,7 +3,8 @@ add_executable(service_tests
   auth_service_test.cc
   revision_waiters_test.cc
   health_service_test.cc
-  frametree_service_test.cc)
+  frametree_service_test.cc
+  write_path_test.cc)
 target_link_libraries(service_tests PRIVATE frametree::server GTest::gtest_main)
 frametree_target_options(service_tests)
 gtest_discover_tests(service_tests TEST_PREFIX "service." DISCOVERY_TIMEOUT 60)

@@ -893,6 +893,71 @@ TEST_F(FrameTreeServiceTest, WatchesOpenAndEndWhileCommitsFanOut) {
   }
 }
 
+// Single-frame PutFrames from 16 writers at once, each on its own connection, on a SQLite
+// store (group commit: the write path's committer thread takes every write queued meanwhile):
+// every call is answered OK, the revisions are consecutive without gap or repeat, and every
+// write is in the store when the server is restarted on it.
+TEST_F(FrameTreeServiceTest, ConcurrentDurableWritersGetConsecutiveRevisions) {
+  const std::string db = absl::StrCat(::testing::TempDir(), "/frametree-writers-", getpid(), ".db");
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((db + suffix).c_str());
+  server::ServerOptions options;
+  options.store = db;
+  StartServer(options);
+  ASSERT_EQ(PutSmallTree(), 1);
+  constexpr int kWriters = 16, kCalls = 40;
+  std::vector<std::unique_ptr<v1::FrameTree::Stub>> stubs;
+  for (int w = 0; w < kWriters; ++w) {
+    grpc::ChannelArguments args;
+    args.SetInt("frametree.test.connection", w);
+    stubs.push_back(v1::FrameTree::NewStub(grpc::CreateCustomChannel(
+        absl::StrCat("127.0.0.1:", server_->port()), grpc::InsecureChannelCredentials(), args)));
+  }
+  std::vector<std::vector<int64_t>> revisions(kWriters);
+  std::atomic<int> failures{0};
+  std::vector<std::thread> writers;
+  for (int w = 0; w < kWriters; ++w) {
+    writers.emplace_back([&, w] {
+      for (int i = 0; i < kCalls; ++i) {
+        v1::PutFramesRequest put;
+        *put.add_operations() = Static(absl::StrCat("w", w), "world", Translation(i, 0, 0));
+        grpc::ClientContext context;
+        context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(20)));
+        // 16 connections open at once: a connect attempt that fails is retried (this tests the
+        // write path, not connection setup).
+        context.set_wait_for_ready(true);
+        v1::PutFramesResponse response;
+        const grpc::Status status = stubs[w]->PutFrames(&context, put, &response);
+        if (!status.ok()) {
+          ++failures;
+          ADD_FAILURE() << "writer " << w << ": " << status.error_message();
+          continue;
+        }
+        revisions[w].push_back(response.revision());
+      }
+    });
+  }
+  for (std::thread& t : writers) t.join();
+  EXPECT_EQ(failures.load(), 0);
+  std::vector<int64_t> all;
+  for (const auto& r : revisions) {
+    EXPECT_TRUE(std::is_sorted(r.begin(), r.end()));  // one call in flight: increasing
+    all.insert(all.end(), r.begin(), r.end());
+  }
+  std::sort(all.begin(), all.end());
+  ASSERT_EQ(all.size(), static_cast<size_t>(kWriters * kCalls));
+  for (size_t i = 0; i < all.size(); ++i) ASSERT_EQ(all[i], static_cast<int64_t>(i) + 2);
+  stubs.clear();
+  StartServer(options);  // restarts on the same file
+  v1::ListFramesRequest list;
+  grpc::ClientContext list_context;
+  v1::ListFramesResponse listed;
+  ASSERT_TRUE(stub_->ListFrames(&list_context, list, &listed).ok());
+  EXPECT_EQ(listed.revision(), 1 + kWriters * kCalls);
+  EXPECT_EQ(listed.frames_size(), 4 + kWriters);  // the small tree's and one a writer
+  server_.reset();
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((db + suffix).c_str());
+}
+
 // The method is registered raw on the server: a request that is not a WatchTransformRequest
 // is refused with INVALID_ARGUMENT naming the request.
 TEST_F(FrameTreeServiceTest, WatchTransformRejectsUndecodableRequestBytes) {
