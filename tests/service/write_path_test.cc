@@ -269,9 +269,14 @@ TEST(WritePathTest, TheDestructorAnswersEverythingQueued) {
                  });
     if (i == 0) store.AwaitEntered(1);  // the others queue behind the first
   }
-  std::thread destroy([&] { path.reset(); });
-  store.SetOpen(true);
-  destroy.join();
+  // The store opens a moment after the destructor started (the pause only lets it get to its
+  // join first; were it late, the queue would drain all the same: it cannot fail wrongly).
+  std::thread open([&] {
+    absl::SleepFor(absl::Milliseconds(100));
+    store.SetOpen(true);
+  });
+  path.reset();
+  open.join();
   EXPECT_EQ(answered.load(), kJobs);
   for (int i = 0; i < kJobs; ++i) EXPECT_EQ(revisions[i], i + 1) << i;
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, kJobs - 1}));
