@@ -102,6 +102,44 @@ TEST(SqliteStore, RefusesAnotherSchemaVersionWithoutTouchingIt) {
 
 // A file written by schema version 1 (every sample of the history window in a `samples`
 // table) is migrated on open: each frame keeps its fields and its newest sample.
+// Opens the migration fixture at `path` twice (the first open migrates it) and checks what
+// both fixtures hold: `world` (static), `arm` (dynamic, newest sample at stamp 30, t = (4, 0, 0),
+// last changed at `arm_revision`) and `idle` (dynamic, no sample), at `revision`.
+void ExpectMigratedFixture(const std::string& path, int64_t revision, int64_t commit_time_ns,
+                           int64_t arm_revision) {
+  for (int open = 0; open < 2; ++open) {  // migrates, then opens the migrated file
+    SCOPED_TRACE(open == 0 ? "first open (migration)" : "second open");
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();
+    EXPECT_EQ(state->revision, revision);
+    EXPECT_EQ(state->commit_time_ns, commit_time_ns);
+    ASSERT_EQ(state->frames.size(), 3u);
+    const FrameRecord& arm = state->frames[0];  // sorted by name
+    EXPECT_EQ(arm.name, "arm");
+    EXPECT_EQ(arm.parent, "world");
+    EXPECT_EQ(arm.kind, FrameKind::kDynamic);
+    EXPECT_EQ(arm.ttl_ns, 5000);
+    EXPECT_EQ(arm.history.window_ns, 10000);
+    EXPECT_EQ(arm.history.max_samples, 3);
+    EXPECT_EQ(arm.authority, "b");
+    EXPECT_EQ(arm.modified_revision, arm_revision);
+    EXPECT_EQ(arm.last_arrival_ns, 120);
+    ASSERT_EQ(arm.samples.size(), 1u);
+    EXPECT_EQ(arm.samples[0].stamp_ns, 30);
+    // dual (0, 2, 0, 0) = ½ t r with r = 1: t = (4, 0, 0).
+    EXPECT_TRUE(arm.samples[0].X_PC.IsApprox(
+        RigidTransform::FromRotationTranslation(Quaternion(1, 0, 0, 0), Vector3(4, 0, 0)), 1e-15,
+        1e-15));
+    EXPECT_EQ(state->frames[1].name, "idle");
+    EXPECT_TRUE(state->frames[1].samples.empty());
+    EXPECT_EQ(state->frames[2].name, "world");
+    ASSERT_EQ(state->frames[2].samples.size(), 1u);
+    EXPECT_EQ(state->frames[2].samples[0].stamp_ns, 0);
+  }
+}
+
 TEST(SqliteStore, MigratesSchemaVersion1KeepingEachFramesNewestSample) {
   const std::string path = TempPath("v1.db");
   RemoveStore(path);
@@ -132,37 +170,7 @@ TEST(SqliteStore, MigratesSchemaVersion1KeepingEachFramesNewestSample) {
         << sqlite3_errmsg(db);
     sqlite3_close(db);
   }
-  for (int open = 0; open < 2; ++open) {  // migrates, then opens the migrated file
-    SCOPED_TRACE(open == 0 ? "first open (migration)" : "second open");
-    auto store = SqliteStore::Open(path);
-    ASSERT_TRUE(store.ok()) << store.status();
-    auto state = (*store)->Load();
-    ASSERT_TRUE(state.ok()) << state.status();
-    EXPECT_EQ(state->revision, 7);
-    EXPECT_EQ(state->commit_time_ns, 123);
-    ASSERT_EQ(state->frames.size(), 3u);
-    const FrameRecord& arm = state->frames[0];  // sorted by name
-    EXPECT_EQ(arm.name, "arm");
-    EXPECT_EQ(arm.parent, "world");
-    EXPECT_EQ(arm.kind, FrameKind::kDynamic);
-    EXPECT_EQ(arm.ttl_ns, 5000);
-    EXPECT_EQ(arm.history.window_ns, 10000);
-    EXPECT_EQ(arm.history.max_samples, 3);
-    EXPECT_EQ(arm.authority, "b");
-    EXPECT_EQ(arm.modified_revision, 7);
-    EXPECT_EQ(arm.last_arrival_ns, 120);
-    ASSERT_EQ(arm.samples.size(), 1u);
-    EXPECT_EQ(arm.samples[0].stamp_ns, 30);
-    // dual (0, 2, 0, 0) = ½ t r with r = 1: t = (4, 0, 0).
-    EXPECT_TRUE(arm.samples[0].X_PC.IsApprox(
-        RigidTransform::FromRotationTranslation(Quaternion(1, 0, 0, 0), Vector3(4, 0, 0)), 1e-15,
-        1e-15));
-    EXPECT_EQ(state->frames[1].name, "idle");
-    EXPECT_TRUE(state->frames[1].samples.empty());
-    EXPECT_EQ(state->frames[2].name, "world");
-    ASSERT_EQ(state->frames[2].samples.size(), 1u);
-    EXPECT_EQ(state->frames[2].samples[0].stamp_ns, 0);
-  }
+  ExpectMigratedFixture(path, 7, 123, 7);
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
   sqlite3_stmt* stmt = nullptr;
@@ -472,35 +480,7 @@ TEST(SqliteStore, MigratesSchemaVersion2KeepingEveryFrame) {
         << sqlite3_errmsg(db);
     sqlite3_close(db);
   }
-  for (int open = 0; open < 2; ++open) {  // migrates, then opens the migrated file
-    SCOPED_TRACE(open == 0 ? "first open (migration)" : "second open");
-    auto store = SqliteStore::Open(path);
-    ASSERT_TRUE(store.ok()) << store.status();
-    auto state = (*store)->Load();
-    ASSERT_TRUE(state.ok()) << state.status();
-    EXPECT_EQ(state->revision, 9);
-    EXPECT_EQ(state->commit_time_ns, 456);
-    ASSERT_EQ(state->frames.size(), 3u);
-    const FrameRecord& arm = state->frames[0];  // sorted by name
-    EXPECT_EQ(arm.name, "arm");
-    EXPECT_EQ(arm.parent, "world");
-    EXPECT_EQ(arm.kind, FrameKind::kDynamic);
-    EXPECT_EQ(arm.ttl_ns, 5000);
-    EXPECT_EQ(arm.history.window_ns, 10000);
-    EXPECT_EQ(arm.history.max_samples, 3);
-    EXPECT_EQ(arm.authority, "b");
-    EXPECT_EQ(arm.modified_revision, 9);
-    EXPECT_EQ(arm.last_arrival_ns, 120);
-    ASSERT_EQ(arm.samples.size(), 1u);
-    EXPECT_EQ(arm.samples[0].stamp_ns, 30);
-    EXPECT_TRUE(arm.samples[0].X_PC.IsApprox(
-        RigidTransform::FromRotationTranslation(Quaternion(1, 0, 0, 0), Vector3(4, 0, 0)), 1e-15,
-        1e-15));
-    EXPECT_EQ(state->frames[1].name, "idle");
-    EXPECT_TRUE(state->frames[1].samples.empty());
-    EXPECT_EQ(state->frames[2].name, "world");
-    EXPECT_EQ(state->frames[2].samples.size(), 1u);
-  }
+  ExpectMigratedFixture(path, 9, 456, 9);
   EXPECT_EQ(SqlInt(path, "PRAGMA user_version"), SqliteStore::kSchemaVersion);
   EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM sqlite_schema WHERE name = 'log'"), 1);
   // The migrated store takes writes, into its log, and reads them back after a reopen.
