@@ -198,8 +198,9 @@ class WatchHub {
     return absl::OkStatus();
   }
   // Unregisters `watcher`, then waits until no walk that may still reach it is running, so
-  // the caller may delete it. (Called from a reactor's OnDone, which gRPC never runs inside a
-  // batch of ours, so never from a walk's own thread.)
+  // the caller may delete it. (Called from a reactor's OnDone, which gRPC runs on its executor
+  // for reactors that are not inlineable, as ours are not (ServerCallbackCall::ScheduleOnDone),
+  // never inside a batch of ours: so never from a walk's own thread.)
   void Remove(Watcher* watcher) {
     absl::MutexLock lock(&mu_);
     watchers_.erase(watcher);

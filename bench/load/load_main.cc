@@ -499,7 +499,9 @@ class Hub {
     parts_dirty_ = true;
   }
   // Waits until no Publish walk that may still reach `s` is running, so that OnDone may
-  // delete it (OnDone never runs inside a StartWrite of ours).
+  // delete it. Never called from a walk's own thread: gRPC runs the OnDone of a reactor of
+  // ours (not inlineable) on its executor (ServerCallbackCall::ScheduleOnDone), never inside
+  // a StartWrite.
   void Remove(Subscriber* s) {
     std::unique_lock<std::mutex> lock(mu_);
     subscribers_.erase(s);
@@ -1121,7 +1123,10 @@ json WatchWorkload(Env& env) {
                  services.back().value("commit_to_delivery_p99_us", 0.0),
                  echoes.back()["p99_us"].get<double>());
   }
-  const json service = MedianRun(services, "commit_to_delivery_p99_us");
+  // Without commit times (no field in any run) the median is taken on send-to-receive p99.
+  const json service = MedianRun(services, services[0].contains("commit_to_delivery_p99_us")
+                                               ? "commit_to_delivery_p99_us"
+                                               : "p99_us");
   const json echo = MedianRun(echoes, "p99_us");
   return {{"service", service},
           {"echo", echo},

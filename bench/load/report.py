@@ -319,7 +319,7 @@ def load_targets(t, load, durable_note):
 
     note = durable_note
     t.add(area, ">= 200,000 durable frame updates/s, batches of 100 from 4 writers",
-          f"{fmt(durable(b, 'items_per_s'))} updates/s, p99 {fmt(durable(b, 'p99_us'))} us"
+          f"{fmt(durable(b, 'items_per_s'))} updates/s, p99 of that run {fmt(durable(b, 'p99_us'))} us"
           + repeats(b, "durable_items_per_s_each_repeat") if durable(b, 'items_per_s') is not None else None,
           mem(b), durable(b, "items_per_s"), 200000, "min", note)
     t.add(area, ">= 20,000 durable single-frame PutFrames/s from 16 writers",
