@@ -850,41 +850,7 @@ json Ratio(const json& service, const json& baseline, const char* field) {
   return b > 0 ? json(service.value(field, 0.0) / b) : json(nullptr);
 }
 
-// Runs the service and its echo baseline alternately --repeats times, so that a noisy
-// neighbour hits both alike. The ratio is the median of the repeats' own ratios (each compares
-// two runs a second apart); "service" and "echo" are each side's run with the median `field`.
-// With `alternate`, odd repeats run the baseline first, so that neither side always goes first.
-json Paired(const std::function<json()>& service, const std::function<json()>& echo,
-            const char* field, const std::string& baseline, bool alternate = false) {
-  std::vector<json> s, e;
-  std::vector<double> ratios;
-  for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
-    if (alternate && r % 2 == 1) {
-      e.push_back(echo());
-      s.push_back(service());
-    } else {
-      s.push_back(service());
-      e.push_back(echo());
-    }
-    const json ratio = Ratio(s.back(), e.back(), field);
-    if (ratio.is_number()) ratios.push_back(ratio.get<double>());
-  }
-  auto median = [field](std::vector<json> v) {
-    std::sort(v.begin(), v.end(), [field](const json& a, const json& b) {
-      return a.value(field, 0.0) < b.value(field, 0.0);
-    });
-    return v[v.size() / 2];
-  };
-  json each = ratios;
-  std::sort(ratios.begin(), ratios.end());
-  json ratio = ratios.empty() ? json(nullptr) : json(ratios[ratios.size() / 2]);
-  return {{"service", median(s)}, {"echo", median(e)}, {"baseline", baseline},
-          {"ratio_field", field}, {"ratio", ratio},    {"ratio_each_repeat", each},
-          {"repeats", s.size()}};
-}
-
-// The run with the median `field` of `runs` (the upper median of an even count), and every
-// run's `field` in run order.
+// The run with the median `field` of `runs` (the upper median of an even count).
 json MedianRun(const std::vector<json>& runs, const char* field) {
   std::vector<json> sorted = runs;
   std::sort(sorted.begin(), sorted.end(), [field](const json& a, const json& b) {
@@ -892,14 +858,55 @@ json MedianRun(const std::vector<json>& runs, const char* field) {
   });
   return sorted[sorted.size() / 2];
 }
+// Every run's `field`, in run order.
 json EachRun(const std::vector<json>& runs, const char* field) {
   json each = json::array();
   for (const json& r : runs) each.push_back(r.value(field, 0.0));
   return each;
 }
+// The (upper) median of `v`; 0 if empty.
 double MedianOf(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
+// Runs `a` and `b` --repeats times (at least once); with `alternate`, odd repeats run `b`
+// first, so that neither side always goes first. A null `b` is not run. Returns each side's
+// runs, in run order.
+std::pair<std::vector<json>, std::vector<json>> Alternately(const std::function<json()>& a,
+                                                            const std::function<json()>& b,
+                                                            bool alternate) {
+  std::vector<json> as, bs;
+  for (int r = 0; r < std::max(1, absl::GetFlag(FLAGS_repeats)); ++r) {
+    const bool b_first = alternate && r % 2 == 1 && b;
+    if (b_first) bs.push_back(b());
+    as.push_back(a());
+    if (!b_first && b) bs.push_back(b());
+  }
+  return {std::move(as), std::move(bs)};
+}
+
+// Runs the service and its echo baseline alternately --repeats times, so that a noisy
+// neighbour hits both alike. The ratio is the median of the repeats' own ratios (each compares
+// two runs a second apart); "service" and "echo" are each side's run with the median `field`.
+// With `alternate`, odd repeats run the baseline first, so that neither side always goes first.
+json Paired(const std::function<json()>& service, const std::function<json()>& echo,
+            const char* field, const std::string& baseline, bool alternate = false) {
+  const auto [s, e] = Alternately(service, echo, alternate);
+  std::vector<double> ratios;
+  for (size_t i = 0; i < s.size(); ++i) {
+    const json ratio = Ratio(s[i], e[i], field);
+    if (ratio.is_number()) ratios.push_back(ratio.get<double>());
+  }
+  const json each = ratios;
+  const json ratio = ratios.empty() ? json(nullptr) : json(MedianOf(ratios));
+  return {{"service", MedianRun(s, field)},
+          {"echo", MedianRun(e, field)},
+          {"baseline", baseline},
+          {"ratio_field", field},
+          {"ratio", ratio},
+          {"ratio_each_repeat", each},
+          {"repeats", s.size()}};
 }
 
 // One Paired row of calls/s per in-flight count: `ours(n)` beside `baseline(n)`.
@@ -1109,19 +1116,12 @@ json WatchWorkload(Env& env) {
   };
   // --repeats runs of each side, alternately (the echo first in odd repeats); each side's run
   // with the median p99 is kept (the service's by commit-to-delivery p99, the figure judged).
-  std::vector<json> services, echoes;
-  for (int r = 0; r < std::max(1, absl::GetFlag(FLAGS_repeats)); ++r) {
-    if (r % 2 == 1) {
-      echoes.push_back(run_echo());
-      services.push_back(run_service());
-    } else {
-      services.push_back(run_service());
-      echoes.push_back(run_echo());
-    }
+  const auto [services, echoes] = Alternately(run_service, run_echo, /*alternate=*/true);
+  for (size_t i = 0; i < services.size(); ++i) {
     std::fprintf(stderr, "watch x%d: p99 %.0f us (commit->delivery p99 %.0f us) vs echo %.0f us\n",
-                 streams, services.back()["p99_us"].get<double>(),
-                 services.back().value("commit_to_delivery_p99_us", 0.0),
-                 echoes.back()["p99_us"].get<double>());
+                 streams, services[i]["p99_us"].get<double>(),
+                 services[i].value("commit_to_delivery_p99_us", 0.0),
+                 echoes[i]["p99_us"].get<double>());
   }
   // Without commit times (no field in any run) the median is taken on send-to-receive p99.
   const json service = MedianRun(services, services[0].contains("commit_to_delivery_p99_us")
@@ -1264,20 +1264,18 @@ json DurableWorkload(Env& env) {
     // --repeats runs of each store, alternately (the durable one first in odd repeats); each
     // store's run with the median updates/s is kept, the p99 judged is the median of the
     // durable runs' p99s, and the ratio the median of the repeats' own ratios.
-    std::vector<json> memory, durable;
+    std::function<json()> run_durable;
+    if (!env.durable_target.empty()) {
+      run_durable = [&] { return Writers(env.durable_target, c.writers, c.batch, c.tag); };
+    }
+    const auto [memory, durable] =
+        Alternately([&] { return Writers(env.target, c.writers, c.batch, c.tag); }, run_durable,
+                    /*alternate=*/true);
     std::vector<double> ratios, p99s;
-    for (int r = 0; r < std::max(1, absl::GetFlag(FLAGS_repeats)); ++r) {
-      const bool durable_first = r % 2 == 1 && !env.durable_target.empty();
-      if (durable_first) durable.push_back(Writers(env.durable_target, c.writers, c.batch, c.tag));
-      memory.push_back(Writers(env.target, c.writers, c.batch, c.tag));
-      if (!durable_first && !env.durable_target.empty()) {
-        durable.push_back(Writers(env.durable_target, c.writers, c.batch, c.tag));
-      }
-      if (!durable.empty()) {
-        const json ratio = Ratio(durable.back(), memory.back(), "items_per_s");
-        if (ratio.is_number()) ratios.push_back(ratio.get<double>());
-        p99s.push_back(durable.back().value("p99_us", 0.0));
-      }
+    for (size_t i = 0; i < durable.size(); ++i) {
+      const json ratio = Ratio(durable[i], memory[i], "items_per_s");
+      if (ratio.is_number()) ratios.push_back(ratio.get<double>());
+      p99s.push_back(durable[i].value("p99_us", 0.0));
     }
     row["repeats"] = memory.size();
     row["memory"] = MedianRun(memory, "items_per_s");
