@@ -37,13 +37,20 @@ void RemoveStore(const std::string& path) {
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
 }
 
-void SetUserVersion(const std::string& path, int version) {
+// Runs `sql` on the file through a plain SQLite connection of its own (fixtures; the triggers
+// that make one of the store's statements fail).
+void ExecOn(const std::string& path, const std::string& sql) {
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, (absl::StrCat("PRAGMA user_version = ", version)).c_str(), nullptr,
-                         nullptr, nullptr),
-            SQLITE_OK);
-  sqlite3_close(db);
+  char* error = nullptr;
+  const int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error);
+  EXPECT_EQ(rc, SQLITE_OK) << sql << ": " << (error != nullptr ? error : "");
+  sqlite3_free(error);
+  ASSERT_EQ(sqlite3_close(db), SQLITE_OK);
+}
+
+void SetUserVersion(const std::string& path, int version) {
+  ExecOn(path, absl::StrCat("PRAGMA user_version = ", version));
 }
 
 // Runs one statement on the file with a plain SQLite connection; returns the first column of
@@ -100,8 +107,6 @@ TEST(SqliteStore, RefusesAnotherSchemaVersionWithoutTouchingIt) {
   RemoveStore(path);
 }
 
-// A file written by schema version 1 (every sample of the history window in a `samples`
-// table) is migrated on open: each frame keeps its fields and its newest sample.
 // Opens the migration fixture at `path` twice (the first open migrates it) and checks what
 // both fixtures hold: `world` (static), `arm` (dynamic, newest sample at stamp 30, t = (4, 0, 0),
 // last changed at `arm_revision`) and `idle` (dynamic, no sample), at `revision`.
@@ -140,13 +145,12 @@ void ExpectMigratedFixture(const std::string& path, int64_t revision, int64_t co
   }
 }
 
+// A file written by schema version 1 (every sample of the history window in a `samples`
+// table) is migrated on open: each frame keeps its fields and its newest sample.
 TEST(SqliteStore, MigratesSchemaVersion1KeepingEachFramesNewestSample) {
   const std::string path = TempPath("v1.db");
   RemoveStore(path);
-  {
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-    const std::string sql = absl::StrCat(R"sql(
+  ExecOn(path, absl::StrCat(R"sql(
       CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL) WITHOUT ROWID;
       CREATE TABLE frames (name TEXT PRIMARY KEY, parent TEXT NOT NULL, kind INTEGER NOT NULL,
         ttl_ns INTEGER, window_ns INTEGER NOT NULL, max_samples INTEGER NOT NULL,
@@ -165,20 +169,9 @@ TEST(SqliteStore, MigratesSchemaVersion1KeepingEachFramesNewestSample) {
         ('arm', 10, 1, 0, 0, 0, 0, 0.5, 0, 0),
         ('arm', 20, 1, 0, 0, 0, 0, 1, 0, 0);
       PRAGMA application_id = )sql",
-                                         SqliteStore::kApplicationId, "; PRAGMA user_version = 1;");
-    ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK)
-        << sqlite3_errmsg(db);
-    sqlite3_close(db);
-  }
+                            SqliteStore::kApplicationId, "; PRAGMA user_version = 1;"));
   ExpectMigratedFixture(path, 7, 123, 7);
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  sqlite3_stmt* stmt = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &stmt, nullptr), SQLITE_OK);
-  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
-  EXPECT_EQ(sqlite3_column_int(stmt, 0), SqliteStore::kSchemaVersion);
-  sqlite3_finalize(stmt);
-  sqlite3_close(db);
+  EXPECT_EQ(SqlInt(path, "PRAGMA user_version"), SqliteStore::kSchemaVersion);
   RemoveStore(path);
 }
 
@@ -458,10 +451,7 @@ TEST(StoreStaging, DiscardedStageLeavesTreeAndStoreAsBefore) {
 TEST(SqliteStore, MigratesSchemaVersion2KeepingEveryFrame) {
   const std::string path = TempPath("v2.db");
   RemoveStore(path);
-  {
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-    const std::string sql = absl::StrCat(R"sql(
+  ExecOn(path, absl::StrCat(R"sql(
       CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL) WITHOUT ROWID;
       CREATE TABLE frames (name TEXT PRIMARY KEY, parent TEXT NOT NULL, kind INTEGER NOT NULL,
         ttl_ns INTEGER, window_ns INTEGER NOT NULL, max_samples INTEGER NOT NULL,
@@ -475,11 +465,7 @@ TEST(SqliteStore, MigratesSchemaVersion2KeepingEveryFrame) {
         ('idle', 'world', 1, NULL, 10, 1000, 'c', 2, 101, NULL, NULL, NULL, NULL, NULL, NULL,
          NULL, NULL, NULL);
       PRAGMA application_id = )sql",
-                                         SqliteStore::kApplicationId, "; PRAGMA user_version = 2;");
-    ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK)
-        << sqlite3_errmsg(db);
-    sqlite3_close(db);
-  }
+                            SqliteStore::kApplicationId, "; PRAGMA user_version = 2;"));
   ExpectMigratedFixture(path, 9, 456, 9);
   EXPECT_EQ(SqlInt(path, "PRAGMA user_version"), SqliteStore::kSchemaVersion);
   EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM sqlite_schema WHERE name = 'log'"), 1);
@@ -884,18 +870,6 @@ TEST(SqliteLog, LogBytesBoundFoldsCountingTheGroupsOwnImages) {
 }
 
 // ------------------------------------------------------------- injected failures
-
-// Runs `sql` on the store's file through a second SQLite connection (to create or drop a
-// trigger that makes one of the store's statements fail).
-void ExecOn(const std::string& path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  char* error = nullptr;
-  const int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error);
-  EXPECT_EQ(rc, SQLITE_OK) << sql << ": " << (error != nullptr ? error : "");
-  sqlite3_free(error);
-  ASSERT_EQ(sqlite3_close(db), SQLITE_OK);
-}
 
 struct InjectedFailure {
   std::string name;
