@@ -579,6 +579,23 @@ void EditLogRow(const std::string& path, int64_t revision,
   ASSERT_EQ(sqlite3_close(db), SQLITE_OK);
 }
 
+// Opening and loading the store at `path` fails with DATA_LOSS naming the store, its log row of
+// revision 2 as malformed and `reason`, and leaves the file byte for byte as it was.
+void ExpectRow2RefusedLeavingTheFile(const std::string& path, const std::string& reason) {
+  const std::string before = ReadBytes(path);
+  {
+    auto store = SqliteStore::Open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
+    const std::string message(state.status().message());
+    EXPECT_NE(message.find(path), std::string::npos) << message;
+    EXPECT_NE(message.find("log row of revision 2 is malformed: "), std::string::npos) << message;
+    EXPECT_NE(message.find(reason), std::string::npos) << message;
+  }
+  EXPECT_EQ(ReadBytes(path), before);
+}
+
 // A malformed log row: Load fails with DATA_LOSS naming the store, the row's revision and the
 // reason, and the file is left byte for byte as it was (nothing folds it away).
 TEST(SqliteLog, MalformedRowIsDataLossNamingItsRevisionAndLeavesTheFileAlone) {
@@ -663,18 +680,7 @@ TEST(SqliteLog, MalformedRowIsDataLossNamingItsRevisionAndLeavesTheFileAlone) {
     ASSERT_EQ(revision, 2);
     EditLogRow(path, revision, c.edit, c.seal);
     ASSERT_FALSE(std::filesystem::exists(path + "-wal"));
-    const std::string before = ReadBytes(path);
-    {
-      auto store = SqliteStore::Open(path);
-      ASSERT_TRUE(store.ok()) << store.status();
-      auto state = (*store)->Load();
-      ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
-      const std::string message(state.status().message());
-      EXPECT_NE(message.find(path), std::string::npos) << message;
-      EXPECT_NE(message.find("log row of revision 2 is malformed"), std::string::npos) << message;
-      EXPECT_NE(message.find(c.reason), std::string::npos) << message;
-    }
-    EXPECT_EQ(ReadBytes(path), before);
+    ExpectRow2RefusedLeavingTheFile(path, c.reason);
     EXPECT_TRUE(!std::filesystem::exists(path + "-wal") ||
                 std::filesystem::file_size(path + "-wal") == 0);
   }
@@ -737,22 +743,11 @@ TEST(SqliteLog, EveryDamagedByteIsDataLoss) {
       return b;
     });
     ASSERT_FALSE(std::filesystem::exists(path + "-wal"));
-    const std::string damaged = ReadBytes(path);
-    {
-      auto store = SqliteStore::Open(path);
-      ASSERT_TRUE(store.ok()) << store.status();
-      auto state = (*store)->Load();
-      ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
-      const std::string message(state.status().message());
-      EXPECT_NE(message.find(path), std::string::npos) << message;
-      EXPECT_NE(message.find("log row of revision 2 is malformed: "), std::string::npos) << message;
-      const char* reason = inverted && i == 0         ? "unknown image format 253"
-                           : !inverted && length == 0 ? "truncated in the format byte"
-                           : !inverted && length < 9  ? "truncated in the image count"
-                                                      : "checksum mismatch";
-      EXPECT_NE(message.find(reason), std::string::npos) << message;
-    }
-    EXPECT_EQ(ReadBytes(path), damaged);
+    ExpectRow2RefusedLeavingTheFile(path, inverted && i == 0 ? "unknown image format 253"
+                                          : !inverted && length == 0
+                                              ? "truncated in the format byte"
+                                          : !inverted && length < 9 ? "truncated in the image count"
+                                                                    : "checksum mismatch");
   }
   RemoveStore(path);
 }
