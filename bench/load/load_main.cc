@@ -36,6 +36,7 @@
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
@@ -71,6 +72,8 @@ ABSL_FLAG(int, mixed_in_flight, 8, "Lookups in flight per mixed client process."
 ABSL_FLAG(double, mixed_write_rate, 500, "PutFrames calls/s per mixed client process.");
 ABSL_FLAG(int, apply_points, 100000, "Points per Apply call.");
 ABSL_FLAG(int, batch_lookups, 1000, "Lookups per LookupBatch call.");
+ABSL_FLAG(std::string, durable_cases, "4x100,16x1",
+          "The durable workload's runs, comma-separated WRITERSxUPDATES_PER_CALL.");
 // mixed_child only.
 ABSL_FLAG(std::string, mixed_kind, "service", "mixed_child: 'service' or 'echo'");
 ABSL_FLAG(std::string, tls_target, "",
@@ -1259,7 +1262,21 @@ json DurableWorkload(Env& env) {
     int writers, batch;
     const char* tag;
   };
-  for (const Case& c : {Case{4, 100, "dur_b"}, Case{16, 1, "dur_s"}}) {
+  std::vector<Case> cases;
+  for (absl::string_view spec : absl::StrSplit(absl::GetFlag(FLAGS_durable_cases), ',')) {
+    const std::vector<std::string> parts = absl::StrSplit(spec, 'x');
+    Case c{0, 0, ""};
+    if (parts.size() != 2 || !absl::SimpleAtoi(parts[0], &c.writers) ||
+        !absl::SimpleAtoi(parts[1], &c.batch) || c.writers < 1 || c.batch < 1) {
+      std::fprintf(stderr, "--durable_cases: '%s' is not WRITERSxUPDATES_PER_CALL\n",
+                   std::string(spec).c_str());
+      std::exit(2);
+    }
+    // The tags of the two default cases are kept, so their frames keep their names.
+    c.tag = c.batch == 1 ? "dur_s" : "dur_b";
+    cases.push_back(c);
+  }
+  for (const Case& c : cases) {
     json row = {{"writers", c.writers}, {"frame_updates_per_call", c.batch}};
     // --repeats runs of each store, alternately (the durable one first in odd repeats); each
     // store's run with the median updates/s is kept, the p99 judged is the median of the
