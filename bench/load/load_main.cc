@@ -15,11 +15,13 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <deque>
 #include <fstream>
 #include <functional>
@@ -74,6 +76,12 @@ ABSL_FLAG(int, apply_points, 100000, "Points per Apply call.");
 ABSL_FLAG(int, batch_lookups, 1000, "Lookups per LookupBatch call.");
 ABSL_FLAG(std::string, durable_cases, "4x100,16x1",
           "The durable workload's runs, comma-separated WRITERSxUPDATES_PER_CALL.");
+ABSL_FLAG(std::string, durable_echo_dir, "",
+          "A directory on the durable server's file system (e.g. its store's): the durable "
+          "workload then also runs the echo server's Append, answered at once and answered after "
+          "a group fdatasync of a log file made there, with requests of the same size.");
+// echo_server only.
+ABSL_FLAG(std::string, echo_log_dir, "", "echo_server: where Append(sync) keeps its log file.");
 // mixed_child only.
 ABSL_FLAG(std::string, mixed_kind, "service", "mixed_child: 'service' or 'echo'");
 ABSL_FLAG(std::string, tls_target, "",
@@ -651,10 +659,111 @@ void Hub::Publish(int64_t sequence) {
   walk_done_.notify_all();
 }
 
+// The durable-write baseline's log (Echo.Append with sync): the least a durable write service
+// does, in the shape of frametree-server's write path for small writes (server/write_path.cc,
+// leader/follower group commit) and with none of its work. A call that finds no group being
+// written leads: its gRPC thread writes the payloads queued meanwhile with one pwrite, makes them
+// durable with one fdatasync and answers them, and goes on until the queue is empty; calls
+// arriving meanwhile only queue and form the next group. The file is a ring of kRingBytes,
+// zero-filled and synced when made, so that a write changes no file metadata (as SQLite's WAL,
+// rewritten from its start after a checkpoint).
+class GroupLog {
+ public:
+  static constexpr off_t kRingBytes = 16 << 20;
+
+  // The log in a new file in `dir` (removed at once: only its descriptor is kept); nullptr,
+  // with the reason on stderr, if it cannot be made.
+  static std::unique_ptr<GroupLog> Open(const std::string& dir) {
+    std::string path = dir + "/frametree-load-echo-log.XXXXXX";
+    const int fd = mkstemp(path.data());
+    if (fd < 0) {
+      std::fprintf(stderr, "echo server: cannot make a log file in %s: %s\n", dir.c_str(),
+                   std::strerror(errno));
+      return nullptr;
+    }
+    unlink(path.c_str());
+    const std::string zeros(1 << 20, '\0');
+    for (off_t at = 0; at < kRingBytes; at += static_cast<off_t>(zeros.size())) {
+      if (pwrite(fd, zeros.data(), zeros.size(), at) != static_cast<ssize_t>(zeros.size())) {
+        std::fprintf(stderr, "echo server: cannot fill the log file: %s\n", std::strerror(errno));
+        close(fd);
+        return nullptr;
+      }
+    }
+    if (fsync(fd) != 0) {
+      std::fprintf(stderr, "echo server: cannot sync the log file: %s\n", std::strerror(errno));
+      close(fd);
+      return nullptr;
+    }
+    return std::unique_ptr<GroupLog>(new GroupLog(fd));
+  }
+  // Runs after the server has shut down: no call leads any more.
+  ~GroupLog() {
+    close(fd_);
+    if (groups_ > 0) {
+      std::fprintf(stderr,
+                   "echo server: %lld Append(sync) calls in %lld fdatasyncs (%.1f a group)\n",
+                   static_cast<long long>(calls_), static_cast<long long>(groups_),
+                   static_cast<double>(calls_) / static_cast<double>(groups_));
+    }
+  }
+  void Submit(const std::string& payload, grpc::ServerUnaryReactor* reactor) {
+    std::unique_lock<std::mutex> lock(mu_);
+    queue_.push_back({payload, reactor});
+    if (leading_) return;  // the leader takes it into its next group
+    leading_ = true;
+    std::string buffer;
+    while (!queue_.empty()) {
+      std::vector<Call> group;
+      group.swap(queue_);
+      lock.unlock();
+      buffer.clear();
+      for (const Call& c : group) buffer += c.payload;
+      const grpc::Status status = Write(buffer);
+      ++groups_;
+      calls_ += static_cast<int64_t>(group.size());
+      for (Call& c : group) c.reactor->Finish(status);
+      lock.lock();
+    }
+    leading_ = false;
+  }
+
+ private:
+  explicit GroupLog(int fd) : fd_(fd) {}
+  struct Call {
+    std::string payload;
+    grpc::ServerUnaryReactor* reactor;
+  };
+  // Writes `bytes` at the ring's next offset (wrapping at its end), then fdatasyncs.
+  grpc::Status Write(const std::string& bytes) {
+    for (size_t done = 0; done < bytes.size();) {
+      if (offset_ >= kRingBytes) offset_ = 0;
+      const size_t n = std::min(bytes.size() - done, static_cast<size_t>(kRingBytes - offset_));
+      const ssize_t w = pwrite(fd_, bytes.data() + done, n, offset_);
+      if (w <= 0) return grpc::Status(grpc::StatusCode::UNAVAILABLE, std::strerror(errno));
+      done += static_cast<size_t>(w);
+      offset_ += w;
+    }
+    if (fdatasync(fd_) != 0) {
+      return grpc::Status(grpc::StatusCode::UNAVAILABLE, std::strerror(errno));
+    }
+    return grpc::Status::OK;
+  }
+
+  const int fd_;
+  std::mutex mu_;
+  std::vector<Call> queue_;  // guarded by mu_
+  bool leading_ = false;     // guarded by mu_
+  // The leader's alone (one at a time, handed over under mu_).
+  off_t offset_ = 0;
+  int64_t groups_ = 0, calls_ = 0;
+};
+
 class EchoService final
     : public fb::Echo::WithRawCallbackMethod_Subscribe<fb::Echo::CallbackService> {
  public:
-  explicit EchoService(int fanout_threads) : hub_(fanout_threads) {}
+  EchoService(int fanout_threads, std::unique_ptr<GroupLog> log)
+      : hub_(fanout_threads), log_(std::move(log)) {}
   grpc::ServerUnaryReactor* Empty(grpc::CallbackServerContext* context, const fb::Empty*,
                                   fb::Empty*) override {
     grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
@@ -680,13 +789,32 @@ class EchoService final
     reactor->Finish(grpc::Status::OK);
     return reactor;
   }
+  grpc::ServerUnaryReactor* Append(grpc::CallbackServerContext* context,
+                                   const fb::AppendRequest* request, fb::Empty*) override {
+    grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+    if (!request->sync()) {
+      reactor->Finish(grpc::Status::OK);
+    } else if (log_ == nullptr) {
+      reactor->Finish(grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                                   "the echo server has no log (--echo_log_dir)"));
+    } else {
+      log_->Submit(request->payload(), reactor);
+    }
+    return reactor;
+  }
 
  private:
   Hub hub_;
+  std::unique_ptr<GroupLog> log_;
 };
 
 int RunEchoServer() {
-  EchoService service(absl::GetFlag(FLAGS_watch_fanout_threads));
+  std::unique_ptr<GroupLog> log;
+  if (const std::string dir = absl::GetFlag(FLAGS_echo_log_dir); !dir.empty()) {
+    log = GroupLog::Open(dir);
+    if (log == nullptr) return 1;
+  }
+  EchoService service(absl::GetFlag(FLAGS_watch_fanout_threads), std::move(log));
   grpc::ServerBuilder builder;
   builder.RegisterService(&service);
   // The same settings as frametree-server (server/server.cc, defaults of server_main.cc).
@@ -873,20 +1001,27 @@ double MedianOf(std::vector<double> v) {
   return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
-// Runs `a` and `b` --repeats times (at least once); with `alternate`, odd repeats run `b`
-// first, so that neither side always goes first. A null `b` is not run. Returns each side's
-// runs, in run order.
+// Runs each of `sides` --repeats times (at least once), once each a repeat; with `alternate`,
+// repeat r starts at side r mod n and goes round, so that no side always goes first. A null side
+// is not run. Returns each side's runs, in run order.
+std::vector<std::vector<json>> InTurn(const std::vector<std::function<json()>>& sides,
+                                      bool alternate) {
+  std::vector<std::vector<json>> runs(sides.size());
+  for (int r = 0; r < std::max(1, absl::GetFlag(FLAGS_repeats)); ++r) {
+    for (size_t k = 0; k < sides.size(); ++k) {
+      const size_t i = alternate ? (static_cast<size_t>(r) + k) % sides.size() : k;
+      if (sides[i]) runs[i].push_back(sides[i]());
+    }
+  }
+  return runs;
+}
+
+// InTurn of two sides: with `alternate`, odd repeats run `b` first.
 std::pair<std::vector<json>, std::vector<json>> Alternately(const std::function<json()>& a,
                                                             const std::function<json()>& b,
                                                             bool alternate) {
-  std::vector<json> as, bs;
-  for (int r = 0; r < std::max(1, absl::GetFlag(FLAGS_repeats)); ++r) {
-    const bool b_first = alternate && r % 2 == 1 && b;
-    if (b_first) bs.push_back(b());
-    as.push_back(a());
-    if (!b_first && b) bs.push_back(b());
-  }
-  return {std::move(as), std::move(bs)};
+  std::vector<std::vector<json>> runs = InTurn({a, b}, alternate);
+  return {std::move(runs[0]), std::move(runs[1])};
 }
 
 // Runs the service and its echo baseline alternately --repeats times, so that a noisy
@@ -1228,25 +1363,23 @@ json MixedWorkload(Env& env) {
 
 // `writers` clients, each on its own connection with one call in flight, each PutFrames
 // carrying `batch` updates of the writer's own frames.
-json Writers(const std::string& address, int writers, int batch, const std::string& tag) {
-  std::vector<std::shared_ptr<grpc::Channel>> channels;
-  std::vector<std::unique_ptr<ft::FrameTree::Stub>> stubs;
-  std::vector<ft::PutFramesRequest> requests(writers);
-  for (int w = 0; w < writers; ++w) {
-    channels.push_back(Connect(address, 300 + w));
-    stubs.push_back(ft::FrameTree::NewStub(channels.back()));
-    for (int i = 0; i < batch; ++i) {
-      AddSampleUpsert(&requests[w], absl::StrCat(tag, "_w", w, "_f", i), "world", i);
-    }
-    PutOrDie(stubs.back().get(), requests[w]);
+// Writer w's PutFrames request of the durable workload: `batch` sample upserts of its own frames.
+ft::PutFramesRequest WriterRequest(const std::string& tag, int w, int batch) {
+  ft::PutFramesRequest request;
+  for (int i = 0; i < batch; ++i) {
+    AddSampleUpsert(&request, absl::StrCat(tag, "_w", w, "_f", i), "world", i);
   }
+  return request;
+}
+
+// `writers` closed loops of one call each, loop w issuing `issue_for(w)`; `batch` frame updates
+// a call.
+json RunWriters(int writers, int batch, const std::function<Issue(int)>& issue_for) {
   const Window win = NextWindow();
   Recorder recorder(win.begin, win.end);
   std::vector<std::unique_ptr<ClosedLoop>> loops;
   for (int w = 0; w < writers; ++w) {
-    loops.push_back(std::make_unique<ClosedLoop>(
-        UnaryIssue(stubs[w].get(), &ft::FrameTree::Stub::async_interface::PutFrames, &requests[w]),
-        &recorder));
+    loops.push_back(std::make_unique<ClosedLoop>(issue_for(w), &recorder));
   }
   for (auto& l : loops) l->Start(1);
   for (auto& l : loops) l->Wait();
@@ -1254,6 +1387,40 @@ json Writers(const std::string& address, int writers, int batch, const std::stri
   j["writers"] = writers;
   j["frame_updates_per_call"] = batch;
   return j;
+}
+
+json Writers(const std::string& address, int writers, int batch, const std::string& tag) {
+  std::vector<std::shared_ptr<grpc::Channel>> channels;
+  std::vector<std::unique_ptr<ft::FrameTree::Stub>> stubs;
+  std::vector<ft::PutFramesRequest> requests;
+  for (int w = 0; w < writers; ++w) {
+    channels.push_back(Connect(address, 300 + w));
+    stubs.push_back(ft::FrameTree::NewStub(channels.back()));
+    requests.push_back(WriterRequest(tag, w, batch));
+    PutOrDie(stubs.back().get(), requests[w]);
+  }
+  return RunWriters(writers, batch, [&](int w) {
+    return UnaryIssue(stubs[w].get(), &ft::FrameTree::Stub::async_interface::PutFrames,
+                      &requests[w]);
+  });
+}
+
+// The same writers against the echo server's Append, each call carrying `payload_bytes`
+// (a PutFrames request's size); with `sync`, answered after the group's fdatasync.
+json EchoWriters(const std::string& address, int writers, int batch, size_t payload_bytes,
+                 bool sync) {
+  std::vector<std::shared_ptr<grpc::Channel>> channels;
+  std::vector<std::unique_ptr<fb::Echo::Stub>> stubs;
+  fb::AppendRequest request;
+  request.set_payload(std::string(payload_bytes, 'x'));
+  request.set_sync(sync);
+  for (int w = 0; w < writers; ++w) {
+    channels.push_back(Connect(address, 300 + w));
+    stubs.push_back(fb::Echo::NewStub(channels.back()));
+  }
+  return RunWriters(writers, batch, [&](int w) {
+    return UnaryIssue(stubs[w].get(), &fb::Echo::Stub::async_interface::Append, &request);
+  });
 }
 
 json DurableWorkload(Env& env) {
@@ -1278,16 +1445,42 @@ json DurableWorkload(Env& env) {
   }
   for (const Case& c : cases) {
     json row = {{"writers", c.writers}, {"frame_updates_per_call", c.batch}};
-    // --repeats runs of each store, alternately (the durable one first in odd repeats); each
-    // store's run with the median updates/s is kept, the p99 judged is the median of the
-    // durable runs' p99s, and the ratio the median of the repeats' own ratios.
-    std::function<json()> run_durable;
+    // --repeats runs of each store, in turn (each goes first in some repeats), with the echo
+    // server's Append answered at once and after a group fdatasync (the transport's own
+    // durable-write figure: the same writers and request size), when --durable_echo_dir is
+    // given. Each side's run with the median updates/s is kept, the p99 judged is the median of
+    // the durable runs' p99s, and the ratio the median of the repeats' own ratios.
+    std::function<json()> run_durable, run_echo, run_echo_sync;
     if (!env.durable_target.empty()) {
       run_durable = [&] { return Writers(env.durable_target, c.writers, c.batch, c.tag); };
     }
-    const auto [memory, durable] =
-        Alternately([&] { return Writers(env.target, c.writers, c.batch, c.tag); }, run_durable,
-                    /*alternate=*/true);
+    const size_t bytes = WriterRequest(c.tag, 0, c.batch).ByteSizeLong();
+    if (!absl::GetFlag(FLAGS_durable_echo_dir).empty()) {
+      run_echo = [&] { return EchoWriters(env.echo, c.writers, c.batch, bytes, false); };
+      run_echo_sync = [&] { return EchoWriters(env.echo, c.writers, c.batch, bytes, true); };
+    }
+    const std::vector<std::vector<json>> runs =
+        InTurn({[&] { return Writers(env.target, c.writers, c.batch, c.tag); }, run_durable,
+                run_echo, run_echo_sync},
+               /*alternate=*/true);
+    const std::vector<json>& memory = runs[0];
+    const std::vector<json>& durable = runs[1];
+    if (!runs[3].empty()) {
+      row["echo_payload_bytes"] = bytes;
+      row["echo_append"] = MedianRun(runs[2], "items_per_s");
+      row["echo_append_items_per_s_each_repeat"] = EachRun(runs[2], "items_per_s");
+      row["echo_append_sync"] = MedianRun(runs[3], "items_per_s");
+      row["echo_append_sync_items_per_s_each_repeat"] = EachRun(runs[3], "items_per_s");
+      std::vector<double> over_echo;
+      for (size_t i = 0; i < durable.size() && i < runs[3].size(); ++i) {
+        const json ratio = Ratio(durable[i], runs[3][i], "items_per_s");
+        if (ratio.is_number()) over_echo.push_back(ratio.get<double>());
+      }
+      if (!over_echo.empty()) row["durable_over_echo_append_sync"] = MedianOf(over_echo);
+      std::fprintf(stderr, "writers=%d batch=%d: echo Append %.0f updates/s, with fdatasync %.0f\n",
+                   c.writers, c.batch, row["echo_append"]["items_per_s"].get<double>(),
+                   row["echo_append_sync"]["items_per_s"].get<double>());
+    }
     std::vector<double> ratios, p99s;
     for (size_t i = 0; i < durable.size(); ++i) {
       const json ratio = Ratio(durable[i], memory[i], "items_per_s");
@@ -1359,7 +1552,8 @@ int RunClient() {
   if (env.echo.empty()) {
     echo_child =
         Spawn({"--role=echo_server",
-               absl::StrCat("--watch_fanout_threads=", absl::GetFlag(FLAGS_watch_fanout_threads))});
+               absl::StrCat("--watch_fanout_threads=", absl::GetFlag(FLAGS_watch_fanout_threads)),
+               "--echo_log_dir=" + absl::GetFlag(FLAGS_durable_echo_dir)});
     const std::string line = ReadLine(echo_child.out);
     int port = 0;
     if (std::sscanf(line.c_str(), "PORT %d", &port) != 1 || port <= 0) {

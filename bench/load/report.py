@@ -302,8 +302,15 @@ def load_targets(t, load, durable_note):
         if not r:
             return None
         each = r.get("memory_items_per_s_each_repeat")
-        return (f"--store=memory: {fmt(r['memory']['items_per_s'])}/s, p99 {fmt(r['memory']['p99_us'])} us"
+        text = (f"--store=memory: {fmt(r['memory']['items_per_s'])}/s, p99 {fmt(r['memory']['p99_us'])} us"
                 + (f" (each repeat: {', '.join(fmt(x) for x in each)})" if each else ""))
+        if "echo_append_sync" in r:
+            # The transport's own durable-write figure (frametree-load --durable_echo_dir).
+            text += (f"; echo Append of {r['echo_payload_bytes']} B with group fdatasync: "
+                     f"{fmt(r['echo_append_sync']['items_per_s'])}/s (each repeat: "
+                     + ", ".join(fmt(x) for x in r["echo_append_sync_items_per_s_each_repeat"])
+                     + f"), without: {fmt(r['echo_append']['items_per_s'])}/s")
+        return text
 
     def repeats(r, key):
         # Every repeat's figure, in run order (the judged figure is their median).
@@ -326,6 +333,15 @@ def load_targets(t, load, durable_note):
           f"{fmt(durable(one, 'calls_per_s'))} calls/s"
           + repeats(one, "durable_items_per_s_each_repeat") if durable(one, 'calls_per_s') is not None else None,
           mem(one), durable(one, "calls_per_s"), 20000, "min", note)
+    for r, what in ((b, "batches of 100 from 4 writers"), (one, "single-frame PutFrames from 16 writers")):
+        if r and "durable_over_echo_append_sync" in r:
+            t.add(area, f"durable {what} against the echo Append with group fdatasync (reported)",
+                  f"{fmt(durable(r, 'items_per_s'))} updates/s",
+                  f"echo Append with group fdatasync, same writers and request size: "
+                  f"{fmt(r['echo_append_sync']['items_per_s'])}/s",
+                  r["durable_over_echo_append_sync"], None, None,
+                  "median of the repeats' ratios; the echo server does one pwrite and one fdatasync "
+                  "a group of calls, nothing else")
     t.add(area, "p99 write latency <= 5 ms under that load (16 writers)",
           f"p99 {fmt(p99_ms(one) * 1000.0)} us" + repeats(one, "durable_p99_us_each_repeat")
           if p99_ms(one) is not None else None,
