@@ -802,6 +802,7 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
                                           })),
       start_time_(absl::Now()) {
   SetMessageAllocatorFor_LookupBatch(&batch_allocator_);
+  SetMessageAllocatorFor_PutFrames(&put_allocator_);
   if (options_.ttl_sweep_interval > absl::ZeroDuration()) {
     sweeper_ = std::thread([this] {
       while (!stop_sweeper_.WaitForNotificationWithTimeout(options_.ttl_sweep_interval)) {

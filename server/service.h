@@ -178,6 +178,9 @@ class FrameTreeService final
   // (a batch of 1,000 lookups needs about 0.6 MiB), up to 8 kept for reuse.
   ArenaMessageAllocator<v1::LookupBatchRequest, v1::LookupBatchResponse> batch_allocator_{1 << 20,
                                                                                           8};
+  // PutFrames' too: 64 KiB first blocks (a batch of 100 sample upserts needs about 45 KiB), up
+  // to 32 kept for reuse.
+  ArenaMessageAllocator<v1::PutFramesRequest, v1::PutFramesResponse> put_allocator_{64 << 10, 32};
 };
 
 }  // namespace frametree::server
