@@ -10,11 +10,13 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <optional>
 #include <utility>
 #include <vector>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "frametree/core/status_macros.h"
@@ -229,6 +231,27 @@ struct Image {
   std::optional<FrameRecord> frame;  // none: deleted or expired
 };
 
+// The value checks a stored frame passes whichever table it comes from (`of` names it): no
+// negative time-to-live or history limit (a damaged TTL would make the next sweep delete a
+// subtree, durably), and a static frame has its pose.
+absl::Status CheckStoredFrame(const FrameRecord& r, absl::string_view of) {
+  if (r.ttl_ns && *r.ttl_ns < 0) {
+    return absl::DataLossError(absl::StrCat(of, " has a negative ttl_ns ", *r.ttl_ns));
+  }
+  if (r.history.window_ns < 0) {
+    return absl::DataLossError(
+        absl::StrCat(of, " has a negative history window_ns ", r.history.window_ns));
+  }
+  if (r.history.max_samples < 0) {
+    return absl::DataLossError(
+        absl::StrCat(of, " has a negative history max_samples ", r.history.max_samples));
+  }
+  if (r.kind == FrameKind::kStatic && r.samples.empty()) {
+    return absl::DataLossError(absl::StrCat(of, " is static and has no pose"));
+  }
+  return absl::OkStatus();
+}
+
 // Reads a blob written by ImageWriter for the row of `revision` and `commit_time_ns`: checks
 // the format byte and the checksum, then decodes, every read checking the bytes left. Errors
 // say what was wrong and where.
@@ -309,22 +332,11 @@ class ImageReader {
     if (flags & kHasTtl) {
       if (!U64(&v)) return Truncated(of);
       r.ttl_ns = static_cast<TimeNs>(v);
-      if (*r.ttl_ns < 0) {
-        return absl::DataLossError(absl::StrCat(of, " has a negative ttl_ns ", *r.ttl_ns));
-      }
     }
     if (!U64(&v)) return Truncated(of);
     r.history.window_ns = static_cast<TimeNs>(v);
-    if (r.history.window_ns < 0) {
-      return absl::DataLossError(
-          absl::StrCat(of, " has a negative history window_ns ", r.history.window_ns));
-    }
     if (!U32(&max_samples)) return Truncated(of);
     r.history.max_samples = static_cast<int32_t>(max_samples);
-    if (r.history.max_samples < 0) {
-      return absl::DataLossError(
-          absl::StrCat(of, " has a negative history max_samples ", r.history.max_samples));
-    }
     if (!Str(&r.authority) || !U64(&v)) return Truncated(of);
     r.modified_revision = static_cast<int64_t>(v);
     if (!U64(&v)) return Truncated(of);
@@ -344,9 +356,8 @@ class ImageReader {
             absl::StrCat("the pose of ", of, " is not a rigid transform: ", X.status().message()));
       }
       r.samples.push_back(Sample{static_cast<TimeNs>(stamp), *X});
-    } else if (r.kind == FrameKind::kStatic) {
-      return absl::DataLossError(absl::StrCat(of, " is static and has no pose"));
     }
+    FRAMETREE_RETURN_IF_ERROR(CheckStoredFrame(r, of));
     image.frame = std::move(r);
     return image;
   }
@@ -694,6 +705,90 @@ absl::Status SqliteStore::Prepare() {
   return absl::OkStatus();
 }
 
+absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
+  // The columns of kFramesTable, in order.
+  enum Column {
+    kName,
+    kParent,
+    kKind,
+    kTtl,
+    kWindow,
+    kMaxSamples,
+    kAuthority,
+    kModified,
+    kArrival,
+    kStamp,
+    kPose
+  };
+  const bool named = sqlite3_column_type(q, kName) == SQLITE_TEXT;
+  const std::string name =
+      named ? reinterpret_cast<const char*>(sqlite3_column_text(q, kName)) : "";
+  auto malformed = [&](absl::string_view why) {
+    return absl::DataLossError(
+        absl::StrCat("store '", path_, "': the frames row ",
+                     named ? absl::StrCat("of frame '", absl::CHexEscape(name), "'")
+                           : std::string("without a name"),
+                     " is malformed: ", why,
+                     ". frametree will not modify it; move it away or pass another --store"));
+  };
+  if (!named) return malformed("its name is not text");
+  auto is = [q](int column, int type) { return sqlite3_column_type(q, column) == type; };
+  const char* columns[] = {"name",
+                           "parent",
+                           "kind",
+                           "ttl_ns",
+                           "window_ns",
+                           "max_samples",
+                           "authority",
+                           "modified_revision",
+                           "last_arrival_ns",
+                           "stamp_ns"};
+  for (int c : {kParent, kAuthority}) {
+    if (!is(c, SQLITE_TEXT)) return malformed(absl::StrCat(columns[c], " is not text"));
+  }
+  for (int c : {kKind, kWindow, kMaxSamples, kModified, kArrival}) {
+    if (!is(c, SQLITE_INTEGER)) return malformed(absl::StrCat(columns[c], " is not an integer"));
+  }
+  for (int c : {kTtl, kStamp}) {
+    if (!is(c, SQLITE_INTEGER) && !is(c, SQLITE_NULL)) {
+      return malformed(absl::StrCat(columns[c], " is neither an integer nor NULL"));
+    }
+  }
+  FrameRecord r;
+  r.name = name;
+  r.parent = reinterpret_cast<const char*>(sqlite3_column_text(q, kParent));
+  const int64_t kind = sqlite3_column_int64(q, kKind);
+  if (kind != 0 && kind != 1) return malformed(absl::StrCat("unknown kind ", kind));
+  r.kind = kind == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
+  if (!is(kTtl, SQLITE_NULL)) r.ttl_ns = sqlite3_column_int64(q, kTtl);
+  r.history.window_ns = sqlite3_column_int64(q, kWindow);
+  const int64_t max_samples = sqlite3_column_int64(q, kMaxSamples);
+  if (max_samples > std::numeric_limits<int32_t>::max()) {
+    return malformed(absl::StrCat("history max_samples ", max_samples, " is out of range"));
+  }
+  r.history.max_samples = static_cast<int32_t>(max_samples);
+  r.authority = reinterpret_cast<const char*>(sqlite3_column_text(q, kAuthority));
+  r.modified_revision = sqlite3_column_int64(q, kModified);
+  r.last_arrival_ns = sqlite3_column_int64(q, kArrival);
+  if (!is(kStamp, SQLITE_NULL)) {
+    double d[8];
+    for (int i = 0; i < 8; ++i) {
+      if (!is(kPose + i, SQLITE_FLOAT)) {
+        return malformed(absl::StrCat("pose component ", i + 1, " of 8 is not a real number"));
+      }
+      d[i] = sqlite3_column_double(q, kPose + i);
+    }
+    absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
+        DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
+    if (!X.ok()) {
+      return malformed(absl::StrCat("its pose is not a rigid transform: ", X.status().message()));
+    }
+    r.samples.push_back(Sample{sqlite3_column_int64(q, kStamp), *X});
+  }
+  if (absl::Status s = CheckStoredFrame(r, "it"); !s.ok()) return malformed(s.message());
+  return r;
+}
+
 absl::StatusOr<PersistedState> SqliteStore::Load() {
   if (db_ == nullptr)
     return absl::FailedPreconditionError(absl::StrCat("store '", path_, "' is closed"));
@@ -709,36 +804,10 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
   }
   int rc;
   while ((rc = sqlite3_step(select.get())) == SQLITE_ROW) {
-    sqlite3_stmt* q = select.get();
-    FrameRecord r;
-    r.name = reinterpret_cast<const char*>(sqlite3_column_text(q, 0));
-    r.parent = reinterpret_cast<const char*>(sqlite3_column_text(q, 1));
-    r.kind = sqlite3_column_int(q, 2) == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
-    if (sqlite3_column_type(q, 3) != SQLITE_NULL) r.ttl_ns = sqlite3_column_int64(q, 3);
-    r.history.window_ns = sqlite3_column_int64(q, 4);
-    r.history.max_samples = sqlite3_column_int(q, 5);
-    r.authority = reinterpret_cast<const char*>(sqlite3_column_text(q, 6));
-    r.modified_revision = sqlite3_column_int64(q, 7);
-    r.last_arrival_ns = sqlite3_column_int64(q, 8);
-    if (sqlite3_column_type(q, 9) != SQLITE_NULL) {
-      const Quaternion real(sqlite3_column_double(q, 10), sqlite3_column_double(q, 11),
-                            sqlite3_column_double(q, 12), sqlite3_column_double(q, 13));
-      const Quaternion dual(sqlite3_column_double(q, 14), sqlite3_column_double(q, 15),
-                            sqlite3_column_double(q, 16), sqlite3_column_double(q, 17));
-      absl::StatusOr<RigidTransform> X =
-          RigidTransform::FromDualQuaternion(DualQuaternion(real, dual));
-      if (!X.ok()) {
-        return absl::DataLossError(
-            absl::StrCat("store '", path_, "': the pose of frame '", r.name,
-                         "' is not a rigid transform: ", X.status().message()));
-      }
-      r.samples.push_back(Sample{sqlite3_column_int64(q, 9), *X});
-    } else if (r.kind == FrameKind::kStatic) {
-      return absl::DataLossError(
-          absl::StrCat("store '", path_, "': static frame '", r.name, "' has no pose"));
-    }
-    std::string name = r.name;
-    frames.emplace(std::move(name), std::move(r));
+    absl::StatusOr<FrameRecord> r = ReadFrameRow(select.get());
+    if (!r.ok()) return r.status();
+    std::string name = r->name;
+    frames.emplace(std::move(name), *std::move(r));
   }
   if (rc != SQLITE_DONE) return Error(rc, "reading frames");
   FRAMETREE_RETURN_IF_ERROR(

@@ -101,6 +101,10 @@ class SqliteStore final : public Store {
   SqliteStore(std::string path, sqlite3* db);
   static absl::Status CreateNew(const std::string& path);
   absl::Status Migrate(int64_t from_version);
+  // Reads and checks one row of `frames` (the statement's current row, all columns in table
+  // order); DATA_LOSS naming the frame, the column and the reason if it is not one this store
+  // could have written.
+  absl::StatusOr<FrameRecord> ReadFrameRow(sqlite3_stmt* q) const;
   // Reads and checks the log's rows in revision order (all after `fold_revision`), notes them
   // for the next fold, and if `frames` is not null replays them onto it (the state as of the
   // fold), setting `revision` and `commit_time_ns` to the last row's.

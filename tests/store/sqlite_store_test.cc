@@ -581,7 +581,10 @@ void EditLogRow(const std::string& path, int64_t revision,
 
 // Opening and loading the store at `path` fails with DATA_LOSS naming the store, its log row of
 // revision 2 as malformed and `reason`, and leaves the file byte for byte as it was.
-void ExpectRow2RefusedLeavingTheFile(const std::string& path, const std::string& reason) {
+// Opening the store works, but Load fails with DATA_LOSS naming the store, `what` and `reason`;
+// the file is left byte for byte as it was (nothing folds it away).
+void ExpectLoadRefusedLeavingTheFile(const std::string& path, const std::string& what,
+                                     const std::string& reason) {
   const std::string before = ReadBytes(path);
   {
     auto store = SqliteStore::Open(path);
@@ -590,10 +593,71 @@ void ExpectRow2RefusedLeavingTheFile(const std::string& path, const std::string&
     ASSERT_EQ(state.status().code(), absl::StatusCode::kDataLoss) << state.status();
     const std::string message(state.status().message());
     EXPECT_NE(message.find(path), std::string::npos) << message;
-    EXPECT_NE(message.find("log row of revision 2 is malformed: "), std::string::npos) << message;
+    EXPECT_NE(message.find(what), std::string::npos) << message;
     EXPECT_NE(message.find(reason), std::string::npos) << message;
   }
   EXPECT_EQ(ReadBytes(path), before);
+}
+
+void ExpectRow2RefusedLeavingTheFile(const std::string& path, const std::string& reason) {
+  ExpectLoadRefusedLeavingTheFile(path, "log row of revision 2 is malformed: ", reason);
+}
+
+// A row of the frames table (the state as of the last fold) that this store could not have
+// written — a value out of range, of the wrong type, or a pose that is not a rigid transform —
+// is DATA_LOSS naming the store, the frame and the reason, and the file is left alone. (A
+// damaged TTL loaded as it stands would let the next expiry sweep delete a subtree, durably.)
+TEST(SqliteStore, MalformedFramesRowIsDataLossNamingItsFrameAndLeavesTheFileAlone) {
+  const std::string pristine = TempPath("frames-pristine.db");
+  RemoveStore(pristine);
+  {
+    auto store = SqliteStore::Open(pristine);  // folds on close: both frames go to `frames`
+    ASSERT_TRUE(store.ok()) << store.status();
+    FrameTree tree;
+    CommitTo(tree, **store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+    CommitTo(tree, **store,
+             Batch(Put("arm", "world", FrameKind::kStatic,
+                       {PoseInput{std::nullopt, RigidTransform::FromRotationTranslation(
+                                                    Quaternion(1, 0, 0, 0), Vector3(1, 2, 3))}})));
+  }
+  ASSERT_EQ(SqlInt(pristine, "SELECT COUNT(*) FROM frames"), 2);
+  ASSERT_EQ(SqlInt(pristine, "SELECT COUNT(*) FROM log"), 0);
+  {
+    auto store = SqliteStore::Open(pristine);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto state = (*store)->Load();
+    ASSERT_TRUE(state.ok()) << state.status();  // the unedited file loads
+    EXPECT_EQ(state->frames.size(), 2u);
+  }
+  struct Case {
+    std::string set;  // the SET clause applied to frame 'arm'
+    std::string reason;
+  };
+  const std::vector<Case> cases = {
+      {"kind = 2", "unknown kind 2"},
+      {"kind = 'static'", "kind is not an integer"},
+      {"ttl_ns = -1", "has a negative ttl_ns -1"},
+      {"ttl_ns = 1.5", "ttl_ns is neither an integer nor NULL"},
+      {"window_ns = -5", "has a negative history window_ns -5"},
+      {"max_samples = -1", "has a negative history max_samples -1"},
+      {"max_samples = 1099511627776", "history max_samples 1099511627776 is out of range"},
+      {"parent = x'776f726c64'", "parent is not text"},
+      {"authority = x'00'", "authority is not text"},
+      {"last_arrival_ns = 'soon'", "last_arrival_ns is not an integer"},
+      {"rx = NULL", "pose component 2 of 8 is not a real number"},
+      {"rw = 2.0", "its pose is not a rigid transform"},
+      {"stamp_ns = NULL", "is static and has no pose"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.set);
+    const std::string path = TempPath("frames-bad.db");
+    RemoveStore(path);
+    std::filesystem::copy_file(pristine, path);
+    ExecOn(path, absl::StrCat("UPDATE frames SET ", c.set, " WHERE name = 'arm'"));
+    ExpectLoadRefusedLeavingTheFile(path, "frames row of frame 'arm' is malformed: ", c.reason);
+    RemoveStore(path);
+  }
+  RemoveStore(pristine);
 }
 
 // A malformed log row: Load fails with DATA_LOSS naming the store, the row's revision and the
