@@ -661,10 +661,11 @@ void Hub::Publish(int64_t sequence) {
 
 // The durable-write baseline's log (Echo.Append with sync): the least a durable write service
 // does, in the shape of frametree-server's write path for small writes (server/write_path.cc,
-// leader/follower group commit) and with none of its work. A call that finds no group being
-// written leads: its gRPC thread writes the payloads queued meanwhile with one pwrite, makes them
-// durable with one fdatasync and answers them, and goes on until the queue is empty; calls
-// arriving meanwhile only queue and form the next group. The file is a ring of kRingBytes,
+// leader/follower group commit; frametree hands a group of more than 64 frame operations to a
+// thread of its own, the echo leads at every size) and with none of its work. A call that finds no
+// group being written leads: its gRPC thread writes the payloads queued meanwhile with one pwrite,
+// makes them durable with one fdatasync and answers them, and goes on until the queue is empty;
+// calls arriving meanwhile only queue and form the next group. The file is a ring of kRingBytes,
 // zero-filled and synced when made, so that a write changes no file metadata (as SQLite's WAL,
 // rewritten from its start after a checkpoint).
 class GroupLog {
@@ -1001,16 +1002,20 @@ double MedianOf(std::vector<double> v) {
   return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
-// Runs each of `sides` --repeats times (at least once), once each a repeat; with `alternate`,
-// repeat r starts at side r mod n and goes round, so that no side always goes first. A null side
-// is not run. Returns each side's runs, in run order.
+// Runs each of `sides` --repeats times (at least once), once each a repeat; a null side is not
+// run. With `alternate`, repeat r starts at the (r mod n)th of the n sides that run and goes
+// round, so that no side always goes first. Returns each side's runs, in run order.
 std::vector<std::vector<json>> InTurn(const std::vector<std::function<json()>>& sides,
                                       bool alternate) {
   std::vector<std::vector<json>> runs(sides.size());
+  std::vector<size_t> live;
+  for (size_t i = 0; i < sides.size(); ++i) {
+    if (sides[i]) live.push_back(i);
+  }
   for (int r = 0; r < std::max(1, absl::GetFlag(FLAGS_repeats)); ++r) {
-    for (size_t k = 0; k < sides.size(); ++k) {
-      const size_t i = alternate ? (static_cast<size_t>(r) + k) % sides.size() : k;
-      if (sides[i]) runs[i].push_back(sides[i]());
+    for (size_t k = 0; k < live.size(); ++k) {
+      const size_t i = live[alternate ? (static_cast<size_t>(r) + k) % live.size() : k];
+      runs[i].push_back(sides[i]());
     }
   }
   return runs;
