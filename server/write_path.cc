@@ -18,6 +18,18 @@ namespace {
 // the group when it is woken after it.
 constexpr size_t kMaxGroup = 1024;
 
+// Most frame operations queued that the submitting thread commits itself (leads); more are
+// handed to the committer thread. Measured with 16 writers of one frame each (BENCHMARKS.md):
+// a gRPC thread that leads its group saves the hand-off to the committer and back, 1.1-1.3x the
+// calls/s. Leading 4 writers' batches of 100 frames inline measured 17-40% fewer updates/s:
+// gRPC 1.51 has 2 callback threads on 2 cores, and one of them was held through staging,
+// SQLite and the fsync of 400 frames.
+constexpr int64_t kInlineOps = 64;
+
+int64_t OpCount(const WriteBatch& batch) {
+  return std::max<int64_t>(1, static_cast<int64_t>(batch.ops.size()));
+}
+
 }  // namespace
 
 WritePath::WritePath(FrameTree* tree, store::Store* store, int max_frames,
@@ -90,9 +102,67 @@ void WritePath::Submit(WriteBatch batch, Done done, Check check) {
     job.done(std::move(event));
     return;
   }
+  Enqueue(std::move(job));
+}
+
+void WritePath::Enqueue(Job job) {
+  {
+    absl::MutexLock lock(&mu_);
+    ++submitted_;
+    queued_ops_ += OpCount(job.batch);
+    queue_.push_back(std::move(job));
+    // Someone commits already (maybe this very thread, inside a done callback): the job joins
+    // its next group.
+    if (active_ != Active::kNone) return;
+    if (queued_ops_ > kInlineOps) {
+      active_ = Active::kCommitter;  // the committer's Await condition turns true
+      return;
+    }
+    active_ = Active::kLeader;
+  }
+  Lead();
+}
+
+void WritePath::Lead() {
+  while (true) {
+    std::vector<Job> jobs;
+    {
+      absl::MutexLock lock(&mu_);
+      // Decided in the same critical section that finds the queue empty: a job queued after it
+      // finds no one committing, and its thread leads next.
+      if (queue_.empty()) {
+        active_ = Active::kNone;
+        return;
+      }
+      if (queued_ops_ > kInlineOps) {
+        active_ = Active::kCommitter;  // a big group: the committer thread takes over
+        return;
+      }
+      TakeGroup(&jobs);
+    }
+    CommitAndAnswer(jobs);
+  }
+}
+
+void WritePath::TakeGroup(std::vector<Job>* jobs) {
+  const size_t max_group = std::clamp<size_t>(
+      static_cast<size_t>(tree_->options().retained_revisions) / 2, 1, kMaxGroup);
+  while (!queue_.empty() && jobs->size() < max_group) {
+    queued_ops_ -= OpCount(queue_.front().batch);
+    jobs->push_back(std::move(queue_.front()));
+    queue_.pop_front();
+  }
+}
+
+void WritePath::CommitAndAnswer(std::vector<Job>& jobs) {
+  bool published = false;
+  std::vector<Answer> answers = CommitGroup(jobs, &published);
+  // No lock is held: a done callback (gRPC's Finish) may run a new call's handler inline, whose
+  // Submit then only queues (someone is committing), and the loop around this takes it next.
+  if (published) on_published_();
+  for (Answer& a : answers) a.done(std::move(a.result));
   absl::MutexLock lock(&mu_);
-  ++submitted_;
-  queue_.push_back(std::move(job));
+  answered_ += static_cast<int64_t>(jobs.size());
 }
 
 void WritePath::SubmitExpiry(TimeNs now_ns) {
@@ -110,9 +180,7 @@ void WritePath::SubmitExpiry(TimeNs now_ns) {
     if (published) on_published_();
     return;
   }
-  absl::MutexLock lock(&mu_);
-  ++submitted_;
-  queue_.push_back(Job{true, now_ns, {}, nullptr, nullptr});
+  Enqueue(Job{true, now_ns, {}, nullptr, nullptr});
 }
 
 void WritePath::Flush() {
@@ -134,27 +202,20 @@ void WritePath::RunCommitter() {
     {
       absl::MutexLock lock(&mu_);
       mu_.Await(absl::Condition(
-          +[](WritePath* self)
-               ABSL_NO_THREAD_SAFETY_ANALYSIS { return !self->queue_.empty() || self->stopping_; },
+          +[](WritePath* self) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+            return self->active_ == Active::kCommitter ||
+                   (self->stopping_ && self->active_ == Active::kNone);
+          },
           this));
-      if (queue_.empty()) return;  // stopping, and everything answered
-      const size_t max_group = std::clamp<size_t>(
-          static_cast<size_t>(tree_->options().retained_revisions) / 2, 1, kMaxGroup);
-      while (!queue_.empty() && jobs.size() < max_group) {
-        jobs.push_back(std::move(queue_.front()));
-        queue_.pop_front();
+      if (queue_.empty()) {
+        active_ = Active::kNone;
+        if (stopping_) return;  // everything answered
+        continue;
       }
+      active_ = Active::kCommitter;  // stopping with jobs queued: drain them
+      TakeGroup(&jobs);
     }
-    bool published = false;
-    std::vector<Answer> answers = CommitGroup(jobs, &published);
-    // Wakes the watchers, then answers the writers, on this thread (one thread and one
-    // hand-off less per group than a separate responder, which measured no faster on a
-    // 2-core machine whose cores are busy with the calls themselves); the writes arriving
-    // meanwhile form the next group.
-    if (published) on_published_();
-    for (Answer& a : answers) a.done(std::move(a.result));
-    absl::MutexLock lock(&mu_);
-    answered_ += static_cast<int64_t>(jobs.size());
+    CommitAndAnswer(jobs);
   }
 }
 

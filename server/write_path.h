@@ -1,13 +1,20 @@
 // The one way writes reach the tree: limits, staging on the frame tree, durability in the
 // store, publication, and waking the watchers, in that order.
 //
-// With a durable store a single committer thread takes every write queued meanwhile, stages
-// them one after another on the tree, makes them durable in one store transaction (group
-// commit: concurrent writers share one fsync), then publishes them, wakes the watchers and
-// answers each caller itself; the writes that arrive meanwhile form the next group.
+// With a durable store, writes are committed in groups (group commit: concurrent writers share
+// one fsync), one group at a time. Whoever commits takes every write queued meanwhile, stages
+// them one after another on the tree, makes them durable in one store transaction, then
+// publishes them, wakes the watchers and answers each caller itself; the writes that arrive
+// meanwhile form the next group. Who commits (leader/follower):
+//   - a Submit that finds no one committing and at most kInlineOps frame operations queued
+//     leads: its own thread (a gRPC callback thread) commits groups until the queue is empty,
+//     then returns. Other Submits meanwhile only queue.
+//   - bigger groups are handed to the committer thread, which commits until the queue is empty.
 // A store failure discards the staged revisions: the served tree stays equal to the stored one.
-// With the memory store a write commits inline. Callers are answered through a callback, never
-// blocked: gRPC reactions may submit here.
+// With the memory store a write commits inline. Callers are answered through a callback: gRPC
+// reactions may submit here, and a Submit made inside a done callback only queues. A leading
+// Submit returns once the queue is empty (it waits for the store meanwhile); all others return
+// at once.
 #ifndef FRAMETREE_SERVER_WRITE_PATH_H_
 #define FRAMETREE_SERVER_WRITE_PATH_H_
 
@@ -33,14 +40,17 @@ class WritePath {
   using Check = std::function<absl::Status(const Snapshot& base)>;
 
   // `on_published` runs after revisions are published (wakes the watchers): inline with the
-  // memory store; with a durable store on the committer thread, once for each group it
-  // published, before the group's writers are answered.
+  // memory store; with a durable store on the thread that committed (the leader or the
+  // committer), once for each group it published, before the group's writers are answered.
   WritePath(FrameTree* tree, store::Store* store, int max_frames,
             std::function<void()> on_published);
-  ~WritePath();  // drains the queue, then stops the committer
+  // Drains the queue, then stops the committer. No Submit may run meanwhile (the server has
+  // stopped calling in).
+  ~WritePath();
 
   // Commits `batch`; `done` gets the event, or the error (nothing applied). `check`, if
-  // given, must pass on the revision the batch applies to.
+  // given, must pass on the revision the batch applies to. With a durable store the calling
+  // thread may lead (see above): `done` may then run before Submit returns, on this thread.
   void Submit(WriteBatch batch, Done done, Check check = nullptr);
   // Deletes the frames whose time-to-live ran out, as a revision of its own (if any).
   void SubmitExpiry(TimeNs now_ns);
@@ -58,12 +68,24 @@ class WritePath {
   absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const;
   // Stages one job; returns its event, or nullptr for an expiry with nothing to expire.
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(Job& job);
-  // A caller's answer, made by the committer once its group is durable (or refused).
+  // A caller's answer, made by whoever committed its group, once the group is durable (or
+  // refused).
   struct Answer {
     Done done;
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> result;
   };
+  // Who commits: no one, a submitting thread (the leader) or the committer thread; at most one
+  // at a time, so groups are committed in order.
+  enum class Active { kNone, kLeader, kCommitter };
   void RunCommitter();
+  // Queues a durable job; leads if no one commits and the queue is small.
+  void Enqueue(Job job);
+  // Commits groups on the calling thread until the queue is empty or too big (then hands off).
+  void Lead();
+  // Moves the next group (at most kMaxGroup jobs, half the retained revisions) out of the queue.
+  void TakeGroup(std::vector<Job>* jobs) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Commits `jobs` as one group, wakes the watchers and answers the jobs (no lock held).
+  void CommitAndAnswer(std::vector<Job>& jobs);
   // Commits a group; returns the answers of its jobs (those that have a callback) and sets
   // `*published` if it published a revision.
   std::vector<Answer> CommitGroup(std::vector<Job>& jobs, bool* published);
@@ -81,10 +103,13 @@ class WritePath {
   int64_t submitted_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t answered_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  Active active_ ABSL_GUARDED_BY(mu_) = Active::kNone;
+  int64_t queued_ops_ ABSL_GUARDED_BY(mu_) = 0;  // frame operations in queue_ (an expiry: 1)
   std::thread committer_;
 
-  // Statistics of the committer thread, logged when it has stopped: revisions made durable
-  // in groups_ store transactions, and the largest group.
+  // Statistics of whoever commits (one at a time, handed over under mu_), logged when the
+  // committer has stopped: revisions made durable in groups_ store transactions, and the
+  // largest group.
   int64_t jobs_ = 0, groups_ = 0, largest_group_ = 0;
 };
 
