@@ -1,6 +1,13 @@
-// The durable write path: Submit only queues; one committer thread takes every queued job,
-// stages them, makes them durable in one store Append, publishes, wakes the watchers and
-// answers each caller itself.
+// The durable write path, leader/follower group commit: a Submit that finds no one committing
+// and at most 64 frame operations queued leads (its own thread commits groups, answering every
+// job, until the queue is empty, then returns); a bigger queue is handed to the committer
+// thread, which commits until the queue is empty. While anyone commits, other Submits (and
+// Submits made inside a done callback) only queue and form the next group, in submit order.
+// Each group is staged on the tree, made durable in one store Append, published, and answered.
+//
+// Every wait here is bounded (10 s), so that a broken write path fails a test instead of
+// hanging it; an Opener opens the GateStore before the test's threads and the write path are
+// torn down, so that a test that failed half-way still ends.
 #include "server/write_path.h"
 
 #include <grpcpp/grpcpp.h>
@@ -9,6 +16,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <climits>
 #include <cstdio>
 #include <functional>
 #include <future>
@@ -34,6 +42,8 @@ namespace v1 = ::frametree::v1;
 
 using Result = absl::StatusOr<std::shared_ptr<const ChangeEvent>>;
 
+constexpr absl::Duration kPatience = absl::Seconds(10);
+
 WriteBatch PutStatic(const std::string& name, const std::string& parent, double x = 0) {
   PutFrame put;
   put.name = name;
@@ -47,17 +57,42 @@ WriteBatch PutStatic(const std::string& name, const std::string& parent, double 
   return batch;
 }
 
-// A durable store that keeps nothing but the last revision it was given: Append can be held
-// at a gate (to let writes queue behind the committer) and made to fail from a given call on.
+// One batch of `frames` static frames `<prefix>0`, `<prefix>1`, ... under `parent`.
+WriteBatch PutMany(const std::string& prefix, const std::string& parent, int frames) {
+  WriteBatch batch = PutStatic(absl::StrCat(prefix, 0), parent);
+  for (int i = 1; i < frames; ++i) {
+    batch.ops.push_back(PutStatic(absl::StrCat(prefix, i), parent).ops[0]);
+  }
+  return batch;
+}
+
+// One batch: the root "world" and `children` static frames c0, c1, ... under it.
+WriteBatch WorldAnd(int children) {
+  WriteBatch batch = PutStatic("world", "");
+  for (int i = 0; i < children; ++i) {
+    batch.ops.push_back(PutStatic(absl::StrCat("c", i), "world").ops[0]);
+  }
+  return batch;
+}
+
+// A durable store that keeps nothing but the last revision it was given. Append records the
+// group's size and the thread that called it, and waits at a gate: Append call number n (from
+// 1) passes once n <= the allowance (Allow(n); SetOpen(true): all, SetOpen(false): none from
+// now on). It can be made to fail from a given call on.
 class GateStore final : public store::Store {
  public:
   absl::StatusOr<store::PersistedState> Load() override { return store::PersistedState{}; }
   absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) override {
     absl::MutexLock lock(&mu_);
     sizes_.push_back(static_cast<int>(revisions.size()));
-    ++entered_;
-    mu_.Await(absl::Condition(&open_));
-    if (fail_from_ > 0 && static_cast<int>(sizes_.size()) >= fail_from_) {
+    threads_.push_back(std::this_thread::get_id());
+    struct Arg {
+      GateStore* self;
+      int call;
+    } arg{this, static_cast<int>(sizes_.size())};
+    mu_.Await(absl::Condition(
+        +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->call <= a->self->allowed_; }, &arg));
+    if (fail_from_ > 0 && arg.call >= fail_from_) {
       return absl::UnavailableError("test store: disk I/O error");
     }
     if (!revisions.empty()) last_ = revisions.back();
@@ -68,20 +103,31 @@ class GateStore final : public store::Store {
 
   void SetOpen(bool open) {
     absl::MutexLock lock(&mu_);
-    open_ = open;
+    allowed_ = open ? INT_MAX : static_cast<int>(sizes_.size());
+  }
+  // Lets Append calls 1..calls return (the later ones wait).
+  void Allow(int calls) {
+    absl::MutexLock lock(&mu_);
+    allowed_ = calls;
   }
   void FailFrom(int call) {
     absl::MutexLock lock(&mu_);
     fail_from_ = call;
   }
-  void AwaitEntered(int n) {
+  // Whether `n` Append calls were made (waits for them at most kPatience).
+  bool AwaitEntered(int n) {
     absl::MutexLock lock(&mu_);
     want_ = n;
-    mu_.Await(absl::Condition(this, &GateStore::Entered));
+    return mu_.AwaitWithTimeout(absl::Condition(this, &GateStore::Entered), kPatience);
   }
   std::vector<int> sizes() {
     absl::MutexLock lock(&mu_);
     return sizes_;
+  }
+  // The thread that made each Append call, in call order.
+  std::vector<std::thread::id> threads() {
+    absl::MutexLock lock(&mu_);
+    return threads_;
   }
   // The newest revision stored (nullptr: none yet).
   std::shared_ptr<const Snapshot> last() {
@@ -90,144 +136,389 @@ class GateStore final : public store::Store {
   }
 
  private:
-  bool Entered() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return entered_ >= want_; }
+  bool Entered() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return static_cast<int>(sizes_.size()) >= want_;
+  }
 
   absl::Mutex mu_;
-  bool open_ ABSL_GUARDED_BY(mu_) = true;
+  int allowed_ ABSL_GUARDED_BY(mu_) = INT_MAX;
   int fail_from_ ABSL_GUARDED_BY(mu_) = 0;
-  int entered_ ABSL_GUARDED_BY(mu_) = 0;
   int want_ ABSL_GUARDED_BY(mu_) = 0;
   std::vector<int> sizes_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::thread::id> threads_ ABSL_GUARDED_BY(mu_);
   std::shared_ptr<const Snapshot> last_ ABSL_GUARDED_BY(mu_);
 };
 
-// A write submitted from inside a done callback (as gRPC's Finish may run a new call's handler
-// inline) only queues: the committer answers it in its next group, after the callback that
-// submitted it returned (no deadlock, no nested commit), on the committer thread.
-TEST(WritePathTest, SubmitFromADoneCallbackIsAnsweredByTheCommittersNextGroup) {
-  FrameTree tree;
-  GateStore store;
-  WritePath path(&tree, &store, 1000, [] {});
-  std::atomic<int> depth{0};
-  int nested_depth = -1;
-  int64_t first = 0, second = 0;
-  std::thread::id first_thread, second_thread;
-  absl::Notification second_done;
-  path.Submit(PutStatic("world", ""), [&](Result r) {
-    ASSERT_TRUE(r.ok()) << r.status();
-    first = (*r)->revision;
-    first_thread = std::this_thread::get_id();
-    ++depth;
-    path.Submit(PutStatic("a", "world"), [&](Result r2) {
-      EXPECT_TRUE(r2.ok()) << r2.status();
-      if (r2.ok()) second = (*r2)->revision;
-      nested_depth = depth.load();
-      second_thread = std::this_thread::get_id();
-      second_done.Notify();
-    });
-    EXPECT_FALSE(second_done.HasBeenNotified()) << "answered inside the callback that submitted it";
-    --depth;
+// Opens the store when it goes out of scope: declared after a test's write path and threads, it
+// is destroyed first, so that a test that failed with the store closed still ends.
+class Opener {
+ public:
+  explicit Opener(GateStore* store) : store_(store) {}
+  ~Opener() { store_->SetOpen(true); }
+
+ private:
+  GateStore* const store_;
+};
+
+// The answers of a test's jobs, by job index: the result, the thread that answered, and the
+// order in which they were answered.
+class Answers {
+ public:
+  explicit Answers(int jobs) : results_(jobs, absl::UnknownError("not answered")), threads_(jobs) {}
+  WritePath::Done For(int job) {
+    return [this, job](Result r) {
+      absl::MutexLock lock(&mu_);
+      results_[job] = std::move(r);
+      threads_[job] = std::this_thread::get_id();
+      order_.push_back(job);
+    };
+  }
+  // Whether `n` answers came (waits for them at most kPatience).
+  bool AwaitCount(int n) {
+    absl::MutexLock lock(&mu_);
+    struct Arg {
+      Answers* self;
+      int n;
+    } arg{this, n};
+    return mu_.AwaitWithTimeout(absl::Condition(
+                                    +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+                                      return static_cast<int>(a->self->order_.size()) >= a->n;
+                                    },
+                                    &arg),
+                                kPatience);
+  }
+  int count() {
+    absl::MutexLock lock(&mu_);
+    return static_cast<int>(order_.size());
+  }
+  Result result(int job) {
+    absl::MutexLock lock(&mu_);
+    return results_[job];
+  }
+  // The answer's revision (-1: not answered or an error).
+  int64_t revision(int job) {
+    absl::MutexLock lock(&mu_);
+    return results_[job].ok() ? (*results_[job])->revision : -1;
+  }
+  std::thread::id thread(int job) {
+    absl::MutexLock lock(&mu_);
+    return threads_[job];
+  }
+  std::vector<int> order() {
+    absl::MutexLock lock(&mu_);
+    return order_;
+  }
+
+ private:
+  absl::Mutex mu_;
+  std::vector<Result> results_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::thread::id> threads_ ABSL_GUARDED_BY(mu_);
+  std::vector<int> order_ ABSL_GUARDED_BY(mu_);
+};
+
+// Runs `submit` on a thread of its own; `*thread` (if given) gets that thread's id before
+// `submit` runs.
+std::future<void> Spawn(std::function<void()> submit, std::thread::id* thread = nullptr) {
+  return std::async(std::launch::async, [submit = std::move(submit), thread] {
+    if (thread != nullptr) *thread = std::this_thread::get_id();
+    submit();
   });
-  ASSERT_TRUE(second_done.WaitForNotificationWithTimeout(absl::Seconds(10)))
-      << "the write submitted from a done callback was never answered";
-  path.Flush();
-  EXPECT_EQ(first, 1);
-  EXPECT_EQ(second, 2);
-  EXPECT_EQ(nested_depth, 0);
-  EXPECT_NE(first_thread, std::this_thread::get_id()) << "answered on the submitting thread";
-  EXPECT_EQ(second_thread, first_thread);  // both on the committer thread
-  EXPECT_EQ(tree.revision(), 2);
-  EXPECT_EQ(store.sizes(), (std::vector<int>{1, 1}));  // two groups: the second came later
 }
 
-// Submit never waits for the store: while the committer is held in Append, more writes (a big
-// batch as well as a single frame) return at once, unanswered; they form its next group, in
-// the order submitted, and are answered on the committer thread once the store returns.
-TEST(WritePathTest, SubmitNeverBlocksItsCallerWhileTheStoreIsBlocked) {
+bool ReturnsSoon(std::future<void>& submitted) {
+  return submitted.wait_for(absl::ToChronoSeconds(kPatience)) == std::future_status::ready;
+}
+
+// A small job submitted while no one commits is committed and answered on the submitting
+// thread before Submit returns: one frame, and a batch of exactly 64 frames (the most a leader
+// commits itself).
+TEST(WritePathTest, ASmallJobSubmittedWhenIdleIsAnsweredOnTheSubmittingThread) {
   FrameTree tree;
   GateStore store;
+  Answers answers(2);
+  WritePath path(&tree, &store, 1000, [] {});
+  path.Submit(PutStatic("world", ""), answers.For(0));
+  ASSERT_EQ(answers.count(), 1) << "Submit returned before its job was answered";
+  EXPECT_EQ(answers.thread(0), std::this_thread::get_id()) << "not answered on its own thread";
+  EXPECT_EQ(answers.revision(0), 1);
+  path.Submit(PutMany("f", "world", 64), answers.For(1));
+  ASSERT_EQ(answers.count(), 2) << "a batch of 64 frames was not committed by its submitter";
+  EXPECT_EQ(answers.thread(1), std::this_thread::get_id());
+  EXPECT_EQ(answers.revision(1), 2);
+  EXPECT_EQ(store.sizes(), (std::vector<int>{1, 1}));
+  EXPECT_EQ(store.threads(),
+            (std::vector<std::thread::id>{std::this_thread::get_id(), std::this_thread::get_id()}));
+  EXPECT_EQ(tree.snapshot()->frame_count(), 65);
+}
+
+// A big job (more than 64 frame operations) is never committed on the submitting thread: its
+// Submit returns while the store is closed, the store is called from another thread (the
+// committer), and the answer comes from that thread once the store opens.
+TEST(WritePathTest, ABigJobIsCommittedByTheCommitterWhileItsSubmitReturns) {
+  FrameTree tree;
+  GateStore store;
+  Answers answers(1);
   WritePath path(&tree, &store, 1000, [] {});
   store.SetOpen(false);
-  WriteBatch big = PutStatic("world", "");
-  for (int i = 0; i < 99; ++i) big.ops.push_back(PutStatic(absl::StrCat("c", i), "world").ops[0]);
-  constexpr int kJobs = 3;
-  std::vector<Result> results(kJobs, absl::UnknownError("not answered"));
-  std::vector<std::thread::id> threads(kJobs);
-  std::atomic<int> answered{0};
-  auto done = [&](int i) {
-    return [&, i](Result r) {
-      results[i] = std::move(r);
-      threads[i] = std::this_thread::get_id();
-      ++answered;
-    };
-  };
-  // The Submits run on threads of their own, which must return while the store is closed
-  // (their futures outlive the checks: a blocked one is released by opening the store).
+  std::thread::id submitter;
   std::vector<std::future<void>> submitted;
-  auto submit_returns = [&](std::function<void()> submit) {
-    submitted.push_back(std::async(std::launch::async, std::move(submit)));
-    return submitted.back().wait_for(std::chrono::seconds(10)) == std::future_status::ready;
-  };
-  if (!submit_returns([&] { path.Submit(std::move(big), done(0)); })) {
-    store.SetOpen(true);
-    FAIL() << "Submit of a big batch waited for the store";
-  }
-  store.AwaitEntered(1);  // the committer holds the big batch in Append
-  if (!submit_returns([&] {
-        path.Submit(PutStatic("late", "world"), done(1));
-        path.Submit(PutStatic("later", "late"), done(2));  // a child of the write before
-      })) {
-    store.SetOpen(true);
-    FAIL() << "Submit waited for the store";
-  }
-  EXPECT_EQ(answered.load(), 0);
+  Opener opener(&store);
+  submitted.push_back(Spawn([&] { path.Submit(WorldAnd(64), answers.For(0)); }, &submitter));
+  ASSERT_TRUE(ReturnsSoon(submitted[0])) << "Submit of a batch of 65 frames waited for the store";
+  ASSERT_TRUE(store.AwaitEntered(1));
+  EXPECT_EQ(answers.count(), 0);
   EXPECT_EQ(tree.revision(), 0) << "published before it was durable";
   store.SetOpen(true);
-  path.Flush();
-  ASSERT_EQ(answered.load(), kJobs);
+  ASSERT_TRUE(answers.AwaitCount(1));
+  EXPECT_EQ(answers.revision(0), 1);
+  EXPECT_NE(answers.thread(0), submitter) << "committed on the submitting thread";
+  EXPECT_NE(answers.thread(0), std::this_thread::get_id());
+  EXPECT_EQ(store.threads(), (std::vector<std::thread::id>{answers.thread(0)}));
+  EXPECT_EQ(tree.snapshot()->frame_count(), 65);
+}
+
+// While a leader waits in the store, other Submits, small and big, return at once, unanswered;
+// they form the next group, in the order submitted. When the store returns, the leader answers
+// its own job, finds more than 64 operations queued and hands them to the committer, which
+// answers them with the next revisions.
+TEST(WritePathTest, SubmitsWhileALeaderWaitsInTheStoreOnlyQueue) {
+  FrameTree tree;
+  GateStore store;
+  constexpr int kJobs = 4;
+  Answers answers(kJobs);
+  WritePath path(&tree, &store, 1000, [] {});
+  store.SetOpen(false);
+  std::thread::id leader, submitter;
+  std::vector<std::future<void>> submitted;
+  Opener opener(&store);
+  submitted.push_back(Spawn([&] { path.Submit(PutStatic("world", ""), answers.For(0)); }, &leader));
+  ASSERT_TRUE(store.AwaitEntered(1));  // the leader holds "world" in Append
+  EXPECT_EQ(store.threads()[0], leader);
+  submitted.push_back(Spawn(
+      [&] {
+        path.Submit(PutStatic("late", "world"), answers.For(1));
+        path.Submit(PutMany("c", "world", 100), answers.For(2));
+        path.Submit(PutStatic("later", "late"), answers.For(3));  // a child of the write before
+      },
+      &submitter));
+  ASSERT_TRUE(ReturnsSoon(submitted[1])) << "a Submit waited for the leader's store call";
+  EXPECT_EQ(submitted[0].wait_for(std::chrono::seconds(0)), std::future_status::timeout)
+      << "the leader returned while its job was in the store";
+  EXPECT_EQ(answers.count(), 0);
+  EXPECT_EQ(store.sizes(), (std::vector<int>{1}));
+  EXPECT_EQ(tree.revision(), 0) << "published before it was durable";
+  store.SetOpen(true);
+  ASSERT_TRUE(ReturnsSoon(submitted[0]));
+  ASSERT_TRUE(answers.AwaitCount(kJobs));
+  EXPECT_EQ(answers.order(), (std::vector<int>{0, 1, 2, 3}));
   for (int i = 0; i < kJobs; ++i) {
-    ASSERT_TRUE(results[i].ok()) << i << ": " << results[i].status();
-    EXPECT_EQ((*results[i])->revision, i + 1) << i;
-    EXPECT_EQ(threads[i], threads[0]) << i;  // the committer (they came from two threads)
+    ASSERT_TRUE(answers.result(i).ok()) << i << ": " << answers.result(i).status();
+    EXPECT_EQ(answers.revision(i), i + 1) << i;
   }
+  EXPECT_EQ(answers.thread(0), leader);
+  for (int i = 1; i < kJobs; ++i) {
+    EXPECT_EQ(answers.thread(i), answers.thread(1)) << i;  // one group, one committer
+  }
+  EXPECT_NE(answers.thread(1), leader) << "the leader committed 102 queued operations itself";
+  EXPECT_NE(answers.thread(1), submitter);
+  EXPECT_EQ(store.sizes(), (std::vector<int>{1, 3}));
+  EXPECT_EQ(tree.revision(), 4);
+  EXPECT_EQ(tree.snapshot()->frame_count(), 103);
+}
+
+// A leader that finds more than 64 operations queued hands them to the committer thread: the
+// leader's Submit returns while the store still holds the big group, which is committed and
+// answered on a thread that is neither the leader's nor the big job's submitter's.
+TEST(WritePathTest, ALeaderHandsABigQueueToTheCommitter) {
+  FrameTree tree;
+  GateStore store;
+  Answers answers(2);
+  WritePath path(&tree, &store, 1000, [] {});
+  store.Allow(0);
+  std::thread::id leader, submitter;
+  std::vector<std::future<void>> submitted;
+  Opener opener(&store);
+  submitted.push_back(Spawn([&] { path.Submit(PutStatic("world", ""), answers.For(0)); }, &leader));
+  ASSERT_TRUE(store.AwaitEntered(1));
+  submitted.push_back(
+      Spawn([&] { path.Submit(PutMany("c", "world", 65), answers.For(1)); }, &submitter));
+  ASSERT_TRUE(ReturnsSoon(submitted[1])) << "the big job's Submit waited for the leader";
+  store.Allow(1);  // the leader's group returns; the big group's Append waits
+  ASSERT_TRUE(store.AwaitEntered(2));
+  ASSERT_TRUE(ReturnsSoon(submitted[0])) << "the leader committed the big group itself";
+  ASSERT_TRUE(answers.AwaitCount(1));
+  EXPECT_EQ(answers.thread(0), leader);
+  EXPECT_EQ(answers.revision(0), 1);
+  const std::thread::id committer = store.threads()[1];
+  EXPECT_NE(committer, leader);
+  EXPECT_NE(committer, submitter);
+  EXPECT_NE(committer, std::this_thread::get_id());
+  EXPECT_EQ(answers.count(), 1) << "the big job was answered before its group was durable";
+  store.SetOpen(true);
+  ASSERT_TRUE(answers.AwaitCount(2));
+  EXPECT_EQ(answers.thread(1), committer);
+  EXPECT_EQ(answers.revision(1), 2);
+  EXPECT_EQ(store.sizes(), (std::vector<int>{1, 1}));
+  EXPECT_EQ(tree.snapshot()->frame_count(), 66);
+}
+
+// Leading and the committer alternate, and the answers keep the submit order with consecutive
+// revisions: a small job leads; a big and a small job queue behind it and go to the committer
+// together; a small job submitted while the committer waits in the store only queues (it must
+// not lead beside the committer) and is the committer's next group; then, once the committer
+// is idle, a small job leads again on the test thread, and a big one goes to the committer.
+TEST(WritePathTest, LeadingAndTheCommitterAlternateInSubmitOrder) {
+  FrameTree tree;
+  GateStore store;
+  constexpr int kMaxTries = 50;
+  Answers answers(4 + kMaxTries + 1);
+  WritePath path(&tree, &store, 1000, [] {});
+  store.Allow(0);
+  std::thread::id leader, late;
+  std::vector<std::future<void>> submitted;
+  Opener opener(&store);
+  submitted.push_back(Spawn([&] { path.Submit(PutStatic("world", ""), answers.For(0)); }, &leader));
+  ASSERT_TRUE(store.AwaitEntered(1));
+  path.Submit(PutMany("c", "world", 100), answers.For(1));
+  path.Submit(PutStatic("a", "world"), answers.For(2));
+  EXPECT_EQ(answers.count(), 0);
+  store.Allow(1);
+  ASSERT_TRUE(store.AwaitEntered(2));  // the committer holds the big job and "a"
+  ASSERT_TRUE(ReturnsSoon(submitted[0])) << "the leader committed 101 queued operations itself";
+  submitted.push_back(Spawn([&] { path.Submit(PutStatic("b", "a"), answers.For(3)); }, &late));
+  ASSERT_TRUE(ReturnsSoon(submitted[1])) << "a Submit waited while the committer was in the store";
+  EXPECT_EQ(answers.count(), 1);
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, 2}));
-  EXPECT_EQ(tree.revision(), 3);
-  EXPECT_EQ(tree.snapshot()->frame_count(), 102);
+  store.SetOpen(true);
+  ASSERT_TRUE(answers.AwaitCount(4));
+  const std::thread::id committer = store.threads()[1];
+  // The committer marks itself idle just after its last answer: until then a Submit only
+  // queues (and the committer answers it), so this retries (bounded) until one leads.
+  int job = 4;
+  bool led = false;
+  for (; job < 4 + kMaxTries && !led; ++job) {
+    path.Submit(PutStatic("d", "b", job), answers.For(job));
+    led = answers.count() == job + 1 && answers.thread(job) == std::this_thread::get_id();
+    if (!led) {
+      ASSERT_TRUE(answers.AwaitCount(job + 1));
+      EXPECT_EQ(answers.thread(job), committer) << job;
+      absl::SleepFor(absl::Milliseconds(10));
+    }
+  }
+  ASSERT_TRUE(led) << "no small job led once the committer was done";
+  const int big = job, jobs = job + 1;
+  path.Submit(PutMany("e", "d", 70), answers.For(big));
+  ASSERT_TRUE(answers.AwaitCount(jobs));
+  std::vector<int> in_order(jobs);
+  for (int i = 0; i < jobs; ++i) in_order[i] = i;
+  EXPECT_EQ(answers.order(), in_order);
+  for (int i = 0; i < jobs; ++i) {
+    ASSERT_TRUE(answers.result(i).ok()) << i << ": " << answers.result(i).status();
+    EXPECT_EQ(answers.revision(i), i + 1) << i;
+  }
+  EXPECT_EQ(answers.thread(0), leader);
+  EXPECT_NE(committer, leader);
+  EXPECT_NE(committer, late);
+  EXPECT_NE(committer, std::this_thread::get_id());
+  EXPECT_EQ(answers.thread(1), committer);
+  EXPECT_EQ(answers.thread(2), committer);
+  EXPECT_EQ(answers.thread(3), committer) << "the late small job was not the committer's";
+  EXPECT_EQ(answers.thread(big - 1), std::this_thread::get_id());
+  EXPECT_EQ(answers.thread(big), committer);
+  std::vector<int> sizes = {1, 2};
+  sizes.resize(jobs - 1, 1);  // then one group for each job
+  EXPECT_EQ(store.sizes(), sizes);
+  std::vector<std::thread::id> threads = store.threads();
+  ASSERT_EQ(threads.size(), sizes.size());
+  EXPECT_EQ(threads[0], leader);
+  EXPECT_EQ(threads[2], committer);
+  EXPECT_EQ(threads[threads.size() - 2], std::this_thread::get_id());
+  EXPECT_EQ(threads.back(), committer);
+  EXPECT_EQ(tree.revision(), jobs);
+  EXPECT_EQ(tree.snapshot()->frame_count(), 1 + 100 + 3 + 70);
+}
+
+// A write submitted from inside a done callback (as gRPC's Finish may run a new call's handler
+// inline) only queues: whoever committed the group answers it in its next group, on the same
+// thread, after the callback that submitted it returned (no nested commit, no deadlock). Shown
+// for a leader (a small first job: both are answered before the leading Submit returns) and
+// for the committer (a big first job).
+TEST(WritePathTest, SubmitFromADoneCallbackIsAnsweredByTheSameThreadsNextGroup) {
+  for (const bool big : {false, true}) {
+    SCOPED_TRACE(big ? "the committer" : "a leader");
+    FrameTree tree;
+    GateStore store;
+    Answers answers(2);
+    WritePath path(&tree, &store, 1000, [] {});
+    std::atomic<int> depth{0};
+    int nested_depth = -1;
+    bool answered_inside = false;
+    WritePath::Done second = answers.For(1);
+    WritePath::Done first = answers.For(0);
+    path.Submit(WorldAnd(big ? 80 : 0), [&](Result r) {
+      first(std::move(r));
+      ++depth;
+      path.Submit(PutStatic("a", "world"), [&](Result r2) {
+        nested_depth = depth.load();
+        second(std::move(r2));
+      });
+      answered_inside = answers.count() == 2;
+      --depth;
+    });
+    if (!big) {
+      EXPECT_EQ(answers.count(), 2) << "the leader returned before answering the queued write";
+    }
+    ASSERT_TRUE(answers.AwaitCount(2)) << "the write submitted from a done callback was lost";
+    EXPECT_FALSE(answered_inside) << "answered inside the callback that submitted it";
+    EXPECT_EQ(nested_depth, 0);
+    EXPECT_EQ(answers.order(), (std::vector<int>{0, 1}));
+    EXPECT_EQ(answers.revision(0), 1);
+    EXPECT_EQ(answers.revision(1), 2);
+    EXPECT_EQ(answers.thread(1), answers.thread(0));
+    if (big) {
+      EXPECT_NE(answers.thread(0), std::this_thread::get_id());
+    } else {
+      EXPECT_EQ(answers.thread(0), std::this_thread::get_id());
+    }
+    EXPECT_EQ(tree.revision(), 2);
+    EXPECT_EQ(store.sizes(), (std::vector<int>{1, 1}));  // two groups: the second came later
+    EXPECT_EQ(store.threads()[1], store.threads()[0]);
+  }
 }
 
 // A store failure answers every job of the group with the store's error (a job the tree
 // refused as well: it was judged against jobs that are now discarded) and leaves the tree as
-// the store has it; once the store works again, so do writes, from the next revision on.
+// the store has it; once the store works again, so do writes, from the next revision on. The
+// failing group is the one queued behind a leader that waits in the store.
 TEST(WritePathTest, StoreFailureAnswersTheWholeGroupAndLeavesTheTreeUnchanged) {
   FrameTree tree;
   GateStore store;
+  constexpr int kQueued = 5;
+  Answers answers(1 + kQueued);
   WritePath path(&tree, &store, 1000, [] {});
   store.SetOpen(false);
-  Result first_result = absl::UnknownError("not answered");
-  path.Submit(PutStatic("world", ""), [&](Result r) { first_result = std::move(r); });
-  store.AwaitEntered(1);  // the committer waits in Append with the first write
+  std::thread::id leader;
+  std::vector<std::future<void>> submitted;
+  Opener opener(&store);
+  submitted.push_back(Spawn([&] { path.Submit(PutStatic("world", ""), answers.For(0)); }, &leader));
+  ASSERT_TRUE(store.AwaitEntered(1));  // the leader waits in Append with the first write
   store.FailFrom(2);
-  constexpr int kQueued = 5;
-  std::vector<Result> results(kQueued, absl::UnknownError("not answered"));
-  std::atomic<int> answered{0};
   for (int i = 0; i < kQueued; ++i) {
     // The last one names an unknown parent: the tree refuses it.
     path.Submit(PutStatic(absl::StrCat("f", i), i + 1 == kQueued ? "nowhere" : "world"),
-                [&, i](Result r) {
-                  results[i] = std::move(r);
-                  ++answered;
-                });
+                answers.For(1 + i));
   }
-  EXPECT_EQ(answered.load(), 0);
+  EXPECT_EQ(answers.count(), 0);
   store.SetOpen(true);
-  path.Flush();
-  ASSERT_TRUE(first_result.ok()) << first_result.status();
-  EXPECT_EQ((*first_result)->revision, 1);
-  EXPECT_EQ(answered.load(), kQueued);
-  for (int i = 0; i < kQueued; ++i) {
-    EXPECT_EQ(results[i].status().code(), absl::StatusCode::kUnavailable)
-        << i << ": " << results[i].status();
-    EXPECT_NE(results[i].status().message().find("disk I/O error"), std::string::npos) << i;
+  ASSERT_TRUE(ReturnsSoon(submitted[0]));
+  ASSERT_TRUE(answers.AwaitCount(1 + kQueued));
+  ASSERT_TRUE(answers.result(0).ok()) << answers.result(0).status();
+  EXPECT_EQ(answers.revision(0), 1);
+  for (int i = 1; i <= kQueued; ++i) {
+    EXPECT_EQ(answers.result(i).status().code(), absl::StatusCode::kUnavailable)
+        << i << ": " << answers.result(i).status();
+    EXPECT_NE(answers.result(i).status().message().find("disk I/O error"), std::string::npos) << i;
+    EXPECT_EQ(answers.thread(i), leader) << i;  // the leader's next group
   }
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, kQueued - 1}));
   EXPECT_EQ(tree.revision(), 1);
@@ -250,25 +541,21 @@ TEST(WritePathTest, StoreFailureAnswersTheWholeGroupAndLeavesTheTreeUnchanged) {
   EXPECT_EQ(store.last()->revision(), 2);
 }
 
-// The destructor drains the queue: writes still queued behind a blocked store when the write
-// path is destroyed are all committed and answered before it returns.
+// The destructor drains the queue: a big job the committer holds in a blocked store, and the
+// small writes queued behind it, are all committed and answered, in order, before it returns.
 TEST(WritePathTest, TheDestructorAnswersEverythingQueued) {
   FrameTree tree;
   GateStore store;
-  auto path = std::make_unique<WritePath>(&tree, &store, 1000, [] {});
-  store.SetOpen(false);
   constexpr int kJobs = 11;
-  std::vector<int64_t> revisions(kJobs, 0);
-  std::atomic<int> answered{0};
-  for (int i = 0; i < kJobs; ++i) {
-    path->Submit(PutStatic(i == 0 ? "world" : absl::StrCat("f", i), i == 0 ? "" : "world"),
-                 [&, i](Result r) {
-                   EXPECT_TRUE(r.ok()) << i << ": " << r.status();
-                   if (r.ok()) revisions[i] = (*r)->revision;
-                   ++answered;
-                 });
-    if (i == 0) store.AwaitEntered(1);  // the others queue behind the first
-  }
+  Answers answers(kJobs);
+  auto path = std::make_unique<WritePath>(&tree, &store, 1000, [] {});
+  Opener opener(&store);
+  store.SetOpen(false);
+  path->Submit(WorldAnd(70), answers.For(0));  // to the committer
+  ASSERT_TRUE(store.AwaitEntered(1));          // the others queue behind it
+  for (int i = 1; i < kJobs; ++i)
+    path->Submit(PutStatic(absl::StrCat("f", i), "world"), answers.For(i));
+  EXPECT_EQ(answers.count(), 0);
   // The store opens a moment after the destructor started (the pause only lets it get to its
   // join first; were it late, the queue would drain all the same: it cannot fail wrongly).
   std::thread open([&] {
@@ -277,16 +564,24 @@ TEST(WritePathTest, TheDestructorAnswersEverythingQueued) {
   });
   path.reset();
   open.join();
-  EXPECT_EQ(answered.load(), kJobs);
-  for (int i = 0; i < kJobs; ++i) EXPECT_EQ(revisions[i], i + 1) << i;
+  EXPECT_EQ(answers.count(), kJobs);
+  std::vector<int> in_order(kJobs);
+  for (int i = 0; i < kJobs; ++i) in_order[i] = i;
+  EXPECT_EQ(answers.order(), in_order);
+  for (int i = 0; i < kJobs; ++i) {
+    EXPECT_EQ(answers.revision(i), i + 1) << i << ": " << answers.result(i).status();
+    EXPECT_NE(answers.thread(i), std::this_thread::get_id()) << i;
+  }
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, kJobs - 1}));
   EXPECT_EQ(tree.revision(), kJobs);
 }
 
-// Many threads submit at once on a SQLite store: every write is answered exactly once, with
-// consecutive revisions without gap or repeat, several writes share a transaction, Flush()
-// returns only once everything submitted before it is answered, and the destructor, called
-// while writes are still queued, commits them; all of them are in the file when reopened.
+// Many threads submit at once on a SQLite store, single frames and (from two of them) batches
+// of 70 frames: every write is answered exactly once, with consecutive revisions without gap
+// or repeat, several writes share a transaction, every big batch is answered by the committer
+// (a thread that submits none), Flush() returns only once everything submitted before it is
+// answered, the destructor leaves nothing unanswered, and all of it is in the file when
+// reopened.
 TEST(WritePathTest, ConcurrentSubmittersOnSqliteAreAllAnsweredWithConsecutiveRevisions) {
   const std::string db =
       absl::StrCat(::testing::TempDir(), "/frametree-write-path-", getpid(), ".db");
@@ -296,30 +591,39 @@ TEST(WritePathTest, ConcurrentSubmittersOnSqliteAreAllAnsweredWithConsecutiveRev
   std::unique_ptr<store::SqliteStore> store = *std::move(opened);
   FrameTree tree;
   std::atomic<int> published{0};
-  auto path = std::make_unique<WritePath>(&tree, store.get(), 100000, [&] { ++published; });
-  {
-    absl::Notification root;
-    path->Submit(PutStatic("world", ""), [&](Result r) {
-      EXPECT_TRUE(r.ok()) << r.status();
-      root.Notify();
-    });
-    ASSERT_TRUE(root.WaitForNotificationWithTimeout(absl::Seconds(10)));
-  }
   constexpr int kThreads = 8, kPerThread = 60, kTotal = kThreads * kPerThread;
+  constexpr int kBigFrames = 70, kBigWriters = 2, kBigEvery = 10;
   absl::Mutex mu;
   std::vector<int64_t> revisions;
+  std::vector<std::thread::id> submitters(kThreads), big_answerers;
   std::atomic<int> answered{0}, submitted{0}, failures{0};
+  auto path = std::make_unique<WritePath>(&tree, store.get(), 100000, [&] { ++published; });
+  std::atomic<std::thread::id> root_thread{};
+  path->Submit(PutStatic("world", ""), [&](Result r) {
+    EXPECT_TRUE(r.ok()) << r.status();
+    root_thread = std::this_thread::get_id();
+  });
+  EXPECT_EQ(root_thread.load(), std::this_thread::get_id()) << "the first write did not lead";
   std::vector<std::thread> threads;
   for (int t = 0; t < kThreads; ++t) {
     threads.emplace_back([&, t] {
+      submitters[t] = std::this_thread::get_id();
       for (int i = 0; i < kPerThread; ++i) {
-        path->Submit(PutStatic(absl::StrCat("t", t), "world", i), [&](Result r) {
+        const bool big = t < kBigWriters && i % kBigEvery == 0;
+        WriteBatch batch = PutStatic(absl::StrCat("t", t), "world", i);
+        if (big) {
+          for (int j = 0; j < kBigFrames; ++j) {
+            batch.ops.push_back(PutStatic(absl::StrCat("t", t, "x", j), "world", i).ops[0]);
+          }
+        }
+        path->Submit(std::move(batch), [&, big](Result r) {
+          absl::MutexLock lock(&mu);
           if (!r.ok()) {
             ++failures;
           } else {
-            absl::MutexLock lock(&mu);
             revisions.push_back((*r)->revision);
           }
+          if (big) big_answerers.push_back(std::this_thread::get_id());
           ++answered;
         });
         ++submitted;
@@ -332,7 +636,7 @@ TEST(WritePathTest, ConcurrentSubmittersOnSqliteAreAllAnsweredWithConsecutiveRev
   path->Flush();
   EXPECT_GE(answered.load(), before);
   for (std::thread& t : threads) t.join();
-  path.reset();  // commits what is still queued
+  path.reset();
   EXPECT_EQ(failures.load(), 0);
   ASSERT_EQ(answered.load(), kTotal);
   std::sort(revisions.begin(), revisions.end());
@@ -342,6 +646,12 @@ TEST(WritePathTest, ConcurrentSubmittersOnSqliteAreAllAnsweredWithConsecutiveRev
   }
   EXPECT_EQ(tree.revision(), 1 + kTotal);
   EXPECT_LT(published.load(), 1 + kTotal) << "no two writes shared a transaction";
+  ASSERT_EQ(big_answerers.size(), static_cast<size_t>(kBigWriters * kPerThread / kBigEvery));
+  for (const std::thread::id& id : big_answerers) {
+    EXPECT_EQ(std::count(submitters.begin(), submitters.end(), id), 0)
+        << "a batch of " << 1 + kBigFrames << " frames was committed by a submitting thread";
+    EXPECT_NE(id, std::this_thread::get_id());
+  }
   store.reset();
   // Everything acknowledged is stored.
   auto reopened = store::SqliteStore::Open(db);
@@ -349,15 +659,16 @@ TEST(WritePathTest, ConcurrentSubmittersOnSqliteAreAllAnsweredWithConsecutiveRev
   auto state = (*reopened)->Load();
   ASSERT_TRUE(state.ok()) << state.status();
   EXPECT_EQ(state->revision, 1 + kTotal);
-  EXPECT_EQ(state->frames.size(), 1u + kThreads);
+  EXPECT_EQ(state->frames.size(), 1u + kThreads + kBigWriters * kBigFrames);
   reopened->reset();
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((db + suffix).c_str());
 }
 
-// The TTL sweeper's SubmitExpiry on a durable store is committed by the committer like a write:
-// the expired frame is gone from the tree and from the stored revision once it is answered; a
-// sweep that finds nothing to expire makes no revision and no store call.
-TEST(WritePathTest, ExpiryIsCommittedDurablyByTheCommitter) {
+// The TTL sweeper's SubmitExpiry on a durable store is committed like a write, by the thread
+// that submits it when no one else commits: the expired frame is gone from the tree and from
+// the stored revision when SubmitExpiry returns; a sweep that finds nothing to expire makes no
+// revision and no store call.
+TEST(WritePathTest, ExpiryIsCommittedDurablyByTheSubmittingThread) {
   std::atomic<TimeNs> now{1'000'000'000'000};
   FrameTreeOptions options;
   options.clock = [&] { return now.load(); };
@@ -386,19 +697,22 @@ TEST(WritePathTest, ExpiryIsCommittedDurablyByTheCommitter) {
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, 1}));
   now += 2'000'000'000;
   path.SubmitExpiry(now.load());
-  path.Flush();
+  // No Flush: the sweep led, so it is committed and published when SubmitExpiry returns.
   EXPECT_EQ(tree.revision(), 3);
   EXPECT_FALSE(tree.snapshot()->Contains("probe"));
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, 1, 1}));
+  EXPECT_EQ(store.threads().back(), std::this_thread::get_id());
+  ASSERT_NE(store.last(), nullptr);
   EXPECT_EQ(store.last()->revision(), 3);
   EXPECT_FALSE(store.last()->Contains("probe"));
   EXPECT_TRUE(store.last()->Contains("world"));
 }
 
-// While the committer waits for the store with a write, gRPC answers other calls through a
-// real channel: reads, at the stored revision (the staged write is not published), and a
-// second write, which only queues; both writes are answered once the store returns.
-TEST(WritePathTest, ReadsAreAnsweredThroughGrpcWhileTheStoreBlocksAWrite) {
+// While a leader, a gRPC callback thread, waits for the store with a write, gRPC answers other
+// calls through a real channel (gRPC 1.51 runs at least 2 callback threads): reads, at the
+// stored revision (the staged write is not published), and a second write, which only queues
+// (it is in no store call); both writes are answered, in order, once the store returns.
+TEST(WritePathTest, ReadsAreAnsweredThroughGrpcWhileALeaderWaitsInTheStore) {
   auto owned = std::make_unique<GateStore>();
   GateStore* store = owned.get();
   ServiceOptions service_options;
@@ -441,13 +755,15 @@ TEST(WritePathTest, ReadsAreAnsweredThroughGrpcWhileTheStoreBlocksAWrite) {
   int64_t revision = 0;
   ASSERT_TRUE(put(writer.get(), "world", "", &revision).ok());
   EXPECT_EQ(revision, 1);
-  store->SetOpen(false);
   int64_t first_revision = 0, second_revision = 0;
   grpc::Status first_status, second_status;
-  std::thread first([&] { first_status = put(writer.get(), "a", "world", &first_revision); });
-  store->AwaitEntered(2);  // the committer waits in Append with "a"
-  std::thread second(
-      [&] { second_status = put(second_writer.get(), "b", "world", &second_revision); });
+  std::vector<std::future<void>> calls;
+  Opener opener(store);  // before the calls end (the server is shut down after them)
+  store->SetOpen(false);
+  calls.push_back(Spawn([&] { first_status = put(writer.get(), "a", "world", &first_revision); }));
+  ASSERT_TRUE(store->AwaitEntered(2));  // a gRPC thread leads, waiting in Append with "a"
+  calls.push_back(
+      Spawn([&] { second_status = put(second_writer.get(), "b", "world", &second_revision); }));
   for (int i = 0; i < 20; ++i) {
     grpc::ClientContext context;
     context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(5)));
@@ -458,13 +774,15 @@ TEST(WritePathTest, ReadsAreAnsweredThroughGrpcWhileTheStoreBlocksAWrite) {
     EXPECT_EQ(listed.frames_size(), 1);
   }
   EXPECT_EQ(store->sizes().size(), 2u);  // the second write is queued, not in a store call
+  EXPECT_EQ(calls[0].wait_for(std::chrono::seconds(0)), std::future_status::timeout);
   store->SetOpen(true);
-  first.join();
-  second.join();
+  ASSERT_TRUE(ReturnsSoon(calls[0]));
+  ASSERT_TRUE(ReturnsSoon(calls[1]));
   EXPECT_TRUE(first_status.ok()) << first_status.error_message();
   EXPECT_TRUE(second_status.ok()) << second_status.error_message();
   EXPECT_EQ(first_revision, 2);
   EXPECT_EQ(second_revision, 3);
+  EXPECT_EQ(store->sizes(), (std::vector<int>{1, 1, 1}));
   server->Shutdown();
   service->reset();
 }
