@@ -379,14 +379,17 @@ TEST(WritePathTest, LeadingAndTheCommitterAlternateInSubmitOrder) {
   Opener opener(&store);
   submitted.push_back(Spawn([&] { path.Submit(PutStatic("world", ""), answers.For(0)); }, &leader));
   ASSERT_TRUE(store.AwaitEntered(1));
-  path.Submit(PutMany("c", "world", 100), answers.For(1));
-  path.Submit(PutStatic("a", "world"), answers.For(2));
+  submitted.push_back(Spawn([&] {
+    path.Submit(PutMany("c", "world", 100), answers.For(1));
+    path.Submit(PutStatic("a", "world"), answers.For(2));
+  }));
+  ASSERT_TRUE(ReturnsSoon(submitted[1])) << "a Submit waited while the leader was in the store";
   EXPECT_EQ(answers.count(), 0);
   store.Allow(1);
   ASSERT_TRUE(store.AwaitEntered(2));  // the committer holds the big job and "a"
   ASSERT_TRUE(ReturnsSoon(submitted[0])) << "the leader committed 101 queued operations itself";
   submitted.push_back(Spawn([&] { path.Submit(PutStatic("b", "a"), answers.For(3)); }, &late));
-  ASSERT_TRUE(ReturnsSoon(submitted[1])) << "a Submit waited while the committer was in the store";
+  ASSERT_TRUE(ReturnsSoon(submitted[2])) << "a Submit waited while the committer was in the store";
   EXPECT_EQ(answers.count(), 1);
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, 2}));
   store.SetOpen(true);
@@ -503,11 +506,14 @@ TEST(WritePathTest, StoreFailureAnswersTheWholeGroupAndLeavesTheTreeUnchanged) {
   submitted.push_back(Spawn([&] { path.Submit(PutStatic("world", ""), answers.For(0)); }, &leader));
   ASSERT_TRUE(store.AwaitEntered(1));  // the leader waits in Append with the first write
   store.FailFrom(2);
-  for (int i = 0; i < kQueued; ++i) {
-    // The last one names an unknown parent: the tree refuses it.
-    path.Submit(PutStatic(absl::StrCat("f", i), i + 1 == kQueued ? "nowhere" : "world"),
-                answers.For(1 + i));
-  }
+  submitted.push_back(Spawn([&] {
+    for (int i = 0; i < kQueued; ++i) {
+      // The last one names an unknown parent: the tree refuses it.
+      path.Submit(PutStatic(absl::StrCat("f", i), i + 1 == kQueued ? "nowhere" : "world"),
+                  answers.For(1 + i));
+    }
+  }));
+  ASSERT_TRUE(ReturnsSoon(submitted[1])) << "a Submit waited while the leader was in the store";
   EXPECT_EQ(answers.count(), 0);
   store.SetOpen(true);
   ASSERT_TRUE(ReturnsSoon(submitted[0]));
@@ -549,12 +555,18 @@ TEST(WritePathTest, TheDestructorAnswersEverythingQueued) {
   constexpr int kJobs = 11;
   Answers answers(kJobs);
   auto path = std::make_unique<WritePath>(&tree, &store, 1000, [] {});
+  std::vector<std::future<void>> submitted;
   Opener opener(&store);
   store.SetOpen(false);
-  path->Submit(WorldAnd(70), answers.For(0));  // to the committer
-  ASSERT_TRUE(store.AwaitEntered(1));          // the others queue behind it
-  for (int i = 1; i < kJobs; ++i)
-    path->Submit(PutStatic(absl::StrCat("f", i), "world"), answers.For(i));
+  submitted.push_back(Spawn([&] { path->Submit(WorldAnd(70), answers.For(0)); }));
+  ASSERT_TRUE(ReturnsSoon(submitted[0])) << "a big job's Submit waited for the store";
+  ASSERT_TRUE(store.AwaitEntered(1));  // the committer holds it; the others queue behind it
+  submitted.push_back(Spawn([&] {
+    for (int i = 1; i < kJobs; ++i) {
+      path->Submit(PutStatic(absl::StrCat("f", i), "world"), answers.For(i));
+    }
+  }));
+  ASSERT_TRUE(ReturnsSoon(submitted[1])) << "a Submit waited while the committer was in the store";
   EXPECT_EQ(answers.count(), 0);
   // The store opens a moment after the destructor started (the pause only lets it get to its
   // join first; were it late, the queue would drain all the same: it cannot fail wrongly).
@@ -758,7 +770,7 @@ TEST(WritePathTest, ReadsAreAnsweredThroughGrpcWhileALeaderWaitsInTheStore) {
   int64_t first_revision = 0, second_revision = 0;
   grpc::Status first_status, second_status;
   std::vector<std::future<void>> calls;
-  Opener opener(store);  // before the calls end (the server is shut down after them)
+  Opener opener(store);  // opens the store before the calls are waited for
   store->SetOpen(false);
   calls.push_back(Spawn([&] { first_status = put(writer.get(), "a", "world", &first_revision); }));
   ASSERT_TRUE(store->AwaitEntered(2));  // a gRPC thread leads, waiting in Append with "a"
@@ -784,7 +796,7 @@ TEST(WritePathTest, ReadsAreAnsweredThroughGrpcWhileALeaderWaitsInTheStore) {
   EXPECT_EQ(second_revision, 3);
   EXPECT_EQ(store->sizes(), (std::vector<int>{1, 1, 1}));
   server->Shutdown();
-  service->reset();
+  // The service (and the store it owns) goes last, after the Opener.
 }
 
 }  // namespace
