@@ -78,20 +78,25 @@ WriteBatch WorldAnd(int children) {
 // A durable store that keeps nothing but the last revision it was given. Append records the
 // group's size and the thread that called it, and waits at a gate: Append call number n (from
 // 1) passes once n <= the allowance (Allow(n); SetOpen(true): all, SetOpen(false): none from
-// now on). It can be made to fail from a given call on.
+// now on). It can be made to fail from a given call on. Groups are committed one at a time:
+// the test that owns a GateStore fails if two Append calls ever overlapped.
 class GateStore final : public store::Store {
  public:
+  ~GateStore() override { EXPECT_LE(most_inside_, 1) << "two groups were in the store at once"; }
   absl::StatusOr<store::PersistedState> Load() override { return store::PersistedState{}; }
   absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) override {
     absl::MutexLock lock(&mu_);
     sizes_.push_back(static_cast<int>(revisions.size()));
     threads_.push_back(std::this_thread::get_id());
+    ++inside_;
+    most_inside_ = std::max(most_inside_, inside_);
     struct Arg {
       GateStore* self;
       int call;
     } arg{this, static_cast<int>(sizes_.size())};
     mu_.Await(absl::Condition(
         +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->call <= a->self->allowed_; }, &arg));
+    --inside_;
     if (fail_from_ > 0 && arg.call >= fail_from_) {
       return absl::UnavailableError("test store: disk I/O error");
     }
@@ -144,6 +149,8 @@ class GateStore final : public store::Store {
   int allowed_ ABSL_GUARDED_BY(mu_) = INT_MAX;
   int fail_from_ ABSL_GUARDED_BY(mu_) = 0;
   int want_ ABSL_GUARDED_BY(mu_) = 0;
+  int inside_ ABSL_GUARDED_BY(mu_) = 0;  // Append calls in progress
+  int most_inside_ ABSL_GUARDED_BY(mu_) = 0;
   std::vector<int> sizes_ ABSL_GUARDED_BY(mu_);
   std::vector<std::thread::id> threads_ ABSL_GUARDED_BY(mu_);
   std::shared_ptr<const Snapshot> last_ ABSL_GUARDED_BY(mu_);
