@@ -82,7 +82,10 @@ WriteBatch WorldAnd(int children) {
 // the test that owns a GateStore fails if two Append calls ever overlapped.
 class GateStore final : public store::Store {
  public:
-  ~GateStore() override { EXPECT_LE(most_inside_, 1) << "two groups were in the store at once"; }
+  ~GateStore() override {
+    absl::MutexLock lock(&mu_);
+    EXPECT_LE(most_inside_, 1) << "two groups were in the store at once";
+  }
   absl::StatusOr<store::PersistedState> Load() override { return store::PersistedState{}; }
   absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) override {
     absl::MutexLock lock(&mu_);
