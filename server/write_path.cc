@@ -102,10 +102,10 @@ void WritePath::Submit(WriteBatch batch, Done done, Check check) {
     job.done(std::move(event));
     return;
   }
-  Enqueue(std::move(job));
+  Enqueue(std::move(job), /*may_lead=*/true);
 }
 
-void WritePath::Enqueue(Job job) {
+void WritePath::Enqueue(Job job, bool may_lead) {
   {
     absl::MutexLock lock(&mu_);
     ++submitted_;
@@ -114,7 +114,7 @@ void WritePath::Enqueue(Job job) {
     // Someone commits already (maybe this very thread, inside a done callback): the job joins
     // its next group.
     if (active_ != Active::kNone) return;
-    if (queued_ops_ > kInlineOps) {
+    if (!may_lead || queued_ops_ > kInlineOps) {
       active_ = Active::kCommitter;  // the committer's Await condition turns true
       return;
     }
@@ -180,7 +180,9 @@ void WritePath::SubmitExpiry(TimeNs now_ns) {
     if (published) on_published_();
     return;
   }
-  Enqueue(Job{true, now_ns, {}, nullptr, nullptr});
+  // The sweeper never leads: a leader goes on while writes keep coming, and the next sweeps
+  // would wait for it; an expiry can also delete any number of frames.
+  Enqueue(Job{true, now_ns, {}, nullptr, nullptr}, /*may_lead=*/false);
 }
 
 void WritePath::Flush() {

@@ -9,7 +9,8 @@
 //   - a Submit that finds no one committing and at most kInlineOps frame operations queued
 //     leads: its own thread (a gRPC callback thread) commits groups until the queue is empty,
 //     then returns. Other Submits meanwhile only queue.
-//   - bigger groups are handed to the committer thread, which commits until the queue is empty.
+//   - bigger groups, and the TTL sweeper's expiries, are handed to the committer thread, which
+//     commits until the queue is empty.
 // A store failure discards the staged revisions: the served tree stays equal to the stored one.
 // With the memory store a write commits inline. Callers are answered through a callback: gRPC
 // reactions may submit here, and a Submit made inside a done callback only queues. A leading
@@ -44,8 +45,9 @@ class WritePath {
   // committer), once for each group it published, before the group's writers are answered.
   WritePath(FrameTree* tree, store::Store* store, int max_frames,
             std::function<void()> on_published);
-  // Drains the queue, then stops the committer. No Submit may run meanwhile (the server has
-  // stopped calling in).
+  // Drains the queue, then stops the committer. Every Submit and SubmitExpiry must have
+  // returned, not only been answered (the server has stopped calling in): a leader's last
+  // unlock may still be running after its answers.
   ~WritePath();
 
   // Commits `batch`; `done` gets the event, or the error (nothing applied). `check`, if
@@ -78,8 +80,9 @@ class WritePath {
   // at a time, so groups are committed in order.
   enum class Active { kNone, kLeader, kCommitter };
   void RunCommitter();
-  // Queues a durable job; leads if no one commits and the queue is small.
-  void Enqueue(Job job);
+  // Queues a durable job; if no one commits, leads when `may_lead` and the queue is small,
+  // else hands the queue to the committer thread.
+  void Enqueue(Job job, bool may_lead);
   // Commits groups on the calling thread until the queue is empty or too big (then hands off).
   void Lead();
   // Moves the next group (at most kMaxGroup jobs, half the retained revisions) out of the queue.

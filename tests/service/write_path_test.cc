@@ -1,9 +1,10 @@
 // The durable write path, leader/follower group commit: a Submit that finds no one committing
 // and at most 64 frame operations queued leads (its own thread commits groups, answering every
 // job, until the queue is empty, then returns); a bigger queue is handed to the committer
-// thread, which commits until the queue is empty. While anyone commits, other Submits (and
-// Submits made inside a done callback) only queue and form the next group, in submit order.
-// Each group is staged on the tree, made durable in one store Append, published, and answered.
+// thread (and so is every TTL sweep), which commits until the queue is empty. While anyone commits,
+// other Submits (and Submits made inside a done callback) only queue and form the next group, in
+// submit order. Each group is staged on the tree, made durable in one store Append, published, and
+// answered.
 //
 // Every wait here is bounded (10 s), so that a broken write path fails a test instead of
 // hanging it; an Opener opens the GateStore before the test's threads and the write path are
@@ -686,17 +687,21 @@ TEST(WritePathTest, ConcurrentSubmittersOnSqliteAreAllAnsweredWithConsecutiveRev
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((db + suffix).c_str());
 }
 
-// The TTL sweeper's SubmitExpiry on a durable store is committed like a write, by the thread
-// that submits it when no one else commits: the expired frame is gone from the tree and from
-// the stored revision when SubmitExpiry returns; a sweep that finds nothing to expire makes no
-// revision and no store call.
-TEST(WritePathTest, ExpiryIsCommittedDurablyByTheSubmittingThread) {
+// The TTL sweeper's SubmitExpiry on a durable store is committed like a write, but never by the
+// sweeper's own thread (a leader goes on while writes keep coming, and the next sweeps would
+// wait for it): SubmitExpiry returns while the store is closed, and the committer thread
+// commits it. The expired frame is then gone from the tree and from the stored revision; a
+// sweep that finds nothing to expire makes no revision and no store call.
+TEST(WritePathTest, ExpiryIsCommittedDurablyByTheCommitterNeverTheSweeper) {
   std::atomic<TimeNs> now{1'000'000'000'000};
   FrameTreeOptions options;
   options.clock = [&] { return now.load(); };
   FrameTree tree(options);
   GateStore store;
   WritePath path(&tree, &store, 1000, [] {});
+  std::thread::id sweeper;
+  std::future<void> swept;
+  Opener opener(&store);
   Result r;
   path.Submit(PutStatic("world", ""), [&](Result x) { r = std::move(x); });
   path.Flush();
@@ -718,12 +723,18 @@ TEST(WritePathTest, ExpiryIsCommittedDurablyByTheSubmittingThread) {
   EXPECT_EQ(tree.revision(), 2);
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, 1}));
   now += 2'000'000'000;
-  path.SubmitExpiry(now.load());
-  // No Flush: the sweep led, so it is committed and published when SubmitExpiry returns.
+  store.SetOpen(false);
+  swept = Spawn([&] { path.SubmitExpiry(now.load()); }, &sweeper);
+  ASSERT_TRUE(ReturnsSoon(swept)) << "SubmitExpiry waited for the store";
+  ASSERT_TRUE(store.AwaitEntered(3));
+  EXPECT_EQ(tree.revision(), 2) << "published before it was durable";
+  store.SetOpen(true);
+  path.Flush();
   EXPECT_EQ(tree.revision(), 3);
   EXPECT_FALSE(tree.snapshot()->Contains("probe"));
   EXPECT_EQ(store.sizes(), (std::vector<int>{1, 1, 1}));
-  EXPECT_EQ(store.threads().back(), std::this_thread::get_id());
+  EXPECT_NE(store.threads().back(), sweeper);
+  EXPECT_NE(store.threads().back(), std::this_thread::get_id());
   ASSERT_NE(store.last(), nullptr);
   EXPECT_EQ(store.last()->revision(), 3);
   EXPECT_FALSE(store.last()->Contains("probe"));
