@@ -1,10 +1,10 @@
 // The durable write path, leader/follower group commit: a Submit that finds no one committing
 // and at most 64 frame operations queued leads (its own thread commits groups, answering every
-// job, until the queue is empty, then returns); a bigger queue is handed to the committer
-// thread (and so is every TTL sweep), which commits until the queue is empty. While anyone commits,
-// other Submits (and Submits made inside a done callback) only queue and form the next group, in
-// submit order. Each group is staged on the tree, made durable in one store Append, published, and
-// answered.
+// job, until the queue is empty, then returns); a bigger queue, and every TTL sweep, is handed
+// to the committer thread, which commits until the queue is empty. While anyone commits, other
+// Submits (and Submits made inside a done callback) only queue and form the next group, in
+// submit order. Each group is staged on the tree, made durable in one store Append, published,
+// and answered.
 //
 // Every wait here is bounded (10 s), so that a broken write path fails a test instead of
 // hanging it; an Opener opens the GateStore before the test's threads and the write path are
