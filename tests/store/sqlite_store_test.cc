@@ -501,6 +501,15 @@ void CommitTo(FrameTree& tree, SqliteStore& store, WriteBatch batch) {
   tree.PublishStaged();
 }
 
+// Two revisions, each one group: a static root "world", then a static "arm" under it.
+void CommitWorldAndArm(FrameTree& tree, SqliteStore& store) {
+  CommitTo(tree, store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  CommitTo(tree, store,
+           Batch(Put("arm", "world", FrameKind::kStatic,
+                     {PoseInput{std::nullopt, RigidTransform::FromRotationTranslation(
+                                                  Quaternion(1, 0, 0, 0), Vector3(1, 2, 3))}})));
+}
+
 // Writes a store whose log holds rows (no fold yet), closing it like a crash; returns the
 // revision of the log's last row.
 int64_t WriteStoreWithLog(const std::string& path) {
@@ -511,11 +520,7 @@ int64_t WriteStoreWithLog(const std::string& path) {
   EXPECT_TRUE(store.ok()) << store.status();
   if (!store.ok()) return 0;
   FrameTree tree;
-  CommitTo(tree, **store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
-  CommitTo(tree, **store,
-           Batch(Put("arm", "world", FrameKind::kStatic,
-                     {PoseInput{std::nullopt, RigidTransform::FromRotationTranslation(
-                                                  Quaternion(1, 0, 0, 0), Vector3(1, 2, 3))}})));
+  CommitWorldAndArm(tree, **store);
   EXPECT_EQ(SqlInt(path, "SELECT COUNT(*) FROM log"), 2);
   return tree.revision();
 }
@@ -614,11 +619,7 @@ TEST(SqliteStore, MalformedFramesRowIsDataLossNamingItsFrameAndLeavesTheFileAlon
     auto store = SqliteStore::Open(pristine);  // folds on close: both frames go to `frames`
     ASSERT_TRUE(store.ok()) << store.status();
     FrameTree tree;
-    CommitTo(tree, **store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
-    CommitTo(tree, **store,
-             Batch(Put("arm", "world", FrameKind::kStatic,
-                       {PoseInput{std::nullopt, RigidTransform::FromRotationTranslation(
-                                                    Quaternion(1, 0, 0, 0), Vector3(1, 2, 3))}})));
+    CommitWorldAndArm(tree, **store);
   }
   ASSERT_EQ(SqlInt(pristine, "SELECT COUNT(*) FROM frames"), 2);
   ASSERT_EQ(SqlInt(pristine, "SELECT COUNT(*) FROM log"), 0);
