@@ -9,7 +9,7 @@ set -euo pipefail
 BUILD_PKGS=(
   build-essential cmake ninja-build ccache pkg-config
   libabsl-dev libprotobuf-dev protobuf-compiler libgrpc++-dev protobuf-compiler-grpc grpc-proto
-  libsqlite3-dev zlib1g-dev nlohmann-json3-dev libyaml-cpp-dev libssl-dev libgoogle-perftools-dev
+  libsqlite3-dev zlib1g-dev nlohmann-json3-dev libyaml-cpp-dev libssl-dev
 )
 TEST_PKGS=(
   libgtest-dev libgmock-dev clang-format python3 python3-grpcio python3-grpc-tools
@@ -17,7 +17,6 @@ TEST_PKGS=(
 )
 RUNTIME_PKGS=(
   libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libsqlite3-0 zlib1g libssl3 ca-certificates
-  libtcmalloc-minimal4
 )
 BENCH_PKGS=(
   libbenchmark-dev libeigen3-dev libtf2-dev valgrind etcd-server etcd-client

@@ -30,9 +30,3 @@ target_link_libraries(frametree-load PRIVATE
   absl::flags absl::flags_parse absl::strings absl::synchronization absl::time)
 frametree_target_options(frametree-load)
 frametree_binary(frametree-load)
-# The same allocator as frametree-server (server/CMakeLists.txt), so that the echo server, a
-# baseline for the server's transport, allocates as the server does.
-if(FRAMETREE_TCMALLOC_MINIMAL)
-  target_link_libraries(frametree-load PRIVATE -Wl,--no-as-needed ${FRAMETREE_TCMALLOC_MINIMAL}
-                                               -Wl,--as-needed)
-endif()

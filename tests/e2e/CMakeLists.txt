@@ -9,13 +9,6 @@ function(frametree_e2e_test name script)
     TIMEOUT 300)
 endfunction()
 
-# The server binary links tcmalloc (server/CMakeLists.txt), except under the sanitizers.
-if(NOT FRAMETREE_SANITIZE AND NOT FRAMETREE_TSAN)
-  add_test(NAME e2e.server_links_tcmalloc
-           COMMAND sh -c "readelf -d \"$0\" | grep -q 'NEEDED.*libtcmalloc_minimal'"
-                   $<TARGET_FILE:frametree-server>)
-endif()
-
 frametree_e2e_test(server_lifecycle server_lifecycle_test)
 frametree_e2e_test(shutdown shutdown_test)
 frametree_e2e_test(store_crash store_crash_test)
