@@ -1033,14 +1033,22 @@ std::pair<std::vector<json>, std::vector<json>> Alternately(const std::function<
 // neighbour hits both alike. The ratio is the median of the repeats' own ratios (each compares
 // two runs a second apart); "service" and "echo" are each side's run with the median `field`.
 // With `alternate`, odd repeats run the baseline first, so that neither side always goes first.
+// Each repeat's ratio a[i] / b[i] of `field`, for the repeats both sides ran (a zero baseline's
+// repeat is left out).
+std::vector<double> RepeatRatios(const std::vector<json>& a, const std::vector<json>& b,
+                                 const char* field) {
+  std::vector<double> ratios;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    const json ratio = Ratio(a[i], b[i], field);
+    if (ratio.is_number()) ratios.push_back(ratio.get<double>());
+  }
+  return ratios;
+}
+
 json Paired(const std::function<json()>& service, const std::function<json()>& echo,
             const char* field, const std::string& baseline, bool alternate = false) {
   const auto [s, e] = Alternately(service, echo, alternate);
-  std::vector<double> ratios;
-  for (size_t i = 0; i < s.size(); ++i) {
-    const json ratio = Ratio(s[i], e[i], field);
-    if (ratio.is_number()) ratios.push_back(ratio.get<double>());
-  }
+  const std::vector<double> ratios = RepeatRatios(s, e, field);
   const json each = ratios;
   const json ratio = ratios.empty() ? json(nullptr) : json(MedianOf(ratios));
   return {{"service", MedianRun(s, field)},
@@ -1476,22 +1484,15 @@ json DurableWorkload(Env& env) {
       row["echo_append_items_per_s_each_repeat"] = EachRun(runs[2], "items_per_s");
       row["echo_append_sync"] = MedianRun(runs[3], "items_per_s");
       row["echo_append_sync_items_per_s_each_repeat"] = EachRun(runs[3], "items_per_s");
-      std::vector<double> over_echo;
-      for (size_t i = 0; i < durable.size() && i < runs[3].size(); ++i) {
-        const json ratio = Ratio(durable[i], runs[3][i], "items_per_s");
-        if (ratio.is_number()) over_echo.push_back(ratio.get<double>());
-      }
+      const std::vector<double> over_echo = RepeatRatios(durable, runs[3], "items_per_s");
       if (!over_echo.empty()) row["durable_over_echo_append_sync"] = MedianOf(over_echo);
       std::fprintf(stderr, "writers=%d batch=%d: echo Append %.0f updates/s, with fdatasync %.0f\n",
                    c.writers, c.batch, row["echo_append"]["items_per_s"].get<double>(),
                    row["echo_append_sync"]["items_per_s"].get<double>());
     }
-    std::vector<double> ratios, p99s;
-    for (size_t i = 0; i < durable.size(); ++i) {
-      const json ratio = Ratio(durable[i], memory[i], "items_per_s");
-      if (ratio.is_number()) ratios.push_back(ratio.get<double>());
-      p99s.push_back(durable[i].value("p99_us", 0.0));
-    }
+    const std::vector<double> ratios = RepeatRatios(durable, memory, "items_per_s");
+    std::vector<double> p99s;
+    for (const json& run : durable) p99s.push_back(run.value("p99_us", 0.0));
     row["repeats"] = memory.size();
     row["memory"] = MedianRun(memory, "items_per_s");
     row["memory_items_per_s_each_repeat"] = EachRun(memory, "items_per_s");
