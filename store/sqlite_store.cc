@@ -397,6 +397,14 @@ class ImageReader {
   size_t pos_ = 0;
 };
 
+// DATA_LOSS for a row of the store at `path` that this store could not have written; `row`
+// names it ("the log row of revision 7").
+absl::Status MalformedRow(const std::string& path, absl::string_view row, absl::string_view why) {
+  return absl::DataLossError(
+      absl::StrCat("store '", path, "': ", row, " is malformed: ", why,
+                   ". frametree will not modify it; move it away or pass another --store"));
+}
+
 absl::Status Refuse(const std::string& path, absl::string_view why) {
   return absl::FailedPreconditionError(
       absl::StrCat("store '", path, "' is not usable: ", why,
@@ -723,14 +731,10 @@ absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
   const bool named = sqlite3_column_type(q, kName) == SQLITE_TEXT;
   const std::string name =
       named ? reinterpret_cast<const char*>(sqlite3_column_text(q, kName)) : "";
-  auto malformed = [&](absl::string_view why) {
-    return absl::DataLossError(
-        absl::StrCat("store '", path_, "': the frames row ",
-                     named ? absl::StrCat("of frame '", absl::CHexEscape(name), "'")
-                           : std::string("without a name"),
-                     " is malformed: ", why,
-                     ". frametree will not modify it; move it away or pass another --store"));
-  };
+  const std::string row =
+      named ? absl::StrCat("the frames row of frame '", absl::CHexEscape(name), "'")
+            : std::string("the frames row without a name");
+  auto malformed = [&](absl::string_view why) { return MalformedRow(path_, row, why); };
   if (!named) return malformed("its name is not text");
   auto is = [q](int column, int type) { return sqlite3_column_type(q, column) == type; };
   const char* columns[] = {"name",
@@ -836,9 +840,7 @@ absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, F
     sqlite3_stmt* q = select.get();
     const int64_t row_revision = sqlite3_column_int64(q, 0);
     auto malformed = [&](absl::string_view why) {
-      return absl::DataLossError(absl::StrCat(
-          "store '", path_, "': the log row of revision ", row_revision, " is malformed: ", why,
-          ". frametree will not modify it; move it away or pass another --store"));
+      return MalformedRow(path_, absl::StrCat("the log row of revision ", row_revision), why);
     };
     if (row_revision <= previous) {
       return malformed(absl::StrCat(
