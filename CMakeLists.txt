@@ -13,7 +13,9 @@ option(FRAMETREE_BUILD_TESTS "Build the test suite" ON)
 option(FRAMETREE_BUILD_BENCHMARKS "Build the benchmarks (bench/)" OFF)
 option(FRAMETREE_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
 option(FRAMETREE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
-option(FRAMETREE_TSAN "Build with ThreadSanitizer (core tests only are expected to be clean)" OFF)
+option(FRAMETREE_TSAN "Build with ThreadSanitizer (clang; the tests labelled tsan)" OFF)
+option(FRAMETREE_TSAN_PLANTED_RACE
+  "With FRAMETREE_TSAN: leave out the acquire of a recycled snapshot, a race the suite must catch" OFF)
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(FrametreeOptions)

@@ -25,4 +25,7 @@ target_link_libraries(frametree_core PUBLIC
   absl::span
 )
 target_compile_features(frametree_core PUBLIC cxx_std_20)
+if(FRAMETREE_TSAN_PLANTED_RACE)
+  target_compile_definitions(frametree_core PRIVATE FRAMETREE_TREE_PLANTED_RACE)
+endif()
 frametree_target_options(frametree_core)

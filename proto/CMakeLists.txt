@@ -38,7 +38,11 @@ frametree_proto_generate(${FRAMETREE_GRPC_PROTO_DIR} grpc/health/v1/health.proto
 add_library(frametree_proto STATIC ${_generated})
 add_library(frametree::proto ALIAS frametree_proto)
 target_link_libraries(frametree_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
-target_include_directories(frametree_proto PUBLIC ${_out})
+# The stubs compile with every warning; their users see them as system headers, because clang's
+# -Woverloaded-virtual fires where a raw-method base (WatchTransform) hides the typed one, which
+# is how gRPC generates them.
+target_include_directories(frametree_proto PRIVATE ${_out})
+target_include_directories(frametree_proto SYSTEM INTERFACE ${_out})
 frametree_target_options(frametree_proto)
 
 # The .proto files, for the Python interop tests (grpc_tools.protoc at test time).

@@ -2,7 +2,7 @@
 # The one list of Debian 12 packages frametree needs, by purpose. Idempotent: installs only what
 # is missing, with apt-get (as root, or through sudo).
 #
-#   scripts/install-deps.sh [build] [test] [runtime] [bench] [container] [fuzz] [all]
+#   scripts/install-deps.sh [build] [test] [runtime] [bench] [container] [clang] [fuzz] [all]
 #   (no argument = build + test)
 set -euo pipefail
 
@@ -22,7 +22,8 @@ BENCH_PKGS=(
   libbenchmark-dev libeigen3-dev libtf2-dev valgrind etcd-server etcd-client
   ros-core libtf2-ros-dev
 )
-FUZZ_PKGS=(
+# clang 14 and its sanitizer runtimes (scripts/test --clang, --tsan; the fuzzers).
+CLANG_PKGS=(
   clang libclang-rt-14-dev
 )
 CONTAINER_PKGS=(
@@ -39,9 +40,9 @@ for s in "${sets[@]}"; do
     runtime) want+=("${RUNTIME_PKGS[@]}") ;;
     bench) want+=("${BENCH_PKGS[@]}") ;;
     container) want+=("${CONTAINER_PKGS[@]}") ;;
-    fuzz) want+=("${FUZZ_PKGS[@]}") ;;
-    all) want+=("${BUILD_PKGS[@]}" "${TEST_PKGS[@]}" "${RUNTIME_PKGS[@]}" "${BENCH_PKGS[@]}" "${CONTAINER_PKGS[@]}") ;;
-    *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, bench, container, fuzz, all)" >&2; exit 2 ;;
+    clang | fuzz) want+=("${CLANG_PKGS[@]}") ;;
+    all) want+=("${BUILD_PKGS[@]}" "${TEST_PKGS[@]}" "${RUNTIME_PKGS[@]}" "${BENCH_PKGS[@]}" "${CONTAINER_PKGS[@]}" "${CLANG_PKGS[@]}") ;;
+    *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, bench, container, clang, fuzz, all)" >&2; exit 2 ;;
   esac
 done
 

@@ -1085,7 +1085,7 @@ grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerCont
   }
   return ReadAt(
       context, Method::kLookupBatch, request->at_revision(),
-      [this, request, response, caller = *std::move(caller)](const Snapshot& snapshot) {
+      [request, response, caller = *std::move(caller)](const Snapshot& snapshot) {
         response->set_revision(snapshot.revision());
         response->mutable_results()->Reserve(request->lookups_size());
         for (int i = 0; i < request->lookups_size(); ++i) {

@@ -39,9 +39,9 @@
 #endif
 
 // The vector helpers of the lookup (below) take and return vectors by value inside this file
-// only (they are inlined into one AVX2 function); GCC's warning that an AVX vector argument
-// changes the calling convention does not apply to them.
-#if defined(__GNUC__) && !defined(__clang__)
+// only (they are inlined into one AVX2 function); the warning (GCC's and Clang's) that an AVX
+// vector argument changes the calling convention does not apply to them.
+#if defined(__GNUC__)
 #pragma GCC diagnostic ignored "-Wpsabi"
 #endif
 
@@ -391,10 +391,9 @@ DualQuaternion ProductTopDownScalar(const DualQuaternion* const* e, int n) {
 }
 
 #if FRAMETREE_TREE_AVX2
-// The same with 4-double vectors (GCC vector extensions), compiled for AVX2 and chosen at run
-// time when the CPU has it.
+// The same with 4-double vectors (the vector extensions GCC and Clang share), compiled for AVX2
+// and chosen at run time when the CPU has it.
 typedef double V4 __attribute__((vector_size(32)));
-typedef int64_t I4 __attribute__((vector_size(32)));
 // An unaligned view of four doubles of a stored pose.
 typedef double V4u __attribute__((vector_size(32), aligned(8), may_alias));
 
@@ -405,15 +404,15 @@ struct Permuted {
   V4 p0, p1, p2, p3;
 };
 ABSL_ATTRIBUTE_ALWAYS_INLINE inline Permuted Permute(V4 b) {
-  return Permuted{b, __builtin_shuffle(b, I4{1, 0, 3, 2}) * V4{-1, 1, -1, 1},
-                  __builtin_shuffle(b, I4{2, 3, 0, 1}) * V4{-1, 1, 1, -1},
-                  __builtin_shuffle(b, I4{3, 2, 1, 0}) * V4{-1, -1, 1, 1}};
+  return Permuted{b, __builtin_shufflevector(b, b, 1, 0, 3, 2) * V4{-1, 1, -1, 1},
+                  __builtin_shufflevector(b, b, 2, 3, 0, 1) * V4{-1, 1, 1, -1},
+                  __builtin_shufflevector(b, b, 3, 2, 1, 0) * V4{-1, -1, 1, 1}};
 }
 ABSL_ATTRIBUTE_ALWAYS_INLINE inline V4 QMulV(V4 a, const Permuted& b) {
-  const V4 aw = __builtin_shuffle(a, I4{0, 0, 0, 0});
-  const V4 ax = __builtin_shuffle(a, I4{1, 1, 1, 1});
-  const V4 ay = __builtin_shuffle(a, I4{2, 2, 2, 2});
-  const V4 az = __builtin_shuffle(a, I4{3, 3, 3, 3});
+  const V4 aw = __builtin_shufflevector(a, a, 0, 0, 0, 0);
+  const V4 ax = __builtin_shufflevector(a, a, 1, 1, 1, 1);
+  const V4 ay = __builtin_shufflevector(a, a, 2, 2, 2, 2);
+  const V4 az = __builtin_shufflevector(a, a, 3, 3, 3, 3);
   return (aw * b.p0 + ax * b.p1) + (ay * b.p2 + az * b.p3);
 }
 struct VectorComposer {
@@ -1717,7 +1716,11 @@ namespace {
 // the pointer once (an acq_rel increment and decrement that read from that release).
 template <typename T>
 inline void AcquireSoleOwnership(const std::shared_ptr<T>& p) {
-#if FRAMETREE_TREE_TSAN
+#if defined(FRAMETREE_TREE_PLANTED_RACE)
+  // Test builds only (FRAMETREE_TSAN_PLANTED_RACE): the acquire left out, a race the
+  // ThreadSanitizer suite must report.
+  (void)p;
+#elif FRAMETREE_TREE_TSAN
   { std::shared_ptr<T> acquire = p; }
 #else
   (void)p;

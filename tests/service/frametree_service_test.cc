@@ -833,7 +833,6 @@ TEST_F(FrameTreeServiceTest, WatchesOpenAndEndWhileCommitsFanOut) {
       for (size_t i = 0; i < standing.size(); ++i) {
         standing[i].reader = stubs[i % kConnections]->WatchTransform(&standing[i].context, request);
       }
-      std::atomic<bool> stop{false};
       std::atomic<int> failures{0}, opened{0}, stats{0};
       std::vector<std::thread> readers;
       for (Stream& st : standing) {

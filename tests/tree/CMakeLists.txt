@@ -1,5 +1,5 @@
 # Frame-tree tests: names, batches, history, lookups, snapshots, change feed (unit), and the
-# reader/writer concurrency test. All of them run under FRAMETREE_TSAN too.
+# reader/writer concurrency tests. All of them are in the ThreadSanitizer suite (scripts/test --tsan).
 find_package(Threads REQUIRED)
 
 add_executable(frametree_tree_test
@@ -16,7 +16,7 @@ target_link_libraries(frametree_tree_test PRIVATE frametree::core GTest::gtest_m
 frametree_target_options(frametree_tree_test)
 gtest_discover_tests(frametree_tree_test TEST_PREFIX "tree.")
 
-add_executable(frametree_tree_concurrency_test concurrency_test.cc)
+add_executable(frametree_tree_concurrency_test concurrency_test.cc handoff_test.cc)
 target_link_libraries(frametree_tree_concurrency_test PRIVATE
   frametree::core GTest::gtest_main Threads::Threads)
 frametree_target_options(frametree_tree_concurrency_test)

@@ -20,6 +20,14 @@
 #include "frametree/core/frame_tree_types.h"
 #include "frametree/core/rigid_transform.h"
 
+// Keeps a copy loop a loop: neither compiler may turn it into a call to memcpy (GCC's and
+// Clang's spellings of it differ).
+#if defined(__clang__)
+#define FRAMETREE_TREE_NO_MEMCPY_IDIOM __attribute__((no_builtin("memcpy")))
+#else
+#define FRAMETREE_TREE_NO_MEMCPY_IDIOM __attribute__((optimize("no-tree-loop-distribute-patterns")))
+#endif
+
 namespace frametree {
 
 using FrameId = int32_t;
@@ -143,8 +151,7 @@ class SampleBuffer {
   // fast but counts one instruction per byte under callgrind, hiding the rest of a profile.
   typedef uint64_t Word __attribute__((may_alias));
   static_assert(sizeof(RigidTransform) % sizeof(Word) == 0 && sizeof(TimeNs) == sizeof(Word));
-  __attribute__((optimize("no-tree-loop-distribute-patterns"))) static void CopyWords(
-      Word* to, const Word* from, std::size_t n) {
+  FRAMETREE_TREE_NO_MEMCPY_IDIOM static void CopyWords(Word* to, const Word* from, std::size_t n) {
     for (std::size_t k = 0; k < n; ++k) to[k] = from[k];
   }
   RigidTransform* mutable_poses() {
