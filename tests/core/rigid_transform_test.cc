@@ -235,9 +235,10 @@ TEST(RigidTransform, ComposeInverseApplyMatchEigen) {
     const RigidTransform X_AB = RigidTransform::FromRotationTranslation(qa, ta);
     const RigidTransform X_BC = RigidTransform::FromRotationTranslation(qb, tb);
     const Eigen::Isometry3d E_AB = EigenIsometry(qa, ta), E_BC = EigenIsometry(qb, tb);
-    // Tolerances: a few ulps of the O(30) coordinates involved.
+    // Tolerances: a few ulps of the O(30) coordinates involved (Eigen's side goes through a
+    // rotation matrix and back: 5 ulps of angle apart when clang compiles it).
     EXPECT_TRUE(MatchesEigen(X_AB * X_BC, E_AB * E_BC, 8 * kEps, 1e-13));
-    EXPECT_TRUE(MatchesEigen(X_AB.Inverse(), E_AB.inverse(), 4 * kEps, 1e-13));
+    EXPECT_TRUE(MatchesEigen(X_AB.Inverse(), E_AB.inverse(), 8 * kEps, 1e-13));
     EXPECT_TRUE(VectorNear(X_AB * p, testing::FromEigen(E_AB * testing::ToEigen(p)), 1e-13));
     EXPECT_TRUE(VectorNear(X_AB.TransformPoint(p), X_AB * p, 0));
     EXPECT_TRUE(VectorNear(X_AB.RotateVector(p),
