@@ -348,8 +348,11 @@ absl::Status Client::Call(const CallOptions& call, bool retry,
     const grpc::Status status = attempt(context);
     if (status.ok()) return absl::OkStatus();
     absl::Status error = FromGrpcStatus(status);
-    if (!retry || status.error_code() != grpc::StatusCode::UNAVAILABLE ||
-        (policy.max_attempts > 0 && n >= policy.max_attempts)) {
+    // A call of this library is never cancelled by its caller: CANCELLED comes from the
+    // server, which drops calls that arrive while it shuts down. Both are retried (reads).
+    const bool retryable = status.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                           status.error_code() == grpc::StatusCode::CANCELLED;
+    if (!retry || !retryable || (policy.max_attempts > 0 && n >= policy.max_attempts)) {
       return error;
     }
     const absl::Duration wait = Jittered(backoff, policy.jitter);

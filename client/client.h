@@ -327,7 +327,8 @@ class Client {
                                             std::optional<int64_t> expected_revision = {},
                                             const CallOptions& call = {});
 
-  // --- reads (retried on UNAVAILABLE); at_revision 0 = the newest
+  // --- reads (retried on UNAVAILABLE, and on CANCELLED: the server drops calls that arrive
+  // while it shuts down); at_revision 0 = the newest
   absl::StatusOr<FrameList> ListFrames(const std::string& root = "", int64_t at_revision = 0,
                                        const CallOptions& call = {});
   absl::StatusOr<FrameAt> GetFrame(const std::string& name, int64_t at_revision = 0,
@@ -370,8 +371,8 @@ class Client {
   Client(std::shared_ptr<grpc::Channel> channel, const ClientOptions& options);
 
   absl::Time DeadlineOf(const CallOptions& call) const;
-  // Runs `attempt` (one RPC with a fresh context at `deadline`), retrying UNAVAILABLE when
-  // `retry` is set.
+  // Runs `attempt` (one RPC with a fresh context at `deadline`), retrying UNAVAILABLE and
+  // CANCELLED when `retry` is set.
   absl::Status Call(const CallOptions& call, bool retry,
                     const std::function<grpc::Status(grpc::ClientContext&)>& attempt);
 

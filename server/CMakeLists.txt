@@ -7,10 +7,14 @@ add_library(frametree_server_lib STATIC
   auth.cc
   convert.cc
   errors.cc
+  frame_access.cc
   log.cc
+  overflow.cc
+  request_parse_errors.cc
   server.cc
   service.cc
   revision_waiters.cc
+  write_errors.cc
   write_path.cc)
 add_library(frametree::server ALIAS frametree_server_lib)
 target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})

@@ -13,6 +13,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "server/errors.h"
 
 namespace frametree::server {
 namespace {
@@ -170,9 +171,13 @@ bool Caller::MayWrite(absl::string_view frame) const {
 
 absl::Status Caller::Denied(absl::string_view verb, absl::string_view frame,
                             absl::string_view field) const {
-  return absl::PermissionDeniedError(absl::StrCat(field, ": '", principal_->name, "' (",
-                                                  principal_->Describe(), ") may not ", verb,
-                                                  " frame '", frame, "'"));
+  v1::ErrorDetail detail;
+  detail.set_frame(std::string(frame));
+  detail.set_field(std::string(field));
+  return WithDetail(absl::PermissionDeniedError(absl::StrCat(field, ": '", principal_->name, "' (",
+                                                             principal_->Describe(), ") may not ",
+                                                             verb, " frame '", frame, "'")),
+                    detail);
 }
 
 absl::Status Caller::CheckRead(absl::string_view frame, absl::string_view field) const {

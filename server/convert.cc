@@ -12,6 +12,7 @@
 #include "frametree/core/frame_name.h"
 #include "frametree/core/status_macros.h"
 #include "server/errors.h"
+#include "server/overflow.h"
 
 namespace frametree::server {
 namespace {
@@ -24,15 +25,6 @@ bool AllFinite(std::initializer_list<double> values) {
     if (!std::isfinite(v)) return false;
   }
   return true;
-}
-
-absl::Status CheckName(absl::string_view name, absl::string_view field) {
-  absl::Status s = ValidateFrameName(name, field);
-  if (s.ok()) return s;
-  v1::ErrorDetail detail;
-  detail.set_field(std::string(field));
-  detail.set_frame(std::string(name.substr(0, kMaxFrameNameBytes)));
-  return WithDetail(std::move(s), detail);
 }
 
 absl::Status CheckRevision(int64_t revision, absl::string_view field) {
@@ -82,6 +74,16 @@ absl::Status InFrame(absl::Status s, absl::string_view frame) {
 }
 
 }  // namespace
+
+absl::Status CheckFrameName(absl::string_view name, absl::string_view field) {
+  absl::Status s = ValidateFrameName(name, field);
+  if (s.ok()) return s;
+  v1::ErrorDetail detail;
+  detail.set_field(std::string(field));
+  // An invalid name may be longer than a name can be, or not even text: cut on a code point.
+  detail.set_frame(ValidUtf8(name, kMaxFrameNameBytes));
+  return WithDetail(std::move(s), detail);
+}
 
 // ----------------------------------------------------------------------------- time
 
@@ -233,21 +235,28 @@ namespace {
 
 // `op_field` names the operation ("operations[3]"); the upsert's field names are built from it
 // only for an error.
-absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, absl::string_view op_field) {
+absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, absl::string_view op_field,
+                                         UnsetFields* unset) {
   auto F = [op_field](absl::string_view leaf = "") {
     return absl::StrCat(op_field, ".upsert", leaf);
   };
   PutFrame out;
   out.name = in.name();
   if (!ValidateFrameName(in.name(), "").ok()) {
-    FRAMETREE_RETURN_IF_ERROR(CheckName(in.name(), F(".name")));
+    FRAMETREE_RETURN_IF_ERROR(CheckFrameName(in.name(), F(".name")));
   }
   if (!in.parent().empty() && !ValidateFrameName(in.parent(), "").ok()) {
-    FRAMETREE_RETURN_IF_ERROR(InFrame(CheckName(in.parent(), F(".parent")), in.name()));
+    FRAMETREE_RETURN_IF_ERROR(InFrame(CheckFrameName(in.parent(), F(".parent")), in.name()));
   }
-  out.parent = in.parent();
+  out.parent = in.parent();  // unset: "" until resolved against the stored frame
   const bool has_pose = in.has_pose();
   const bool has_samples = in.samples_size() > 0;
+  const bool dynamic_settings =
+      in.has_time_to_live() || in.has_history_window() || in.has_max_samples();
+  if (unset != nullptr) {
+    unset->parent = !in.has_parent();
+    unset->kind = false;
+  }
   switch (in.kind()) {
     case v1::FRAME_KIND_STATIC:
       out.kind = FrameKind::kStatic;
@@ -256,14 +265,16 @@ absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, absl::string
       out.kind = FrameKind::kDynamic;
       break;
     case v1::FRAME_KIND_UNSPECIFIED:
-      if (!has_pose && !has_samples && in.parent().empty()) {
-        out.kind = FrameKind::kStatic;  // a root given by name alone: the identity
-        break;
-      }
-      if (has_pose == has_samples) {
+      if (has_pose && has_samples) {
         return InvalidField(F(".kind"), in.name(),
-                            "unspecified: set kind, or give either pose (static) or samples "
-                            "(dynamic)");
+                            "unspecified with both pose (static) and samples (dynamic): set kind");
+      }
+      if (!has_pose && !has_samples) {
+        // Neither implies a kind: the stored one (a new frame: static, unless it sets dynamic
+        // settings).
+        if (unset != nullptr) unset->kind = true;
+        out.kind = dynamic_settings ? FrameKind::kDynamic : FrameKind::kStatic;
+        break;
       }
       out.kind = has_pose ? FrameKind::kStatic : FrameKind::kDynamic;
       break;
@@ -275,17 +286,13 @@ absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, absl::string
     if (has_samples) {
       return InvalidField(F(".samples"), in.name(), "a static frame takes `pose`, not samples");
     }
-    if (!has_pose && !in.parent().empty()) {
-      return InvalidField(F(".pose"), in.name(), "a static frame needs its pose X_parent_frame");
-    }
-    if (in.has_time_to_live() || in.has_history_window() || in.max_samples() != 0) {
+    if (dynamic_settings && (unset == nullptr || !unset->kind)) {
       return InvalidField(F(), in.name(),
                           "time_to_live, history_window and max_samples apply to dynamic frames");
     }
-    if (!has_pose) {  // a root: its pose means nothing, the identity is stored
-      out.poses.push_back(PoseInput{std::nullopt, RigidTransform::Identity()});
-      return out;
-    }
+    // Without a pose the frame keeps its stored one (a new root: the identity; the tree
+    // refuses a new static child without one, naming operations[i].upsert.pose).
+    if (!has_pose) return out;
     absl::StatusOr<RigidTransform> X_PC = FromProto(in.pose(), "");
     if (!X_PC.ok()) X_PC = FromProto(in.pose(), F(".pose"));
     if (!X_PC.ok()) return InFrame(X_PC.status(), in.name());
@@ -320,10 +327,12 @@ absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, absl::string
     if (!ttl.ok()) return InFrame(ttl.status(), in.name());
     out.ttl_ns = *ttl;
   }
-  if (in.max_samples() < 0) {
-    return InvalidField(F(".max_samples"), in.name(), "must not be negative");
+  if (in.has_max_samples() && in.max_samples() < 1) {
+    return InvalidField(
+        F(".max_samples"), in.name(),
+        absl::StrCat("must be >= 1 (unset keeps the current value), got ", in.max_samples()));
   }
-  if (in.has_history_window() || in.max_samples() > 0) {
+  if (in.has_history_window() || in.has_max_samples()) {
     HistoryLimits limits;  // the unset one of the two takes the tree's default
     if (in.has_history_window()) {
       absl::StatusOr<TimeNs> window = FromProto(in.history_window(), F(".history_window"));
@@ -333,7 +342,7 @@ absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, absl::string
       }
       limits.window_ns = *window;
     }
-    if (in.max_samples() > 0) limits.max_samples = in.max_samples();
+    if (in.has_max_samples()) limits.max_samples = in.max_samples();
     out.history = limits;
   }
   return out;
@@ -342,7 +351,7 @@ absl::StatusOr<PutFrame> UpsertFromProto(const v1::UpsertFrame& in, absl::string
 absl::StatusOr<MoveFrame> MoveFromProto(const v1::MoveFrame& in, const std::string& field) {
   MoveFrame out;
   out.name = in.name();
-  FRAMETREE_RETURN_IF_ERROR(CheckName(in.name(), absl::StrCat(field, ".name")));
+  FRAMETREE_RETURN_IF_ERROR(CheckFrameName(in.name(), absl::StrCat(field, ".name")));
   switch (in.expressed_in()) {
     case v1::MoveFrame::EXPRESSED_IN_PARENT:
       out.side = MoveFrame::Side::kInParent;
@@ -376,14 +385,6 @@ absl::Status CheckAuthority(absl::string_view authority, absl::string_view field
   return absl::OkStatus();
 }
 
-absl::Status TooMany(absl::string_view field, int count, int limit) {
-  v1::ErrorDetail detail;
-  detail.set_field(std::string(field));
-  return WithDetail(absl::ResourceExhaustedError(absl::StrCat(
-                        field, ": ", count, " entries, more than the server's limit of ", limit)),
-                    detail);
-}
-
 // The fields PutFramesRequest and DeleteFramesRequest share: authority and compare-and-set.
 template <typename Request>
 absl::StatusOr<WriteBatch> BatchHeader(const Request& request) {
@@ -401,12 +402,12 @@ absl::StatusOr<WriteBatch> BatchHeader(const Request& request) {
 }  // namespace
 
 absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
-                                     const RequestLimits& limits) {
+                                     const RequestLimits& limits, std::vector<UnsetFields>* unset) {
   if (request.operations_size() == 0) {
     return InvalidField("operations", "", "empty batch: nothing to write");
   }
   if (request.operations_size() > limits.max_batch_operations) {
-    return TooMany("operations", request.operations_size(), limits.max_batch_operations);
+    return TooManyEntries("operations", request.operations_size(), limits.max_batch_operations);
   }
   FRAMETREE_ASSIGN_OR_RETURN(WriteBatch batch, BatchHeader(request));
   // A frame may be upserted or deleted once per batch (two would be ambiguous); moves compose
@@ -428,10 +429,20 @@ absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
     switch (op.op_case()) {
       case v1::FrameOperation::kUpsert: {
         if (op.upsert().samples_size() > limits.max_samples_per_frame_op) {
-          return TooMany(absl::StrCat(field, ".upsert.samples"), op.upsert().samples_size(),
-                         limits.max_samples_per_frame_op);
+          return TooManyEntries(absl::StrCat(field, ".upsert.samples"), op.upsert().samples_size(),
+                                limits.max_samples_per_frame_op);
         }
-        FRAMETREE_ASSIGN_OR_RETURN(PutFrame put, UpsertFromProto(op.upsert(), field));
+        UnsetFields fields;
+        fields.op = batch.ops.size();
+        FRAMETREE_ASSIGN_OR_RETURN(PutFrame put, UpsertFromProto(op.upsert(), field, &fields));
+        if (put.history.has_value()) {
+          fields.history_window = !op.upsert().has_history_window();
+          fields.max_samples = !op.upsert().has_max_samples();
+        }
+        if (unset != nullptr &&
+            (fields.parent || fields.kind || fields.history_window || fields.max_samples)) {
+          unset->push_back(fields);
+        }
         FRAMETREE_RETURN_IF_ERROR(once(op.upsert().name(), field, ".upsert.name"));
         batch.ops.push_back(std::move(put));
         break;
@@ -444,7 +455,7 @@ absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
       }
       case v1::FrameOperation::kDelete: {
         const std::string name_field = absl::StrCat(field, ".delete.name");
-        FRAMETREE_RETURN_IF_ERROR(CheckName(op.delete_().name(), name_field));
+        FRAMETREE_RETURN_IF_ERROR(CheckFrameName(op.delete_().name(), name_field));
         FRAMETREE_RETURN_IF_ERROR(once(op.delete_().name(), field, ".delete.name"));
         batch.ops.push_back(DeleteFrame{op.delete_().name(), op.delete_().recursive()});
         break;
@@ -457,22 +468,39 @@ absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
 }
 
 absl::StatusOr<WriteBatch> FromProto(const v1::DeleteFramesRequest& request,
-                                     const RequestLimits& limits) {
+                                     const RequestLimits& limits,
+                                     std::vector<UnsetFields>* /*unset: deletes have none*/) {
   if (request.names_size() == 0) return InvalidField("names", "", "empty: nothing to delete");
   if (request.names_size() > limits.max_batch_operations) {
-    return TooMany("names", request.names_size(), limits.max_batch_operations);
+    return TooManyEntries("names", request.names_size(), limits.max_batch_operations);
   }
   FRAMETREE_ASSIGN_OR_RETURN(WriteBatch batch, BatchHeader(request));
   std::set<std::string, std::less<>> seen;
   for (int i = 0; i < request.names_size(); ++i) {
     const std::string field = absl::StrCat("names[", i, "]");
-    FRAMETREE_RETURN_IF_ERROR(CheckName(request.names(i), field));
+    FRAMETREE_RETURN_IF_ERROR(CheckFrameName(request.names(i), field));
     if (!seen.insert(request.names(i)).second) {
       return InvalidField(field, request.names(i), "named twice");
     }
     batch.ops.push_back(DeleteFrame{request.names(i), request.recursive()});
   }
   return batch;
+}
+
+void ResolveUnset(const Snapshot& base, const HistoryLimits& defaults,
+                  const std::vector<UnsetFields>& unset, WriteBatch& batch) {
+  for (const UnsetFields& u : unset) {
+    auto* put = std::get_if<PutFrame>(&batch.ops[u.op]);
+    if (put == nullptr) continue;
+    absl::StatusOr<FrameRecord> stored = base.GetFrame(put->name, /*with_samples=*/false);
+    if (u.parent) put->parent = stored.ok() ? stored->parent : "";
+    if (u.kind && stored.ok()) put->kind = stored->kind;
+    if (put->history.has_value()) {
+      const HistoryLimits& keep = stored.ok() ? stored->history : defaults;
+      if (u.history_window) put->history->window_ns = keep.window_ns;
+      if (u.max_samples) put->history->max_samples = keep.max_samples;
+    }
+  }
 }
 
 // ----------------------------------------------------------------------------- reads
@@ -484,7 +512,7 @@ absl::StatusOr<LookupSpec> FromProto(const v1::LookupRequest& request, absl::str
   };
   auto check_name = [&field_of](absl::string_view name, absl::string_view leaf) {
     absl::Status s = ValidateFrameName(name, leaf);
-    return s.ok() ? s : CheckName(name, field_of(leaf));
+    return s.ok() ? s : CheckFrameName(name, field_of(leaf));
   };
   LookupSpec spec;
   FRAMETREE_RETURN_IF_ERROR(check_name(request.target_frame(), "target_frame"));
@@ -509,7 +537,7 @@ absl::StatusOr<LookupSpec> FromProto(const v1::LookupRequest& request, absl::str
   const bool travel = !request.fixed_frame().empty();
   if (travel) {
     FRAMETREE_RETURN_IF_ERROR(
-        CheckName(request.fixed_frame(), absl::StrCat(prefix, "fixed_frame")));
+        CheckFrameName(request.fixed_frame(), absl::StrCat(prefix, "fixed_frame")));
     if (mode != LookupTime::Mode::kAt || !request.has_source_time()) {
       return InvalidField(absl::StrCat(prefix, "fixed_frame"), "",
                           "time travel needs mode TIME_MODE_AT with `time` (the target's time) "
@@ -530,6 +558,7 @@ absl::StatusOr<LookupSpec> FromProto(const v1::LookupRequest& request, absl::str
   }
   spec.options.interpolation = *interpolation;
   spec.options.want_path = request.include_path();
+  spec.field = std::string(field);
   if (request.at_revision() < 0) {
     FRAMETREE_RETURN_IF_ERROR(CheckRevision(request.at_revision(), field_of("at_revision")));
   }
@@ -542,17 +571,30 @@ absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpe
           ? snapshot.Lookup(spec.target, spec.source, spec.time, spec.options)
           : snapshot.LookupTimeTravel(spec.target, spec.time, spec.source, spec.source_time,
                                       spec.fixed_frame, spec.options);
-  if (result.ok()) return result;
+  if (result.ok()) {
+    if (!IsFinite(result->X_TS)) return LookupOverflow(snapshot, spec);
+    return result;
+  }
   // Structured detail for the client: the edge out of range and its available interval.
   v1::ErrorDetail detail;
   detail.set_revision(snapshot.revision());
+  const auto field_of = [&spec](absl::string_view leaf) {
+    return spec.field.empty() ? std::string(leaf) : absl::StrCat(spec.field, ".", leaf);
+  };
   if (result.status().code() == absl::StatusCode::kNotFound) {
-    for (const std::string* name : {&spec.target, &spec.source, &spec.fixed_frame}) {
+    for (const auto& [name, leaf] :
+         {std::pair{&spec.target, "target_frame"}, std::pair{&spec.source, "source_frame"},
+          std::pair{&spec.fixed_frame, "fixed_frame"}}) {
       if (!name->empty() && !snapshot.Contains(*name)) {
         detail.set_frame(*name);
+        detail.set_field(field_of(leaf));
         break;
       }
     }
+  } else if (result.status().code() == absl::StatusCode::kFailedPrecondition) {
+    // Different trees: the source cannot reach the target.
+    detail.set_frame(spec.source);
+    detail.set_field(field_of("source_frame"));
   }
   if (std::optional<OutOfRangeDetail> range = GetOutOfRangeDetail(result.status())) {
     if (!range->edges.empty()) {
@@ -565,6 +607,8 @@ absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpe
       }
     }
     if (range->time_ns) *detail.mutable_requested_time() = ToTimestamp(*range->time_ns);
+    // The time asked (TIME_MODE_AT), or the mode that chose one.
+    detail.set_field(field_of(spec.time.mode == LookupTime::Mode::kAt ? "time" : "mode"));
   }
   return WithDetail(result.status(), detail);
 }

@@ -6,6 +6,7 @@
 #define FRAMETREE_SERVER_CONVERT_H_
 
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -27,6 +28,9 @@ struct RequestLimits {
   int max_compose_terms = 10'000;
 };
 
+// ValidateFrameName with the name (cut to valid UTF-8) and the field in the detail.
+absl::Status CheckFrameName(absl::string_view name, absl::string_view field);
+
 // Time. Timestamps must have 0 <= nanos < 1e9 and fit int64 nanoseconds (years 1678-2262).
 absl::StatusOr<TimeNs> FromProto(const google::protobuf::Timestamp& t, absl::string_view field);
 google::protobuf::Timestamp ToTimestamp(TimeNs t);
@@ -45,10 +49,29 @@ void ToProto(const Vector3& v, v1::Vector3* out);
 void ToProto(const Quaternion& q, v1::Quaternion* out);
 
 // Writes. `frame`/`field` of errors are filled; frame names are checked by the core as well.
+//
+// The fields of an upsert the request left unset keep the stored frame's values, which are
+// known only on the revision the batch applies to: the conversion puts provisional values in
+// (parent "", the kind a new frame would get, the tree's default history limits) and lists
+// the upserts that need ResolveUnset.
+struct UnsetFields {
+  size_t op = 0;                // the index in the batch
+  bool parent = false;          // keep the parent (a new frame: a root)
+  bool kind = false;            // keep the kind (a new frame: the provisional one)
+  bool history_window = false;  // history limits set, but not their window: keep it
+  bool max_samples = false;     // ... or not their sample count: keep it
+};
 absl::StatusOr<WriteBatch> FromProto(const v1::PutFramesRequest& request,
-                                     const RequestLimits& limits);
+                                     const RequestLimits& limits,
+                                     std::vector<UnsetFields>* unset = nullptr);
 absl::StatusOr<WriteBatch> FromProto(const v1::DeleteFramesRequest& request,
-                                     const RequestLimits& limits);
+                                     const RequestLimits& limits,
+                                     std::vector<UnsetFields>* unset = nullptr);
+// Fills the unset fields of `batch` from `base` (the frame as stored), or, for a frame that
+// does not exist there, with a new frame's values (`defaults`: the tree's history limits).
+// Repeatable: it overwrites what an earlier run filled in.
+void ResolveUnset(const Snapshot& base, const HistoryLimits& defaults,
+                  const std::vector<UnsetFields>& unset, WriteBatch& batch);
 
 // Reads.
 struct LookupSpec {
@@ -59,6 +82,9 @@ struct LookupSpec {
   std::string fixed_frame;
   LookupTime source_time;
   LookupOptions options;
+  // The request field the lookup came from ("" for a Lookup, "lookups[3]", "terms[1].lookup"):
+  // errors name their fields under it.
+  std::string field;
 };
 absl::StatusOr<LookupSpec> FromProto(const v1::LookupRequest& request, absl::string_view field);
 absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpec& spec);

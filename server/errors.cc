@@ -1,8 +1,10 @@
 #include "server/errors.h"
 
+#include <algorithm>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "frametree/core/frame_name.h"
 #include "google/protobuf/any.pb.h"
 #include "google/rpc/status.pb.h"
 
@@ -39,13 +41,70 @@ absl::Status InvalidField(absl::string_view field, absl::string_view frame,
   return WithDetail(absl::InvalidArgumentError(message), detail);
 }
 
+absl::Status TooManyEntries(absl::string_view field, int count, int limit) {
+  v1::ErrorDetail detail;
+  detail.set_field(std::string(field));
+  return WithDetail(absl::ResourceExhaustedError(absl::StrCat(
+                        field, ": ", count, " entries, more than the server's limit of ", limit)),
+                    detail);
+}
+
+namespace {
+
+// The length of the well-formed UTF-8 sequence at the start of `s` (RFC 3629: no overlong
+// forms, no surrogates, at most U+10FFFF), or 0 if there is none.
+size_t SequenceLength(absl::string_view s) {
+  const auto byte = [&s](size_t i) { return static_cast<unsigned char>(s[i]); };
+  const unsigned char b0 = byte(0);
+  if (b0 < 0x80) return 1;
+  size_t n = 0;
+  unsigned char lo = 0x80, hi = 0xBF;  // the allowed range of the second byte
+  if (b0 >= 0xC2 && b0 <= 0xDF) {
+    n = 2;
+  } else if (b0 >= 0xE0 && b0 <= 0xEF) {
+    n = 3;
+    if (b0 == 0xE0) lo = 0xA0;
+    if (b0 == 0xED) hi = 0x9F;
+  } else if (b0 >= 0xF0 && b0 <= 0xF4) {
+    n = 4;
+    if (b0 == 0xF0) lo = 0x90;
+    if (b0 == 0xF4) hi = 0x8F;
+  } else {
+    return 0;
+  }
+  if (s.size() < n || byte(1) < lo || byte(1) > hi) return 0;
+  for (size_t i = 2; i < n; ++i) {
+    if (byte(i) < 0x80 || byte(i) > 0xBF) return 0;
+  }
+  return n;
+}
+
+}  // namespace
+
+std::string ValidUtf8(absl::string_view text, size_t max_bytes) {
+  static constexpr absl::string_view kReplacement = "\xEF\xBF\xBD";  // U+FFFD
+  std::string out;
+  out.reserve(std::min(text.size(), max_bytes));
+  while (!text.empty()) {
+    const size_t n = SequenceLength(text);
+    const absl::string_view piece = n == 0 ? kReplacement : text.substr(0, n);
+    if (out.size() + piece.size() > max_bytes) break;
+    out.append(piece.data(), piece.size());
+    text.remove_prefix(n == 0 ? 1 : n);
+  }
+  return out;
+}
+
 v1::ErrorDetail DetailOf(const absl::Status& status) {
   v1::ErrorDetail detail;
   if (auto payload = status.GetPayload(kErrorDetailTypeUrl)) {
     detail.ParseFromString(std::string(*payload));
   }
   detail.set_code(static_cast<int>(status.code()));
-  detail.set_message(std::string(status.message()));
+  detail.set_message(ValidUtf8(status.message()));
+  detail.set_frame(ValidUtf8(detail.frame(), kMaxFrameNameBytes));
+  detail.set_edge(ValidUtf8(detail.edge(), kMaxFrameNameBytes));
+  detail.set_field(ValidUtf8(detail.field(), 1024));
   return detail;
 }
 
@@ -53,9 +112,10 @@ grpc::Status ToGrpcStatus(const absl::Status& status) {
   if (status.ok()) return grpc::Status::OK;
   google::rpc::Status rpc_status;
   rpc_status.set_code(static_cast<int>(status.code()));
-  rpc_status.set_message(std::string(status.message()));
-  rpc_status.add_details()->PackFrom(DetailOf(status));
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()),
+  v1::ErrorDetail detail = DetailOf(status);
+  rpc_status.set_message(detail.message());
+  rpc_status.add_details()->PackFrom(detail);
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), detail.message(),
                       rpc_status.SerializeAsString());
 }
 

@@ -26,7 +26,18 @@ absl::Status WithDetail(absl::Status status, const v1::ErrorDetail& detail);
 absl::Status InvalidField(absl::string_view field, absl::string_view frame,
                           absl::string_view reason);
 
-// The detail of a status (code and message filled in from the status itself).
+// `text` as valid UTF-8 of at most `max_bytes` bytes: every byte that does not start a
+// well-formed sequence becomes U+FFFD, and the text is cut on a code point boundary. Every
+// string the server puts into a response passes through this (ErrorDetail's strings,
+// google.rpc.Status.message), so that no client fails to parse a reply.
+std::string ValidUtf8(absl::string_view text, size_t max_bytes = 4096);
+
+// RESOURCE_EXHAUSTED "<field>: <count> entries, more than the server's limit of <limit>", with
+// the field in the detail.
+absl::Status TooManyEntries(absl::string_view field, int count, int limit);
+
+// The detail of a status (code and message filled in from the status itself; its strings
+// made valid UTF-8).
 v1::ErrorDetail DetailOf(const absl::Status& status);
 // The grpc::Status to send, with the serialized google.rpc.Status as its details.
 grpc::Status ToGrpcStatus(const absl::Status& status);

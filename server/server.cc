@@ -18,6 +18,7 @@
 #include "absl/strings/str_cat.h"
 #include "frametree/core/status_macros.h"
 #include "server/log.h"
+#include "server/request_parse_errors.h"
 #include "store/etcd_store.h"
 
 namespace frametree::server {
@@ -58,6 +59,9 @@ bool IsLocalAddress(absl::string_view address) {
 }
 
 namespace {
+
+// The longest drain at shutdown (a quarter of the grace when that is shorter).
+constexpr absl::Duration kShutdownDrain = absl::Milliseconds(500);
 
 // Removes gRPC's reflection plugin from one builder (it is registered for every builder).
 class WithoutReflection final : public grpc::ServerBuilderOption {
@@ -183,6 +187,9 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
       (options.reflection == ReflectionMode::kAuto && !server->authorizer_->enabled());
   if (!reflection) builder.SetOption(std::make_unique<WithoutReflection>());
   builder.RegisterService(server->service_.get());
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(std::make_unique<RequestParseErrors>());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   // gRPC turns SO_REUSEPORT on by default: a second server on the same port would bind
   // silently and take half the connections. Refuse instead.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
@@ -202,12 +209,16 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   }
   if (absl::StartsWith(options.listen_address, "unix:")) server->port_ = 0;
   auto* replicated = dynamic_cast<const store::ReplicatedStore*>(&server->service_->store());
+  // Health answers for the server ("") and for the service by name, always alike: the
+  // SetServingStatus(bool) calls below and at shutdown set every name registered here.
+  grpc::HealthCheckServiceInterface* health = server->server_->GetHealthCheckService();
+  health->SetServingStatus(v1::FrameTree::service_full_name(), replicated == nullptr);
   if (replicated == nullptr) {
-    server->server_->GetHealthCheckService()->SetServingStatus(true);
+    health->SetServingStatus(true);
     return server;
   }
   // A replica serves (health SERVING) only while it follows the change stream and has caught up.
-  server->server_->GetHealthCheckService()->SetServingStatus(false);
+  health->SetServingStatus(false);
   Server* s = server.get();
   s->health_thread_ = std::thread([s, replicated] {
     bool serving = false;
@@ -222,6 +233,12 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   return server;
 }
 
+absl::Status Server::ReloadAuth() {
+  FRAMETREE_RETURN_IF_ERROR(authorizer_->Reload());
+  service_->RevalidateWatches();
+  return absl::OkStatus();
+}
+
 void Server::Shutdown(absl::Duration grace) {
   if (shut_down_ || server_ == nullptr) return;
   shut_down_ = true;
@@ -229,6 +246,11 @@ void Server::Shutdown(absl::Duration grace) {
   if (health_thread_.joinable()) health_thread_.join();
   server_->GetHealthCheckService()->SetServingStatus(false);
   service_->BeginShutdown(absl::Now() + std::min(grace, absl::Seconds(1)));
+  // Drain: for a moment calls still arriving are answered UNAVAILABLE by the service, which
+  // clients retry elsewhere or later; once gRPC shuts down, it drops (CANCELLED) every call
+  // that arrives before its GOAWAY reaches the client. Clients that back off on UNAVAILABLE
+  // stop sending meanwhile.
+  absl::SleepFor(std::min(grace / 4, kShutdownDrain));
   server_->Shutdown(std::chrono::system_clock::now() +
                     std::chrono::microseconds(absl::ToInt64Microseconds(grace)));
   service_->FlushWrites();

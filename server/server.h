@@ -75,6 +75,10 @@ class Server {
   FrameTreeService& service() { return *service_; }
   Authorizer& authorizer() { return *authorizer_; }
 
+  // Re-reads the auth file (SIGHUP), then ends the watch streams it no longer allows. On error
+  // the policy in force stays and the error is returned.
+  absl::Status ReloadAuth();
+
   // Marks health NOT_SERVING, ends watch streams with UNAVAILABLE, then stops: in-flight
   // calls get until `grace` to finish, then are cancelled; every write accepted by then is
   // answered and durable before this returns. Idempotent.

@@ -174,7 +174,7 @@ int Run() {
       int sig = 0;
       sigwait(&set, &sig);
       if (sig == SIGHUP) {
-        if (absl::Status s = (*server)->authorizer().Reload(); s.ok()) {
+        if (absl::Status s = (*server)->ReloadAuth(); s.ok()) {
           LogInfo("SIGHUP: auth reloaded: ", (*server)->authorizer().Summary());
         } else {
           LogError("SIGHUP: auth file not reloaded, the previous one stays in force: ",

@@ -20,7 +20,10 @@
 #include "frametree/core/packed_points.h"
 #include "frametree/core/status_macros.h"
 #include "server/errors.h"
+#include "server/frame_access.h"
 #include "server/log.h"
+#include "server/overflow.h"
+#include "server/write_errors.h"
 
 namespace frametree::server {
 
@@ -38,6 +41,8 @@ class Watcher {
   virtual void Poke() = 0;
   // Ends the stream with `status` (server shutdown).
   virtual void Stop(const grpc::Status& status) = 0;
+  // The credentials were reloaded: ends the stream if its caller may no longer watch it.
+  virtual void Revalidate() = 0;
 
  private:
   const std::string connection_;
@@ -56,13 +61,15 @@ class SharedLookups {
     const PairSignature& signature() const { return signature_; }
     // The lookup at the entry's revision (`snapshot`), made by the first stream that needs it
     // (a stream whose path did not change needs none).
-    const absl::StatusOr<LookupResult>& result(const Snapshot& snapshot,
-                                               const LookupSpec& spec) const {
+    // `caller`: whose streams share the entry (its key names them when the path is sent).
+    const absl::StatusOr<LookupResult>& result(const Snapshot& snapshot, const LookupSpec& spec,
+                                               const Caller& caller) const {
       std::call_once(once_, [&] {
         result_ = RunLookup(snapshot, spec);
         v1::WatchTransformEvent event;
         if (result_.ok()) {
           ToProto(*result_, event.mutable_value());
+          RedactPath(caller, event.mutable_value());
         } else {
           *event.mutable_error() = DetailOf(result_.status());
           event.mutable_error()->set_revision(snapshot.revision());
@@ -265,6 +272,18 @@ class WatchHub {
     absl::MutexLock lock(&mu_);
     --walkers_;
   }
+  // Revalidates every watcher (a walk like ShutdownAll's: without the hub's lock).
+  void RevalidateAll() {
+    std::vector<Watcher*> all;
+    {
+      absl::MutexLock lock(&mu_);
+      all.assign(watchers_.begin(), watchers_.end());
+      ++walkers_;
+    }
+    for (Watcher* w : all) w->Revalidate();
+    absl::MutexLock lock(&mu_);
+    --walkers_;
+  }
   int count() {
     absl::MutexLock lock(&mu_);
     return static_cast<int>(watchers_.size());
@@ -336,7 +355,21 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
  public:
   StreamingWatcher(FrameTreeService* service, WatchHub* hub, Method method,
                    const grpc::CallbackServerContext& context)
-      : Watcher(context.peer()), service_(service), hub_(hub), method_(method) {}
+      : Watcher(context.peer()), service_(service), hub_(hub), method_(method), context_(context) {}
+
+  // The caller is authenticated again (the context lives until OnDone, after the hub's walks;
+  // its metadata and auth context do not change) and must still be allowed the stream.
+  void Revalidate() override {
+    absl::StatusOr<Caller> caller = service_->Authorize(context_, method_);
+    absl::MutexLock lock(&mu_);
+    if (done_) return;
+    absl::Status s = caller.ok() ? Reauthorize(*caller) : caller.status();
+    if (!s.ok()) {
+      FinishLocked(ToGrpcStatus(absl::Status(
+          s.code(),
+          absl::StrCat("credentials reloaded: this stream is no longer allowed: ", s.message()))));
+    }
+  }
 
   void Poke() override {
     absl::MutexLock lock(&mu_);
@@ -386,6 +419,8 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   virtual void Next() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) = 0;
   // Called once from OnDone: false if a pending callback (a timer) will delete the reactor.
   virtual bool ReadyToDelete() { return true; }
+  // Whether `caller` (after a reload) may go on watching; on OK it becomes the stream's caller.
+  virtual absl::Status Reauthorize(const Caller& caller) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) = 0;
 
   void Write(Event event) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     event_ = std::move(event);
@@ -425,6 +460,7 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   FrameTreeService* const service_;
   WatchHub* const hub_;
   const Method method_;
+  const grpc::CallbackServerContext& context_;
   bool registered_ = false;
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   std::optional<grpc::Status> finish_wanted_ ABSL_GUARDED_BY(mu_);
@@ -432,6 +468,15 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   Event event_ ABSL_GUARDED_BY(mu_);
   std::shared_ptr<const void> event_owner_ ABSL_GUARDED_BY(mu_);  // of a WriteShared event
 };
+
+// An error about the frame a request field names, with both in its detail.
+absl::Status FrameError(const absl::Status& status, absl::string_view frame,
+                        absl::string_view field) {
+  v1::ErrorDetail detail;
+  detail.set_frame(std::string(frame));
+  detail.set_field(std::string(field));
+  return WithDetail(status, detail);
+}
 
 // Is `name` in the subtree of `root` in `snapshot`?
 bool InSubtree(const Snapshot& snapshot, absl::string_view name, absl::string_view root) {
@@ -445,79 +490,6 @@ bool InSubtree(const Snapshot& snapshot, absl::string_view name, absl::string_vi
   return false;
 }
 
-// The frames a batch writes must all be the caller's; per-frame history limits need admin.
-absl::Status CheckWrites(const Caller& caller, const WriteBatch& batch, bool delete_request) {
-  if (!caller.authenticated()) return absl::OkStatus();
-  for (size_t i = 0; i < batch.ops.size(); ++i) {
-    const FrameOp& op = batch.ops[i];
-    if (delete_request) {
-      FRAMETREE_RETURN_IF_ERROR(
-          caller.CheckWrite(std::get<DeleteFrame>(op).name, absl::StrCat("names[", i, "]")));
-    } else if (const auto* put = std::get_if<PutFrame>(&op)) {
-      const std::string field = absl::StrCat("operations[", i, "].upsert");
-      FRAMETREE_RETURN_IF_ERROR(caller.CheckWrite(put->name, absl::StrCat(field, ".name")));
-      if (put->history.has_value()) {
-        FRAMETREE_RETURN_IF_ERROR(caller.Require(
-            Role::kAdmin, absl::StrCat("setting history limits (", field, ".history_window / ",
-                                       field, ".max_samples) of frame '", put->name, "'")));
-      }
-    } else if (const auto* move = std::get_if<MoveFrame>(&op)) {
-      FRAMETREE_RETURN_IF_ERROR(
-          caller.CheckWrite(move->name, absl::StrCat("operations[", i, "].move.name")));
-    } else {
-      FRAMETREE_RETURN_IF_ERROR(caller.CheckWrite(std::get<DeleteFrame>(op).name,
-                                                  absl::StrCat("operations[", i, "].delete.name")));
-    }
-  }
-  return absl::OkStatus();
-}
-
-// A recursive delete by a caller limited to prefixes must not reach frames outside them. The
-// subtree is known only on the revision the batch applies to, so this runs in the write path.
-WritePath::Check SubtreeCheck(const Caller& caller, const WriteBatch& batch) {
-  if (!caller.authenticated()) return nullptr;
-  std::vector<std::string> roots;
-  for (const FrameOp& op : batch.ops) {
-    if (const auto* del = std::get_if<DeleteFrame>(&op); del != nullptr && del->recursive) {
-      roots.push_back(del->name);
-    }
-  }
-  if (roots.empty()) return nullptr;
-  return [caller, roots = std::move(roots)](const Snapshot& base) -> absl::Status {
-    for (const std::string& root : roots) {
-      absl::StatusOr<std::vector<FrameRecord>> subtree = base.ListFrames(root);
-      if (!subtree.ok()) continue;  // an unknown frame: the batch itself reports it
-      for (const FrameRecord& frame : *subtree) {
-        if (!caller.MayWrite(frame.name)) {
-          return caller.CheckWrite(frame.name, absl::StrCat("recursive delete of '", root, "'"));
-        }
-      }
-    }
-    return absl::OkStatus();
-  };
-}
-
-// The frames a lookup names (target, source, fixed) must be readable by the caller.
-absl::Status CheckLookup(const Caller& caller, const v1::LookupRequest& lookup,
-                         absl::string_view field) {
-  if (!caller.authenticated()) return absl::OkStatus();
-  const std::string prefix = field.empty() ? "" : absl::StrCat(field, ".");
-  FRAMETREE_RETURN_IF_ERROR(
-      caller.CheckRead(lookup.target_frame(), absl::StrCat(prefix, "target_frame")));
-  FRAMETREE_RETURN_IF_ERROR(
-      caller.CheckRead(lookup.source_frame(), absl::StrCat(prefix, "source_frame")));
-  if (!lookup.fixed_frame().empty()) {
-    FRAMETREE_RETURN_IF_ERROR(
-        caller.CheckRead(lookup.fixed_frame(), absl::StrCat(prefix, "fixed_frame")));
-  }
-  return absl::OkStatus();
-}
-
-absl::Status CheckTerm(const Caller& caller, const v1::ComposeTerm& term, absl::string_view field) {
-  if (term.term_case() != v1::ComposeTerm::kLookup) return absl::OkStatus();
-  return CheckLookup(caller, term.lookup(), absl::StrCat(field, ".lookup"));
-}
-
 class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
  public:
   TreeWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
@@ -525,15 +497,19 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
               const absl::StatusOr<Caller>& caller)
       : StreamingWatcher(service, hub, Method::kWatchTree, context),
         tree_(tree),
-        root_(request.root()),
-        caller_(caller.ok() ? *caller : Caller()) {
+        root_(request.root()) {
+    if (caller.ok()) {
+      absl::MutexLock lock(&mu_);
+      caller_ = *caller;
+    }
     // Without a caller the stream ends at once with the authorization error.
     RegisterOrFinish(caller.ok() ? Start(request) : caller.status());
   }
 
  private:
-  absl::Status Start(const v1::WatchTreeRequest& request) {
-    if (!root_.empty()) FRAMETREE_RETURN_IF_ERROR(ValidateFrameName(root_, "root"));
+  // In the constructor, before the stream is registered: nothing else runs on it yet.
+  absl::Status Start(const v1::WatchTreeRequest& request) ABSL_NO_THREAD_SAFETY_ANALYSIS {
+    if (!root_.empty()) FRAMETREE_RETURN_IF_ERROR(CheckFrameName(root_, "root"));
     if (request.start_after_revision() < 0) {
       return InvalidField("start_after_revision", "", "must be >= 0 (0 = the current tree first)");
     }
@@ -601,7 +577,8 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
 
   // The event as sent to this watcher (only frames under root_); false if the snapshots it
   // needs were compacted meanwhile.
-  bool Convert(const ChangeEvent& event, v1::WatchTreeEvent* out) {
+  bool Convert(const ChangeEvent& event, v1::WatchTreeEvent* out)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     absl::StatusOr<std::shared_ptr<const Snapshot>> after = tree_->SnapshotAt(event.revision);
     if (!after.ok()) return false;
     ToProto(event, after->get(), out);
@@ -639,7 +616,13 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
 
   FrameTree* const tree_;
   const std::string root_;
-  const Caller caller_;
+  absl::Status Reauthorize(const Caller& caller) override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (!root_.empty()) FRAMETREE_RETURN_IF_ERROR(caller.CheckRead(root_, "root"));
+    caller_ = caller;  // its prefixes filter the events from now on
+    return absl::OkStatus();
+  }
+
+  Caller caller_ ABSL_GUARDED_BY(mu_);
   int64_t last_sent_ ABSL_GUARDED_BY(mu_) = 0;
   bool has_first_ ABSL_GUARDED_BY(mu_) = false;
   v1::WatchTreeEvent first_ ABSL_GUARDED_BY(mu_);
@@ -655,9 +638,14 @@ class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
       : StreamingWatcher(service, hub, Method::kWatchTransform, context),
         tree_(tree),
         lookups_(hub->lookups()),
-        key_(request.lookup().SerializeAsString()),
+        key_(SharingKey(request, caller)),
+        lookup_(request.lookup()),
         target_(request.lookup().target_frame()),
         source_(request.lookup().source_frame()) {
+    if (caller.ok()) {
+      absl::MutexLock lock(&mu_);
+      caller_ = *caller;
+    }
     RegisterOrFinish(caller.ok() ? Start(request, *caller) : caller.status());
   }
 
@@ -699,7 +687,7 @@ class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
     const bool changed = seen_ == nullptr || entry->signature() != seen_->signature();
     seen_ = entry;
     if (!changed) return;
-    const absl::StatusOr<LookupResult>& result = entry->result(*snapshot, spec_);
+    const absl::StatusOr<LookupResult>& result = entry->result(*snapshot, spec_, caller_);
     if (result.ok() && last_sent_ && !last_error_ &&
         (deadband_angle_ > 0 || deadband_distance_ > 0) &&
         last_sent_->RotationAngleTo(result->X_TS) <= deadband_angle_ &&
@@ -736,6 +724,23 @@ class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
     WriteShared(bytes, std::move(entry));
   }
 
+  // Streams of the same lookup share its events; with include_path, only streams of one
+  // credential (the path is filtered by its prefixes).
+  static std::string SharingKey(const v1::WatchTransformRequest& request,
+                                const absl::StatusOr<Caller>& caller) {
+    std::string key = request.lookup().SerializeAsString();
+    if (request.lookup().include_path() && caller.ok() && caller->authenticated()) {
+      absl::StrAppend(&key, "\n", caller->name());
+    }
+    return key;
+  }
+
+  absl::Status Reauthorize(const Caller& caller) override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    FRAMETREE_RETURN_IF_ERROR(CheckLookup(caller, lookup_, "lookup"));
+    caller_ = caller;
+    return absl::OkStatus();
+  }
+
   bool ReadyToDelete() override {
     absl::MutexLock lock(&mu_);
     on_done_called_ = true;
@@ -745,8 +750,10 @@ class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
 
   FrameTree* const tree_;
   SharedLookups* const lookups_;
-  const std::string key_;  // the serialized lookup request: streams sharing it share lookups
+  const std::string key_;  // streams with the same key share lookups (SharingKey)
+  const v1::LookupRequest lookup_;
   const std::string target_, source_;
+  Caller caller_ ABSL_GUARDED_BY(mu_);
   LookupSpec spec_;
   bool on_done_called_ ABSL_GUARDED_BY(mu_) = false;
   // The entry of the last revision this stream looked at (its path signature).
@@ -824,9 +831,11 @@ FrameTreeService::~FrameTreeService() {
   }
 }
 
+void FrameTreeService::RevalidateWatches() { hub_->RevalidateAll(); }
+
 void FrameTreeService::BeginShutdown(absl::Time deadline) {
+  shutting_down_ = true;  // from now on every new call is answered UNAVAILABLE (Authorize)
   hub_->ShutdownAll();
-  shutting_down_ = true;
   if (waiters_) waiters_->Shutdown();  // parked reads answer now rather than hold the shutdown
   // Let the UNAVAILABLE statuses reach the clients before the transports close.
   while (hub_->count() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(2));
@@ -863,6 +872,15 @@ Role RequiredRole(Method method) {
 
 absl::StatusOr<Caller> FrameTreeService::Authorize(const grpc::CallbackServerContext& context,
                                                    Method method) const {
+  if (shutting_down_.load(std::memory_order_relaxed)) {
+    // Answered here, retryably, rather than dropped (CANCELLED) once gRPC itself stops.
+    v1::ErrorDetail detail;
+    detail.set_revision(tree_->revision());
+    return WithDetail(absl::UnavailableError(absl::StrCat(
+                          "server shutting down: ", MethodName(method),
+                          " was not run; retry on another server or once this one is back")),
+                      detail);
+  }
   if (options_.auth == nullptr) return Caller();
   FRAMETREE_ASSIGN_OR_RETURN(Caller caller, options_.auth->Authenticate(context));
   FRAMETREE_RETURN_IF_ERROR(caller.Require(RequiredRole(method), MethodName(method)));
@@ -954,19 +972,33 @@ grpc::ServerUnaryReactor* FrameTreeService::SubmitWrite(
     std::function<void(const ChangeEvent&)> answer) {
   absl::StatusOr<Caller> caller = Authorize(*context, method);
   if (!caller.ok()) return Finish(context, method, caller.status());
-  absl::StatusOr<WriteBatch> batch = FromProto(request, options_.limits);
+  std::vector<UnsetFields> unset;
+  absl::StatusOr<WriteBatch> batch = FromProto(request, options_.limits, &unset);
   if (!batch.ok()) return Finish(context, method, batch.status());
   if (absl::Status s = CheckWrites(*caller, *batch, method == Method::kDeleteFrames); !s.ok()) {
     return Finish(context, method, s);
   }
   if (caller->authenticated()) batch->authority = caller->name();
-  WritePath::Check check = SubtreeCheck(*caller, *batch);
+  WritePath::Check check = SubtreeCheck(*caller, *batch, method == Method::kDeleteFrames);
+  if (!unset.empty()) {
+    // Unset fields keep the stored values of the revision the batch applies to.
+    check = [subtree = std::move(check), unset = std::move(unset),
+             defaults = tree_->options().default_history](const Snapshot& base,
+                                                          WriteBatch& batch) -> absl::Status {
+      if (subtree) FRAMETREE_RETURN_IF_ERROR(subtree(base, batch));
+      ResolveUnset(base, defaults, unset, batch);
+      return absl::OkStatus();
+    };
+  }
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   writes_->Submit(
       *std::move(batch),
-      [this, reactor, method, answer = std::move(answer)](auto event) {
+      [this, reactor, method, &request, caller = *caller, answer = std::move(answer)](auto event) {
         if (event.ok()) answer(**event);
-        FinishWrite(reactor, method, event.status());
+        FinishWrite(reactor, method,
+                    WireWriteError(event.status(), request, [&caller](absl::string_view frame) {
+                      return caller.MayRead(frame);
+                    }));
       },
       std::move(check));
   return reactor;
@@ -1013,7 +1045,7 @@ grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerConte
   absl::StatusOr<Caller> caller = Authorize(*context, Method::kListFrames);
   if (!caller.ok()) return Finish(context, Method::kListFrames, caller.status());
   if (!request->root().empty()) {
-    if (absl::Status s = ValidateFrameName(request->root(), "root"); !s.ok()) {
+    if (absl::Status s = CheckFrameName(request->root(), "root"); !s.ok()) {
       return Finish(context, Method::kListFrames, s);
     }
   }
@@ -1021,7 +1053,12 @@ grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerConte
                 [request, response, caller = *std::move(caller)](const Snapshot& snapshot) {
                   absl::StatusOr<std::vector<FrameRecord>> frames =
                       snapshot.ListFrames(request->root(), true);
-                  if (!frames.ok()) return frames.status();
+                  if (!frames.ok() && frames.status().code() == absl::StatusCode::kNotFound &&
+                      !caller.MayRead(request->root())) {
+                    // A root the caller may not read answers alike whether it exists or not.
+                    frames = std::vector<FrameRecord>();
+                  }
+                  if (!frames.ok()) return FrameError(frames.status(), request->root(), "root");
                   SortParentsFirst(*frames);
                   response->set_revision(snapshot.revision());
                   // A caller limited to prefixes sees only the frames it may read.
@@ -1037,7 +1074,7 @@ grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext
                                                      v1::GetFrameResponse* response) {
   absl::StatusOr<Caller> caller = Authorize(*context, Method::kGetFrame);
   if (!caller.ok()) return Finish(context, Method::kGetFrame, caller.status());
-  if (absl::Status s = ValidateFrameName(request->name(), "name"); !s.ok()) {
+  if (absl::Status s = CheckFrameName(request->name(), "name"); !s.ok()) {
     return Finish(context, Method::kGetFrame, s);
   }
   if (absl::Status s = caller->CheckRead(request->name(), "name"); !s.ok()) {
@@ -1046,7 +1083,7 @@ grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext
   return ReadAt(context, Method::kGetFrame, request->at_revision(),
                 [request, response](const Snapshot& snapshot) {
                   absl::StatusOr<FrameRecord> frame = snapshot.GetFrame(request->name(), true);
-                  if (!frame.ok()) return frame.status();
+                  if (!frame.ok()) return FrameError(frame.status(), request->name(), "name");
                   response->set_revision(snapshot.revision());
                   ToProto(*frame, response->mutable_frame());
                   return absl::OkStatus();
@@ -1063,13 +1100,15 @@ grpc::ServerUnaryReactor* FrameTreeService::Lookup(grpc::CallbackServerContext* 
   if (absl::Status s = CheckLookup(*caller, *request, ""); !s.ok()) {
     return Finish(context, Method::kLookup, s);
   }
-  return ReadAt(context, Method::kLookup, request->at_revision(),
-                [response, spec = *std::move(spec)](const Snapshot& snapshot) {
-                  absl::StatusOr<LookupResult> result = RunLookup(snapshot, spec);
-                  if (!result.ok()) return result.status();
-                  ToProto(*result, response);
-                  return absl::OkStatus();
-                });
+  return ReadAt(
+      context, Method::kLookup, request->at_revision(),
+      [response, spec = *std::move(spec), caller = *std::move(caller)](const Snapshot& snapshot) {
+        absl::StatusOr<LookupResult> result = RunLookup(snapshot, spec);
+        if (!result.ok()) return result.status();
+        ToProto(*result, response);
+        RedactPath(caller, response);
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerContext* context,
@@ -1078,10 +1117,9 @@ grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerCont
   absl::StatusOr<Caller> caller = Authorize(*context, Method::kLookupBatch);
   if (!caller.ok()) return Finish(context, Method::kLookupBatch, caller.status());
   if (request->lookups_size() > options_.limits.max_lookups_per_batch) {
-    return Finish(context, Method::kLookupBatch,
-                  absl::ResourceExhaustedError(absl::StrCat(
-                      "lookups: ", request->lookups_size(), " entries, more than the limit of ",
-                      options_.limits.max_lookups_per_batch)));
+    return Finish(
+        context, Method::kLookupBatch,
+        TooManyEntries("lookups", request->lookups_size(), options_.limits.max_lookups_per_batch));
   }
   return ReadAt(
       context, Method::kLookupBatch, request->at_revision(),
@@ -1104,6 +1142,7 @@ grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerCont
               spec.ok() ? RunLookup(snapshot, *spec) : absl::StatusOr<LookupResult>(spec.status());
           if (result.ok()) {
             ToProto(*result, out->mutable_response());
+            RedactPath(caller, out->mutable_response());
           } else {
             *out->mutable_error() = DetailOf(result.status());
           }
@@ -1144,10 +1183,9 @@ grpc::ServerUnaryReactor* FrameTreeService::Compose(grpc::CallbackServerContext*
                   InvalidField("terms", "", "empty: nothing to compose"));
   }
   if (request->terms_size() > options_.limits.max_compose_terms) {
-    return Finish(context, Method::kCompose,
-                  absl::ResourceExhaustedError(absl::StrCat("terms: ", request->terms_size(),
-                                                            " entries, more than the limit of ",
-                                                            options_.limits.max_compose_terms)));
+    return Finish(
+        context, Method::kCompose,
+        TooManyEntries("terms", request->terms_size(), options_.limits.max_compose_terms));
   }
   for (int i = 0; i < request->terms_size(); ++i) {
     if (absl::Status s = CheckTerm(*caller, request->terms(i), absl::StrCat("terms[", i, "]"));
@@ -1163,6 +1201,10 @@ grpc::ServerUnaryReactor* FrameTreeService::Compose(grpc::CallbackServerContext*
                         EvaluateTerm(snapshot, request->terms(i), absl::StrCat("terms[", i, "]"));
                     if (!term.ok()) return term.status();
                     X = X * *term;
+                    if (!IsFinite(X)) {
+                      return ResultOverflow(absl::StrCat("terms[", i, "]"),
+                                            "the product up to this term");
+                    }
                   }
                   ToProto(X.Normalized(), response->mutable_transform());
                   response->set_revision(snapshot.revision());
@@ -1220,8 +1262,20 @@ grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* c
         RotatePackedVectors(
             X_AB, absl::MakeConstSpan(request->vectors().data(), request->vectors_size()),
             absl::MakeSpan(response->mutable_vectors()->mutable_data(), response->vectors_size()));
-        for (const RigidTransform& X_BC : poses) {
-          ToProto(X_AB * X_BC, response->add_poses());
+        for (int i = 0; i < response->points_size(); ++i) {
+          if (!std::isfinite(response->points(i))) {
+            return ResultOverflow(absl::StrCat("points[", i, "]"), "X_AB applied to the point");
+          }
+        }
+        for (int i = 0; i < response->vectors_size(); ++i) {
+          if (!std::isfinite(response->vectors(i))) {
+            return ResultOverflow(absl::StrCat("vectors[", i, "]"), "R_AB applied to the vector");
+          }
+        }
+        for (size_t i = 0; i < poses.size(); ++i) {
+          const RigidTransform X_AC = X_AB * poses[i];
+          if (!IsFinite(X_AC)) return ResultOverflow(absl::StrCat("poses[", i, "]"), "X_AB * X_BC");
+          ToProto(X_AC, response->add_poses());
         }
         ToProto(X_AB, response->mutable_transform());
         response->set_revision(snapshot.revision());

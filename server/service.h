@@ -85,9 +85,14 @@ class FrameTreeService final
       FrameTreeOptions tree_options, ServiceOptions options, std::unique_ptr<store::Store> store);
   ~FrameTreeService() override;
 
-  // Ends every watch stream with UNAVAILABLE ("server shutting down") and refuses new ones;
-  // returns once their status has gone out (OnDone ran) or `deadline` passed.
+  // Ends every watch stream with UNAVAILABLE ("server shutting down") and answers every new
+  // call UNAVAILABLE (with detail; nothing is run); returns once the watches' status has gone
+  // out (OnDone ran) or `deadline` passed.
   void BeginShutdown(absl::Time deadline);
+  // After the credentials were reloaded: ends every watch stream whose caller is no longer
+  // known (UNAUTHENTICATED) or may no longer watch it (PERMISSION_DENIED); the others go on,
+  // filtered by the caller's new prefixes.
+  void RevalidateWatches();
   // Waits until every write submitted so far is answered (durable or failed).
   void FlushWrites() { writes_->Flush(); }
   const store::Store& store() const { return *store_; }

@@ -80,7 +80,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> WritePath::Stage(Job& job) {
   if (job.expiry) return tree_->StageExpiry(job.now_ns);
   std::shared_ptr<const Snapshot> base = tree_->staged_snapshot();
   if (job.check) {
-    if (absl::Status s = job.check(*base); !s.ok()) return s;
+    if (absl::Status s = job.check(*base, job.batch); !s.ok()) return s;
   }
   if (absl::Status s = CheckFrameLimit(job.batch, *base); !s.ok()) return s;
   return tree_->Stage(std::move(job.batch));

@@ -38,7 +38,8 @@ class WritePath {
   using Done = std::function<void(absl::StatusOr<std::shared_ptr<const ChangeEvent>>)>;
   // Runs on the revision a batch is staged on, just before it is staged; an error refuses the
   // batch (e.g. a recursive delete reaching frames its caller may not write).
-  using Check = std::function<absl::Status(const Snapshot& base)>;
+  // It may complete the batch from `base` (fields a request left to keep their stored value).
+  using Check = std::function<absl::Status(const Snapshot& base, WriteBatch& batch)>;
 
   // `on_published` runs after revisions are published (wakes the watchers): inline with the
   // memory store; with a durable store on the thread that committed (the leader or the

@@ -729,9 +729,10 @@ class EtcdStore final : public ReplicatedStore {
     if (job.expiry) {
       event = tree_->StageExpiry(job.now_ns);
     } else {
-      if (job.check) FRAMETREE_RETURN_IF_ERROR(job.check(*tree_->snapshot()));
-      FRAMETREE_RETURN_IF_ERROR(CheckFrameLimit(job.batch, *tree_->snapshot()));
-      event = tree_->Stage(job.batch);
+      WriteBatch batch = job.batch;  // as given: the check completes it on this base
+      if (job.check) FRAMETREE_RETURN_IF_ERROR(job.check(*tree_->snapshot(), batch));
+      FRAMETREE_RETURN_IF_ERROR(CheckFrameLimit(batch, *tree_->snapshot()));
+      event = tree_->Stage(std::move(batch));
     }
     if (!event.ok()) return event.status();
     if (*event == nullptr) return std::optional<etcdserverpb::TxnRequest>();

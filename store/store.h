@@ -66,7 +66,9 @@ class ReplicatedStore : public Store {
  public:
   using Done = std::function<void(absl::StatusOr<std::shared_ptr<const ChangeEvent>>)>;
   // Runs on the revision a batch is staged on, before it is sent; an error refuses the batch.
-  using Check = std::function<absl::Status(const Snapshot& base)>;
+  // It may complete the batch from `base` (fields a request left to keep their stored value),
+  // and must then be repeatable (it runs again, on the batch as given, at every re-stage).
+  using Check = std::function<absl::Status(const Snapshot& base, WriteBatch& batch)>;
   absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>>) override {
     return absl::FailedPreconditionError("a replicated store commits through Submit");
   }

@@ -1376,10 +1376,20 @@ class TreeWriter {
       }
     }
     const auto where = [&] { return absl::StrCat(field.str(), " (frame '", op.name, "')"); };
+    // A static put without a pose keeps the pose of a frame that was static (re-parented or
+    // not); a new root, or a root made static, is the identity.
+    const bool keep_pose = op.kind == FrameKind::kStatic && op.poses.empty() && id != kNoFrame &&
+                           nodes_.Get(id).kind == FrameKind::kStatic;
     if (op.kind == FrameKind::kStatic) {
-      if (op.poses.size() != 1) {
+      if (op.poses.size() > 1) {
         return absl::InvalidArgumentError(absl::StrCat(
-            where(), ": a static frame takes exactly one pose in 'poses', got ", op.poses.size()));
+            where(), ": a static frame takes at most one pose in 'poses', got ", op.poses.size()));
+      }
+      if (op.poses.empty() && !keep_pose && !op.parent.empty()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(field.str(), ".pose: frame '", op.name,
+                         "' needs its pose X_parent_frame (a new static frame, or a dynamic "
+                         "one made static)"));
       }
       if (op.ttl_ns.has_value() && *op.ttl_ns != 0) {
         return absl::InvalidArgumentError(
@@ -1480,7 +1490,11 @@ class TreeWriter {
     }
     FrameNode& n = MutableNode(id);
     if (op.kind == FrameKind::kStatic) {
-      n.set_static_X_PC(op.poses[0].X_PC);
+      if (!op.poses.empty()) {
+        n.set_static_X_PC(op.poses[0].X_PC);
+      } else if (!keep_pose) {
+        n.set_static_X_PC(RigidTransform::Identity());
+      }
     } else {
       n.static_pose = tree_internal::SampleRef();  // (set if it was static)
       for (std::size_t i = 0; i < op.poses.size(); ++i) {

@@ -21,7 +21,7 @@ from ft_e2e import ServerProcess, cli, run_server
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "interop"))
 import ft_proto  # noqa: E402
-from ft_proto import pb, pb_grpc  # noqa: E402
+from ft_proto import error_detail, pb, pb_grpc  # noqa: E402
 
 EXIT_UNAVAILABLE = 3
 EXIT_AUTH = 7
@@ -330,16 +330,42 @@ class SecurityTest(unittest.TestCase):
                 put = pb.PutFramesRequest()
                 put.operations.add().upsert.name = "world"
                 stub.PutFrames(put, metadata=bearer(TOKENS["admin"]), timeout=5)
-                # A watch stream opened before the reload.
+                # Watch streams opened before the reload: the reader's token stays, robot1's
+                # is revoked (its WatchTransform of robot1/... and WatchTree must end).
                 watch = stub.WatchTree(pb.WatchTreeRequest(), metadata=bearer(TOKENS["reader"]),
                                        timeout=30)
                 first = next(watch)
                 self.assertTrue(first.snapshot)
+                put_arm = pb.PutFramesRequest()
+                put_arm.operations.add().upsert.name = "robot1/arm"
+                put_arm.operations[0].upsert.parent = "world"
+                put_arm.operations[0].upsert.pose.rotation_translation.rotation.w = 1
+                stub.PutFrames(put_arm, metadata=bearer(TOKENS["admin"]), timeout=5)
+                self.assertEqual(next(watch).changes[0].frame.name, "robot1/arm")
+                revoked_tree = stub.WatchTree(pb.WatchTreeRequest(root="robot1/arm"),
+                                              metadata=bearer(TOKENS["robot1"]), timeout=30)
+                self.assertTrue(next(revoked_tree).snapshot)
+                revoked_transform = stub.WatchTransform(
+                    pb.WatchTransformRequest(lookup=pb.LookupRequest(
+                        target_frame="robot1/arm", source_frame="robot1/arm")),
+                    metadata=bearer(TOKENS["robot1"]), timeout=30)
+                self.assertTrue(next(revoked_transform).HasField("value"))
                 new_admin = "tok-new-admin-31d4"
                 with open(auth, "w") as f:
                     f.write(f"sha256:{hashlib.sha256(new_admin.encode()).hexdigest()} "
                             "admin2 admin\n")
+                    f.write(f"sha256:{hashlib.sha256(TOKENS['reader'].encode()).hexdigest()} "
+                            "reader read\n")
                 server.proc.send_signal(signal.SIGHUP)
+                for stream in (revoked_tree, revoked_transform):
+                    with self.assertRaises(grpc.RpcError) as ended:
+                        for _ in stream:
+                            pass
+                    self.assertEqual(ended.exception.code(), grpc.StatusCode.UNAUTHENTICATED)
+                    self.assertIn("credentials reloaded", ended.exception.details())
+                    detail = error_detail(ended.exception)
+                    self.assertIsNotNone(detail)
+                    self.assertEqual(detail.code, grpc.StatusCode.UNAUTHENTICATED.value[0])
                 deadline = time.monotonic() + 10
                 while True:
                     try:
@@ -357,7 +383,7 @@ class SecurityTest(unittest.TestCase):
                 put.operations[0].upsert.kind = pb.FRAME_KIND_STATIC
                 put.operations[0].upsert.pose.rotation_translation.rotation.w = 1
                 response = stub.PutFrames(put, metadata=bearer(new_admin), timeout=5)
-                event = next(watch)
+                event = next(watch)  # the reader's stream goes on
                 self.assertEqual(event.revision, response.revision)
                 watch.cancel()
                 # A broken file keeps the policy in force.

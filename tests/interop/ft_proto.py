@@ -1,35 +1,34 @@
 """Python stubs for frametree.v1, generated at import time from the repo's .proto files with
-grpc_tools.protoc (Debian's python3-grpc-tools), into a temporary directory."""
+Debian's protoc (protobuf-compiler, 3.21: it reads proto3 `optional`, which the protoc bundled
+in python3-grpc-tools 1.14 does not) and grpc_python_plugin (protobuf-compiler-grpc), into a
+temporary directory."""
 
 import atexit
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
-
-from grpc_tools import protoc
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 PROTO_DIR = os.path.join(HERE, "..", "..", "proto")
 HEALTH_DIR = "/usr/share/grpc-proto"
+PROTOC = "/usr/bin/protoc"
+GRPC_PYTHON_PLUGIN = "/usr/bin/grpc_python_plugin"
 
 
 def _generate():
     out = tempfile.mkdtemp(prefix="frametree-py-")
     atexit.register(shutil.rmtree, out, True)
-    # grpc_tools bundles the well-known types (timestamp, duration, wrappers, any).
-    import grpc_tools
-    wkt = os.path.join(os.path.dirname(grpc_tools.__file__), "_proto")
-    includes = [PROTO_DIR, HEALTH_DIR]
-    if os.path.isdir(wkt):
-        includes.append(wkt)
-    else:
-        includes.append("/usr/include")
-    args = ["grpc_tools.protoc"] + [f"-I{d}" for d in includes] + [
+    # The well-known types (timestamp, duration, wrappers, any) come with libprotobuf-dev.
+    includes = [PROTO_DIR, HEALTH_DIR, "/usr/include"]
+    args = [PROTOC] + [f"-I{d}" for d in includes] + [
+        f"--plugin=protoc-gen-grpc_python={GRPC_PYTHON_PLUGIN}",
         f"--python_out={out}", f"--grpc_python_out={out}",
         "frametree/v1/frametree.proto", "google/rpc/status.proto"]
-    if protoc.main(args) != 0:
-        raise RuntimeError("grpc_tools.protoc failed on the repo's protos")
+    result = subprocess.run(args, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError("protoc failed on the repo's protos: " + result.stderr)
     sys.path.insert(0, out)
     return out
 

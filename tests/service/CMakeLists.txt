@@ -1,6 +1,7 @@
 add_executable(service_tests
   auth_test.cc
   auth_service_test.cc
+  error_detail_test.cc
   revision_waiters_test.cc
   health_service_test.cc
   frametree_service_test.cc

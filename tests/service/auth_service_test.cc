@@ -375,9 +375,15 @@ TEST_F(AuthServiceTest, RecursiveDeleteMayNotReachAnotherPrefix) {
   del.add_names("robot1/base");
   del.set_recursive(true);
   v1::DeleteFramesResponse deleted;
-  EXPECT_GRPC_ERROR(stub_->DeleteFrames(&context, del, &deleted), StatusCode::PERMISSION_DENIED,
-                    "recursive delete of 'robot1/base': 'robot1_writer' (role write, frames "
-                    "robot1/) may not write frame 'robot2/tool'");
+  // The refusal names the subtree, never the frame outside the prefix it holds.
+  const grpc::Status refused = stub_->DeleteFrames(&context, del, &deleted);
+  EXPECT_GRPC_ERROR(refused, StatusCode::PERMISSION_DENIED,
+                    "names[0]: 'robot1_writer' may not delete the subtree of 'robot1/base': it "
+                    "holds frames outside the credential's prefixes");
+  EXPECT_EQ(refused.error_message().find("robot2"), std::string::npos) << refused.error_message();
+  EXPECT_EQ(refused.error_details().find("robot2"), std::string::npos);
+  EXPECT_EQ(DetailOf(refused).frame(), "robot1/base");
+  EXPECT_EQ(DetailOf(refused).field(), "names[0]");
   EXPECT_TRUE(Same(TreeDump(), before));
   // The same through PutFrames' delete operation.
   v1::PutFramesRequest put_delete;

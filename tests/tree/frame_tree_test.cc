@@ -85,12 +85,12 @@ TEST(FrameTreeBatch, InvalidNamesAreRejectedNamingFieldAndRule) {
   EXPECT_EQ(tree.revision(), 0);
 }
 
-TEST(FrameTreeBatch, StaticFrameNeedsExactlyOnePoseAndNoTtl) {
+TEST(FrameTreeBatch, StaticFrameTakesAtMostOnePoseAndNoTtl) {
   FrameTree tree;
-  PutFrame none = Static("a", "", RigidTransform::Identity());
-  none.poses.clear();
-  EXPECT_TRUE(HasCode(tree.Commit(Batch(none)).status(), absl::StatusCode::kInvalidArgument,
-                      "exactly one pose"));
+  PutFrame two = Static("a", "", RigidTransform::Identity());
+  two.poses.push_back(two.poses[0]);
+  EXPECT_TRUE(HasCode(tree.Commit(Batch(two)).status(), absl::StatusCode::kInvalidArgument,
+                      "at most one pose"));
   PutFrame ttl = Static("a", "", RigidTransform::Identity());
   ttl.ttl_ns = kSec;
   EXPECT_TRUE(
@@ -103,6 +103,32 @@ TEST(FrameTreeBatch, StaticFrameNeedsExactlyOnePoseAndNoTtl) {
   window.history = HistoryLimits{0, 10};
   EXPECT_TRUE(HasCode(tree.Commit(Batch(window)).status(), absl::StatusCode::kInvalidArgument,
                       "window_ns"));
+}
+
+// A static put without a pose: a new root is the identity, a new child is refused, and an
+// existing static frame keeps its pose, also when it is re-parented.
+TEST(FrameTreeBatch, StaticPutWithoutPoseKeepsThePose) {
+  FrameTree tree;
+  PutFrame root = Static("w", "", RigidTransform::Identity());
+  root.poses.clear();
+  ASSERT_TRUE(tree.Commit(Batch(root)).ok());
+  ASSERT_TRUE(tree.Commit(Batch(Static("v", "", RigidTransform::Identity()))).ok());
+  PutFrame child = Static("c", "w", RigidTransform::Identity());
+  child.poses.clear();
+  EXPECT_TRUE(HasCode(tree.Commit(Batch(child)).status(), absl::StatusCode::kInvalidArgument,
+                      "ops[0].pose"));
+  const RigidTransform X_WC = RigidTransform::FromRotationTranslation(
+      Quaternion::FromAxisAngle(Vector3(0, 0, 1), 0.5), Vector3(1, 2, 3));
+  ASSERT_TRUE(tree.Commit(Batch(Static("c", "w", X_WC))).ok());
+  PutFrame moved = Static("c", "v", RigidTransform::Identity());
+  moved.poses.clear();
+  ASSERT_TRUE(tree.Commit(Batch(moved)).ok());
+  absl::StatusOr<FrameRecord> c = tree.snapshot()->GetFrame("c", true);
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->parent, "v");
+  ASSERT_EQ(c->samples.size(), 1u);
+  EXPECT_LT(c->samples[0].X_PC.TranslationDistanceTo(X_WC), 1e-12);
+  EXPECT_LT(c->samples[0].X_PC.RotationAngleTo(X_WC), 1e-12);
 }
 
 TEST(FrameTreeBatch, SelfParentAndCyclesAreFailedPrecondition) {

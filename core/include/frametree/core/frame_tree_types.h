@@ -54,7 +54,9 @@ struct Sample {
 //    frame's samples are inserted into its history.
 //  * Existing frame, other parent (a re-parent) or other kind: its history is cleared and
 //    replaced by `poses`. Re-parenting under itself or a descendant is FAILED_PRECONDITION.
-// A static frame takes exactly one pose; a dynamic frame takes zero or more.
+// A static frame takes one pose, or none: then an existing static frame keeps its pose (also
+// when re-parented), a new root is the identity, anything else is INVALID_ARGUMENT. A dynamic
+// frame takes zero or more.
 struct PutFrame {
   std::string name;
   std::string parent;  // "" = a root

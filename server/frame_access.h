@@ -1,0 +1,31 @@
+// What a caller limited to frame prefixes may touch, checked per request once its frames are
+// known (server/auth.h checks the role): the frames it writes, the subtrees it deletes, the
+// frames its lookups name, and what of a lookup's path it may see.
+#ifndef FRAMETREE_SERVER_FRAME_ACCESS_H_
+#define FRAMETREE_SERVER_FRAME_ACCESS_H_
+
+#include "absl/status/status.h"
+#include "absl/strings/string_view.h"
+#include "frametree/core/frame_tree.h"
+#include "frametree/v1/frametree.pb.h"
+#include "server/auth.h"
+#include "server/write_path.h"
+
+namespace frametree::server {
+
+// The frames a batch writes must all be the caller's; per-frame history limits need admin.
+absl::Status CheckWrites(const Caller& caller, const WriteBatch& batch, bool delete_request);
+// A recursive delete by a caller limited to prefixes must not reach frames outside them. The
+// subtree is known only on the revision the batch applies to, so this runs in the write path.
+// A refusal never names a frame the caller may not read.
+WritePath::Check SubtreeCheck(const Caller& caller, const WriteBatch& batch, bool delete_request);
+// The frames a lookup names (target, source, fixed) must be readable by the caller.
+absl::Status CheckLookup(const Caller& caller, const v1::LookupRequest& lookup,
+                         absl::string_view field);
+absl::Status CheckTerm(const Caller& caller, const v1::ComposeTerm& term, absl::string_view field);
+// Leaves the frames the caller may not read out of a lookup's path (include_path).
+void RedactPath(const Caller& caller, v1::LookupResponse* response);
+
+}  // namespace frametree::server
+
+#endif  // FRAMETREE_SERVER_FRAME_ACCESS_H_
