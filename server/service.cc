@@ -365,9 +365,13 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
     if (done_) return;
     absl::Status s = caller.ok() ? Reauthorize(*caller) : caller.status();
     if (!s.ok()) {
-      FinishLocked(ToGrpcStatus(absl::Status(
+      absl::Status ended(
           s.code(),
-          absl::StrCat("credentials reloaded: this stream is no longer allowed: ", s.message()))));
+          absl::StrCat("credentials reloaded: this stream is no longer allowed: ", s.message()));
+      s.ForEachPayload([&](absl::string_view url, const absl::Cord& payload) {
+        ended.SetPayload(url, payload);
+      });
+      FinishLocked(ToGrpcStatus(ended));
     }
   }
 

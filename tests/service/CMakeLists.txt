@@ -5,7 +5,9 @@ add_executable(service_tests
   revision_waiters_test.cc
   health_service_test.cc
   frametree_service_test.cc
+  prefix_access_test.cc
+  presence_test.cc
   write_path_test.cc)
-target_link_libraries(service_tests PRIVATE frametree::server GTest::gtest_main)
+target_link_libraries(service_tests PRIVATE frametree::server frametree::client GTest::gtest_main)
 frametree_target_options(service_tests)
 gtest_discover_tests(service_tests TEST_PREFIX "service." DISCOVERY_TIMEOUT 60)
