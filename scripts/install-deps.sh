@@ -13,7 +13,7 @@ BUILD_PKGS=(
 )
 TEST_PKGS=(
   libgtest-dev libgmock-dev clang-format python3 python3-grpcio python3-grpc-tools
-  python3-protobuf openssl etcd-server etcd-client
+  python3-protobuf python3-h2 openssl etcd-server etcd-client
 )
 RUNTIME_PKGS=(
   libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libsqlite3-0 zlib1g libssl3 ca-certificates

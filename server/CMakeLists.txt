@@ -9,6 +9,7 @@ add_library(frametree_server_lib STATIC
   errors.cc
   frame_access.cc
   log.cc
+  memory_trim.cc
   overflow.cc
   request_parse_errors.cc
   server.cc

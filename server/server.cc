@@ -3,6 +3,7 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/impl/server_builder_option.h>
+#include <grpcpp/resource_quota.h>
 #include <grpcpp/security/server_credentials.h>
 #include <openssl/pem.h>
 #include <openssl/x509.h>
@@ -201,6 +202,11 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
   builder.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, options.max_concurrent_streams);
+  builder.AddChannelArgument(GRPC_ARG_MAX_METADATA_SIZE, options.max_metadata_bytes);
+  grpc::ResourceQuota quota("frametree-server");
+  quota.Resize(static_cast<size_t>(options.memory_quota_bytes));
+  builder.SetResourceQuota(quota);
   builder.AddListeningPort(options.listen_address, credentials, &server->port_);
   server->server_ = builder.BuildAndStart();
   if (server->server_ == nullptr) {
@@ -208,6 +214,7 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
                                                "' (address in use, not local, or not permitted)"));
   }
   if (absl::StartsWith(options.listen_address, "unix:")) server->port_ = 0;
+  server->trimmer_ = std::make_unique<MemoryTrimmer>();
   auto* replicated = dynamic_cast<const store::ReplicatedStore*>(&server->service_->store());
   // Health answers for the server ("") and for the service by name, always alike: the
   // SetServingStatus(bool) calls below and at shutdown set every name registered here.

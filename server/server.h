@@ -14,6 +14,7 @@
 #include "absl/time/time.h"
 #include "frametree/core/frame_tree.h"
 #include "server/auth.h"
+#include "server/memory_trim.h"
 #include "server/service.h"
 
 namespace frametree::server {
@@ -38,6 +39,13 @@ struct ServerOptions {
   std::string listen_address = "127.0.0.1:50051";
   // Largest request the server accepts (bigger: RESOURCE_EXHAUSTED).
   int max_receive_message_bytes = 64 << 20;
+  // Against floods (one connection must not take the server's memory): the most concurrent
+  // HTTP/2 streams per connection (more are refused with RST_STREAM), the memory gRPC may use
+  // for connections and calls in all (a grpc::ResourceQuota; past it new streams are refused),
+  // and the largest request metadata (headers) accepted.
+  int max_concurrent_streams = 100;
+  int64_t memory_quota_bytes = int64_t{256} << 20;
+  int max_metadata_bytes = 16 << 10;
   // HTTP/2 keepalive pings on idle connections, so half-open peers of long watches go away.
   absl::Duration keepalive_time = absl::Seconds(30);
   absl::Duration keepalive_timeout = absl::Seconds(10);
@@ -93,6 +101,7 @@ class Server {
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
   bool shut_down_ = false;
+  std::unique_ptr<MemoryTrimmer> trimmer_;
   absl::Notification stop_health_;  // replicated store: ends health_thread_
   std::thread health_thread_;
 };

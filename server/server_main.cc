@@ -23,6 +23,14 @@ ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
           "Port 0 picks a free port (printed at start).");
 ABSL_FLAG(int, max_message_mb, 64,
           "Largest request accepted, in MiB; bigger requests fail with RESOURCE_EXHAUSTED.");
+ABSL_FLAG(int, max_concurrent_streams, 100,
+          "Most concurrent HTTP/2 streams (calls and watches) per client connection; more are "
+          "refused (the client retries them on another connection or later).");
+ABSL_FLAG(int, memory_quota_mb, 256,
+          "Memory gRPC may use for all connections and calls, in MiB (a resource quota): past it "
+          "new streams are refused, so that no client can take the server's memory.");
+ABSL_FLAG(int, max_metadata_kb, 16,
+          "Largest request metadata (headers, e.g. the authorization token) accepted, in KiB.");
 ABSL_FLAG(absl::Duration, shutdown_grace, absl::Seconds(5),
           "On SIGTERM/SIGINT: how long in-flight calls and watches may run before they are "
           "cancelled (keep below the container runtime's stop timeout, 10s by default).");
@@ -80,6 +88,9 @@ int Run() {
   frametree::server::ServerOptions options;
   options.listen_address = absl::GetFlag(FLAGS_listen);
   options.max_receive_message_bytes = absl::GetFlag(FLAGS_max_message_mb) << 20;
+  options.max_concurrent_streams = absl::GetFlag(FLAGS_max_concurrent_streams);
+  options.memory_quota_bytes = int64_t{absl::GetFlag(FLAGS_memory_quota_mb)} << 20;
+  options.max_metadata_bytes = absl::GetFlag(FLAGS_max_metadata_kb) << 10;
   options.keepalive_time = absl::GetFlag(FLAGS_keepalive_time);
   options.keepalive_timeout = absl::GetFlag(FLAGS_keepalive_timeout);
   options.tree.default_history.window_ns =
@@ -107,6 +118,10 @@ int Run() {
   };
   for (const IntRange& r : {
            IntRange{"--max_message_mb", absl::GetFlag(FLAGS_max_message_mb), 1, 1024},
+           IntRange{"--max_concurrent_streams", absl::GetFlag(FLAGS_max_concurrent_streams), 1,
+                    1 << 20},
+           IntRange{"--memory_quota_mb", absl::GetFlag(FLAGS_memory_quota_mb), 16, 1 << 20},
+           IntRange{"--max_metadata_kb", absl::GetFlag(FLAGS_max_metadata_kb), 1, 1024},
            IntRange{"--max_samples", absl::GetFlag(FLAGS_max_samples), 1, 1 << 24},
            IntRange{"--retained_revisions", absl::GetFlag(FLAGS_retained_revisions), 1, 1 << 20},
            IntRange{"--max_frames", absl::GetFlag(FLAGS_max_frames), 1, 1 << 30},

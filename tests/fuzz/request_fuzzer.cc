@@ -2,14 +2,20 @@
 // The first byte picks the request type; the rest is parsed as that Protobuf message, run
 // through the server's conversions (server/convert.h) and, when valid, through the frame tree.
 // Invariants checked: no crash or sanitizer report; a rejected write leaves the revision as it
-// was; an accepted write advances it by exactly one.
+// was; an accepted write advances it by exactly one. The response side: every error, as the
+// server sends it (write errors in wire terms, then grpc::Status with its google.rpc.Status
+// details), parses back: the details decode to one ErrorDetail with the same code, and every
+// string in it, and the message, is valid UTF-8; a successful lookup's reply round-trips.
 #include <cstdint>
 #include <cstdlib>
 #include <memory>
 
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.pb.h"
+#include "google/rpc/status.pb.h"
 #include "server/convert.h"
+#include "server/errors.h"
+#include "server/write_errors.h"
 
 namespace {
 
@@ -40,6 +46,32 @@ std::unique_ptr<FrameTree> MakeTree() {
   return tree;
 }
 
+bool Utf8(const std::string& s) { return frametree::server::ValidUtf8(s, s.size()) == s; }
+
+// The error as the client receives it must parse, with valid UTF-8 everywhere.
+void CheckErrorReply(const absl::Status& status) {
+  if (status.ok()) return;
+  const grpc::Status sent = frametree::server::ToGrpcStatus(status);
+  if (static_cast<int>(sent.error_code()) != static_cast<int>(status.code())) std::abort();
+  if (!Utf8(sent.error_message())) std::abort();
+  google::rpc::Status rpc;
+  if (!rpc.ParseFromString(sent.error_details()) || rpc.details_size() != 1) std::abort();
+  frametree::v1::ErrorDetail detail;
+  if (!rpc.details(0).UnpackTo(&detail)) std::abort();
+  if (detail.code() != static_cast<int>(status.code()) || rpc.code() != detail.code()) std::abort();
+  for (const std::string* s :
+       {&rpc.message(), &detail.message(), &detail.frame(), &detail.edge(), &detail.field()}) {
+    if (!Utf8(*s)) std::abort();
+  }
+  // What a LookupBatch entry or a watch event carries.
+  frametree::v1::LookupResult entry;
+  *entry.mutable_error() = frametree::server::DetailOf(status);
+  frametree::v1::LookupResult parsed;
+  if (!parsed.ParseFromString(entry.SerializeAsString())) std::abort();
+}
+
+bool AnyName(absl::string_view) { return true; }
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -55,28 +87,45 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (kind == 0) {
     frametree::v1::PutFramesRequest request;
     if (!request.ParseFromArray(bytes, n)) return 0;
-    auto batch = frametree::server::FromProto(request, limits);
-    if (!batch.ok()) return 0;
+    std::vector<frametree::server::UnsetFields> unset;
+    auto batch = frametree::server::FromProto(request, limits, &unset);
+    if (!batch.ok()) {
+      CheckErrorReply(batch.status());
+      return 0;
+    }
+    frametree::server::ResolveUnset(*tree->snapshot(), tree->options().default_history, unset,
+                                    *batch);
     const int64_t before = tree->revision();
     auto event = tree->Commit(*std::move(batch));
     if (tree->revision() != before + (event.ok() ? 1 : 0)) std::abort();
+    CheckErrorReply(frametree::server::WireWriteError(event.status(), request, AnyName));
   } else if (kind == 1) {
     frametree::v1::DeleteFramesRequest request;
     if (!request.ParseFromArray(bytes, n)) return 0;
     auto batch = frametree::server::FromProto(request, limits);
-    if (!batch.ok()) return 0;
+    if (!batch.ok()) {
+      CheckErrorReply(batch.status());
+      return 0;
+    }
     const int64_t before = tree->revision();
     auto event = tree->Commit(*std::move(batch));
     if (tree->revision() != before + (event.ok() ? 1 : 0)) std::abort();
+    CheckErrorReply(frametree::server::WireWriteError(event.status(), request, AnyName));
   } else {
     frametree::v1::LookupRequest request;
     if (!request.ParseFromArray(bytes, n)) return 0;
-    auto spec = frametree::server::FromProto(request, "");
-    if (!spec.ok()) return 0;
+    auto spec = frametree::server::FromProto(request, "lookups[0]");
+    if (!spec.ok()) {
+      CheckErrorReply(spec.status());
+      return 0;
+    }
     auto result = frametree::server::RunLookup(*tree->snapshot(), *spec);
+    CheckErrorReply(result.status());
     if (result.ok()) {
       frametree::v1::LookupResponse response;
       frametree::server::ToProto(*result, &response);
+      frametree::v1::LookupResponse parsed;
+      if (!parsed.ParseFromString(response.SerializeAsString())) std::abort();
     }
   }
   return 0;
