@@ -43,14 +43,15 @@ class HardeningTest(unittest.TestCase):
         self.server.__exit__(None, None, None)
 
     def test_long_multibyte_name_keeps_every_reply_parseable(self):
-        name = "\u00e9" * 150  # 300 bytes of two-byte characters
+        # 301 bytes: "a", then two-byte characters, so that byte 256 is inside one.
+        name = "a" + "\u00e9" * 150
         reply = self.stub.LookupBatch(pb.LookupBatchRequest(lookups=[
             pb.LookupRequest(target_frame="world", source_frame=name),
             pb.LookupRequest(target_frame="world", source_frame="b")]), timeout=10)
         error = reply.results[0].error
         self.assertEqual(error.code, grpc.StatusCode.INVALID_ARGUMENT.value[0])
         self.assertTrue(name.startswith(error.frame))
-        self.assertEqual(len(error.frame.encode()), 256)
+        self.assertEqual(len(error.frame.encode()), 255)  # "a" and 127 whole characters
         self.assertEqual(error.field, "lookups[0].source_frame")
         self.assertTrue(reply.results[1].HasField("response"))
         with self.assertRaises(grpc.RpcError) as refused:

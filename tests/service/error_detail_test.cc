@@ -304,11 +304,11 @@ TEST_F(ErrorDetailTest, EveryDocumentedCodeNamesFrameFieldEdgeAndRevision) {
   }
 }
 
-// A frame name over 256 bytes of two-byte characters: the detail's copy is cut on a code point
-// boundary, so the whole LookupBatch reply parses (before: cut at byte 256, inside a character,
-// and the client failed the whole reply with INTERNAL).
+// A frame name over 256 bytes with a two-byte character across byte 256: the detail's copy is
+// cut on a code point boundary, so the whole LookupBatch reply parses (before: cut at byte 256,
+// inside a character, and the client failed the whole reply with INTERNAL).
 TEST_F(ErrorDetailTest, LongMultiByteNameGivesValidUtf8InEveryReply) {
-  std::string name;
+  std::string name = "a";                        // then two-byte characters: byte 256 is inside one
   while (name.size() < 300) name += "\xc3\xa9";  // é
   v1::LookupBatchRequest batch;
   *batch.add_lookups() = LookupOf("world", name);
@@ -334,7 +334,7 @@ TEST_F(ErrorDetailTest, LongMultiByteNameGivesValidUtf8InEveryReply) {
   EXPECT_EQ(name.compare(0, response.results(0).error().frame().size(),
                          response.results(0).error().frame()),
             0);
-  EXPECT_EQ(response.results(0).error().frame().size(), 256u);  // 128 whole characters
+  EXPECT_EQ(response.results(0).error().frame().size(), 255u);  // "a" and 127 characters
   EXPECT_TRUE(response.results(1).has_response());
   // A unary call too: its status and detail parse.
   grpc::ClientContext get_context;
