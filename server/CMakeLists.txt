@@ -11,6 +11,7 @@ add_library(frametree_server_lib STATIC
   log.cc
   memory_trim.cc
   overflow.cc
+  protobuf_log.cc
   request_parse_errors.cc
   server.cc
   service.cc

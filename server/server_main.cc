@@ -16,6 +16,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "server/log.h"
+#include "server/protobuf_log.h"
 #include "server/server.h"
 
 ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
@@ -239,6 +240,7 @@ int main(int argc, char** argv) {
       "Usage: frametree-server [--listen=127.0.0.1:50051] [flags]\n"
       "Every flag can also come from the environment with --fromenv=NAME,... or "
       "--tryfromenv=NAME,... (variable FLAGS_NAME).");
+  frametree::server::LimitProtobufLogs();
   std::vector<char*> positional = absl::ParseCommandLine(argc, argv);
   if (positional.size() > 1) {
     std::fprintf(stderr, "frametree-server: unexpected argument '%s' (see --help)\n",

@@ -135,6 +135,20 @@ class HardeningTest(unittest.TestCase):
                 self.assertEqual(refused.exception.code(), grpc.StatusCode.INVALID_ARGUMENT)
                 self.assertEqual(error_detail(refused.exception).field, "request")
 
+    def test_invalid_utf8_requests_do_not_flood_the_log(self):
+        # Protobuf logs an ERROR line for each such request before it is refused: at most one
+        # line per 10 s reaches the server's log.
+        call = self.channel.unary_unary("/frametree.v1.FrameTree/GetFrame",
+                                        request_serializer=lambda b: b,
+                                        response_deserializer=lambda b: b)
+        for _ in range(200):
+            with self.assertRaises(grpc.RpcError) as refused:
+                call(b"\x0a\x02\xc3\x28", timeout=10)  # name: bytes that are not UTF-8
+            self.assertEqual(refused.exception.code(), grpc.StatusCode.INVALID_ARGUMENT)
+        self.assertEqual(self.server.stop(), 0)
+        lines = [line for line in "".join(self.server.log).splitlines() if "UTF-8" in line]
+        self.assertLessEqual(len(lines), 2, lines)
+
     def test_health_answers_for_the_service_name(self):
         check = self.channel.unary_unary("/grpc.health.v1.Health/Check",
                                          request_serializer=lambda b: b,
