@@ -1,6 +1,14 @@
 find_package(gRPC CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (libcrypto, which gRPC links too)
 
+# The registry of watch streams and its fan-out threads: absl only (no gRPC), so that the
+# ThreadSanitizer suite tests it, and the load generator's baseline fans out with it.
+add_library(frametree_watch_hub STATIC fan_out_pool.cc watch_hub.cc)
+add_library(frametree::watch_hub ALIAS frametree_watch_hub)
+target_include_directories(frametree_watch_hub PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(frametree_watch_hub PUBLIC absl::status absl::strings absl::synchronization)
+frametree_target_options(frametree_watch_hub)
+
 # The service, its wire <-> core conversions and the server assembly; linked by the binary and
 # by the service tests.
 add_library(frametree_server_lib STATIC
@@ -20,7 +28,7 @@ add_library(frametree_server_lib STATIC
 add_library(frametree::server ALIAS frametree_server_lib)
 target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_server_lib PUBLIC
-  frametree::core frametree::store frametree::store_etcd frametree::proto
+  frametree::core frametree::store frametree::store_etcd frametree::proto frametree::watch_hub
   gRPC::grpc++ gRPC::grpc++_reflection OpenSSL::Crypto
   absl::flat_hash_map absl::status absl::statusor absl::strings absl::time absl::synchronization)
 frametree_target_options(frametree_server_lib)

@@ -23,30 +23,12 @@
 #include "server/frame_access.h"
 #include "server/log.h"
 #include "server/overflow.h"
+#include "server/watch_hub.h"
 #include "server/write_errors.h"
 
 namespace frametree::server {
 
-// ----------------------------------------------------------------------------- watch hub
-
-// A live watch stream, woken after every commit.
-class Watcher {
- public:
-  // `connection`: the client's address (ServerContext::peer()), one per HTTP/2 connection.
-  explicit Watcher(std::string connection) : connection_(std::move(connection)) {}
-  virtual ~Watcher() = default;
-  const std::string& connection() const { return connection_; }
-  // A new revision may be available (called while the hub's lock is held, on the notifying
-  // thread or on one of the hub's fan-out threads: never blocks).
-  virtual void Poke() = 0;
-  // Ends the stream with `status` (server shutdown).
-  virtual void Stop(const grpc::Status& status) = 0;
-  // The credentials were reloaded: ends the stream if its caller may no longer watch it.
-  virtual void Revalidate() = 0;
-
- private:
-  const std::string connection_;
-};
+// ----------------------------------------------------------------------------- watch streams
 
 // The lookups of the WatchTransform streams at the newest revision, one per distinct request:
 // 100 streams watching the same pair share, per commit, one path signature, one lookup and one
@@ -118,234 +100,6 @@ class SharedLookups {
   std::map<std::string, std::shared_ptr<const Entry>> entries_ ABSL_GUARDED_BY(mu_);
 };
 
-// Runs the parts of a fan-out on `threads` threads: the caller's and threads - 1 of its own.
-class FanOutPool {
- public:
-  explicit FanOutPool(int threads) {
-    for (int i = 1; i < threads; ++i) workers_.push_back(std::make_unique<Worker>());
-  }
-  ~FanOutPool() {
-    for (auto& w : workers_) {
-      {
-        absl::MutexLock lock(&w->mu);
-        w->stopping = true;
-      }
-      w->thread.join();
-    }
-  }
-  int threads() const { return static_cast<int>(workers_.size()) + 1; }
-  // Calls run(i) for every i in [0, parts) (parts <= threads()), part 0 on the calling thread,
-  // and returns when all have returned.
-  void Run(int parts, const std::function<void(int)>& run) {
-    for (int i = 1; i < parts; ++i) {
-      Worker& w = *workers_[i - 1];
-      absl::MutexLock lock(&w.mu);
-      w.task = [&run, i] { run(i); };
-    }
-    run(0);
-    for (int i = 1; i < parts; ++i) {
-      Worker& w = *workers_[i - 1];
-      absl::MutexLock lock(&w.mu);
-      w.mu.Await(absl::Condition(
-          +[](Worker* w) ABSL_NO_THREAD_SAFETY_ANALYSIS { return w->task == nullptr; }, &w));
-    }
-  }
-
- private:
-  struct Worker {
-    Worker() : thread([this] { Loop(); }) {}
-    void Loop() {
-      absl::MutexLock lock(&mu);
-      while (true) {
-        mu.Await(absl::Condition(
-            +[](Worker* w)
-                 ABSL_NO_THREAD_SAFETY_ANALYSIS { return w->task != nullptr || w->stopping; },
-            this));
-        if (task == nullptr) return;  // stopping, nothing left to run
-        {
-          // The caller waits for this part (and keeps what it refers to alive) until `task`
-          // is reset.
-          std::function<void()> run = task;
-          mu.Unlock();
-          run();
-          mu.Lock();
-        }
-        task = nullptr;
-      }
-    }
-    absl::Mutex mu;
-    std::function<void()> task ABSL_GUARDED_BY(mu);
-    bool stopping ABSL_GUARDED_BY(mu) = false;
-    std::thread thread;  // last: starts once the rest is initialized
-  };
-  std::vector<std::unique_ptr<Worker>> workers_;
-};
-
-// The registry of live watch streams. Its lock is held only to read or change the registry,
-// never while a watcher is poked or stopped: a Poke's StartWrite made on a thread that is not
-// gRPC's own (the committer, a fan-out worker, the main thread at shutdown) can run the
-// handler of a call that arrived meanwhile on that connection before it returns (gRPC 1.51
-// runs such "inlineable" completions at the end of the batch), and that handler may register
-// a watch (Add) or read the count (GetStats). Lock order: hub, then a watcher's own lock; a
-// watcher never calls into the hub while holding its own lock.
-class WatchHub {
- public:
-  WatchHub(int max_watchers, int fanout_threads)
-      : max_watchers_(max_watchers), pool_(std::max(1, fanout_threads)) {}
-
-  absl::Status Add(Watcher* watcher) {
-    absl::MutexLock lock(&mu_);
-    if (shutting_down_) return absl::UnavailableError("server shutting down: no new watches");
-    if (static_cast<int>(watchers_.size()) >= max_watchers_) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "too many watch streams: the server's limit is ", max_watchers_, " (--max_watchers)"));
-    }
-    watchers_.insert(watcher);
-    parts_dirty_ = true;
-    return absl::OkStatus();
-  }
-  // Unregisters `watcher`, then waits until no walk that may still reach it is running, so
-  // the caller may delete it. (Called from a reactor's OnDone, which gRPC runs on its executor
-  // for reactors that are not inlineable, as ours are not (ServerCallbackCall::ScheduleOnDone),
-  // never inside a batch of ours: so never from a walk's own thread.)
-  void Remove(Watcher* watcher) {
-    absl::MutexLock lock(&mu_);
-    watchers_.erase(watcher);
-    parts_dirty_ = true;
-    ++removers_waiting_;
-    mu_.Await(absl::Condition(
-        +[](WatchHub* hub) ABSL_NO_THREAD_SAFETY_ANALYSIS { return hub->walkers_ == 0; }, this));
-    --removers_waiting_;
-  }
-  // Pokes every watcher, without the hub's lock. One caller at a time walks: a call made
-  // meanwhile (another commit) only asks the running walk to go round once more (a Poke
-  // reads the newest revision), so no caller ever waits for another's fan-out. The streams of
-  // different connections are poked from up to fanout_threads threads at once (each
-  // connection's streams from one thread, one after another).
-  void NotifyAll() {
-    {
-      absl::MutexLock lock(&mu_);
-      if (notifying_) {
-        again_ = true;
-        return;
-      }
-      notifying_ = true;
-    }
-    while (true) {
-      {
-        absl::MutexLock lock(&mu_);
-        // Between two walks, a waiting Remove goes first (a stream of commits cannot keep it
-        // waiting).
-        mu_.Await(absl::Condition(
-            +[](WatchHub* hub)
-                 ABSL_NO_THREAD_SAFETY_ANALYSIS { return hub->removers_waiting_ == 0; },
-            this));
-        again_ = false;
-        if (parts_dirty_) Partition();
-        ++walkers_;
-      }
-      // ordered_ and parts_ are written only here (by the one walking NotifyAll), so the walk
-      // reads them without mu_; a watcher removed meanwhile is not deleted before it ends.
-      pool_.Run(static_cast<int>(parts_.size()), [this](int part) {
-        for (size_t i = parts_[part].first; i < parts_[part].second; ++i) ordered_[i]->Poke();
-      });
-      absl::MutexLock lock(&mu_);
-      --walkers_;
-      if (!again_) {
-        notifying_ = false;
-        return;
-      }
-    }
-  }
-  void ShutdownAll() {
-    std::vector<Watcher*> all;
-    {
-      absl::MutexLock lock(&mu_);
-      shutting_down_ = true;
-      all.assign(watchers_.begin(), watchers_.end());
-      ++walkers_;
-    }
-    for (Watcher* w : all) {
-      w->Stop(grpc::Status(grpc::StatusCode::UNAVAILABLE,
-                           "server shutting down; reconnect and resume from the last revision"));
-    }
-    absl::MutexLock lock(&mu_);
-    --walkers_;
-  }
-  // Revalidates every watcher (a walk like ShutdownAll's: without the hub's lock).
-  void RevalidateAll() {
-    std::vector<Watcher*> all;
-    {
-      absl::MutexLock lock(&mu_);
-      all.assign(watchers_.begin(), watchers_.end());
-      ++walkers_;
-    }
-    for (Watcher* w : all) w->Revalidate();
-    absl::MutexLock lock(&mu_);
-    --walkers_;
-  }
-  int count() {
-    absl::MutexLock lock(&mu_);
-    return static_cast<int>(watchers_.size());
-  }
-  SharedLookups* lookups() { return &lookups_; }
-
- private:
-  // Splits the watchers, in connection order, into at most pool_.threads() runs of whole
-  // connections of about equal size.
-  // Called by the walking NotifyAll only.
-  void Partition() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    ordered_.assign(watchers_.begin(), watchers_.end());
-    parts_.clear();
-    const size_t n = ordered_.size();
-    const size_t threads = static_cast<size_t>(pool_.threads());
-    size_t begin = 0;
-    for (size_t t = 1; t < threads && begin < n; ++t) {
-      // This part ends at the connection boundary nearest to its ideal end.
-      const size_t ideal = begin + (n - begin) / (threads - t + 1);
-      auto distance = [ideal](size_t i) { return i > ideal ? i - ideal : ideal - i; };
-      size_t end = n;  // none found yet
-      for (size_t i = begin + 1; i < n; ++i) {
-        if (ordered_[i - 1]->connection() == ordered_[i]->connection()) continue;
-        if (end == n || distance(i) < distance(end)) end = i;
-        if (i >= ideal) break;
-      }
-      if (end == n) break;  // one connection left: it stays on one thread
-      parts_.emplace_back(begin, end);
-      begin = end;
-    }
-    if (begin < n || parts_.empty()) parts_.emplace_back(begin, n);
-    parts_dirty_ = false;
-  }
-
-  SharedLookups lookups_;
-  absl::Mutex mu_;
-  // Ordered by connection, so that a commit writes to the streams of one connection one after
-  // another: while gRPC is still busy with one connection's write, the next writes to it
-  // queue behind it and leave in the same flush.
-  struct ByConnection {
-    bool operator()(const Watcher* a, const Watcher* b) const {
-      if (a->connection() != b->connection()) return a->connection() < b->connection();
-      return a < b;
-    }
-  };
-  std::set<Watcher*, ByConnection> watchers_ ABSL_GUARDED_BY(mu_);
-  // watchers_ as a vector, cut into parts_ ([begin, end) of ordered_), one per thread.
-  // Written (by Partition, under mu_) and read only by the walking NotifyAll (notifying_).
-  std::vector<Watcher*> ordered_;
-  std::vector<std::pair<size_t, size_t>> parts_;
-  bool parts_dirty_ ABSL_GUARDED_BY(mu_) = true;
-  bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
-  // Walks over a copy of the watchers running without mu_ (NotifyAll, ShutdownAll): a removed
-  // watcher is not deleted before they end.
-  int walkers_ ABSL_GUARDED_BY(mu_) = 0;
-  int removers_waiting_ ABSL_GUARDED_BY(mu_) = 0;  // Remove calls waiting for walkers_ == 0
-  bool notifying_ ABSL_GUARDED_BY(mu_) = false;    // a NotifyAll is walking
-  bool again_ ABSL_GUARDED_BY(mu_) = false;        // and was asked meanwhile to walk once more
-  const int max_watchers_;
-  FanOutPool pool_;  // used by the one NotifyAll that walks
-};
-
 namespace {
 
 // The common state machine of a server-streaming watch: one write at a time, Finish exactly
@@ -379,9 +133,9 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
     absl::MutexLock lock(&mu_);
     if (!done_ && !writing_) Next();
   }
-  void Stop(const grpc::Status& status) override {
+  void Stop(const absl::Status& status) override {
     absl::MutexLock lock(&mu_);
-    FinishLocked(status);
+    FinishLocked(ToGrpcStatus(status));
   }
   void OnWriteDone(bool ok) override {
     absl::MutexLock lock(&mu_);
@@ -637,11 +391,11 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
 class TransformWatcher final : public StreamingWatcher<grpc::ByteBuffer> {
  public:
   TransformWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
-                   const grpc::CallbackServerContext& context,
+                   SharedLookups* lookups, const grpc::CallbackServerContext& context,
                    const v1::WatchTransformRequest& request, const absl::StatusOr<Caller>& caller)
       : StreamingWatcher(service, hub, Method::kWatchTransform, context),
         tree_(tree),
-        lookups_(hub->lookups()),
+        lookups_(lookups),
         key_(SharingKey(request, caller)),
         lookup_(request.lookup()),
         target_(request.lookup().target_frame()),
@@ -803,6 +557,7 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
       store_(std::move(store)),
       tree_(std::move(tree)),
       hub_(std::make_unique<WatchHub>(options.max_watchers, options.watch_fanout_threads)),
+      shared_lookups_(std::make_unique<SharedLookups>()),
       waiters_(dynamic_cast<const store::ReplicatedStore*>(store_.get()) == nullptr
                    ? nullptr
                    : std::make_unique<RevisionWaiters>([this] { return tree_->revision(); })),
@@ -1310,7 +1065,8 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* FrameTreeService::WatchTransform(
       caller = InvalidField("request", "", "is not a valid frametree.v1.WatchTransformRequest");
     }
   }
-  return new TransformWatcher(this, tree_.get(), hub_.get(), *context, request, caller);
+  return new TransformWatcher(this, tree_.get(), hub_.get(), shared_lookups_.get(), *context,
+                              request, caller);
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext* context,

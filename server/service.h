@@ -72,6 +72,7 @@ absl::string_view MethodName(Method method);
 // The least role that may call `method`.
 Role RequiredRole(Method method);
 
+class SharedLookups;
 class WatchHub;
 
 // WatchTransform is registered raw (its events are serialized once per commit and written as
@@ -171,8 +172,9 @@ class FrameTreeService final
   std::unique_ptr<store::Store> store_;
   std::unique_ptr<FrameTree> tree_;
   std::unique_ptr<WatchHub> hub_;
-  std::unique_ptr<RevisionWaiters> waiters_;  // replicated stores only
-  std::atomic<bool> shutting_down_{false};    // BeginShutdown ran
+  std::unique_ptr<SharedLookups> shared_lookups_;  // of the WatchTransform streams
+  std::unique_ptr<RevisionWaiters> waiters_;       // replicated stores only
+  std::atomic<bool> shutting_down_{false};         // BeginShutdown ran
   std::unique_ptr<WritePath> writes_;
   absl::Time start_time_;
   std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> calls_{};

@@ -27,6 +27,7 @@ add_executable(frametree-load load_main.cc)
 target_include_directories(frametree-load PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree-load PRIVATE
   frametree_bench_echo_proto frametree::proto gRPC::grpc++ nlohmann_json::nlohmann_json
-  absl::flags absl::flags_parse absl::strings absl::synchronization absl::time)
+  frametree::watch_hub absl::flags absl::flags_parse absl::strings absl::synchronization
+  absl::time)
 frametree_target_options(frametree-load)
 frametree_binary(frametree-load)

@@ -45,6 +45,7 @@
 #include "absl/time/time.h"
 #include "bench/load/echo.grpc.pb.h"
 #include "frametree/v1/frametree.grpc.pb.h"
+#include "server/fan_out_pool.h"
 
 ABSL_FLAG(std::string, role, "client", "client | echo_server | mixed_child (internal)");
 ABSL_FLAG(std::string, target, "", "frametree-server to drive (host:port), e.g. --store=memory");
@@ -440,67 +441,6 @@ void Reap(Child& child) {
 
 class Subscriber;
 
-// Runs run(i) for i in [0, parts) on the calling thread (part 0) and threads - 1 workers of its
-// own, returning when all have returned: the echo server's copy of frametree-server's watch
-// fan-out pool (server/service.cc), so that the baseline fans out the same way.
-class FanOutPool {
- public:
-  explicit FanOutPool(int threads) {
-    for (int i = 1; i < threads; ++i) workers_.push_back(std::make_unique<Worker>());
-  }
-  ~FanOutPool() {
-    for (auto& w : workers_) {
-      {
-        std::lock_guard<std::mutex> lock(w->mu);
-        w->stopping = true;
-      }
-      w->cv.notify_all();
-      w->thread.join();
-    }
-  }
-  int threads() const { return static_cast<int>(workers_.size()) + 1; }
-  void Run(int parts, const std::function<void(int)>& run) {
-    for (int i = 1; i < parts; ++i) {
-      Worker& w = *workers_[i - 1];
-      {
-        std::lock_guard<std::mutex> lock(w.mu);
-        w.task = [&run, i] { run(i); };
-      }
-      w.cv.notify_all();
-    }
-    run(0);
-    for (int i = 1; i < parts; ++i) {
-      Worker& w = *workers_[i - 1];
-      std::unique_lock<std::mutex> lock(w.mu);
-      w.cv.wait(lock, [&w] { return w.task == nullptr; });
-    }
-  }
-
- private:
-  struct Worker {
-    Worker() : thread([this] { Loop(); }) {}
-    void Loop() {
-      std::unique_lock<std::mutex> lock(mu);
-      while (true) {
-        cv.wait(lock, [this] { return task != nullptr || stopping; });
-        if (task == nullptr) return;
-        std::function<void()> run = task;
-        lock.unlock();
-        run();
-        lock.lock();
-        task = nullptr;
-        cv.notify_all();
-      }
-    }
-    std::mutex mu;
-    std::condition_variable cv;
-    std::function<void()> task;
-    bool stopping = false;
-    std::thread thread;  // last: starts once the rest is initialized
-  };
-  std::vector<std::unique_ptr<Worker>> workers_;
-};
-
 class Hub {
  public:
   explicit Hub(int fanout_threads) : pool_(std::max(1, fanout_threads)) {}
@@ -537,7 +477,7 @@ class Hub {
   std::vector<Subscriber*> ordered_;
   std::vector<std::pair<size_t, size_t>> parts_;
   bool parts_dirty_ = true;
-  FanOutPool pool_;
+  frametree::server::FanOutPool pool_;  // the watch hub's own fan-out threads
 };
 
 // Subscribe is registered raw, as frametree-server registers WatchTransform: a Publish

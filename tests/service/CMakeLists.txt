@@ -7,6 +7,7 @@ add_executable(service_tests
   frametree_service_test.cc
   prefix_access_test.cc
   presence_test.cc
+  watch_hub_test.cc
   write_path_test.cc)
 target_link_libraries(service_tests PRIVATE frametree::server frametree::client GTest::gtest_main)
 frametree_target_options(service_tests)
