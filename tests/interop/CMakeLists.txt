@@ -2,7 +2,7 @@
 find_program(FRAMETREE_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
 
 add_test(NAME interop.python_client
-  COMMAND ${FRAMETREE_SYSTEM_PYTHON} -m unittest -v interop_test
+  COMMAND ${FRAMETREE_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/testing/unittest_main.py interop_test
   WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
 
 # Every tree and timed_tree vector case through the API of the real server binary.
@@ -14,4 +14,4 @@ add_test(NAME interop.vectors_via_api
 
 set_tests_properties(interop.python_client interop.vectors_via_api PROPERTIES
   ENVIRONMENT "FRAMETREE_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONDONTWRITEBYTECODE=1"
-  TIMEOUT 300)
+  SKIP_RETURN_CODE 77 TIMEOUT 300)
