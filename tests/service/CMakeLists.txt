@@ -4,7 +4,11 @@ add_executable(service_tests
   revision_waiters_test.cc
   health_service_test.cc
   frametree_service_test.cc
-  write_path_test.cc)
+  write_path_test.cc
+  time_travel_test.cc
+  watch_transform_test.cc
+  watch_tree_events_test.cc
+  wire_transform_test.cc)
 target_link_libraries(service_tests PRIVATE frametree::server GTest::gtest_main)
 frametree_target_options(service_tests)
 gtest_discover_tests(service_tests TEST_PREFIX "service." DISCOVERY_TIMEOUT 60)

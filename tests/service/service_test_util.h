@@ -27,7 +27,7 @@ class ServiceFixture : public ::testing::Test {
     server_.reset();
     options.listen_address = "127.0.0.1:0";
     options.tree.clock = [this] { return now_ns_.load(); };
-    options.service.ttl_sweep_interval = absl::ZeroDuration();  // tests sweep by hand
+    options.service.ttl_sweep_interval = ttl_sweep_interval_;
     auto server = server::Server::Start(options);
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = std::move(*server);
@@ -37,6 +37,8 @@ class ServiceFixture : public ::testing::Test {
   std::unique_ptr<server::Server> server_;
   std::unique_ptr<v1::FrameTree::Stub> stub_;
   std::atomic<int64_t> now_ns_{1'700'000'000'000'000'000};
+  // Tests sweep by hand (FrameTree::ExpireStale) unless they set an interval before starting.
+  absl::Duration ttl_sweep_interval_ = absl::ZeroDuration();
 };
 
 inline v1::TransformInput Pose(double w, double x, double y, double z, double tx, double ty,
