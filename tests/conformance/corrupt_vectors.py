@@ -7,7 +7,8 @@ Each copy changes exactly one thing, at a size just above the file's tolerance (
 that ignores the comparison, or one whose tolerance is 10x too loose, is caught):
   * a compose case's expected translation moved by 10x its tolerance;
   * a sclerp case's expected quaternion turned by 10x its rotation tolerance;
-  * an unknown case kind.
+  * an unknown case kind;
+  * a tree case with one more frame, whose parent never appears (off every query's path).
 The runner must exit non-zero and report exactly one failure for each copy, and pass the
 untouched file.
 """
@@ -54,6 +55,11 @@ def main():
     d = copy.deepcopy(doc)
     d["cases"][0]["kind"] = "no_such_kind"
     variants["unknown_kind"] = d
+
+    d = copy.deepcopy(doc)
+    frames = d["cases"][first("tree")]["input"]["frames"]
+    frames.append(dict(copy.deepcopy(frames[-1]), name="orphan", parent="no_such_parent"))
+    variants["orphan_frame"] = d
 
     ok = True
     code, out = run(runner, vectors)

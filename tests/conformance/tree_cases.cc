@@ -21,9 +21,9 @@ namespace {
 
 CaseOutcome Fail(std::string detail) { return CaseOutcome{false, std::move(detail)}; }
 
-// Parents before children, whatever the order in the file. Frames whose parent never appears
-// are left out (the commit then reports them missing through the lookups).
-std::vector<const nlohmann::json*> ParentsFirst(const nlohmann::json& frames) {
+// Parents before children, whatever the order in the file. A frame whose parent never appears
+// (or that is on a cycle) makes the case invalid: INVALID_ARGUMENT naming it and its parent.
+absl::StatusOr<std::vector<const nlohmann::json*>> ParentsFirst(const nlohmann::json& frames) {
   std::vector<const nlohmann::json*> pending, out;
   for (const nlohmann::json& f : frames) pending.push_back(&f);
   std::set<std::string> done;
@@ -38,7 +38,16 @@ std::vector<const nlohmann::json*> ParentsFirst(const nlohmann::json& frames) {
         next.push_back(f);
       }
     }
-    if (next.size() == pending.size()) break;
+    if (next.size() == pending.size()) {
+      std::vector<std::string> orphans;
+      for (const nlohmann::json* f : next) {
+        orphans.push_back(absl::StrCat("'", f->at("name").get<std::string>(), "' (parent '",
+                                       f->at("parent").get<std::string>(), "')"));
+      }
+      return absl::InvalidArgumentError(
+          absl::StrCat("frames whose parent never appears or that form a cycle: ",
+                       absl::StrJoin(orphans, ", ")));
+    }
     pending = std::move(next);
   }
   return out;
@@ -49,7 +58,9 @@ std::vector<const nlohmann::json*> ParentsFirst(const nlohmann::json& frames) {
 absl::StatusOr<WriteBatch> BatchFromFrames(const nlohmann::json& frames) {
   WriteBatch batch;
   batch.authority = "frametree-vectors";
-  for (const nlohmann::json* f : ParentsFirst(frames)) {
+  absl::StatusOr<std::vector<const nlohmann::json*>> ordered = ParentsFirst(frames);
+  if (!ordered.ok()) return ordered.status();
+  for (const nlohmann::json* f : *ordered) {
     PutFrame put;
     put.name = f->at("name").get<std::string>();
     if (!f->at("parent").is_null()) put.parent = f->at("parent").get<std::string>();

@@ -1,8 +1,9 @@
 """End-to-end durability of the SQLite store with the real binary.
 
-* Crash: several clients write batches while the server is SIGKILLed at a random moment, for
-  several rounds. After each restart every acknowledged write is there with its contents, no
-  batch is partly applied, and the revision never goes back.
+* Crash: several clients write batches while the server is SIGKILLed at a random moment (after
+  a random number of acknowledged writes, at least one per round), for several rounds. No write
+  fails before the kill. After each restart every acknowledged write is there with its
+  contents, no batch is partly applied, and the revision never goes back.
 * Refusal: a corrupt, truncated, empty or foreign file at the store path, or one whose log holds
   a damaged row, stops the server with a clear message, and the file is left byte for byte as
   it was.
@@ -14,7 +15,6 @@ import signal
 import sys
 import tempfile
 import threading
-import time
 import unittest
 
 import grpc
@@ -53,8 +53,10 @@ class CrashTest(unittest.TestCase):
                         stub.PutFrames(pb.PutFramesRequest(operations=[
                             pb.FrameOperation(upsert=pb.UpsertFrame(name="world"))]), timeout=10)
                     stop = threading.Event()
-                    lock = threading.Lock()
+                    killed = threading.Event()
+                    acks = threading.Condition()
                     revisions = []
+                    failed_before_kill = []
 
                     def writer(c):
                         seq = acked.get(c, 0)
@@ -63,24 +65,37 @@ class CrashTest(unittest.TestCase):
                             ops = [static(f"c{c}/f{i}", "world", seq) for i in range(FRAMES_PER_BATCH)]
                             try:
                                 r = stub.PutFrames(pb.PutFramesRequest(operations=ops), timeout=5)
-                            except grpc.RpcError:
+                            except grpc.RpcError as e:
+                                with acks:
+                                    if not killed.is_set():
+                                        failed_before_kill.append(f"{e.code().name}: {e.details()}")
+                                    acks.notify_all()
                                 return  # the server died: this write is unacknowledged
-                            with lock:
+                            with acks:
                                 acked[c] = seq
                                 revisions.append(r.revision)
+                                acks.notify_all()
 
                     threads = [threading.Thread(target=writer, args=(c,)) for c in range(CLIENTS)]
                     for t in threads:
                         t.start()
-                    time.sleep(rng.uniform(0.05, 0.4))
+                    # Kill after a random number of acknowledged writes of this round.
+                    target = rng.randint(1, 60)
+                    with acks:
+                        reached = acks.wait_for(
+                            lambda: len(revisions) >= target or failed_before_kill, timeout=60)
+                        killed.set()
                     server.proc.send_signal(signal.SIGKILL)
                     server.proc.wait(timeout=10)
                     stop.set()
                     for t in threads:
                         t.join(timeout=10)
                     channel.close()
-                    if revisions:
-                        last_revision = max(last_revision, max(revisions))
+                    self.assertEqual(failed_before_kill, [], f"round {round_}: a write failed "
+                                     "while the server was up")
+                    self.assertTrue(reached, f"round {round_}: {len(revisions)} writes "
+                                    f"acknowledged, {target} expected before the kill")
+                    last_revision = max(last_revision, max(revisions))
             with ServerProcess(f"--store={db}") as server:
                 stub = pb_grpc.FrameTreeStub(grpc.insecure_channel(server.address))
                 self.check_state(stub, acked, last_revision, ROUNDS)

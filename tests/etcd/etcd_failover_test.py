@@ -1,8 +1,11 @@
 """Two frametree-server replicas on a 3-member etcd cluster (all started by this test on free
 loopback ports, ended by pid). Writers and readers on both replicas while the test SIGKILLs the
-etcd leader, an etcd follower and one replica, and restarts each. Afterwards: every acknowledged
-revision is on both replicas, in order, once, never partly; both replicas end at the same
-revision with equal trees. Every wait is bounded."""
+etcd leader, an etcd follower and one replica, and restarts each. Writes must be acknowledged
+through both replicas before the first kill and after each kill and restart (through the
+surviving replica while one is down), and fail only with the codes of an unreachable store
+(UNAVAILABLE, DEADLINE_EXCEEDED). Afterwards: every acknowledged revision is on both replicas,
+in order, once, never partly; both replicas end at the same revision with equal trees. Every
+wait is bounded."""
 
 import os
 import re
@@ -23,6 +26,9 @@ from ft_e2e import ServerProcess  # noqa: E402
 from etcd_cluster import EtcdCluster, free_port  # noqa: E402
 
 NAME = re.compile(r"^w(\d+)\.(\d+)\.([abc])$")
+# What a write may fail with while etcd members or a replica are down (README, "Replicas on
+# etcd"): the store unreachable or the replica gone, or the outcome not known in time.
+FAILOVER_CODES = {"UNAVAILABLE", "DEADLINE_EXCEEDED"}
 
 
 def upsert(name, x):
@@ -122,8 +128,9 @@ class FailoverTest(unittest.TestCase):
                 watch_a = TreeWatch(a.stub)
                 watch_a.start()
                 stop = threading.Event()
-                lock = threading.Lock()
+                lock = threading.Condition()  # notified at every acknowledged write
                 acked = []  # (revision, writer, seq)
+                acked_through = [0, 0]  # acknowledged writes through a, b
                 errors = defaultdict(int)
                 read_failures = []
 
@@ -143,6 +150,8 @@ class FailoverTest(unittest.TestCase):
                             continue
                         with lock:
                             acked.append((resp.revision, w, seq))
+                            acked_through[w % 2] += 1
+                            lock.notify_all()
                         # Read-your-writes on the writing replica, at once.
                         try:
                             got = r.stub.GetFrame(pb.GetFrameRequest(name=f"w{w}.{seq}.c"),
@@ -175,31 +184,42 @@ class FailoverTest(unittest.TestCase):
                 threads += [threading.Thread(target=reader, args=(i,)) for i in range(2)]
                 for t in threads:
                     t.start()
+
+                def acknowledged(when, through=(0, 1), count=3, timeout=60):
+                    """Waits for `count` more writes acknowledged through each replica named."""
+                    with lock:
+                        base = list(acked_through)
+                        ok = lock.wait_for(lambda: all(acked_through[i] - base[i] >= count
+                                                       for i in through), timeout)
+                        got = [acked_through[i] - base[i] for i in (0, 1)]
+                    self.assertTrue(ok, f"{when}: {got} writes acknowledged through a, b in "
+                                        f"{timeout}s (errors {dict(errors)})")
+
                 try:
-                    time.sleep(2)
+                    acknowledged("before the first kill")
                     leader = cluster.leader()
                     cluster.kill(leader)          # the etcd leader
-                    time.sleep(2)
+                    acknowledged("with the etcd leader down")
                     cluster.start(leader)
                     cluster.wait_healthy()
-                    time.sleep(1)
+                    acknowledged("after the etcd leader restarted")
                     follower = next(i for i in range(3) if i != cluster.leader())
                     cluster.kill(follower)        # an etcd follower
-                    time.sleep(2)
+                    acknowledged("with an etcd follower down")
                     cluster.start(follower)
                     cluster.wait_healthy()
-                    time.sleep(1)
+                    acknowledged("after the etcd follower restarted")
                     b.kill()                      # a frametree replica
-                    time.sleep(1.5)
+                    acknowledged("with replica b down", through=(0,))
                     b.start()
-                    time.sleep(2)
+                    acknowledged("after replica b restarted")
                 finally:
                     stop.set()
                     for t in threads:
                         t.join(timeout=60)
                 self.assertFalse(any(t.is_alive() for t in threads), "a client thread hung")
                 self.assertEqual(read_failures, [])
-                self.assertGreater(len(acked), 20, f"too few writes acknowledged ({errors})")
+                self.assertLessEqual(set(errors), FAILOVER_CODES, f"write errors: {dict(errors)}")
 
                 # Both replicas end at the same revision with equal trees.
                 top = max(r for r, _, _ in acked)

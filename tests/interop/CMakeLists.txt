@@ -15,3 +15,13 @@ add_test(NAME interop.vectors_via_api
 set_tests_properties(interop.python_client interop.vectors_via_api PROPERTIES
   ENVIRONMENT "FRAMETREE_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONDONTWRITEBYTECODE=1"
   SKIP_RETURN_CODE 77 TIMEOUT 300)
+
+# Negative tests of vectors_via_api.py: corrupted timed vectors and a server answering nothing.
+add_test(NAME interop.vectors_via_api_rejects_corrupt
+  COMMAND ${FRAMETREE_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/corrupt_vectors_via_api.py
+    $<TARGET_FILE:frametree-server>
+    ${PROJECT_SOURCE_DIR}/tests/data/timed_public.json
+    ${PROJECT_SOURCE_DIR}/tests/data/vectors_public.json
+    ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(interop.vectors_via_api_rejects_corrupt PROPERTIES
+  ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1" TIMEOUT 300)

@@ -7,7 +7,9 @@
 
 Each case gets its own frame-name prefix ("c<N>/"), so cases never collide. Dynamic frames are
 written with a history window of one hour, because the timed vectors span 14 s of stamps and
-the server's default window is 10 s. Ends with "N passed, M failed"; exit 1 on any failure.
+the server's default window is 10 s. Every query must get exactly one result and have exactly
+one expectation (a case without queries fails too). Ends with "N passed, M failed"; exit 1 on
+any failure. corrupt_vectors_via_api.py checks that it does fail.
 Other case kinds are counted as skipped (they test the core math, see frametree-vectors).
 """
 
@@ -50,6 +52,14 @@ def pose_error(transform, expected, tol):
     return None
 
 
+def lengths_differ(queries, results, expected):
+    """The errors of a case whose queries, answers and expectations do not pair up one to one
+    (a response with fewer results, or a damaged file, would otherwise compare nothing)."""
+    if len(queries) == len(results) == len(expected) and queries:
+        return []
+    return [f"{len(queries)} queries, {len(results)} results, {len(expected)} expected"]
+
+
 class Runner:
     def __init__(self, stub):
         self.stub = stub
@@ -79,7 +89,9 @@ class Runner:
             pb.LookupRequest(target_frame=prefix + q["target"], source_frame=prefix + q["source"])
             for q in queries])
         answers = self.stub.LookupBatch(batch, timeout=60)
-        errors = []
+        errors = lengths_differ(queries, answers.results, case["expected"]["results"])
+        if errors:
+            return errors
         for i, (q, result, expected) in enumerate(
                 zip(queries, answers.results, case["expected"]["results"])):
             if result.HasField("error"):
@@ -93,6 +105,10 @@ class Runner:
                     target_frame=prefix + q["target"], source_frame=prefix + q["source"])),
                 points=q["point"]), timeout=60)
             want = expected["point"]
+            if len(applied.points) != len(want):
+                errors.append(f"query {i}: Apply returned {len(applied.points)} coordinates "
+                              f"for {len(want)}")
+                continue
             dist = math.dist(applied.points, want)
             t_tol = case["tol"]["trans_abs"] + case["tol"]["trans_rel"] * math.hypot(*want)
             if dist > t_tol:
@@ -117,6 +133,10 @@ class Runner:
                     req.time.CopyFrom(timestamp(q["time_ns"]))
                 lookups.append(req)
             answers = self.stub.LookupBatch(pb.LookupBatchRequest(lookups=lookups), timeout=60)
+            mismatch = lengths_differ(queries, answers.results, case["expected"]["results"])
+            if mismatch:
+                errors.extend(mismatch)
+                continue
             for i, (q, result, expected) in enumerate(
                     zip(queries, answers.results, case["expected"]["results"])):
                 where = f"query {i} ({q['mode']} {q['target']} <- {q['source']}, {key})"
