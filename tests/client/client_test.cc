@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdio>
 #include <fstream>
 #include <numbers>
@@ -98,6 +99,25 @@ std::vector<int64_t> Revisions(const std::vector<TreeEvent>& events) {
   std::vector<int64_t> out;
   for (const TreeEvent& e : events) out.push_back(e.revision);
   return out;
+}
+
+// Waits until `condition` holds, polling every 10 ms; false after `timeout`.
+template <typename Condition>
+bool WaitUntil(Condition condition, absl::Duration timeout = absl::Seconds(20)) {
+  const absl::Time deadline = absl::Now() + timeout;
+  while (!condition()) {
+    if (absl::Now() > deadline) return false;
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  return true;
+}
+
+// The calls of `method` the server has finished (a stream counts when it ends).
+int64_t FinishedCalls(const ServerStats& stats, absl::string_view method) {
+  for (const MethodStats& m : stats.methods) {
+    if (m.method == method) return m.calls;
+  }
+  return 0;
 }
 
 // The same batches for every server of a test: frame f<i> under world, one per revision.
@@ -205,26 +225,26 @@ TEST(ClientTest, ErrorsKeepCodeMessageAndDetail) {
 
 // ------------------------------------------------------------------------- retries
 
+// The client talks to a proxy whose backend does not exist yet: each connection attempt is
+// accepted and closed (UNAVAILABLE). The server is started only once the client has tried
+// twice, so the read succeeds only by retrying.
 TEST(ClientRetryTest, ReadsWaitForAServerThatStartsLate) {
-  const int port = testing::FreeLoopbackPort();
+  TcpProxy proxy(testing::FreeLoopbackPort());
   ClientOptions options;
   options.retry = RetryPolicy::Backoff(50, absl::Milliseconds(50), absl::Milliseconds(200));
   options.channel.initial_reconnect_backoff = absl::Milliseconds(50);
   options.channel.max_reconnect_backoff = absl::Milliseconds(200);
-  auto client = ClientFor(port, options);
+  auto client = ClientFor(proxy.port(), options);
   std::unique_ptr<server::Server> server;
-  const absl::Duration delay = absl::Milliseconds(600);
   std::thread starter([&] {
-    absl::SleepFor(delay);
-    server = StartServer(port);
+    if (!WaitUntil([&] { return proxy.accepted() >= 2; })) return;
+    server = StartServer();
+    proxy.SetBackend(server->port());
   });
-  const absl::Time start = absl::Now();
   auto stats = client->GetStats(CallOptions::Timeout(absl::Seconds(20)));
-  const absl::Duration took = absl::Now() - start;
   starter.join();
   ASSERT_OK(StatusOf(stats));
-  EXPECT_GE(took, delay);  // it really waited for the server
-  // Every ListFrames/Lookup attempt that failed was an UNAVAILABLE before the server existed.
+  EXPECT_GE(proxy.accepted(), 3);  // two refused attempts, then the one that got through
   EXPECT_EQ(stats->revision, 0);
 }
 
@@ -237,25 +257,26 @@ TEST(ClientRetryTest, NoRetryWhenDisabled) {
   EXPECT_LT(absl::Now() - start, absl::Seconds(5));  // failed fast, no wait for the deadline
 }
 
+// As above, but the server starts as soon as the write returns or a second connection is
+// tried: a write that were retried would go through to it.
 TEST(ClientRetryTest, WritesAreNeverRetried) {
-  const int port = testing::FreeLoopbackPort();
+  TcpProxy proxy(testing::FreeLoopbackPort());
   ClientOptions options;
   options.retry = RetryPolicy::Backoff(50, absl::Milliseconds(50), absl::Milliseconds(200));
   options.channel.initial_reconnect_backoff = absl::Milliseconds(50);
   options.channel.max_reconnect_backoff = absl::Milliseconds(200);
-  auto client = ClientFor(port, options);
+  auto client = ClientFor(proxy.port(), options);
   std::unique_ptr<server::Server> server;
-  const absl::Duration delay = absl::Milliseconds(600);
+  std::atomic<bool> returned{false};
   std::thread starter([&] {
-    absl::SleepFor(delay);
-    server = StartServer(port);
+    WaitUntil([&] { return returned.load() || proxy.accepted() >= 2; });
+    server = StartServer();
+    proxy.SetBackend(server->port());
   });
-  const absl::Time start = absl::Now();
   auto put = client->PutStatic("world", "", RigidTransform::Identity(),
                                CallOptions::Timeout(absl::Seconds(20)));
-  const absl::Duration took = absl::Now() - start;
+  returned = true;
   EXPECT_EQ(put.status().code(), absl::StatusCode::kUnavailable) << put.status();
-  EXPECT_LT(took, delay);  // one attempt, before the server existed
   starter.join();
   // The read retries until the server is there, and shows the write was never applied.
   auto list = client->ListFrames("", 0, CallOptions::Timeout(absl::Seconds(20)));
@@ -277,10 +298,11 @@ TEST(ClientDeadlineTest, PerCallDeadlineBoundsTheRetries) {
   EXPECT_TRUE(result.status().code() == absl::StatusCode::kUnavailable ||
               result.status().code() == absl::StatusCode::kDeadlineExceeded)
       << result.status();
-  // It retried up to the deadline (a first attempt fails in well under 100 ms) and not beyond
-  // (1 s of slack for a loaded 2-core machine).
+  // It retried up to the deadline (a lower bound: it stops when the next backoff would pass it;
+  // a loaded machine only makes it later) and not for the 1000 attempts of its policy (about
+  // 50 s): the upper bound leaves 5 s of slack.
   EXPECT_GE(took, timeout - absl::Milliseconds(100));
-  EXPECT_LT(took, timeout + absl::Seconds(1));
+  EXPECT_LT(took, timeout + absl::Seconds(5));
 }
 
 TEST(ClientDeadlineTest, DefaultTimeoutApplies) {
@@ -290,7 +312,8 @@ TEST(ClientDeadlineTest, DefaultTimeoutApplies) {
   auto client = ClientFor(testing::FreeLoopbackPort(), options);
   const absl::Time start = absl::Now();
   EXPECT_FALSE(client->ListFrames().ok());
-  EXPECT_LT(absl::Now() - start, absl::Milliseconds(300) + absl::Seconds(1));
+  // Not the 1000 attempts of its policy (about 50 s): 5 s of slack.
+  EXPECT_LT(absl::Now() - start, absl::Milliseconds(300) + absl::Seconds(5));
 }
 
 TEST(ClientDeadlineTest, WatchEndsAtItsDeadline) {
@@ -304,9 +327,9 @@ TEST(ClientDeadlineTest, WatchEndsAtItsDeadline) {
   const absl::Status status = watch->Wait();
   const absl::Duration took = absl::Now() - start;
   EXPECT_EQ(status.code(), absl::StatusCode::kDeadlineExceeded) << status;
-  EXPECT_GE(took, absl::Milliseconds(450));  // gRPC deadlines are exact to a few ms
-  EXPECT_LT(took, absl::Seconds(3));
-  ASSERT_EQ(events.events().size(), 1u);  // the snapshot of the empty tree
+  EXPECT_GE(took, absl::Milliseconds(450));  // gRPC deadlines never fire early
+  EXPECT_LT(took, absl::Seconds(10));        // and the watch does not outlive its own
+  ASSERT_EQ(events.events().size(), 1u);     // the snapshot of the empty tree
   EXPECT_TRUE(events.events()[0].snapshot);
 }
 
@@ -437,9 +460,11 @@ TEST(ClientWatchResumeTest, ResumesAcrossAServerRestartWithTheSameHistory) {
   first->Shutdown(absl::Milliseconds(100));
   first.reset();
   // Until the proxy points at the new server, reconnections fail (UNAVAILABLE) and back off.
+  const int accepted = proxy.accepted();
   auto second = StartServer();
-  Feed(*ClientFor(second->port()), 1, 5);   // the same history, then two more revisions
-  absl::SleepFor(absl::Milliseconds(300));  // let a few reconnections fail meanwhile
+  Feed(*ClientFor(second->port()), 1, 5);  // the same history, then two more revisions
+  // Let two reconnections fail against the stopped server first.
+  ASSERT_TRUE(WaitUntil([&] { return proxy.accepted() >= accepted + 2; }));
   proxy.SetBackend(second->port());
   ASSERT_TRUE(events.WaitForCount(6)) << events.events().size();
   Feed(*ClientFor(second->port()), 6, 6);
@@ -510,22 +535,25 @@ TEST(ClientWatchResumeTest, TransformWatchDeliversEachRevisionOnce) {
                                       [&](const TransformEvent& e) { return events.Add(e); });
   ASSERT_TRUE(events.WaitForCount(1));
   proxy.DropAll();
-  // Wait for the reconnection: the proxy accepts it (the first connection was the 1st accept).
-  for (int i = 0; i < 750 && (proxy.accepted() < 2 || disconnects.load() < 1); ++i) {
-    absl::SleepFor(absl::Milliseconds(20));
-  }
-  ASSERT_GE(proxy.accepted(), 2) << "disconnects: " << disconnects.load();
+  // Wait until the server ended the cut stream and holds the new one: that one's first event
+  // is the current value at revision 2 again, ahead of any later revision on it.
+  ASSERT_TRUE(WaitUntil([&] {
+    const auto stats = direct->GetStats();
+    return stats.ok() && FinishedCalls(*stats, "WatchTransform") >= 1 && stats->watchers == 1;
+  })) << "disconnects: "
+      << disconnects.load() << ", accepted: " << proxy.accepted();
   ASSERT_GE(disconnects.load(), 1);
-  absl::SleepFor(absl::Milliseconds(300));  // the resent current value arrives and is dropped
   ASSERT_OK(StatusOf(direct->PutSample("arm", "world", Pose(0, 2, 0, 0))));
-  ASSERT_TRUE(events.WaitForCount(2));
-  absl::SleepFor(absl::Milliseconds(200));
+  ASSERT_OK(StatusOf(direct->PutSample("arm", "world", Pose(0, 3, 0, 0))));
+  // A duplicate of revision 2 would come before revision 4.
+  ASSERT_TRUE(events.WaitForCount(3)) << events.events().size();
   watch->Cancel();
   watch->Wait().IgnoreError();
   const std::vector<TransformEvent> got = events.events();
-  ASSERT_EQ(got.size(), 2u);
+  ASSERT_EQ(got.size(), 3u);
   EXPECT_EQ(got[0].revision, 2);
   EXPECT_EQ(got[1].revision, 3);
+  EXPECT_EQ(got[2].revision, 4);
   ASSERT_TRUE(got[1].value.ok()) << got[1].value.status();
   EXPECT_NEAR(got[1].value->X_TS.translation().x, 2, kTol);
 }

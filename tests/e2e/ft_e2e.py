@@ -8,6 +8,7 @@ import os
 import re
 import signal
 import subprocess
+import threading
 import time
 
 BUILD_DIR = os.environ["FRAMETREE_BUILD_DIR"]
@@ -28,9 +29,13 @@ class ServerProcess:
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         self.log = []
         self.port = None
+        self._log_changed = threading.Condition()
+        self._reader = None
         if wait:
             try:
                 self._wait_listening()
+                self._reader = threading.Thread(target=self._read_log, daemon=True)
+                self._reader.start()
             except BaseException:
                 # The constructor failed, so no `with` block will end the process: end it here.
                 self.proc.kill()
@@ -51,6 +56,26 @@ class ServerProcess:
                 return
         raise RuntimeError("server did not report listening in time: " + "".join(self.log))
 
+    def _read_log(self):
+        """After start-up, a thread of its own appends every line the server logs to self.log."""
+        for line in self.proc.stderr:
+            with self._log_changed:
+                self.log.append(line)
+                self._log_changed.notify_all()
+
+    def log_mark(self):
+        """The number of lines logged so far, for wait_for_log(since=...)."""
+        with self._log_changed:
+            return len(self.log)
+
+    def wait_for_log(self, text, since=0, timeout=20.0):
+        """Waits until a line logged after the first `since` lines contains `text`."""
+        with self._log_changed:
+            if not self._log_changed.wait_for(
+                    lambda: any(text in line for line in self.log[since:]), timeout):
+                raise AssertionError(f"the server did not log '{text}' within {timeout}s: " +
+                                     "".join(self.log[since:]))
+
     @property
     def address(self):
         if self.listen.startswith("unix:"):
@@ -68,10 +93,16 @@ class ServerProcess:
                 self.proc.kill()
                 self.proc.wait()
                 raise
-        rest = self.proc.stderr.read()
-        if rest:
-            self.log.append(rest)
+        self._finish_log()
         return self.proc.returncode
+
+    def _finish_log(self):
+        if self._reader is not None:
+            self._reader.join(timeout=10)  # it ends at the end of the server's stderr
+        elif not self.proc.stderr.closed:
+            rest = self.proc.stderr.read()
+            if rest:
+                self.log.append(rest)
 
     def __enter__(self):
         return self
@@ -80,6 +111,8 @@ class ServerProcess:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
+        if self._reader is not None:
+            self._reader.join(timeout=10)
         self.proc.stderr.close()
 
 

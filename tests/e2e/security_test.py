@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 import unittest
 
 import grpc
@@ -339,17 +338,13 @@ class SecurityTest(unittest.TestCase):
                 with open(auth, "w") as f:
                     f.write(f"sha256:{hashlib.sha256(new_admin.encode()).hexdigest()} "
                             "admin2 admin\n")
+                mark = server.log_mark()
                 server.proc.send_signal(signal.SIGHUP)
-                deadline = time.monotonic() + 10
-                while True:
-                    try:
-                        stub.GetStats(pb.GetStatsRequest(), metadata=bearer(TOKENS["admin"]),
-                                      timeout=5)
-                    except grpc.RpcError as e:
-                        self.assertEqual(e.code(), grpc.StatusCode.UNAUTHENTICATED)
-                        break
-                    self.assertLess(time.monotonic(), deadline, "SIGHUP did not reload")
-                    time.sleep(0.05)
+                server.wait_for_log("SIGHUP: auth reloaded", since=mark)
+                with self.assertRaises(grpc.RpcError) as old_token:
+                    stub.GetStats(pb.GetStatsRequest(), metadata=bearer(TOKENS["admin"]),
+                                  timeout=5)
+                self.assertEqual(old_token.exception.code(), grpc.StatusCode.UNAUTHENTICATED)
                 stub.GetStats(pb.GetStatsRequest(), metadata=bearer(new_admin), timeout=5)
                 # The old stream and the same channel still work.
                 put.operations[0].upsert.name = "base"
@@ -363,8 +358,9 @@ class SecurityTest(unittest.TestCase):
                 # A broken file keeps the policy in force.
                 with open(auth, "w") as f:
                     f.write("sha256:broken admin2 admin\n")
+                mark = server.log_mark()
                 server.proc.send_signal(signal.SIGHUP)
-                time.sleep(0.5)
+                server.wait_for_log("the previous one stays in force", since=mark)
                 stub.GetStats(pb.GetStatsRequest(), metadata=bearer(new_admin), timeout=5)
             self.assertEqual(server.stop(), 0)
             log = "".join(server.log)

@@ -72,18 +72,20 @@ class ReplicaTest(unittest.TestCase):
                 self.assertGreaterEqual(time.monotonic() - t0, 1.5)
                 # Waiting reads hold no server thread: with 32 of them parked (more than gRPC's
                 # callback threads), B still answers other calls, and a parked read runs as
-                # soon as its revision arrives.
+                # soon as its revision arrives. A call answered on the same connection after
+                # them shows they reached B; each later lookup must then be answered well
+                # before the parked reads' 2 s wait ends (the deadline a read queued behind
+                # them would miss).
                 lookup = pb.LookupRequest(target_frame="world", source_frame="arm")
                 parked = [b.stub.Lookup.future(pb.LookupRequest(
                     target_frame="world", source_frame="arm", at_revision=r2 + 1000), timeout=10)
                     for _ in range(32)]
                 soon = b.stub.Lookup.future(pb.LookupRequest(
                     target_frame="world", source_frame="arm", at_revision=r2 + 1), timeout=10)
-                time.sleep(0.3)
-                t0 = time.monotonic()
+                b.stub.GetStats(pb.GetStatsRequest(), timeout=1.5)
                 for _ in range(20):
-                    self.assertEqual(b.stub.Lookup(lookup, timeout=5).transform.translation.x, 3.0)
-                self.assertLess(time.monotonic() - t0, 1.0)
+                    self.assertEqual(b.stub.Lookup(lookup, timeout=1.5).transform.translation.x,
+                                     3.0)
                 self.assertFalse(soon.done(), "a read at a revision not committed yet answered")
                 self.assertFalse(any(f.done() for f in parked))
                 a.stub.PutFrames(pb.PutFramesRequest(operations=[upsert("arm", 3.5)]), timeout=10)
@@ -114,7 +116,7 @@ class ReplicaTest(unittest.TestCase):
                 # (try another replica), not OUT_OF_RANGE after the wait.
                 parked = a.stub.Lookup.future(pb.LookupRequest(
                     target_frame="world", source_frame="arm", at_revision=r3 + 1000), timeout=10)
-                time.sleep(0.3)
+                a.stub.GetStats(pb.GetStatsRequest(), timeout=5)  # the read reached A first
                 self.assertFalse(parked.done())
                 self.assertEqual(a.proc.stop(), 0)
                 with self.assertRaises(grpc.RpcError) as e:

@@ -456,7 +456,12 @@ TEST_F(EtcdStoreTest, AWriteLostInASilentPartitionIsFencedAndRetriedElsewhere) {
   EXPECT_GT((*e)->revision, before);
   ASSERT_TRUE(observer->AwaitRevision((*e)->revision));
   proxy.Thaw();  // the frozen bytes (the first Txn) now reach etcd: its guard compare fails
-  absl::SleepFor(absl::Milliseconds(500));
+  const absl::Time deadline = absl::Now() + absl::Seconds(20);
+  bool drained = false;
+  while (!(drained = proxy.Drained()) && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  ASSERT_TRUE(drained) << "the frozen bytes were not forwarded";
   auto again = r->Write(BatchOf({StaticAt("after", "world", 1)}));
   ASSERT_TRUE(again.ok()) << again.status();
   ASSERT_TRUE(observer->AwaitRevision((*again)->revision));

@@ -6,13 +6,14 @@
 //   backend refuses is closed at once, which the client sees as UNAVAILABLE.
 // - Freeze() stops forwarding bytes either way without closing anything (a partition without a
 //   reset, as a dead switch or a stopped VM looks to the peers); Thaw() resumes, and the bytes
-//   that arrived meanwhile go through.
+//   that arrived meanwhile go through; Drained() tells when they all have.
 #ifndef FRAMETREE_TESTS_TESTING_TCP_PROXY_H_
 #define FRAMETREE_TESTS_TESTING_TCP_PROXY_H_
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -66,6 +67,18 @@ class TcpProxy {
   int accepted() const { return accepted_.load(); }
   void Freeze() { frozen_ = true; }
   void Thaw() { frozen_ = false; }
+  // True when no byte waits in any connection's sockets to be forwarded (after Thaw(): the
+  // bytes held back have all been passed on).
+  bool Drained() {
+    absl::MutexLock lock(&mu_);
+    for (const auto& c : conns_) {
+      for (int fd : {c->client_fd, c->server_fd}) {
+        int pending = 0;
+        if (ioctl(fd, FIONREAD, &pending) == 0 && pending > 0) return false;
+      }
+    }
+    return true;
+  }
 
  private:
   struct Conn {
