@@ -21,7 +21,6 @@ add_test(NAME interop.vectors_via_api_rejects_corrupt
   COMMAND ${FRAMETREE_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/corrupt_vectors_via_api.py
     $<TARGET_FILE:frametree-server>
     ${PROJECT_SOURCE_DIR}/tests/data/timed_public.json
-    ${PROJECT_SOURCE_DIR}/tests/data/vectors_public.json
-    ${CMAKE_CURRENT_BINARY_DIR})
+    ${PROJECT_SOURCE_DIR}/tests/data/vectors_public.json)
 set_tests_properties(interop.vectors_via_api_rejects_corrupt PROPERTIES
   ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1" TIMEOUT 300)

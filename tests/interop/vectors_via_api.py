@@ -63,6 +63,7 @@ def lengths_differ(queries, results, expected):
 class Runner:
     def __init__(self, stub):
         self.stub = stub
+        self.index = 0  # the last case's number: its frames are named c<N>/...
 
     def put(self, prefix, frames):
         ops = []
@@ -171,6 +172,52 @@ class Runner:
         return errors
 
 
+def run_cases(runner, cases, out=sys.stdout):
+    """Runs the cases through `runner`; prints each failure; returns (passed, failed, skipped)."""
+    passed = failed = skipped = 0
+    for case in cases:
+        runner.index += 1
+        kind = case["kind"]
+        try:
+            if kind == "tree":
+                errors = runner.tree_case(runner.index, case)
+            elif kind == "timed_tree":
+                errors = runner.timed_case(runner.index, case)
+            else:
+                skipped += 1
+                continue
+        except grpc.RpcError as e:
+            errors = [f"{e.code().name}: {e.details()}"]
+        if errors:
+            failed += 1
+            for e in errors[:5]:
+                print(f"FAIL {case['id']}: {e}", file=out)
+        else:
+            passed += 1
+    return passed, failed, skipped
+
+
+def start_server(binary):
+    """Starts `binary` on a free loopback port; returns (process, address or None)."""
+    proc = subprocess.Popen([binary, "--listen=127.0.0.1:0", "--store=memory"],
+                            stderr=subprocess.PIPE, text=True)
+    for line in proc.stderr:
+        m = re.search(r"listening on \S+ \(port (\d+)\)", line)
+        if m:
+            return proc, f"127.0.0.1:{m.group(1)}"
+    return proc, None
+
+
+def connect(address):
+    """A Runner on a new channel to `address` (close its .channel before stopping the server:
+    the server's graceful stop waits for open connections)."""
+    channel = grpc.insecure_channel(address, options=[
+        ("grpc.max_receive_message_length", 64 << 20)])
+    runner = Runner(pb_grpc.FrameTreeStub(channel))
+    runner.channel = channel
+    return runner
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--server", help="address of a running server")
@@ -180,13 +227,7 @@ def main():
     proc = None
     address = args.server
     if args.server_binary:
-        proc = subprocess.Popen([args.server_binary, "--listen=127.0.0.1:0", "--store=memory"],
-                                stderr=subprocess.PIPE, text=True)
-        for line in proc.stderr:
-            m = re.search(r"listening on \S+ \(port (\d+)\)", line)
-            if m:
-                address = f"127.0.0.1:{m.group(1)}"
-                break
+        proc, address = start_server(args.server_binary)
         if address is None:
             print("server did not start", file=sys.stderr)
             return 1
@@ -194,32 +235,13 @@ def main():
         parser.error("give --server or --server-binary")
     passed = failed = skipped = 0
     try:
-        channel = grpc.insecure_channel(address, options=[
-            ("grpc.max_receive_message_length", 64 << 20)])
-        runner = Runner(pb_grpc.FrameTreeStub(channel))
-        index = 0
+        runner = connect(address)
         for path in args.files:
             with open(path) as f:
                 data = json.load(f)  # Python ints are exact: int64 stamps survive
-            for case in data["cases"]:
-                index += 1
-                kind = case["kind"]
-                try:
-                    if kind == "tree":
-                        errors = runner.tree_case(index, case)
-                    elif kind == "timed_tree":
-                        errors = runner.timed_case(index, case)
-                    else:
-                        skipped += 1
-                        continue
-                except grpc.RpcError as e:
-                    errors = [f"{e.code().name}: {e.details()}"]
-                if errors:
-                    failed += 1
-                    for e in errors[:5]:
-                        print(f"FAIL {case['id']}: {e}")
-                else:
-                    passed += 1
+            p, f_, s = run_cases(runner, data["cases"])
+            passed, failed, skipped = passed + p, failed + f_, skipped + s
+        runner.channel.close()
     finally:
         if proc is not None:
             proc.terminate()
