@@ -7,7 +7,9 @@
 
 Each case gets its own frame-name prefix ("c<N>/"), so cases never collide. Dynamic frames are
 written with a history window of one hour, because the timed vectors span 14 s of stamps and
-the server's default window is 10 s. Ends with "N passed, M failed"; exit 1 on any failure.
+the server's default window is 10 s. Every query must get exactly one result and have exactly
+one expectation (a case without queries fails too). Ends with "N passed, M failed"; exit 1 on
+any failure. corrupt_vectors_via_api.py checks that it does fail.
 Other case kinds are counted as skipped (they test the core math, see frametree-vectors).
 """
 
@@ -50,9 +52,18 @@ def pose_error(transform, expected, tol):
     return None
 
 
+def lengths_differ(queries, results, expected):
+    """The errors of a case whose queries, answers and expectations do not pair up one to one
+    (a response with fewer results, or a damaged file, would otherwise compare nothing)."""
+    if len(queries) == len(results) == len(expected) and queries:
+        return []
+    return [f"{len(queries)} queries, {len(results)} results, {len(expected)} expected"]
+
+
 class Runner:
     def __init__(self, stub):
         self.stub = stub
+        self.index = 0  # the last case's number: its frames are named c<N>/...
 
     def put(self, prefix, frames):
         ops = []
@@ -79,7 +90,9 @@ class Runner:
             pb.LookupRequest(target_frame=prefix + q["target"], source_frame=prefix + q["source"])
             for q in queries])
         answers = self.stub.LookupBatch(batch, timeout=60)
-        errors = []
+        errors = lengths_differ(queries, answers.results, case["expected"]["results"])
+        if errors:
+            return errors
         for i, (q, result, expected) in enumerate(
                 zip(queries, answers.results, case["expected"]["results"])):
             if result.HasField("error"):
@@ -93,6 +106,10 @@ class Runner:
                     target_frame=prefix + q["target"], source_frame=prefix + q["source"])),
                 points=q["point"]), timeout=60)
             want = expected["point"]
+            if len(applied.points) != len(want):
+                errors.append(f"query {i}: Apply returned {len(applied.points)} coordinates "
+                              f"for {len(want)}")
+                continue
             dist = math.dist(applied.points, want)
             t_tol = case["tol"]["trans_abs"] + case["tol"]["trans_rel"] * math.hypot(*want)
             if dist > t_tol:
@@ -117,6 +134,10 @@ class Runner:
                     req.time.CopyFrom(timestamp(q["time_ns"]))
                 lookups.append(req)
             answers = self.stub.LookupBatch(pb.LookupBatchRequest(lookups=lookups), timeout=60)
+            mismatch = lengths_differ(queries, answers.results, case["expected"]["results"])
+            if mismatch:
+                errors.extend(mismatch)
+                continue
             for i, (q, result, expected) in enumerate(
                     zip(queries, answers.results, case["expected"]["results"])):
                 where = f"query {i} ({q['mode']} {q['target']} <- {q['source']}, {key})"
@@ -151,6 +172,52 @@ class Runner:
         return errors
 
 
+def run_cases(runner, cases, out=sys.stdout):
+    """Runs the cases through `runner`; prints each failure; returns (passed, failed, skipped)."""
+    passed = failed = skipped = 0
+    for case in cases:
+        runner.index += 1
+        kind = case["kind"]
+        try:
+            if kind == "tree":
+                errors = runner.tree_case(runner.index, case)
+            elif kind == "timed_tree":
+                errors = runner.timed_case(runner.index, case)
+            else:
+                skipped += 1
+                continue
+        except grpc.RpcError as e:
+            errors = [f"{e.code().name}: {e.details()}"]
+        if errors:
+            failed += 1
+            for e in errors[:5]:
+                print(f"FAIL {case['id']}: {e}", file=out)
+        else:
+            passed += 1
+    return passed, failed, skipped
+
+
+def start_server(binary):
+    """Starts `binary` on a free loopback port; returns (process, address or None)."""
+    proc = subprocess.Popen([binary, "--listen=127.0.0.1:0", "--store=memory"],
+                            stderr=subprocess.PIPE, text=True)
+    for line in proc.stderr:
+        m = re.search(r"listening on \S+ \(port (\d+)\)", line)
+        if m:
+            return proc, f"127.0.0.1:{m.group(1)}"
+    return proc, None
+
+
+def connect(address):
+    """A Runner on a new channel to `address` (close its .channel before stopping the server:
+    the server's graceful stop waits for open connections)."""
+    channel = grpc.insecure_channel(address, options=[
+        ("grpc.max_receive_message_length", 64 << 20)])
+    runner = Runner(pb_grpc.FrameTreeStub(channel))
+    runner.channel = channel
+    return runner
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--server", help="address of a running server")
@@ -160,13 +227,7 @@ def main():
     proc = None
     address = args.server
     if args.server_binary:
-        proc = subprocess.Popen([args.server_binary, "--listen=127.0.0.1:0", "--store=memory"],
-                                stderr=subprocess.PIPE, text=True)
-        for line in proc.stderr:
-            m = re.search(r"listening on \S+ \(port (\d+)\)", line)
-            if m:
-                address = f"127.0.0.1:{m.group(1)}"
-                break
+        proc, address = start_server(args.server_binary)
         if address is None:
             print("server did not start", file=sys.stderr)
             return 1
@@ -174,32 +235,13 @@ def main():
         parser.error("give --server or --server-binary")
     passed = failed = skipped = 0
     try:
-        channel = grpc.insecure_channel(address, options=[
-            ("grpc.max_receive_message_length", 64 << 20)])
-        runner = Runner(pb_grpc.FrameTreeStub(channel))
-        index = 0
+        runner = connect(address)
         for path in args.files:
             with open(path) as f:
                 data = json.load(f)  # Python ints are exact: int64 stamps survive
-            for case in data["cases"]:
-                index += 1
-                kind = case["kind"]
-                try:
-                    if kind == "tree":
-                        errors = runner.tree_case(index, case)
-                    elif kind == "timed_tree":
-                        errors = runner.timed_case(index, case)
-                    else:
-                        skipped += 1
-                        continue
-                except grpc.RpcError as e:
-                    errors = [f"{e.code().name}: {e.details()}"]
-                if errors:
-                    failed += 1
-                    for e in errors[:5]:
-                        print(f"FAIL {case['id']}: {e}")
-                else:
-                    passed += 1
+            p, f_, s = run_cases(runner, data["cases"])
+            passed, failed, skipped = passed + p, failed + f_, skipped + s
+        runner.channel.close()
     finally:
         if proc is not None:
             proc.terminate()

@@ -8,7 +8,11 @@ add_executable(service_tests
   prefix_access_test.cc
   presence_test.cc
   watch_hub_test.cc
-  write_path_test.cc)
+  write_path_test.cc
+  time_travel_test.cc
+  watch_transform_test.cc
+  watch_tree_events_test.cc
+  wire_transform_test.cc)
 target_link_libraries(service_tests PRIVATE frametree::server frametree::client GTest::gtest_main)
 frametree_target_options(service_tests)
 gtest_discover_tests(service_tests TEST_PREFIX "service." DISCOVERY_TIMEOUT 60)
