@@ -2,7 +2,7 @@
 # The one list of Debian 12 packages frametree needs, by purpose. Idempotent: installs only what
 # is missing, with apt-get (as root, or through sudo).
 #
-#   scripts/install-deps.sh [build] [test] [runtime] [bench] [container] [fuzz] [all]
+#   scripts/install-deps.sh [build] [test] [runtime] [etcd] [bench] [container] [deploy] [fuzz] [all]
 #   (no argument = build + test)
 set -euo pipefail
 
@@ -13,20 +13,32 @@ BUILD_PKGS=(
 )
 TEST_PKGS=(
   libgtest-dev libgmock-dev clang-format python3 python3-grpcio python3-grpc-tools
-  python3-protobuf openssl etcd-server etcd-client
+  python3-protobuf openssl etcd-server etcd-client libeigen3-dev mount
 )
 RUNTIME_PKGS=(
   libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libsqlite3-0 zlib1g libssl3 ca-certificates
 )
+# The etcd image of deploy/ (deploy/etcd.Dockerfile): Debian's etcd 3.4 server and etcdctl.
+ETCD_PKGS=(
+  etcd-server etcd-client
+)
 BENCH_PKGS=(
   libbenchmark-dev libeigen3-dev libtf2-dev valgrind etcd-server etcd-client
-  ros-core libtf2-ros-dev
+  ros-core libtf2-ros-dev python3 openssl
 )
 FUZZ_PKGS=(
   clang libclang-rt-14-dev
 )
+# netavark (with iptables) and aardvark-dns: the network backend under which containers on one
+# network resolve each other by name (the CNI default here has no DNS plugin).
 CONTAINER_PKGS=(
   podman buildah fuse-overlayfs slirp4netns uidmap mmdebstrap runc openssl
+  netavark aardvark-dns iptables
+)
+# The Compose deployment and `podman kube play` of the Kubernetes manifests (catatonit is its
+# pause binary). The schema check of the manifests also needs npm (see K8S_SCHEMA_DIR below).
+DEPLOY_PKGS=(
+  "${CONTAINER_PKGS[@]}" podman-compose catatonit
 )
 
 want=()
@@ -37,11 +49,13 @@ for s in "${sets[@]}"; do
     build) want+=("${BUILD_PKGS[@]}") ;;
     test) want+=("${TEST_PKGS[@]}") ;;
     runtime) want+=("${RUNTIME_PKGS[@]}") ;;
+    etcd) want+=("${ETCD_PKGS[@]}") ;;
     bench) want+=("${BENCH_PKGS[@]}") ;;
     container) want+=("${CONTAINER_PKGS[@]}") ;;
+    deploy) want+=("${DEPLOY_PKGS[@]}") ;;
     fuzz) want+=("${FUZZ_PKGS[@]}") ;;
-    all) want+=("${BUILD_PKGS[@]}" "${TEST_PKGS[@]}" "${RUNTIME_PKGS[@]}" "${BENCH_PKGS[@]}" "${CONTAINER_PKGS[@]}") ;;
-    *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, bench, container, fuzz, all)" >&2; exit 2 ;;
+    all) want+=("${BUILD_PKGS[@]}" "${TEST_PKGS[@]}" "${RUNTIME_PKGS[@]}" "${BENCH_PKGS[@]}" "${DEPLOY_PKGS[@]}" "${FUZZ_PKGS[@]}") ;;
+    *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, etcd, bench, container, deploy, fuzz, all)" >&2; exit 2 ;;
   esac
 done
 
@@ -70,13 +84,29 @@ if [ $want_linter -eq 1 ]; then
     echo "install-deps.sh: could not fetch etcd's protos; ctest etcd.protos will be skipped" >&2
 fi
 
+# The Kubernetes API schemas for the manifest check of scripts/test-deploy (npm's
+# kubernetes-models, pinned with its dependencies by scripts/k8s-schema/package-lock.json).
+K8S_SCHEMA_DIR=/usr/local/share/frametree/k8s-schema
+want_k8s_schema=0
+for s in "${sets[@]}"; do
+  [[ "$s" == deploy || "$s" == all ]] && want_k8s_schema=1
+done
+if [ $want_k8s_schema -eq 1 ] && [ $want_linter -eq 0 ] && ! command -v npm >/dev/null 2>&1; then
+  want+=(npm)
+fi
+k8s_schema_ok() {
+  cmp -s "$(dirname "$0")/k8s-schema/package-lock.json" "$K8S_SCHEMA_DIR/package-lock.json" &&
+    [ -d "$K8S_SCHEMA_DIR/node_modules/kubernetes-models" ]
+}
+
 missing=()
 for p in "${want[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q '^install ok installed$'; then
     missing+=("$p")
   fi
 done
-if [ ${#missing[@]} -eq 0 ] && { [ $want_linter -eq 0 ] || linter_ok; }; then exit 0; fi
+if [ ${#missing[@]} -eq 0 ] && { [ $want_linter -eq 0 ] || linter_ok; } &&
+  { [ $want_k8s_schema -eq 0 ] || k8s_schema_ok; }; then exit 0; fi
 
 SUDO=()
 if [ "$(id -u)" -ne 0 ]; then
@@ -92,4 +122,10 @@ fi
 if [ $want_linter -eq 1 ] && ! linter_ok; then
   echo "install-deps.sh: installing dockerfile-utils@$DOCKERFILE_UTILS_VERSION with npm" >&2
   "${SUDO[@]}" npm install -g --no-fund --no-audit "dockerfile-utils@$DOCKERFILE_UTILS_VERSION"
+fi
+if [ $want_k8s_schema -eq 1 ] && ! k8s_schema_ok; then
+  echo "install-deps.sh: installing the Kubernetes API schemas (npm ci) in $K8S_SCHEMA_DIR" >&2
+  "${SUDO[@]}" install -D -m 644 -t "$K8S_SCHEMA_DIR" "$(dirname "$0")/k8s-schema/package.json" \
+    "$(dirname "$0")/k8s-schema/package-lock.json"
+  "${SUDO[@]}" npm ci --prefix "$K8S_SCHEMA_DIR" --no-fund --no-audit --omit=dev >/dev/null
 fi
