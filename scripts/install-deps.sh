@@ -117,7 +117,16 @@ if [ ${#missing[@]} -gt 0 ]; then
   echo "install-deps.sh: installing ${missing[*]}" >&2
   export DEBIAN_FRONTEND=noninteractive
   "${SUDO[@]}" apt-get update -qq
-  "${SUDO[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  # dpkg's progress (thousands of lines on a fresh machine) goes to a log, shown on failure.
+  log=$(mktemp /tmp/frametree-install-deps.XXXXXX)
+  if ! "${SUDO[@]}" apt-get install -y -qq --no-install-recommends -o Dpkg::Use-Pty=0 \
+    "${missing[@]}" >"$log" 2>&1; then
+    tail -n 40 "$log" >&2
+    echo "install-deps.sh: apt-get install failed (the whole log: $log)" >&2
+    exit 1
+  fi
+  echo "install-deps.sh: installed $(grep -c '^Setting up ' "$log") packages" >&2
+  rm -f "$log"
 fi
 if [ $want_linter -eq 1 ] && ! linter_ok; then
   echo "install-deps.sh: installing dockerfile-utils@$DOCKERFILE_UTILS_VERSION with npm" >&2
