@@ -10,6 +10,11 @@
 #include "server/errors.h"
 
 namespace frametree::server {
+namespace {
+
+constexpr absl::string_view kOutsidePrefixes = "(a frame outside the caller's prefixes)";
+
+}  // namespace
 
 absl::Status CheckWrites(const Caller& caller, const WriteBatch& batch, bool delete_request) {
   if (!caller.authenticated()) return absl::OkStatus();
@@ -96,6 +101,43 @@ void RedactPath(const Caller& caller, v1::LookupResponse* response) {
       std::remove_if(path->begin(), path->end(),
                      [&caller](const std::string& frame) { return !caller.MayRead(frame); }),
       path->end());
+}
+
+absl::Status RedactError(const Caller& caller, const absl::Status& status) {
+  if (status.ok() || !caller.authenticated()) return status;
+  v1::ErrorDetail detail = DetailOf(status);
+  const std::string message(status.message());
+  std::string redacted;
+  bool changed = false;
+  // Names in messages are quoted: 'name'.
+  for (size_t at = 0; at < message.size();) {
+    const size_t open = message.find('\'', at);
+    const size_t close = open == std::string::npos ? open : message.find('\'', open + 1);
+    if (close == std::string::npos) {
+      redacted.append(message, at, std::string::npos);
+      break;
+    }
+    const absl::string_view name(message.data() + open + 1, close - open - 1);
+    redacted.append(message, at, open - at);
+    if (!name.empty() && !caller.MayRead(name)) {
+      redacted.append(kOutsidePrefixes.data(), kOutsidePrefixes.size());
+      changed = true;
+    } else {
+      redacted.append(message, open, close - open + 1);
+    }
+    at = close + 1;
+  }
+  for (std::string* name : {detail.mutable_frame(), detail.mutable_edge()}) {
+    if (!name->empty() && !caller.MayRead(*name)) {
+      name->clear();
+      changed = true;
+    }
+  }
+  if (!changed) return status;
+  detail.set_message(redacted);
+  absl::Status out(status.code(), redacted);
+  out.SetPayload(kErrorDetailTypeUrl, absl::Cord(detail.SerializeAsString()));
+  return out;
 }
 
 }  // namespace frametree::server

@@ -25,6 +25,10 @@ absl::Status CheckLookup(const Caller& caller, const v1::LookupRequest& lookup,
 absl::Status CheckTerm(const Caller& caller, const v1::ComposeTerm& term, absl::string_view field);
 // Leaves the frames the caller may not read out of a lookup's path (include_path).
 void RedactPath(const Caller& caller, v1::LookupResponse* response);
+// A lookup's error as the caller may see it: a frame on the path that the caller may not read
+// (an edge out of range or not finite, a root of another tree) is named neither in the message
+// (its quoted name becomes "(a frame outside the caller's prefixes)") nor in the ErrorDetail.
+absl::Status RedactError(const Caller& caller, const absl::Status& status);
 
 }  // namespace frametree::server
 

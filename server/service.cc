@@ -53,7 +53,7 @@ class SharedLookups {
           ToProto(*result_, event.mutable_value());
           RedactPath(caller, event.mutable_value());
         } else {
-          *event.mutable_error() = DetailOf(result_.status());
+          *event.mutable_error() = DetailOf(RedactError(caller, result_.status()));
           event.mutable_error()->set_revision(snapshot.revision());
         }
         grpc::Slice slice(event.SerializeAsString());
@@ -863,7 +863,7 @@ grpc::ServerUnaryReactor* FrameTreeService::Lookup(grpc::CallbackServerContext* 
       context, Method::kLookup, request->at_revision(),
       [response, spec = *std::move(spec), caller = *std::move(caller)](const Snapshot& snapshot) {
         absl::StatusOr<LookupResult> result = RunLookup(snapshot, spec);
-        if (!result.ok()) return result.status();
+        if (!result.ok()) return RedactError(caller, result.status());
         ToProto(*result, response);
         RedactPath(caller, response);
         return absl::OkStatus();
@@ -903,7 +903,7 @@ grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerCont
             ToProto(*result, out->mutable_response());
             RedactPath(caller, out->mutable_response());
           } else {
-            *out->mutable_error() = DetailOf(result.status());
+            *out->mutable_error() = DetailOf(RedactError(caller, result.status()));
           }
         }
         return absl::OkStatus();
@@ -953,12 +953,12 @@ grpc::ServerUnaryReactor* FrameTreeService::Compose(grpc::CallbackServerContext*
     }
   }
   return ReadAt(context, Method::kCompose, request->at_revision(),
-                [this, request, response](const Snapshot& snapshot) {
+                [this, request, response, caller = *std::move(caller)](const Snapshot& snapshot) {
                   RigidTransform X = RigidTransform::Identity();
                   for (int i = 0; i < request->terms_size(); ++i) {
                     absl::StatusOr<RigidTransform> term =
                         EvaluateTerm(snapshot, request->terms(i), absl::StrCat("terms[", i, "]"));
-                    if (!term.ok()) return term.status();
+                    if (!term.ok()) return RedactError(caller, term.status());
                     X = X * *term;
                     if (!IsFinite(X)) {
                       return ResultOverflow(absl::StrCat("terms[", i, "]"),
@@ -1003,9 +1003,12 @@ grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* c
   }
   return ReadAt(
       context, Method::kApply, request->at_revision(),
-      [this, request, response](const Snapshot& snapshot) -> absl::Status {
-        FRAMETREE_ASSIGN_OR_RETURN(const RigidTransform X_AB,
-                                   EvaluateTerm(snapshot, request->transform(), "transform"));
+      [this, request, response,
+       caller = *std::move(caller)](const Snapshot& snapshot) -> absl::Status {
+        absl::StatusOr<RigidTransform> term =
+            EvaluateTerm(snapshot, request->transform(), "transform");
+        if (!term.ok()) return RedactError(caller, term.status());
+        const RigidTransform X_AB = *term;
         std::vector<RigidTransform> poses;
         poses.reserve(request->poses_size());
         for (int i = 0; i < request->poses_size(); ++i) {

@@ -106,6 +106,55 @@ TEST_F(PrefixAccessTest, IncludePathShowsOnlyReadableFrames) {
   reader->Finish();
 }
 
+// A lookup's error names no frame of the path that the caller may not read: here the roots of
+// two trees, 'world' and 'hidden/root' (before: both named in the message).
+TEST_F(PrefixAccessTest, LookupErrorsDoNotNameUnreadableFramesOfThePath) {
+  {
+    v1::PutFramesRequest put;
+    *put.add_operations() = Root("hidden/root");
+    *put.add_operations() = Static("robot1/far", "hidden/root", Translation(1, 0, 0));
+    grpc::ClientContext context;
+    Authorize(context, "tok-admin");
+    v1::PutFramesResponse response;
+    ASSERT_GRPC_OK(tcp_->PutFrames(&context, put, &response));
+  }
+  v1::LookupRequest lookup;
+  lookup.set_target_frame("robot1/arm");
+  lookup.set_source_frame("robot1/far");
+  auto check = [](const grpc::Status& status, const v1::ErrorDetail& detail, bool limited) {
+    EXPECT_EQ(status.error_code(), StatusCode::FAILED_PRECONDITION) << status.error_message();
+    for (const std::string hidden : {"'world'", "'hidden/root'"}) {
+      EXPECT_EQ(status.error_message().find(hidden) == std::string::npos, limited)
+          << status.error_message();
+      EXPECT_EQ(detail.message().find(hidden) == std::string::npos, limited) << detail.message();
+    }
+    if (limited) {
+      EXPECT_NE(detail.frame(), "world");
+      EXPECT_NE(detail.frame(), "hidden/root");
+      EXPECT_NE(detail.edge(), "world");
+      EXPECT_NE(detail.edge(), "hidden/root");
+    }
+  };
+  for (const auto& [token, limited] : {std::pair{"tok-r1", true}, std::pair{"tok-admin", false}}) {
+    grpc::ClientContext context;
+    Authorize(context, token);
+    v1::LookupResponse response;
+    const grpc::Status status = tcp_->Lookup(&context, lookup, &response);
+    check(status, DetailOf(status), limited);
+  }
+  // LookupBatch's per-entry error alike.
+  v1::LookupBatchRequest batch;
+  *batch.add_lookups() = lookup;
+  grpc::ClientContext context;
+  Authorize(context, "tok-r1");
+  v1::LookupBatchResponse response;
+  ASSERT_GRPC_OK(tcp_->LookupBatch(&context, batch, &response));
+  ASSERT_TRUE(response.results(0).has_error());
+  const v1::ErrorDetail& error = response.results(0).error();
+  EXPECT_EQ(error.message().find("'world'"), std::string::npos) << error.message();
+  EXPECT_EQ(error.message().find("'hidden/root'"), std::string::npos) << error.message();
+}
+
 // ListFrames on a root outside the prefix answers alike whether the root exists or not
 // (before: NOT_FOUND for a missing one, an empty list for an existing one).
 TEST_F(PrefixAccessTest, ListFramesOutsideThePrefixDoesNotTellExistence) {
