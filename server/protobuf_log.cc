@@ -20,6 +20,14 @@ int64_t suppressed ABSL_GUARDED_BY(mu) = 0;
 
 void RateLimited(google::protobuf::LogLevel level, const char* filename, int line,
                  const std::string& message) {
+  const LogLevel ours = level == google::protobuf::LOGLEVEL_INFO      ? LogLevel::kInfo
+                        : level == google::protobuf::LOGLEVEL_WARNING ? LogLevel::kWarning
+                                                                      : LogLevel::kError;
+  // A fatal message is the reason printed before protobuf aborts: never dropped.
+  if (level == google::protobuf::LOGLEVEL_FATAL) {
+    LogLine(ours, absl::StrCat("protobuf ", filename, ":", line, ": ", message));
+    return;
+  }
   int64_t dropped = 0;
   {
     absl::MutexLock lock(&mu);
@@ -32,10 +40,9 @@ void RateLimited(google::protobuf::LogLevel level, const char* filename, int lin
     dropped = suppressed;
     suppressed = 0;
   }
-  LogLine(level >= google::protobuf::LOGLEVEL_ERROR ? LogLevel::kError : LogLevel::kWarning,
-          absl::StrCat("protobuf ", filename, ":", line, ": ", message,
-                       dropped > 0 ? absl::StrCat(" (", dropped, " more since the last one)")
-                                   : std::string()));
+  LogLine(ours, absl::StrCat("protobuf ", filename, ":", line, ": ", message,
+                             dropped > 0 ? absl::StrCat(" (", dropped, " more since the last one)")
+                                         : std::string()));
 }
 
 }  // namespace
