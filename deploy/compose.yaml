@@ -48,7 +48,7 @@ x-frametree: &frametree
   # Every server flag below comes from its FLAGS_<name> variable (Abseil's --tryfromenv: a
   # variable that is not set leaves the flag at its default).
   command:
-    - --tryfromenv=listen,store,insecure,tls_cert,tls_key,tls_client_ca,auth_file,read_outside_prefix,reflection,replica_read_wait,shutdown_grace,max_frames,max_watchers
+    - --tryfromenv=listen,store,insecure,tls_cert,tls_key,tls_client_ca,auth_file,read_outside_prefix,reflection,replica_read_wait,shutdown_grace,max_frames,max_watchers,max_batch,max_message_mb,max_concurrent_streams,memory_quota_mb,max_metadata_kb,history_window,max_samples,retained_revisions,watch_fanout_threads,keepalive_time,keepalive_timeout
   # Settings (FLAGS_*, and FRAMETREE_CA for the health check with TLS): frametree.env.
   env_file:
     - ${FRAMETREE_ENV_FILE:-frametree.env}

@@ -47,7 +47,7 @@ spec:
           image: frametree:latest
           imagePullPolicy: IfNotPresent
           args:
-            - --tryfromenv=listen,store,insecure,tls_cert,tls_key,tls_client_ca,auth_file,read_outside_prefix,reflection,replica_read_wait,shutdown_grace,max_frames,max_watchers
+            - --tryfromenv=listen,store,insecure,tls_cert,tls_key,tls_client_ca,auth_file,read_outside_prefix,reflection,replica_read_wait,shutdown_grace,max_frames,max_watchers,max_batch,max_message_mb,max_concurrent_streams,memory_quota_mb,max_metadata_kb,history_window,max_samples,retained_revisions,watch_fanout_threads,keepalive_time,keepalive_timeout
           envFrom:
             - configMapRef: {name: frametree-config}
           ports:
