@@ -1095,11 +1095,10 @@ class TreeWriter {
       // The id of the last change recorded: a frame whose strongest change is not a deletion
       // is alive under it (ids change only by a deletion and a creation, both recorded).
       const FrameId id = change_ids_[i];
+      // A deleted frame keeps the last parent its deletion recorded.
       if (id != kNoFrame && c.kind != ChangeKind::kDeleted && c.kind != ChangeKind::kExpired) {
         const FrameId p = nodes_.Get(id).parent;
         c.parent = p == kNoFrame ? "" : nodes_.Get(p).info->name;
-      } else {
-        c.parent.clear();
       }
     }
     return std::move(changes_);
@@ -1178,7 +1177,9 @@ class TreeWriter {
   const std::string& NameOf(FrameId id) const { return nodes_.Get(id).info->name; }
 
   // `id`: the frame's id after the change (kNoFrame for a deletion).
-  void Record(const std::string& frame, FrameId id, ChangeKind kind) {
+  // `last_parent`: for a deletion, the frame's parent before it (kept in the change).
+  void Record(const std::string& frame, FrameId id, ChangeKind kind,
+              std::string last_parent = std::string()) {
     if (expiry_ && kind == ChangeKind::kDeleted) kind = ChangeKind::kExpired;
     // Small batches search the list; larger ones index it by name.
     constexpr std::size_t kLinear = 8;
@@ -1198,12 +1199,13 @@ class TreeWriter {
       if (it != change_index_.end()) at = it->second;
     }
     if (at == changes_.size()) {
-      changes_.push_back(FrameChange{frame, kind, ""});
+      changes_.push_back(FrameChange{frame, kind, std::move(last_parent)});
       change_ids_.push_back(id);
       if (!change_index_.empty()) change_index_[frame] = at;
       return;
     }
     change_ids_[at] = id;
+    if (id == kNoFrame) changes_[at].parent = std::move(last_parent);
     if (ChangeRank(kind) >= ChangeRank(changes_[at].kind)) {
       changes_[at].kind = kind;
     }
@@ -1278,14 +1280,16 @@ class TreeWriter {
 
   void Remove(FrameId id) {
     const std::string name = NameOf(id);
-    FrameNode& n = MutableNode(id);
-    const FrameId parent = n.parent;
-    n = FrameNode();  // releases the history and the info
-    if (parent != kNoFrame && nodes_.Get(parent).alive) --MutableNode(parent).child_count;
+    const FrameId parent = nodes_.Get(id).parent;
+    const bool parent_alive = parent != kNoFrame && nodes_.Get(parent).alive;
+    // The deletion's change names the frame's last parent (children go first in a subtree).
+    std::string parent_name = parent_alive ? NameOf(parent) : std::string();
+    MutableNode(id) = FrameNode();  // releases the history and the info
+    if (parent_alive) --MutableNode(parent).child_count;
     MutableNames().Erase(name);
     freed_ids_.push_back(id);
     --frame_count_;
-    Record(name, kNoFrame, ChangeKind::kDeleted);
+    Record(name, kNoFrame, ChangeKind::kDeleted, std::move(parent_name));
   }
 
   void DeleteSubtree(FrameId id) {

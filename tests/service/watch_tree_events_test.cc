@@ -194,10 +194,13 @@ TEST_F(TtlSweeperTest, ExpiredFramesGoAsOneRevisionByTheExpiryAuthority) {
   EXPECT_EQ(event.revision(), start + 2);
   EXPECT_EQ(event.authority(), "frametree/ttl");
   ASSERT_EQ(event.changes_size(), 2);
-  for (const char* name : {"robot", "robot/camera"}) {
+  for (const auto& [name, parent] :
+       {std::pair{"robot", "world"}, std::pair{"robot/camera", "robot"}}) {
     const v1::FrameChange* change = ChangeOf(event, name);
     ASSERT_NE(change, nullptr) << name;
     EXPECT_EQ(change->kind(), v1::FrameChange::KIND_EXPIRED) << name;
+    // An expired (or deleted) frame's change names its last parent.
+    EXPECT_EQ(change->frame().parent(), parent) << name;
   }
   EXPECT_EQ(GetFrame("robot").error_code(), StatusCode::NOT_FOUND);
   EXPECT_EQ(GetFrame("robot/camera").error_code(), StatusCode::NOT_FOUND);

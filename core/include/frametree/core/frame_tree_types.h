@@ -114,7 +114,8 @@ enum class ChangeKind : uint8_t {
 struct FrameChange {
   std::string frame;
   ChangeKind kind = ChangeKind::kUpdated;
-  std::string parent;  // the parent after the change ("" for a root or a deleted frame)
+  // The parent after the change ("" for a root); for a deleted or expired frame, its last parent.
+  std::string parent;
 };
 
 // Why a revision exists.
