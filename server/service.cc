@@ -903,7 +903,9 @@ grpc::ServerUnaryReactor* FrameTreeService::LookupBatch(grpc::CallbackServerCont
             ToProto(*result, out->mutable_response());
             RedactPath(caller, out->mutable_response());
           } else {
-            *out->mutable_error() = DetailOf(RedactError(caller, result.status()));
+            // Only the lookup's own errors can name frames of its path.
+            *out->mutable_error() =
+                DetailOf(spec.ok() ? RedactError(caller, result.status()) : result.status());
           }
         }
         return absl::OkStatus();
