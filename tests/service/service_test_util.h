@@ -34,6 +34,15 @@ class ServiceFixture : public ::testing::Test {
     stub_ = v1::FrameTree::NewStub(server_->grpc_server().InProcessChannel({}));
   }
 
+  // Commits the batch; returns its revision (0 on error, which fails the test).
+  int64_t Put(const v1::PutFramesRequest& request) {
+    v1::PutFramesResponse response;
+    grpc::ClientContext context;
+    const grpc::Status status = stub_->PutFrames(&context, request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return status.ok() ? response.revision() : 0;
+  }
+
   std::unique_ptr<server::Server> server_;
   std::unique_ptr<v1::FrameTree::Stub> stub_;
   std::atomic<int64_t> now_ns_{1'700'000'000'000'000'000};

@@ -29,14 +29,6 @@ class WatchTransformTest : public ServiceFixture {
     ASSERT_EQ(Put(put), 1);
   }
 
-  // Commits the batch; returns its revision (0 on error, which fails the test).
-  int64_t Put(const v1::PutFramesRequest& request) {
-    v1::PutFramesResponse response;
-    grpc::ClientContext context;
-    const grpc::Status status = stub_->PutFrames(&context, request, &response);
-    EXPECT_TRUE(status.ok()) << status.error_message();
-    return status.ok() ? response.revision() : 0;
-  }
   int64_t PutBase(const v1::TransformInput& pose) {
     v1::PutFramesRequest request;
     *request.add_operations() = Static("base", "world", pose);

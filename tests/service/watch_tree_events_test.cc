@@ -19,13 +19,7 @@ constexpr int64_t kSec = 1'000'000'000;
 
 class WatchTreeEventsTest : public ServiceFixture {
  protected:
-  int64_t Put(const v1::PutFramesRequest& request) {
-    v1::PutFramesResponse response;
-    grpc::ClientContext context;
-    const grpc::Status status = stub_->PutFrames(&context, request, &response);
-    EXPECT_TRUE(status.ok()) << status.error_message();
-    return status.ok() ? response.revision() : 0;
-  }
+  using ServiceFixture::Put;
   int64_t Put(const v1::FrameOperation& op) {
     v1::PutFramesRequest request;
     *request.add_operations() = op;
