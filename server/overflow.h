@@ -15,9 +15,17 @@
 namespace frametree::server {
 
 // Both forms a reply carries: the dual part holds t/2, so a dual quaternion can be finite while
-// its translation t is not.
+// its translation t is not. Every lookup checks this, so t = 2 d r† is computed only when d is
+// near the edge: with |r| = 1 each component of t is at most 8 max|d_i|.
 inline bool IsFinite(const RigidTransform& X) {
-  if (!X.dual_quaternion().IsFinite()) return false;
+  const DualQuaternion& Q = X.dual_quaternion();
+  if (!Q.IsFinite()) return false;
+  constexpr double kFar = 1e306;  // 8 * kFar is far below the largest double, 1.8e308
+  const Quaternion& d = Q.dual();
+  if (std::abs(d.w()) < kFar && std::abs(d.x()) < kFar && std::abs(d.y()) < kFar &&
+      std::abs(d.z()) < kFar) {
+    return true;
+  }
   const Vector3 t = X.translation();
   return std::isfinite(t.x) && std::isfinite(t.y) && std::isfinite(t.z);
 }
