@@ -544,8 +544,10 @@ TEST(ClientWatchResumeTest, TransformWatchDeliversEachRevisionOnce) {
       << disconnects.load() << ", accepted: " << proxy.accepted();
   ASSERT_GE(disconnects.load(), 1);
   ASSERT_OK(StatusOf(direct->PutSample("arm", "world", Pose(0, 2, 0, 0))));
+  // A duplicate of revision 2 would come before revision 3. Revision 4 is committed only once 3
+  // arrived: a stream whose write is still in flight sends the newest value next (coalescing).
+  ASSERT_TRUE(events.WaitForCount(2)) << events.events().size();
   ASSERT_OK(StatusOf(direct->PutSample("arm", "world", Pose(0, 3, 0, 0))));
-  // A duplicate of revision 2 would come before revision 4.
   ASSERT_TRUE(events.WaitForCount(3)) << events.events().size();
   watch->Cancel();
   watch->Wait().IgnoreError();
