@@ -123,13 +123,18 @@ TEST_F(WatchTreeEventsTest, AWatchThatFallsBehindTheRetainedRevisionsIsResourceE
   grpc::ClientContext context;
   auto reader = WatchAfter(&context, start);
   // The in-process channel hands a message over only when the client reads it, so the
-  // stream holds at most one event while the client reads nothing.
+  // stream holds at most one event while the client reads nothing. The first event is read
+  // before the other writes, so that the stream is open before the revision it resumes after
+  // leaves the retained window (else it would end at once with OUT_OF_RANGE).
   constexpr int kWrites = 40;
-  for (int i = 0; i < kWrites; ++i) {
-    ASSERT_EQ(Put(Static("a", "world", Translation(i, 0, 0))), start + 1 + i);
-  }
   std::vector<int64_t> received;
   v1::WatchTreeEvent event;
+  ASSERT_EQ(Put(Static("a", "world", Translation(0, 0, 0))), start + 1);
+  ASSERT_TRUE(reader->Read(&event));
+  received.push_back(event.revision());
+  for (int i = 1; i < kWrites; ++i) {
+    ASSERT_EQ(Put(Static("a", "world", Translation(i, 0, 0))), start + 1 + i);
+  }
   while (reader->Read(&event)) received.push_back(event.revision());
   const grpc::Status status = reader->Finish();
   EXPECT_GRPC_ERROR(status, StatusCode::RESOURCE_EXHAUSTED, "watch fell behind");
