@@ -23,7 +23,9 @@ target_include_directories(frametree_bench_echo_proto PUBLIC ${_gen})
 target_link_libraries(frametree_bench_echo_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 frametree_target_options(frametree_bench_echo_proto)
 
-add_executable(frametree-load load_main.cc)
+add_executable(frametree-load
+  load_main.cc calls.cc chain.cc child_process.cc durable_workload.cc echo_server.cc group_log.cc
+  loops.cc mixed_workload.cc repeats.cc stats.cc watch_workload.cc workloads.cc)
 target_include_directories(frametree-load PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree-load PRIVATE
   frametree_bench_echo_proto frametree::proto gRPC::grpc++ nlohmann_json::nlohmann_json
