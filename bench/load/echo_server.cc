@@ -4,192 +4,161 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
-#include <condition_variable>
 #include <cstdint>
 #include <cstdio>
 #include <deque>
+#include <limits>
 #include <memory>
 #include <mutex>
-#include <set>
+#include <optional>
 #include <string>
 #include <utility>
-#include <vector>
 
+#include "absl/status/status.h"
 #include "bench/load/echo.grpc.pb.h"
 #include "bench/load/group_log.h"
-#include "server/fan_out_pool.h"
+#include "server/watch_hub.h"
 
 namespace frametree::load {
 namespace {
 
 namespace fb = frametree::bench;
+using server::Watcher;
+using server::WatchHub;
 
-class Subscriber;
-
-class Hub {
+// The ticks published so far, each serialized once and written by every stream without a copy
+// (as frametree-server writes its shared serialized events). The newest kRetained are kept.
+// Its lock, and each stream's, is a std::mutex: the baseline adds as little as it can to gRPC.
+class TickLog {
  public:
-  explicit Hub(int fanout_threads) : pool_(std::max(1, fanout_threads)) {}
-  void Add(Subscriber* s) {
+  static constexpr size_t kRetained = 4096;
+
+  // Appends the Tick of `sequence`.
+  void Append(int64_t sequence) {
+    fb::Tick tick;
+    tick.set_sequence(sequence);
+    grpc::Slice slice(tick.SerializeAsString());
+    auto bytes = std::make_shared<const grpc::ByteBuffer>(&slice, 1);
     std::lock_guard<std::mutex> lock(mu_);
-    subscribers_.insert(s);
-    parts_dirty_ = true;
+    ticks_.push_back(std::move(bytes));
+    if (ticks_.size() > kRetained) {
+      ticks_.pop_front();
+      ++first_;
+    }
+    newest_.store(first_ + static_cast<int64_t>(ticks_.size()) - 1, std::memory_order_release);
   }
-  // Waits until no Publish walk that may still reach `s` is running, so that OnDone may
-  // delete it. Never called from a walk's own thread: gRPC runs the OnDone of a reactor of
-  // ours (not inlineable) on its executor (ServerCallbackCall::ScheduleOnDone), never inside
-  // a StartWrite.
-  void Remove(Subscriber* s) {
-    std::unique_lock<std::mutex> lock(mu_);
-    subscribers_.erase(s);
-    parts_dirty_ = true;
-    walk_done_.wait(lock, [this] { return !walking_; });
+  // The index of the newest tick (0 before the first).
+  int64_t newest() const { return newest_.load(std::memory_order_acquire); }
+  // The oldest retained tick after `*index`, advancing `*index` to it; nullptr if none (then
+  // without taking the lock: a stream whose write completes mostly finds nothing new).
+  std::shared_ptr<const grpc::ByteBuffer> After(int64_t* index) {
+    if (*index >= newest()) return nullptr;
+    std::lock_guard<std::mutex> lock(mu_);
+    const int64_t next = std::max(*index + 1, first_);
+    if (next - first_ >= static_cast<int64_t>(ticks_.size())) return nullptr;
+    *index = next;
+    return ticks_[static_cast<size_t>(next - first_)];
   }
-  void Publish(int64_t sequence);
 
  private:
-  // As frametree-server's watch hub: whole connections per thread, about equal parts.
-  void Partition();
-  // By connection, as frametree-server orders its watch streams (server/service.cc).
-  struct ByConnection {
-    bool operator()(const Subscriber* a, const Subscriber* b) const;
-  };
-  std::mutex publish_mu_;  // one Publish walk at a time (held without mu_)
   std::mutex mu_;
-  std::condition_variable walk_done_;
-  bool walking_ = false;  // a Publish walks ordered_ without mu_
-  std::set<Subscriber*, ByConnection> subscribers_;
-  // Written under mu_ by Publish (holding publish_mu_), read by its walk without mu_.
-  std::vector<Subscriber*> ordered_;
-  std::vector<std::pair<size_t, size_t>> parts_;
-  bool parts_dirty_ = true;
-  frametree::server::FanOutPool pool_;  // the watch hub's own fan-out threads
+  std::deque<std::shared_ptr<const grpc::ByteBuffer>> ticks_;  // guarded by mu_
+  int64_t first_ = 1;  // the index of ticks_.front(), guarded by mu_
+  std::atomic<int64_t> newest_{0};
 };
 
-// Subscribe is registered raw, as frametree-server registers WatchTransform: a Publish
-// serializes its Tick once and every stream writes the same bytes.
-class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
+// One Subscribe stream: a watcher of the hub that writes, in order, every tick published after
+// it opened. Registered raw, as frametree-server registers WatchTransform. Its state machine is
+// the server's watch streams': one write at a time, Finish once (deferred while a write is in
+// flight), unregistered and deleted in OnDone.
+class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer>, public Watcher {
  public:
-  Subscriber(Hub* hub, std::string connection) : connection(std::move(connection)), hub_(hub) {
-    hub_->Add(this);
+  Subscriber(WatchHub* hub, TickLog* log, std::string connection)
+      : Watcher(std::move(connection)), hub_(hub), log_(log), last_(log->newest()) {
     StartSendInitialMetadata();
-  }
-  // `tick` is shared by every stream and written without a copy, as frametree-server writes
-  // its shared serialized events (a grpc::ByteBuffer copy is a call into gRPC core).
-  void Push(const std::shared_ptr<const grpc::ByteBuffer>& tick) {
-    const grpc::ByteBuffer* next = nullptr;
-    {
+    const absl::Status added = hub_->Add(this);
+    if (!added.ok()) {
       std::lock_guard<std::mutex> lock(mu_);
-      if (finished_) return;
-      queue_.push_back(tick);
-      if (writing_) return;
-      writing_ = true;
-      current_ = std::move(queue_.front());
-      queue_.pop_front();
-      next = current_.get();
+      FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, std::string(added.message())));
+      return;
     }
-    StartWrite(next);
+    registered_ = true;
   }
+  void Poke() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!done_ && !writing_) Next();
+  }
+  void Stop(const absl::Status& status) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, std::string(status.message())));
+  }
+  void Revalidate() override {}  // no credentials
   void OnWriteDone(bool ok) override {
-    const grpc::ByteBuffer* next = nullptr;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (finished_) {  // cancelled while this write was in flight: OnCancel left Finish here
-        writing_ = false;
-        current_.reset();
-        Finish(grpc::Status::CANCELLED);
-        return;
-      }
-      if (!ok || queue_.empty()) {
-        writing_ = false;
-        current_.reset();
-        return;
-      }
-      current_ = std::move(queue_.front());
-      queue_.pop_front();
-      next = current_.get();
+    std::lock_guard<std::mutex> lock(mu_);
+    writing_ = false;
+    current_.reset();
+    if (finish_wanted_) {
+      FinishNow(*finish_wanted_);
+    } else if (!ok) {
+      FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "stream closed by the client"));
+    } else if (!done_) {
+      Next();
     }
-    StartWrite(next);
   }
   void OnCancel() override {
     std::lock_guard<std::mutex> lock(mu_);
-    if (finished_) return;
-    finished_ = true;
-    // A write may be starting (StartWrite is called after the lock is released): Finish only
-    // once it is done, never before a StartWrite.
-    if (!writing_) Finish(grpc::Status::CANCELLED);
+    FinishLocked(grpc::Status::CANCELLED);
   }
   void OnDone() override {
-    hub_->Remove(this);
+    if (registered_) hub_->Remove(this);
     delete this;
   }
-  const std::string connection;  // the client's address (one per connection)
 
  private:
-  Hub* hub_;
+  // Writes the next tick, if one was published since the last.
+  void Next() {
+    current_ = log_->After(&last_);
+    if (current_ == nullptr) return;
+    writing_ = true;
+    StartWrite(current_.get());
+  }
+  void FinishLocked(const grpc::Status& status) {
+    if (done_) return;
+    done_ = true;
+    if (writing_) {
+      finish_wanted_ = status;
+    } else {
+      FinishNow(status);
+    }
+  }
+  // By value: `status` may be the deferred *finish_wanted_, which is reset here.
+  void FinishNow(grpc::Status status) {
+    finish_wanted_.reset();
+    Finish(status);
+  }
+
+  WatchHub* const hub_;
+  TickLog* const log_;
+  bool registered_ = false;
+  // Guarded by mu_ (Next and the Finish* functions are called with it held).
   std::mutex mu_;
-  std::deque<std::shared_ptr<const grpc::ByteBuffer>> queue_;
+  int64_t last_;  // the index of the last tick written
+  bool done_ = false;
   bool writing_ = false;
-  bool finished_ = false;  // cancelled (Finish is left to OnWriteDone while writing_)
+  std::optional<grpc::Status> finish_wanted_;
   std::shared_ptr<const grpc::ByteBuffer> current_;  // being written
 };
-
-bool Hub::ByConnection::operator()(const Subscriber* a, const Subscriber* b) const {
-  if (a->connection != b->connection) return a->connection < b->connection;
-  return a < b;
-}
-
-void Hub::Partition() {
-  ordered_.assign(subscribers_.begin(), subscribers_.end());
-  parts_.clear();
-  const size_t n = ordered_.size();
-  const size_t threads = static_cast<size_t>(pool_.threads());
-  size_t begin = 0;
-  for (size_t t = 1; t < threads && begin < n; ++t) {
-    const size_t ideal = begin + (n - begin) / (threads - t + 1);
-    auto distance = [ideal](size_t i) { return i > ideal ? i - ideal : ideal - i; };
-    size_t end = n;
-    for (size_t i = begin + 1; i < n; ++i) {
-      if (ordered_[i - 1]->connection == ordered_[i]->connection) continue;
-      if (end == n || distance(i) < distance(end)) end = i;
-      if (i >= ideal) break;
-    }
-    if (end == n) break;
-    parts_.emplace_back(begin, end);
-    begin = end;
-  }
-  if (begin < n || parts_.empty()) parts_.emplace_back(begin, n);
-  parts_dirty_ = false;
-}
-
-void Hub::Publish(int64_t sequence) {
-  fb::Tick tick;
-  tick.set_sequence(sequence);
-  grpc::Slice slice(tick.SerializeAsString());
-  const auto bytes = std::make_shared<const grpc::ByteBuffer>(&slice, 1);
-  // As frametree-server's watch hub, the walk runs without the registry's lock: a StartWrite
-  // made here can run the handler of a new Subscribe call inline, which calls Add.
-  std::lock_guard<std::mutex> walk(publish_mu_);
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (parts_dirty_) Partition();
-    walking_ = true;
-  }
-  pool_.Run(static_cast<int>(parts_.size()), [this, &bytes](int part) {
-    for (size_t i = parts_[part].first; i < parts_[part].second; ++i) ordered_[i]->Push(bytes);
-  });
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    walking_ = false;
-  }
-  walk_done_.notify_all();
-}
 
 class EchoService final
     : public fb::Echo::WithRawCallbackMethod_Subscribe<fb::Echo::CallbackService> {
  public:
+  // The hub admits every stream: the baseline has no --max_watchers to enforce.
   EchoService(int fanout_threads, std::unique_ptr<GroupLog> log)
-      : hub_(fanout_threads), log_(std::move(log)) {}
+      : hub_(std::numeric_limits<int>::max(), fanout_threads), log_(std::move(log)) {}
+  // Ends every Subscribe stream, as frametree-server ends its watches before it shuts down.
+  void StopStreams() { hub_.ShutdownAll(); }
 
   grpc::ServerUnaryReactor* Empty(grpc::CallbackServerContext* context, const fb::Empty*,
                                   fb::Empty*) override {
@@ -207,11 +176,14 @@ class EchoService final
   }
   grpc::ServerWriteReactor<grpc::ByteBuffer>* Subscribe(grpc::CallbackServerContext* context,
                                                         const grpc::ByteBuffer*) override {
-    return new Subscriber(&hub_, context->peer());
+    return new Subscriber(&hub_, &ticks_, context->peer());
   }
+  // As a PutFrames commit wakes frametree-server's watches: the tick is logged, then the hub
+  // pokes every stream before the call is answered.
   grpc::ServerUnaryReactor* Publish(grpc::CallbackServerContext* context, const fb::Tick* request,
                                     fb::Empty*) override {
-    hub_.Publish(request->sequence());
+    ticks_.Append(request->sequence());
+    hub_.NotifyAll();
     grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
     reactor->Finish(grpc::Status::OK);
     return reactor;
@@ -231,7 +203,8 @@ class EchoService final
   }
 
  private:
-  Hub hub_;
+  TickLog ticks_;
+  WatchHub hub_;
   std::unique_ptr<GroupLog> log_;
 };
 
@@ -262,6 +235,7 @@ int RunEchoServer(int fanout_threads, const std::string& log_dir) {
   char buf[64];
   while (read(0, buf, sizeof buf) > 0) {
   }
+  service.StopStreams();
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(200));
   return 0;
 }

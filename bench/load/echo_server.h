@@ -1,6 +1,6 @@
 // The echo server (frametree-load --role=echo_server), the transport baseline of every
-// workload: frametree-server's gRPC settings, none of its work. Listens on a free loopback
-// port, prints "PORT n", and serves until stdin closes.
+// workload: frametree-server's gRPC settings and its watch fan-out (server/watch_hub.h), none
+// of its work. Listens on a free loopback port, prints "PORT n", and serves until stdin closes.
 #ifndef FRAMETREE_BENCH_LOAD_ECHO_SERVER_H_
 #define FRAMETREE_BENCH_LOAD_ECHO_SERVER_H_
 
