@@ -30,6 +30,8 @@ if(FRAMETREE_TF2_INCLUDE_DIR AND FRAMETREE_GEOMETRY_MSGS_INCLUDE_DIR AND FRAMETR
   add_executable(tree_bench tree_bench.cc)
   target_link_libraries(tree_bench PRIVATE frametree::core benchmark::benchmark tree_bench_tf2)
   frametree_target_options(tree_bench)
+  # The --memory mode and the fixtures it shares with the benchmarks.
+  target_sources(tree_bench PRIVATE tree_bench_memory.cc)
 else()
   message(STATUS "tf2 (libtf2-dev) not found: tree_bench is not built")
 endif()

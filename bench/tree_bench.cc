@@ -13,8 +13,6 @@
 // dynamic with 20 stamps 10 ms apart. Leaf-to-root is world <- aD (D edges), leaf-to-leaf is
 // bD <- aD (2D edges). "Latest": frametree LATEST vs tf2 lookupTransform(.., ros::Time(0));
 // "Interp": a time between two stamps; "TimeTravel": aD at t1, bD at t2, through world.
-#include <malloc.h>
-
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -31,82 +29,12 @@
 #include "frametree/core/frame_tree.h"
 #include "frametree/core/quaternion.h"
 #include "frametree/core/rigid_transform.h"
+#include "tree_bench_chains.h"
+#include "tree_bench_memory.h"
 #include "tree_bench_tf2.h"
 
-namespace frametree {
+namespace frametree::tree_bench {
 namespace {
-
-constexpr int kStamps = 20;
-constexpr TimeNs kStep = 10'000'000;                         // 10 ms
-constexpr TimeNs kT0 = 1'000'000'000'000;                    // 1000 s
-constexpr TimeNs kInterpTime = kT0 + 9 * kStep + 3'000'000;  // between stamps 9 and 10
-
-using Pose = tf2_baseline::Pose;
-
-Pose RandomPose(std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0, 1);
-  Pose p;
-  p.qw = n(rng);
-  p.qx = n(rng);
-  p.qy = n(rng);
-  p.qz = n(rng);
-  p.tx = n(rng);
-  p.ty = n(rng);
-  p.tz = n(rng);
-  const double norm = std::sqrt(p.qw * p.qw + p.qx * p.qx + p.qy * p.qy + p.qz * p.qz);
-  p.qw /= norm;
-  p.qx /= norm;
-  p.qy /= norm;
-  p.qz /= norm;
-  return p;
-}
-
-RigidTransform ToRigid(const Pose& p) {
-  return RigidTransform::FromRotationTranslation(Quaternion(p.qw, p.qx, p.qy, p.qz),
-                                                 Vector3(p.tx, p.ty, p.tz));
-}
-
-std::string Name(char branch, int i) {
-  return i == 0 ? "world" : absl::StrCat(std::string(1, branch), i);
-}
-
-void Check(bool ok) {
-  if (!ok) std::abort();  // a benchmark of failing lookups would measure the wrong thing
-}
-
-// Both libraries loaded with the same two chains.
-struct Chains {
-  explicit Chains(int depth) : depth(depth), tf2(10.0) {
-    std::mt19937_64 rng(20240611);
-    WriteBatch batch;
-    PutFrame world;
-    world.name = "world";
-    world.poses.push_back(PoseInput{std::nullopt, RigidTransform::Identity()});
-    batch.ops.push_back(world);
-    for (char branch : {'a', 'b'}) {
-      for (int i = 1; i <= depth; ++i) {
-        PutFrame f;
-        f.name = Name(branch, i);
-        f.parent = Name(branch, i - 1);
-        f.kind = FrameKind::kDynamic;
-        for (int s = 0; s < kStamps; ++s) {
-          const Pose p = RandomPose(rng);
-          const TimeNs t = kT0 + s * kStep;
-          f.poses.push_back(PoseInput{t, ToRigid(p)});
-          Check(tf2.Set(f.parent, f.name, t, p));
-        }
-        batch.ops.push_back(std::move(f));
-      }
-    }
-    if (!tree.Commit(std::move(batch)).ok()) std::abort();
-    leaf_a = Name('a', depth);
-    leaf_b = Name('b', depth);
-  }
-  int depth;
-  FrameTree tree;
-  tf2_baseline::Buffer tf2;
-  std::string leaf_a, leaf_b;
-};
 
 // ---- lookups ----
 
@@ -464,119 +392,6 @@ BENCHMARK(BM_ReadersWithWriter_FrameTree)->Threads(1)->Threads(2)->UseRealTime()
 BENCHMARK(BM_ReadersWithWriter_FrameTreeSnapshotEach)->Threads(1)->Threads(2)->UseRealTime();
 BENCHMARK(BM_ReadersWithWriter_Tf2)->Threads(1)->Threads(2)->UseRealTime();
 
-// ---- memory ----
-
-size_t HeapInUse() {
-  const struct mallinfo2 mi = mallinfo2();
-  return mi.uordblks + mi.hblkhd;
-}
-
-constexpr int kMemFrames = 10'000;
-constexpr int kMemSamples = 100;
-
-// Frames: 100 chains ("robots") of 100 under "world"; samples arrive in ticks, one per frame
-// per tick, in batches of `per_batch` frames (10,000: the whole fleet in one batch; 100: one
-// batch per robot, as its publisher would send it). Returns heap bytes after `samples` ticks.
-// With `settle`, one more one-sample batch follows, so the newest retained event is small.
-size_t FrameTreeHeap(int samples, int32_t retained, int per_batch, bool settle = false) {
-  const size_t before = HeapInUse();
-  FrameTreeOptions options;
-  options.retained_revisions = retained;
-  auto tree = std::make_unique<FrameTree>(options);
-  std::mt19937_64 rng(5);
-  const RigidTransform X = ToRigid(RandomPose(rng));
-  {
-    WriteBatch b;
-    PutFrame w;
-    w.name = "world";
-    w.poses.push_back(PoseInput{std::nullopt, RigidTransform::Identity()});
-    b.ops.push_back(w);
-    Check(tree->Commit(std::move(b)).ok());
-  }
-  for (int s = 0; s < samples; ++s) {
-    for (int first = 0; first < kMemFrames; first += per_batch) {
-      WriteBatch b;
-      b.ops.reserve(per_batch);
-      for (int i = first; i < first + per_batch; ++i) {
-        PutFrame f;
-        f.name = absl::StrCat("robot", i / 100, "/link", i % 100);
-        f.parent = i % 100 == 0 ? "world" : absl::StrCat("robot", i / 100, "/link", i % 100 - 1);
-        f.kind = FrameKind::kDynamic;
-        f.poses.push_back(PoseInput{kT0 + s * kStep, X});
-        b.ops.push_back(std::move(f));
-      }
-      Check(tree->Commit(std::move(b)).ok());
-    }
-  }
-  if (settle) {
-    WriteBatch b;
-    PutFrame f;
-    f.name = "robot0/link0";
-    f.parent = "world";
-    f.kind = FrameKind::kDynamic;
-    f.poses.push_back(PoseInput{kT0 + samples * kStep, X});
-    b.ops.push_back(std::move(f));
-    Check(tree->Commit(std::move(b)).ok());
-  }
-  const size_t after = HeapInUse();
-  tree.reset();
-  return after - before;
-}
-
-size_t Tf2Heap(int samples) {
-  const size_t before = HeapInUse();
-  auto buffer = std::make_unique<tf2_baseline::Buffer>(10.0);
-  std::mt19937_64 rng(5);
-  const Pose p = RandomPose(rng);
-  for (int s = 0; s < samples; ++s) {
-    for (int i = 0; i < kMemFrames; ++i) {
-      const std::string name = absl::StrCat("robot", i / 100, "/link", i % 100);
-      const std::string parent =
-          i % 100 == 0 ? "world" : absl::StrCat("robot", i / 100, "/link", i % 100 - 1);
-      Check(buffer->Set(parent, name, kT0 + s * kStep, p));
-    }
-  }
-  const size_t after = HeapInUse();
-  buffer.reset();
-  return after - before;
-}
-
-void Report(const char* what, size_t one, size_t full) {
-  const double per_sample =
-      static_cast<double>(full - one) / (static_cast<double>(kMemFrames) * (kMemSamples - 1));
-  const double per_frame = static_cast<double>(one) / kMemFrames - per_sample;
-  std::printf("%-50s heap %8.1f MB: %6.1f B/sample, %7.1f B/frame beyond its samples\n", what,
-              static_cast<double>(full) / 1e6, per_sample, per_frame);
-}
-
-// The same fleet measured only in steady state: per sample from the growth between 50 and 100
-// samples per frame, per frame from what 100 samples per frame leave beyond that.
-void ReportSteady(const char* what, size_t half, size_t full) {
-  const double per_sample =
-      static_cast<double>(full - half) / (static_cast<double>(kMemFrames) * (kMemSamples / 2));
-  const double per_frame = static_cast<double>(full) / kMemFrames - per_sample * kMemSamples;
-  std::printf("%-50s heap %8.1f MB: %6.1f B/sample, %7.1f B/frame beyond its samples\n", what,
-              static_cast<double>(full) / 1e6, per_sample, per_frame);
-}
-
-int RunMemory() {
-  std::printf("memory at %d frames x %d samples (glibc mallinfo2 heap in use, deltas)\n",
-              kMemFrames, kMemSamples);
-  Report("frametree, K=64 (default), 100-frame batches", FrameTreeHeap(1, 64, 100),
-         FrameTreeHeap(kMemSamples, 64, 100));
-  Report("frametree, K=64 (default), 10,000-frame batches", FrameTreeHeap(1, 64, kMemFrames),
-         FrameTreeHeap(kMemSamples, 64, kMemFrames));
-  Report("frametree, K=1, 10,000-frame batches", FrameTreeHeap(1, 1, kMemFrames),
-         FrameTreeHeap(kMemSamples, 1, kMemFrames));
-  Report("frametree, K=1, 10,000-frame batches, settled", FrameTreeHeap(1, 1, kMemFrames, true),
-         FrameTreeHeap(kMemSamples, 1, kMemFrames, true));
-  Report("tf2::BufferCore", Tf2Heap(1), Tf2Heap(kMemSamples));
-  ReportSteady("steady: frametree, K=64 (default), 100-frame batches",
-               FrameTreeHeap(kMemSamples / 2, 64, 100), FrameTreeHeap(kMemSamples, 64, 100));
-  ReportSteady("steady: tf2::BufferCore", Tf2Heap(kMemSamples / 2), Tf2Heap(kMemSamples));
-  return 0;
-}
-
 // ---- instruction counts ----
 
 // The measured loop: callgrind collects only inside it (--toggle-collect='*CountedLoop*').
@@ -690,14 +505,14 @@ int RunCount(const std::string& workload, long n) {
 }
 
 }  // namespace
-}  // namespace frametree
+}  // namespace frametree::tree_bench
 
 int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--memory") == 0) return frametree::RunMemory();
+    if (std::strcmp(argv[i], "--memory") == 0) return frametree::tree_bench::RunMemory();
     if (std::strcmp(argv[i], "--count") == 0) {
-      return frametree::RunCount(i + 1 < argc ? argv[i + 1] : "list",
-                                 i + 2 < argc ? std::atol(argv[i + 2]) : 10000);
+      return frametree::tree_bench::RunCount(i + 1 < argc ? argv[i + 1] : "list",
+                                             i + 2 < argc ? std::atol(argv[i + 2]) : 10000);
     }
   }
   benchmark::Initialize(&argc, argv);
