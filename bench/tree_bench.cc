@@ -183,16 +183,8 @@ WriteBatch TickBatch(int edges, TimeNs t, const RigidTransform& X) {
 }
 
 // One sample per iteration onto the leaf a16 of a depth-16 chain, stamps 1 ms apart, each side
-// with its default history: frametree keeps the edge's newest 1,000 samples (its count limit,
-// reached after 1 s of stamps), tf2 its 10 s cache. BM_InsertOne_FrameTree and
-// BM_InsertOne_Tf2 are the judged pair (bench/load/report.py), both prepared:
-//  * frametree: FrameTree::CommitSample of one PreparedSample (frame a16, parent a15, the
-//    frames' authority ""), made once before the loop, with a new stamp and the same pose each
-//    iteration. Each call is a full commit: it reads the commit-time clock (the default system
-//    clock), makes a new revision readable as a snapshot (the last 64 retained) with its change
-//    event in ChangesSince, and its sample goes through the same rules as a PutFrame's.
-//  * tf2: BufferCore::setTransform of one geometry_msgs::TransformStamped prepared before the
-//    loop, only its stamp changed each iteration.
+// with its default history (BENCHMARKS.md, insert rows). The judged pair, both prepared: a full
+// FrameTree::CommitSample of one PreparedSample against tf2 re-sending one TransformStamped.
 void BM_InsertOne_FrameTree(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);
@@ -204,12 +196,8 @@ void BM_InsertOne_FrameTree(benchmark::State& state) {
     t += 1'000'000;
   }
 }
-// Reported beside it, not judged: the same inserts, the caller building a one-op WriteBatch
-// (strings, vector of ops, PutFrame, vector of poses) every iteration and committing it with
-// FrameTree::Commit (as the server builds one from each request), copying the two frame names
-// from strings made once before the loop, as BM_InsertOne_Tf2BuildMessage does with its parent.
-// The tree then frees a batch per commit too (the event of the revision that falls out of the
-// last 64 holds the caller's batch).
+// Reported, not judged: the caller builds a one-op WriteBatch every iteration and commits it
+// with FrameTree::Commit, as the server does for each request.
 void BM_InsertOne_FrameTreeBuildBatch(benchmark::State& state) {
   Chains c(16);
   std::mt19937_64 rng(7);

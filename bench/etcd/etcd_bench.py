@@ -7,7 +7,7 @@ ended by pid):
   alternating run by run (each side first in half of the --repeats pairs); the ratio is the
   median of the pairs' own ratios. A control row runs the same workload between two
   --store=memory servers, which shows how far two equal servers read apart on this machine.
-  (--legacy_lookups adds the older method: separate frametree-load processes per side.)
+  (--legacy_lookups also runs each side in a frametree-load process of its own.)
 * write latency: sequential PutFrames of a 10-frame batch through a replica, p50/p99, beside
   etcd's own Txn latency for the same batch (a Txn comparing one key and putting 11 keys with
   values the size frametree writes), both from this Python client;

@@ -104,11 +104,9 @@ json DurableWorkload(Env& env) {
   }
   for (const Case& c : cases) {
     json row = {{"writers", c.writers}, {"frame_updates_per_call", c.batch}};
-    // --repeats runs of each store, in turn (each goes first in some repeats), with the echo
-    // server's Append answered at once and after a group fdatasync (the transport's own
-    // durable-write figure: the same writers and request size), when --durable_echo_dir is
-    // given. Each side's run with the median updates/s is kept, the p99 judged is the median of
-    // the durable runs' p99s, and the ratio the median of the repeats' own ratios.
+    // --repeats runs of each store in turn, and of the echo's Append answered at once and after
+    // a group fdatasync (with --durable_echo_dir). Each side's median run is kept; the p99 judged
+    // is the median of the durable runs' p99s, the ratio the median of the repeats' ratios.
     std::function<json()> run_durable, run_echo, run_echo_sync;
     if (!env.durable_target.empty()) {
       run_durable = [&] { return Writers(env.durable_target, c.writers, c.batch, c.tag); };

@@ -2,8 +2,8 @@
 """Merges one scripts/bench run into bench/results/latest.json and a markdown table.
 
 Inputs: frametree-load's JSON, core_bench's and tree_bench's Google Benchmark JSON, the text of
-`tree_bench --memory`, and a few facts about the machine. Every target of the issues is listed,
-met or not; a figure that could not be measured in this run says so instead of a number.
+`tree_bench --memory`, and a few facts about the machine. Every target is listed, met or not; a
+figure that could not be measured in this run says so instead of a number.
 Only the Python standard library is used.
 """
 import argparse
@@ -184,11 +184,9 @@ def tree_targets(t, rows, memory, judged=None):
          lambda two, one: two / one,
          f"the writer committed {min(writer):.0f} to {max(writer):.0f} batches/s" if writer
          else "")
-    # Judged on the steady-state split (growth from 50 to 100 samples per frame gives the cost
-    # of a sample; what 100 samples leave beyond that, the cost of a frame). The older split
-    # from 1 to 100 samples is shown beside it: its 1-sample point still holds the 64 retained
-    # events that created the frames, which later ones replace, so it moves ~200 B/frame of
-    # transient change records from the samples' slope into the frames' intercept.
+    # Judged on the steady-state split (the growth from 50 to 100 samples per frame gives the
+    # cost of a sample, what 100 samples leave beyond that the cost of a frame); the split from
+    # 1 to 100 samples is shown beside it (BENCHMARKS.md says why it is not judged).
     def pick(prefix, *words):
         return next((m for m in memory if m["what"].startswith(prefix)
                      and all(w in m["what"] for w in words)), None)
@@ -243,7 +241,7 @@ def load_targets(t, load, durable_note):
     w = load.get("watch")
     if w:
         s, e = w["service"], w["echo"]
-        # The issue's figure is commit-to-delivery: from the revision's commit time (in the
+        # The judged figure is commit-to-delivery: from the revision's commit time (in the
         # PutFrames response, the server's clock) to each stream's receipt (the same host's
         # clock). Send-to-receive (from the writer's send) is an upper bound, kept beside it.
         if s.get("commit_to_delivery_p99_us") is not None:
