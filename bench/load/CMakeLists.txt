@@ -33,3 +33,14 @@ target_link_libraries(frametree-load PRIVATE
   absl::time)
 frametree_target_options(frametree-load)
 frametree_binary(frametree-load)
+
+# The echo server's fan-out through its raw methods (built and run with -DFRAMETREE_BUILD_TESTS=ON
+# and -DFRAMETREE_BUILD_BENCHMARKS=ON).
+if(FRAMETREE_BUILD_TESTS)
+  find_program(FRAMETREE_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+  add_test(NAME bench.echo_server_fan_out
+    COMMAND ${FRAMETREE_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/echo_server_test.py
+      $<TARGET_FILE:frametree-load>)
+  set_tests_properties(bench.echo_server_fan_out PROPERTIES
+    ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1" TIMEOUT 120)
+endif()

@@ -12,7 +12,6 @@
 #include <limits>
 #include <memory>
 #include <mutex>
-#include <optional>
 #include <string>
 #include <utility>
 
@@ -70,84 +69,83 @@ class TickLog {
 };
 
 // One Subscribe stream: a watcher of the hub that writes, in order, every tick published after
-// it opened. Registered raw, as frametree-server registers WatchTransform. Its state machine is
-// the server's watch streams': one write at a time, Finish once (deferred while a write is in
-// flight), unregistered and deleted in OnDone.
+// it opened, one write at a time. Registered raw, as frametree-server registers WatchTransform.
 class Subscriber final : public grpc::ServerWriteReactor<grpc::ByteBuffer>, public Watcher {
  public:
   Subscriber(WatchHub* hub, TickLog* log, std::string connection)
       : Watcher(std::move(connection)), hub_(hub), log_(log), last_(log->newest()) {
     StartSendInitialMetadata();
     const absl::Status added = hub_->Add(this);
-    if (!added.ok()) {
-      std::lock_guard<std::mutex> lock(mu_);
-      FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, std::string(added.message())));
-      return;
-    }
-    registered_ = true;
+    registered_ = added.ok();
+    if (!registered_)
+      End(grpc::Status(grpc::StatusCode::UNAVAILABLE, std::string(added.message())));
   }
   void Poke() override {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (!done_ && !writing_) Next();
+    const grpc::ByteBuffer* next = nullptr;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (ended_ || writing_ || !TakeNext()) return;
+      writing_ = true;
+      next = current_.get();
+    }
+    StartWrite(next);
   }
   void Stop(const absl::Status& status) override {
-    std::lock_guard<std::mutex> lock(mu_);
-    FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, std::string(status.message())));
+    End(grpc::Status(grpc::StatusCode::UNAVAILABLE, std::string(status.message())));
   }
   void Revalidate() override {}  // no credentials
   void OnWriteDone(bool ok) override {
-    std::lock_guard<std::mutex> lock(mu_);
-    writing_ = false;
-    current_.reset();
-    if (finish_wanted_) {
-      FinishNow(*finish_wanted_);
-    } else if (!ok) {
-      FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "stream closed by the client"));
-    } else if (!done_) {
-      Next();
+    const grpc::ByteBuffer* next = nullptr;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (ended_) {  // ended while this write was in flight: End left Finish here
+        writing_ = false;
+        current_.reset();
+        Finish(end_status_);
+        return;
+      }
+      if (!ok || !TakeNext()) {
+        writing_ = false;
+        current_.reset();
+        return;
+      }
+      next = current_.get();
     }
+    StartWrite(next);
   }
-  void OnCancel() override {
-    std::lock_guard<std::mutex> lock(mu_);
-    FinishLocked(grpc::Status::CANCELLED);
-  }
+  void OnCancel() override { End(grpc::Status::CANCELLED); }
   void OnDone() override {
     if (registered_) hub_->Remove(this);
     delete this;
   }
 
  private:
-  // Writes the next tick, if one was published since the last.
-  void Next() {
-    current_ = log_->After(&last_);
-    if (current_ == nullptr) return;
-    writing_ = true;
-    StartWrite(current_.get());
+  // Makes the next tick current_, if one was published since the last (mu_ held).
+  bool TakeNext() {
+    std::shared_ptr<const grpc::ByteBuffer> tick = log_->After(&last_);
+    if (tick == nullptr) return false;
+    current_ = std::move(tick);
+    return true;
   }
-  void FinishLocked(const grpc::Status& status) {
-    if (done_) return;
-    done_ = true;
-    if (writing_) {
-      finish_wanted_ = status;
-    } else {
-      FinishNow(status);
-    }
-  }
-  // By value: `status` may be the deferred *finish_wanted_, which is reset here.
-  void FinishNow(grpc::Status status) {
-    finish_wanted_.reset();
-    Finish(status);
+  // Finishes the stream once with `status`; a write may be starting (StartWrite is called after
+  // the lock is released), so while one is, OnWriteDone finishes instead.
+  void End(const grpc::Status& status) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (ended_) return;
+    ended_ = true;
+    end_status_ = status;
+    if (!writing_) Finish(status);
   }
 
   WatchHub* const hub_;
   TickLog* const log_;
   bool registered_ = false;
-  // Guarded by mu_ (Next and the Finish* functions are called with it held).
   std::mutex mu_;
-  int64_t last_;  // the index of the last tick written
-  bool done_ = false;
+  // Guarded by mu_.
+  int64_t last_;  // the index of the last tick taken
   bool writing_ = false;
-  std::optional<grpc::Status> finish_wanted_;
+  bool ended_ = false;
+  grpc::Status end_status_;
   std::shared_ptr<const grpc::ByteBuffer> current_;  // being written
 };
 
