@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <string>
 
 #include "absl/strings/str_cat.h"
 #include "bench/load/calls.h"
@@ -20,6 +21,27 @@ std::function<json(int)> LookupsOn(ft::FrameTree::Stub* stub, const ft::LookupRe
     return RunClosed(in_flight,
                      UnaryIssue(stub, &ft::FrameTree::Stub::async_interface::Lookup, request));
   };
+}
+
+// One Paired row of items/s at 1 and 2 in flight: `ours` beside Echo.EchoDoubles of `doubles`,
+// `n` items a call; `label` and the units name them on stderr.
+json EchoDoublesRows(Env& env, const Issue& ours, const fb::Doubles* doubles, int n,
+                     const char* per_call_field, const std::string& baseline, const char* label,
+                     const char* ours_unit, const char* echo_unit) {
+  const Issue echo =
+      UnaryIssue(env.echo_stub.get(), &fb::Echo::Stub::async_interface::EchoDoubles, doubles);
+  json rows = json::array();
+  for (int in_flight : {1, 2}) {
+    json row = Paired([&] { return RunClosed(in_flight, ours, n); },
+                      [&] { return RunClosed(in_flight, echo, n); }, "items_per_s", baseline);
+    row[per_call_field] = n;
+    row["in_flight"] = in_flight;
+    std::fprintf(stderr, "%s in_flight=%d: %.0f %s vs echo %.0f%s\n", label, in_flight,
+                 row["service"]["items_per_s"].get<double>(), ours_unit,
+                 row["echo"]["items_per_s"].get<double>(), echo_unit);
+    rows.push_back(row);
+  }
+  return rows;
 }
 
 }  // namespace
@@ -59,30 +81,12 @@ json BatchWorkload(Env& env) {
   }
   fb::Doubles doubles;
   for (int i = 0; i < n * 8; ++i) doubles.add_values(0.001 * i);
-  json rows = json::array();
-  for (int in_flight : {1, 2}) {
-    json row = Paired(
-        [&] {
-          return RunClosed(in_flight,
-                           UnaryIssue(env.service.get(),
-                                      &ft::FrameTree::Stub::async_interface::LookupBatch, &request),
-                           n);
-        },
-        [&] {
-          return RunClosed(in_flight,
-                           UnaryIssue(env.echo_stub.get(),
-                                      &fb::Echo::Stub::async_interface::EchoDoubles, &doubles),
-                           n);
-        },
-        "items_per_s", absl::StrCat("Echo.EchoDoubles of ", n, " x 8 packed doubles both ways"));
-    row["lookups_per_call"] = n;
-    row["in_flight"] = in_flight;
-    std::fprintf(stderr, "batch in_flight=%d: %.0f lookups/s vs echo %.0f items/s\n", in_flight,
-                 row["service"]["items_per_s"].get<double>(),
-                 row["echo"]["items_per_s"].get<double>());
-    rows.push_back(row);
-  }
-  return rows;
+  return EchoDoublesRows(
+      env,
+      UnaryIssue(env.service.get(), &ft::FrameTree::Stub::async_interface::LookupBatch, &request),
+      &doubles, n, "lookups_per_call",
+      absl::StrCat("Echo.EchoDoubles of ", n, " x 8 packed doubles both ways"), "batch",
+      "lookups/s", " items/s");
 }
 
 json ApplyWorkload(Env& env) {
@@ -95,30 +99,11 @@ json ApplyWorkload(Env& env) {
     request.add_points(v);
     doubles.add_values(v);
   }
-  json rows = json::array();
-  for (int in_flight : {1, 2}) {
-    json row = Paired(
-        [&] {
-          return RunClosed(
-              in_flight,
-              UnaryIssue(env.service.get(), &ft::FrameTree::Stub::async_interface::Apply, &request),
-              n);
-        },
-        [&] {
-          return RunClosed(in_flight,
-                           UnaryIssue(env.echo_stub.get(),
-                                      &fb::Echo::Stub::async_interface::EchoDoubles, &doubles),
-                           n);
-        },
-        "items_per_s", absl::StrCat("Echo.EchoDoubles of the same ", 3 * n, " packed doubles"));
-    row["points_per_call"] = n;
-    row["in_flight"] = in_flight;
-    std::fprintf(stderr, "apply in_flight=%d: %.0f points/s vs echo %.0f/s\n", in_flight,
-                 row["service"]["items_per_s"].get<double>(),
-                 row["echo"]["items_per_s"].get<double>());
-    rows.push_back(row);
-  }
-  return rows;
+  return EchoDoublesRows(
+      env, UnaryIssue(env.service.get(), &ft::FrameTree::Stub::async_interface::Apply, &request),
+      &doubles, n, "points_per_call",
+      absl::StrCat("Echo.EchoDoubles of the same ", 3 * n, " packed doubles"), "apply", "points/s",
+      "/s");
 }
 
 json PutWorkload(Env& env) {
