@@ -28,7 +28,8 @@ using server::Watcher;
 using server::WatchHub;
 
 // The ticks published so far, each serialized once and written by every stream without a copy
-// (as frametree-server writes its shared serialized events). The newest kRetained are kept.
+// (as frametree-server writes its shared serialized events). The newest kRetained are kept: a
+// stream further behind skips to the oldest kept, which shows in the run's delivered_fraction.
 // Its lock, and each stream's, is a std::mutex: the baseline adds as little as it can to gRPC.
 class TickLog {
  public:
