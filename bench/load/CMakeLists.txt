@@ -23,7 +23,9 @@ target_include_directories(frametree_bench_echo_proto PUBLIC ${_gen})
 target_link_libraries(frametree_bench_echo_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 frametree_target_options(frametree_bench_echo_proto)
 
-add_executable(frametree-load load_main.cc)
+add_executable(frametree-load
+  load_main.cc calls.cc chain.cc child_process.cc durable_workload.cc echo_server.cc group_log.cc
+  loops.cc mixed_workload.cc repeats.cc stats.cc watch_workload.cc workloads.cc)
 target_include_directories(frametree-load PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree-load PRIVATE
   frametree_bench_echo_proto frametree::proto gRPC::grpc++ nlohmann_json::nlohmann_json
@@ -31,3 +33,14 @@ target_link_libraries(frametree-load PRIVATE
   absl::time)
 frametree_target_options(frametree-load)
 frametree_binary(frametree-load)
+
+# The echo server's fan-out through its raw methods (built and run with -DFRAMETREE_BUILD_TESTS=ON
+# and -DFRAMETREE_BUILD_BENCHMARKS=ON).
+if(FRAMETREE_BUILD_TESTS)
+  find_program(FRAMETREE_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+  add_test(NAME bench.echo_server_fan_out
+    COMMAND ${FRAMETREE_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/echo_server_test.py
+      $<TARGET_FILE:frametree-load>)
+  set_tests_properties(bench.echo_server_fan_out PROPERTIES
+    ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1" TIMEOUT 120)
+endif()
