@@ -66,23 +66,6 @@ int64_t EtcdStoreReloads(const Store& store);
 // OpenStore, plus "etcd://..." specs.
 absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec);
 
-// The byte encodings of the guard value and of a frame record (exposed for tests).
-std::string EncodeBatchValue(const ChangeEvent& event, const std::string& write_id);
-// A fence records the tree revision (and its commit time) it was written on: it moves the
-// guard without being a frametree revision.
-std::string EncodeFenceValue(const std::string& write_id, int64_t tree_revision,
-                             TimeNs commit_time_ns);
-struct GuardValue {
-  bool fence = false;
-  std::string write_id;
-  ChangeEvent event;                // revision unset (it is the key's mod_revision)
-  int64_t fence_tree_revision = 0;  // fences only
-  TimeNs fence_commit_time_ns = 0;  // fences only
-};
-absl::StatusOr<GuardValue> DecodeGuardValue(const std::string& bytes);
-std::string EncodeFrameValue(const FrameRecord& record, const std::optional<Sample>& newest);
-absl::StatusOr<FrameRecord> DecodeFrameValue(const std::string& name, const std::string& bytes);
-
 }  // namespace frametree::store
 
 #endif  // FRAMETREE_STORE_ETCD_STORE_H_

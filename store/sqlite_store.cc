@@ -3,7 +3,6 @@
 #include <sqlite3.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
-#include <zlib.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -20,6 +19,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "frametree/core/status_macros.h"
+#include "store/frame_record_codec.h"
+#include "store/sqlite_log_images.h"
 
 namespace frametree::store {
 namespace {
@@ -99,7 +100,7 @@ INSERT INTO meta VALUES ('revision', 0), ('commit_time_ns', 0);
 )sql";
 
 // One row per group committed since the fold revision: the group's last revision, its commit
-// time and the after-images of the frames it touched (EncodeImages).
+// time and the after-images of the frames it touched (sqlite_log_images.h).
 constexpr const char* kLogTable = R"sql(
 CREATE TABLE log (
   revision INTEGER PRIMARY KEY,
@@ -123,279 +124,6 @@ LEFT JOIN samples AS s ON s.frame = f.name AND s.stamp_ns =
 DROP TABLE frames_v1;
 DROP TABLE samples;
 )sql";
-
-// ------------------------------------------------------------------- log images, format 2
-//
-//   blob   := u8 format (2) · u32 count · image{count} · u32 checksum
-//   image  := u8 tag (0: tombstone, 1: frame) · str name · [frame]
-//   frame  := str parent · u8 kind (0 static, 1 dynamic) · u8 flags (1: has ttl, 2: has sample)
-//             · [i64 ttl_ns] · i64 window_ns · i32 max_samples · str authority
-//             · i64 modified_revision · i64 last_arrival_ns
-//             · [i64 stamp_ns · f64 rw rx ry rz dw dx dy dz]
-//   str    := u32 byte length · bytes
-// Integers are little-endian two's complement, doubles IEEE-754 binary64 bit patterns
-// little-endian. The checksum is zlib's CRC-32 of the row's revision and commit time (i64
-// each) followed by every byte of the blob before the checksum: a damaged blob, or a blob
-// under another row's revision, is DATA_LOSS. (Format 1, without the checksum, existed only
-// during development of schema version 3 and is not read.)
-constexpr uint8_t kImageFormat = 2;
-
-// The checksum of a log row: revision, commit time, then the blob's bytes before the checksum.
-uint32_t LogChecksum(int64_t revision, int64_t commit_time_ns, absl::string_view bytes) {
-  unsigned char head[16];
-  for (int i = 0; i < 8; ++i) {
-    head[i] = static_cast<unsigned char>((static_cast<uint64_t>(revision) >> (8 * i)) & 0xff);
-    head[8 + i] =
-        static_cast<unsigned char>((static_cast<uint64_t>(commit_time_ns) >> (8 * i)) & 0xff);
-  }
-  uLong crc = crc32(0L, Z_NULL, 0);
-  crc = crc32(crc, head, sizeof(head));
-  // zlib takes a uInt length: a blob is far below 4 GiB (SQLite's own limit is 1 GB).
-  crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data()), static_cast<uInt>(bytes.size()));
-  return static_cast<uint32_t>(crc);
-}
-
-constexpr uint8_t kTombstone = 0;
-constexpr uint8_t kFrameImage = 1;
-constexpr uint8_t kHasTtl = 1;
-constexpr uint8_t kHasSample = 2;
-
-class ImageWriter {
- public:
-  // `frames`: how many images will be written (to size the buffer once).
-  explicit ImageWriter(size_t frames) {
-    out_.reserve(9 + frames * 160);
-    U8(kImageFormat);
-    U32(0);  // the count, set by Finish
-  }
-  void Tombstone(absl::string_view name) {
-    ++count_;
-    U8(kTombstone);
-    Str(name);
-  }
-  void Frame(const FrameRecord& r, const std::optional<Sample>& newest) {
-    ++count_;
-    U8(kFrameImage);
-    Str(r.name);
-    Str(r.parent);
-    U8(r.kind == FrameKind::kStatic ? 0 : 1);
-    U8((r.ttl_ns ? kHasTtl : 0) | (newest ? kHasSample : 0));
-    if (r.ttl_ns) U64(static_cast<uint64_t>(*r.ttl_ns));
-    U64(static_cast<uint64_t>(r.history.window_ns));
-    U32(static_cast<uint32_t>(r.history.max_samples));
-    Str(r.authority);
-    U64(static_cast<uint64_t>(r.modified_revision));
-    U64(static_cast<uint64_t>(r.last_arrival_ns));
-    if (newest) {
-      U64(static_cast<uint64_t>(newest->stamp_ns));
-      const DualQuaternion& q = newest->X_PC.dual_quaternion();
-      for (double v : {q.real().w(), q.real().x(), q.real().y(), q.real().z(), q.dual().w(),
-                       q.dual().x(), q.dual().y(), q.dual().z()}) {
-        uint64_t bits;
-        std::memcpy(&bits, &v, sizeof(bits));
-        U64(bits);
-      }
-    }
-  }
-  // The blob, with its count and the checksum for the row of `revision` and `commit_time_ns`.
-  std::string Finish(int64_t revision, int64_t commit_time_ns) {
-    for (int i = 0; i < 4; ++i) out_[1 + i] = static_cast<char>((count_ >> (8 * i)) & 0xff);
-    U32(LogChecksum(revision, commit_time_ns, out_));
-    return std::move(out_);
-  }
-
- private:
-  void U8(uint8_t v) { out_.push_back(static_cast<char>(v)); }
-  void U32(uint32_t v) {
-    char b[4];
-    for (int i = 0; i < 4; ++i) b[i] = static_cast<char>((v >> (8 * i)) & 0xff);
-    out_.append(b, sizeof(b));
-  }
-  void U64(uint64_t v) {
-    char b[8];
-    for (int i = 0; i < 8; ++i) b[i] = static_cast<char>((v >> (8 * i)) & 0xff);
-    out_.append(b, sizeof(b));
-  }
-  void Str(absl::string_view s) {
-    U32(static_cast<uint32_t>(s.size()));
-    out_.append(s.data(), s.size());
-  }
-
-  std::string out_;
-  uint32_t count_ = 0;
-};
-
-// One decoded image: a frame's state (with its newest sample, if any) or a tombstone.
-struct Image {
-  std::string name;
-  std::optional<FrameRecord> frame;  // none: deleted or expired
-};
-
-// The value checks a stored frame passes whichever table it comes from (`of` names it): no
-// negative time-to-live or history limit (a damaged TTL would make the next sweep delete a
-// subtree, durably), and a static frame has its pose.
-absl::Status CheckStoredFrame(const FrameRecord& r, absl::string_view of) {
-  if (r.ttl_ns && *r.ttl_ns < 0) {
-    return absl::DataLossError(absl::StrCat(of, " has a negative ttl_ns ", *r.ttl_ns));
-  }
-  if (r.history.window_ns < 0) {
-    return absl::DataLossError(
-        absl::StrCat(of, " has a negative history window_ns ", r.history.window_ns));
-  }
-  if (r.history.max_samples < 0) {
-    return absl::DataLossError(
-        absl::StrCat(of, " has a negative history max_samples ", r.history.max_samples));
-  }
-  if (r.kind == FrameKind::kStatic && r.samples.empty()) {
-    return absl::DataLossError(absl::StrCat(of, " is static and has no pose"));
-  }
-  return absl::OkStatus();
-}
-
-// Reads a blob written by ImageWriter for the row of `revision` and `commit_time_ns`: checks
-// the format byte and the checksum, then decodes, every read checking the bytes left. Errors
-// say what was wrong and where.
-class ImageReader {
- public:
-  ImageReader(absl::string_view in, int64_t revision, int64_t commit_time_ns)
-      : in_(in), revision_(revision), commit_time_ns_(commit_time_ns) {}
-
-  absl::StatusOr<std::vector<Image>> ReadAll() {
-    uint8_t format = 0;
-    if (!U8(&format)) return Truncated("the format byte");
-    if (format != kImageFormat) {
-      return absl::DataLossError(absl::StrCat("unknown image format ", format,
-                                              " (this server "
-                                              "reads format ",
-                                              kImageFormat, ")"));
-    }
-    // format, count, checksum
-    if (in_.size() < 9) return Truncated("the image count or the checksum");
-    {
-      const size_t body = in_.size() - 4;
-      pos_ = body;
-      uint32_t stored = 0;
-      U32(&stored);
-      const uint32_t computed = LogChecksum(revision_, commit_time_ns_, in_.substr(0, body));
-      if (stored != computed) {
-        return absl::DataLossError(absl::StrFormat(
-            "checksum mismatch (stored %08x, computed %08x over the row's revision, commit time "
-            "and %d bytes of images): the row is damaged",
-            stored, computed, body));
-      }
-      in_ = in_.substr(0, body);
-      pos_ = 1;
-    }
-    uint32_t count = 0;
-    if (!U32(&count)) return Truncated("the image count");
-    std::vector<Image> images;
-    // Every image takes at least 5 bytes: a count beyond that is not believed.
-    if (count > in_.size() / 5) {
-      return absl::DataLossError(
-          absl::StrCat("the image count ", count, " exceeds what ", in_.size(), " bytes can hold"));
-    }
-    images.reserve(count);
-    for (uint32_t i = 0; i < count; ++i) {
-      FRAMETREE_ASSIGN_OR_RETURN(Image image, ReadImage(i));
-      images.push_back(std::move(image));
-    }
-    if (pos_ != in_.size()) {
-      return absl::DataLossError(
-          absl::StrCat(in_.size() - pos_, " bytes after the last of ", count, " images"));
-    }
-    return images;
-  }
-
- private:
-  absl::StatusOr<Image> ReadImage(uint32_t index) {
-    Image image;
-    uint8_t tag = 0;
-    const std::string what = absl::StrCat("image ", index);
-    if (!U8(&tag)) return Truncated(what);
-    if (!Str(&image.name)) return Truncated(absl::StrCat(what, "'s name"));
-    if (tag == kTombstone) return image;
-    if (tag != kFrameImage) {
-      return absl::DataLossError(absl::StrCat(what, " ('", image.name, "') has unknown tag ", tag));
-    }
-    const std::string of = absl::StrCat(what, " (frame '", image.name, "')");
-    FrameRecord r;
-    r.name = image.name;
-    uint8_t kind = 0, flags = 0;
-    uint32_t max_samples = 0;
-    uint64_t v = 0;
-    if (!Str(&r.parent) || !U8(&kind) || !U8(&flags)) return Truncated(of);
-    if (kind > 1) return absl::DataLossError(absl::StrCat(of, " has unknown kind ", kind));
-    if ((flags & ~(kHasTtl | kHasSample)) != 0) {
-      return absl::DataLossError(absl::StrCat(of, " has unknown flags ", flags));
-    }
-    r.kind = kind == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
-    if (flags & kHasTtl) {
-      if (!U64(&v)) return Truncated(of);
-      r.ttl_ns = static_cast<TimeNs>(v);
-    }
-    if (!U64(&v)) return Truncated(of);
-    r.history.window_ns = static_cast<TimeNs>(v);
-    if (!U32(&max_samples)) return Truncated(of);
-    r.history.max_samples = static_cast<int32_t>(max_samples);
-    if (!Str(&r.authority) || !U64(&v)) return Truncated(of);
-    r.modified_revision = static_cast<int64_t>(v);
-    if (!U64(&v)) return Truncated(of);
-    r.last_arrival_ns = static_cast<TimeNs>(v);
-    if (flags & kHasSample) {
-      uint64_t stamp = 0;
-      double d[8];
-      if (!U64(&stamp)) return Truncated(of);
-      for (double& x : d) {
-        if (!U64(&v)) return Truncated(of);
-        std::memcpy(&x, &v, sizeof(x));
-      }
-      absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
-          DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
-      if (!X.ok()) {
-        return absl::DataLossError(
-            absl::StrCat("the pose of ", of, " is not a rigid transform: ", X.status().message()));
-      }
-      r.samples.push_back(Sample{static_cast<TimeNs>(stamp), *X});
-    }
-    FRAMETREE_RETURN_IF_ERROR(CheckStoredFrame(r, of));
-    image.frame = std::move(r);
-    return image;
-  }
-
-  absl::Status Truncated(absl::string_view what) const {
-    return absl::DataLossError(
-        absl::StrCat("truncated in ", what, " (", in_.size(), " bytes in all)"));
-  }
-  bool U8(uint8_t* v) {
-    if (in_.size() - pos_ < 1) return false;
-    *v = static_cast<uint8_t>(in_[pos_++]);
-    return true;
-  }
-  bool U32(uint32_t* v) {
-    if (in_.size() - pos_ < 4) return false;
-    *v = 0;
-    for (int i = 0; i < 4; ++i) *v |= uint32_t{static_cast<uint8_t>(in_[pos_++])} << (8 * i);
-    return true;
-  }
-  bool U64(uint64_t* v) {
-    if (in_.size() - pos_ < 8) return false;
-    *v = 0;
-    for (int i = 0; i < 8; ++i) *v |= uint64_t{static_cast<uint8_t>(in_[pos_++])} << (8 * i);
-    return true;
-  }
-  bool Str(std::string* s) {
-    uint32_t n = 0;
-    if (!U32(&n) || in_.size() - pos_ < n) return false;
-    s->assign(in_.data() + pos_, n);
-    pos_ += n;
-    return true;
-  }
-
-  absl::string_view in_;
-  const int64_t revision_;
-  const int64_t commit_time_ns_;
-  size_t pos_ = 0;
-};
 
 // DATA_LOSS for a row of the store at `path` that this store could not have written; `row`
 // names it ("the log row of revision 7").
@@ -850,10 +578,10 @@ absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, F
     previous = row_revision;
     const char* data = static_cast<const char*>(sqlite3_column_blob(q, 2));
     const absl::string_view blob(data, data == nullptr ? 0 : sqlite3_column_bytes(q, 2));
-    absl::StatusOr<std::vector<Image>> images =
-        ImageReader(blob, row_revision, sqlite3_column_int64(q, 1)).ReadAll();
+    absl::StatusOr<std::vector<LogImage>> images =
+        ReadLogImages(blob, row_revision, sqlite3_column_int64(q, 1));
     if (!images.ok()) return malformed(images.status().message());
-    for (Image& image : *images) {
+    for (LogImage& image : *images) {
       if (frames != nullptr) {
         if (image.frame) {
           (*frames)[image.name] = *std::move(image.frame);
@@ -968,7 +696,7 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
   bool fold = log_groups_ + 1 >= options_.fold_every_groups;
   std::string blob;
   if (!fold) {
-    ImageWriter writer(touched.size());
+    LogImagesWriter writer(touched.size());
     for (absl::string_view name : touched) {
       absl::StatusOr<FrameRecord> record = after->GetFrame(name, /*with_samples=*/false);
       if (record.ok()) {

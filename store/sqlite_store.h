@@ -13,8 +13,8 @@
 // Layout: `frames` (one row per frame) and `meta` (revision, commit time) hold the state as of
 // the fold revision F; the `log` table holds one row per Append after F (a write-behind log):
 // the group's last revision, its commit time, and a blob with the after-image of every frame
-// the group touched (a tombstone for a deleted or expired one; see sqlite_store.cc for the
-// encoding). An Append writes one log row, not one `frames` row per touched frame: that is most
+// the group touched (a tombstone for a deleted or expired one; see sqlite_log_images.h for
+// the encoding). An Append writes one log row, not one `frames` row per touched frame: that is most
 // of what a durable write costs in SQLite. Every `fold_every_groups` groups, or when a
 // group would take the log beyond `fold_max_log_bytes`, the group's own transaction instead writes
 // every frame touched since the last fold into `frames` (from the group's snapshot, the newest

@@ -11,6 +11,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
+#include "store/etcd_values.h"
 #include "tests/store/etcd_process.h"
 #include "tests/testing/tcp_proxy.h"
 

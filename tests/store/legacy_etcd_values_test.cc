@@ -6,7 +6,7 @@
 
 #include "absl/strings/escaping.h"
 #include "gtest/gtest.h"
-#include "store/etcd_store.h"
+#include "store/etcd_values.h"
 #include "tests/store/legacy_data.h"
 
 namespace frametree::store {
