@@ -215,7 +215,7 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   }
   if (absl::StartsWith(options.listen_address, "unix:")) server->port_ = 0;
   server->trimmer_ = std::make_unique<MemoryTrimmer>();
-  auto* replicated = dynamic_cast<const store::ReplicatedStore*>(&server->service_->store());
+  const store::ReplicatedStore* replicated = server->service_->store().replicated();
   // Health answers for the server ("") and for the service by name, always alike: the
   // SetServingStatus(bool) calls below and at shutdown set every name registered here.
   grpc::HealthCheckServiceInterface* health = server->server_->GetHealthCheckService();

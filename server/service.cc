@@ -558,7 +558,7 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
       tree_(std::move(tree)),
       hub_(std::make_unique<WatchHub>(options.max_watchers, options.watch_fanout_threads)),
       shared_lookups_(std::make_unique<SharedLookups>()),
-      waiters_(dynamic_cast<const store::ReplicatedStore*>(store_.get()) == nullptr
+      waiters_(store_->replicated() == nullptr
                    ? nullptr
                    : std::make_unique<RevisionWaiters>([this] { return tree_->revision(); })),
       writes_(std::make_unique<WritePath>(tree_.get(), store_.get(), options.max_frames,

@@ -2,12 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <set>
-#include <string_view>
 #include <utility>
-#include <variant>
 
-#include "absl/strings/str_cat.h"
 #include "server/log.h"
 
 namespace frametree::server {
@@ -19,38 +15,52 @@ namespace {
 constexpr size_t kMaxGroup = 1024;
 
 // Most frame operations queued that the submitting thread commits itself (leads); more are
-// handed to the committer thread. Measured with 16 writers of one frame each (BENCHMARKS.md):
-// a gRPC thread that leads its group saves the hand-off to the committer and back, 1.1-1.3x the
-// calls/s. Leading 4 writers' batches of 100 frames inline measured 17-40% fewer updates/s:
-// gRPC 1.51 has 2 callback threads on 2 cores, and one of them was held through staging,
-// SQLite and the fsync of 400 frames.
+// handed to the committer thread. Leading saves small writes the hand-off to the committer
+// and back; a big batch would hold one of gRPC's few callback threads through staging and the
+// store's fsync (BENCHMARKS.md).
 constexpr int64_t kInlineOps = 64;
 
-int64_t OpCount(const WriteBatch& batch) {
-  return std::max<int64_t>(1, static_cast<int64_t>(batch.ops.size()));
+store::WriteQueue::Options QueueOptions(const FrameTree& tree) {
+  store::WriteQueue::Options options;
+  options.max_group =
+      std::clamp<size_t>(static_cast<size_t>(tree.options().retained_revisions) / 2, 1, kMaxGroup);
+  options.max_leader_ops = kInlineOps;
+  return options;
 }
 
 }  // namespace
 
+WritePath::WritePath(FrameTree* tree, store::LocalStore* store, int max_frames,
+                     std::function<void()> on_published)
+    : WritePath(tree, store, nullptr, max_frames, std::move(on_published)) {}
+
+WritePath::WritePath(FrameTree* tree, store::ReplicatedStore* store, int max_frames,
+                     std::function<void()> on_published)
+    : WritePath(tree, nullptr, store, max_frames, std::move(on_published)) {}
+
 WritePath::WritePath(FrameTree* tree, store::Store* store, int max_frames,
                      std::function<void()> on_published)
-    : tree_(tree), store_(store), max_frames_(max_frames), on_published_(std::move(on_published)) {
-  // A replicated store commits remotely and feeds the tree from its change stream itself.
-  replicated_ = dynamic_cast<store::ReplicatedStore*>(store_);
+    : WritePath(tree, store->local(), store->replicated(), max_frames, std::move(on_published)) {}
+
+WritePath::WritePath(FrameTree* tree, store::LocalStore* local, store::ReplicatedStore* replicated,
+                     int max_frames, std::function<void()> on_published)
+    : tree_(tree),
+      local_(local),
+      replicated_(replicated),
+      max_frames_(max_frames),
+      on_published_(std::move(on_published)),
+      queue_(QueueOptions(*tree)) {
   if (replicated_ != nullptr) {
     replicated_->Start(tree_, max_frames_, on_published_).IgnoreError();
     return;
   }
-  if (store_->durable()) {
+  if (local_->durable()) {
     committer_ = std::thread([this] { RunCommitter(); });
   }
 }
 
 WritePath::~WritePath() {
-  {
-    absl::MutexLock lock(&mu_);
-    stopping_ = true;
-  }
+  queue_.Stop();
   if (replicated_ != nullptr) replicated_->Stop();
   if (committer_.joinable()) committer_.join();
   if (groups_ > 0) {
@@ -60,38 +70,17 @@ WritePath::~WritePath() {
   }
 }
 
-absl::Status WritePath::CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const {
-  std::set<std::string_view> created;
-  for (const FrameOp& op : batch.ops) {
-    if (const auto* put = std::get_if<PutFrame>(&op); put != nullptr && !base.Contains(put->name)) {
-      created.insert(put->name);
-    }
-  }
-  const int64_t total = base.frame_count() + static_cast<int64_t>(created.size());
-  if (total > max_frames_) {
-    return absl::ResourceExhaustedError(absl::StrCat("the batch would bring the tree to ", total,
-                                                     " frames, more than the server's limit of ",
-                                                     max_frames_, " (--max_frames)"));
-  }
-  return absl::OkStatus();
-}
-
-absl::StatusOr<std::shared_ptr<const ChangeEvent>> WritePath::Stage(Job& job) {
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> WritePath::Stage(store::WriteJob& job) {
   if (job.expiry) return tree_->StageExpiry(job.now_ns);
-  std::shared_ptr<const Snapshot> base = tree_->staged_snapshot();
-  if (job.check) {
-    if (absl::Status s = job.check(*base, job.batch); !s.ok()) return s;
-  }
-  if (absl::Status s = CheckFrameLimit(job.batch, *base); !s.ok()) return s;
-  return tree_->Stage(std::move(job.batch));
+  return store::StageWrite(*tree_, std::move(job.batch), job.check, max_frames_);
 }
 
 void WritePath::Submit(WriteBatch batch, Done done, Check check) {
   if (replicated_ != nullptr) {
     return replicated_->Submit(std::move(batch), std::move(done), std::move(check));
   }
-  Job job{false, 0, std::move(batch), std::move(done), std::move(check)};
-  if (!store_->durable()) {
+  store::WriteJob job{false, 0, std::move(batch), std::move(done), std::move(check)};
+  if (!local_->durable()) {
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
     {
       absl::MutexLock lock(&inline_mu_);
@@ -105,69 +94,29 @@ void WritePath::Submit(WriteBatch batch, Done done, Check check) {
   Enqueue(std::move(job), /*may_lead=*/true);
 }
 
-void WritePath::Enqueue(Job job, bool may_lead) {
-  {
-    absl::MutexLock lock(&mu_);
-    ++submitted_;
-    queued_ops_ += OpCount(job.batch);
-    queue_.push_back(std::move(job));
-    // Someone commits already (maybe this very thread, inside a done callback): the job joins
-    // its next group.
-    if (active_ != Active::kNone) return;
-    if (!may_lead || queued_ops_ > kInlineOps) {
-      active_ = Active::kCommitter;  // the committer's Await condition turns true
-      return;
-    }
-    active_ = Active::kLeader;
-  }
-  Lead();
-}
-
-void WritePath::Lead() {
-  while (true) {
-    std::vector<Job> jobs;
-    {
-      absl::MutexLock lock(&mu_);
-      // Decided in the same critical section that finds the queue empty: a job queued after it
-      // finds no one committing, and its thread leads next.
-      if (queue_.empty()) {
-        active_ = Active::kNone;
-        return;
-      }
-      if (queued_ops_ > kInlineOps) {
-        active_ = Active::kCommitter;  // a big group: the committer thread takes over
-        return;
-      }
-      TakeGroup(&jobs);
-    }
+void WritePath::Enqueue(store::WriteJob job, bool may_lead) {
+  if (queue_.Push(std::move(job), may_lead) != store::WriteQueue::Pushed::kLead) return;
+  // Commits groups on this thread until the queue is empty or too big (then handed off).
+  std::vector<store::WriteJob> jobs;
+  while (queue_.TakeToLead(&jobs)) {
     CommitAndAnswer(jobs);
+    jobs.clear();
   }
 }
 
-void WritePath::TakeGroup(std::vector<Job>* jobs) {
-  const size_t max_group = std::clamp<size_t>(
-      static_cast<size_t>(tree_->options().retained_revisions) / 2, 1, kMaxGroup);
-  while (!queue_.empty() && jobs->size() < max_group) {
-    queued_ops_ -= OpCount(queue_.front().batch);
-    jobs->push_back(std::move(queue_.front()));
-    queue_.pop_front();
-  }
-}
-
-void WritePath::CommitAndAnswer(std::vector<Job>& jobs) {
+void WritePath::CommitAndAnswer(std::vector<store::WriteJob>& jobs) {
   bool published = false;
   std::vector<Answer> answers = CommitGroup(jobs, &published);
   // No lock is held: a done callback (gRPC's Finish) may run a new call's handler inline, whose
   // Submit then only queues (someone is committing), and the loop around this takes it next.
   if (published) on_published_();
   for (Answer& a : answers) a.done(std::move(a.result));
-  absl::MutexLock lock(&mu_);
-  answered_ += static_cast<int64_t>(jobs.size());
+  queue_.Answered(static_cast<int64_t>(jobs.size()));
 }
 
 void WritePath::SubmitExpiry(TimeNs now_ns) {
   if (replicated_ != nullptr) return replicated_->SubmitExpiry(now_ns);
-  if (!store_->durable()) {
+  if (!local_->durable()) {
     bool published = false;
     {
       absl::MutexLock lock(&inline_mu_);
@@ -182,53 +131,32 @@ void WritePath::SubmitExpiry(TimeNs now_ns) {
   }
   // The sweeper never leads: a leader goes on while writes keep coming, and the next sweeps
   // would wait for it; an expiry can also delete any number of frames.
-  Enqueue(Job{true, now_ns, {}, nullptr, nullptr}, /*may_lead=*/false);
+  Enqueue(store::WriteJob{true, now_ns, {}, nullptr, nullptr}, /*may_lead=*/false);
 }
 
 void WritePath::Flush() {
   if (replicated_ != nullptr) return replicated_->Flush();
-  if (!store_->durable()) return;
-  absl::MutexLock lock(&mu_);
-  struct Arg {
-    WritePath* self;
-    int64_t target;
-  } arg{this, submitted_};
-  mu_.Await(absl::Condition(
-      +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->self->answered_ >= a->target; },
-      &arg));
+  if (!local_->durable()) return;
+  queue_.Flush(absl::InfiniteDuration());
 }
 
 void WritePath::RunCommitter() {
-  while (true) {
-    std::vector<Job> jobs;
-    {
-      absl::MutexLock lock(&mu_);
-      mu_.Await(absl::Condition(
-          +[](WritePath* self) ABSL_NO_THREAD_SAFETY_ANALYSIS {
-            return self->active_ == Active::kCommitter ||
-                   (self->stopping_ && self->active_ == Active::kNone);
-          },
-          this));
-      if (queue_.empty()) {
-        active_ = Active::kNone;
-        if (stopping_) return;  // everything answered
-        continue;
-      }
-      active_ = Active::kCommitter;  // stopping with jobs queued: drain them
-      TakeGroup(&jobs);
-    }
+  std::vector<store::WriteJob> jobs;
+  while (queue_.TakeToCommit(&jobs)) {
     CommitAndAnswer(jobs);
+    jobs.clear();
   }
 }
 
-std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<Job>& jobs, bool* published) {
+std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<store::WriteJob>& jobs,
+                                                      bool* published) {
   std::vector<std::shared_ptr<const ChangeEvent>> events;
   std::vector<std::shared_ptr<const Snapshot>> revisions;
-  std::vector<Job*> staged;
+  std::vector<store::WriteJob*> staged;
   // Jobs the tree refused. They were judged against the group's earlier jobs, so they are
   // answered only once those are durable (if the store fails, with the store's error).
-  std::vector<std::pair<Job*, absl::Status>> refused;
-  for (Job& job : jobs) {
+  std::vector<std::pair<store::WriteJob*, absl::Status>> refused;
+  for (store::WriteJob& job : jobs) {
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event = Stage(job);
     if (!event.ok()) {
       refused.emplace_back(&job, event.status());
@@ -239,7 +167,7 @@ std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<Job>& jobs, bo
     revisions.push_back(tree_->staged_snapshot());
     staged.push_back(&job);
   }
-  absl::Status durable = events.empty() ? absl::OkStatus() : store_->Append(revisions);
+  absl::Status durable = events.empty() ? absl::OkStatus() : local_->Append(revisions);
   if (!events.empty() && durable.ok()) {
     tree_->PublishStaged();
     *published = true;

@@ -19,36 +19,43 @@
 #ifndef FRAMETREE_SERVER_WRITE_PATH_H_
 #define FRAMETREE_SERVER_WRITE_PATH_H_
 
-#include <deque>
 #include <functional>
 #include <memory>
 #include <thread>
 #include <vector>
 
-#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "frametree/core/frame_tree.h"
+#include "store/replicated_store.h"
 #include "store/store.h"
+#include "store/write_job.h"
+#include "store/write_queue.h"
 
 namespace frametree::server {
 
 class WritePath {
  public:
-  using Done = std::function<void(absl::StatusOr<std::shared_ptr<const ChangeEvent>>)>;
-  // Runs on the revision a batch is staged on, just before it is staged; an error refuses the
-  // batch (e.g. a recursive delete reaching frames its caller may not write).
-  // It may complete the batch from `base` (fields a request left to keep their stored value).
-  using Check = std::function<absl::Status(const Snapshot& base, WriteBatch& batch)>;
+  using Done = store::WriteDone;
+  using Check = store::WriteCheck;
 
   // `on_published` runs after revisions are published (wakes the watchers): inline with the
   // memory store; with a durable store on the thread that committed (the leader or the
-  // committer), once for each group it published, before the group's writers are answered.
+  // committer), once for each group it published, before the group's writers are answered;
+  // with a replicated store after each revision its change stream applied.
+  //
+  // A store this process commits to: inline (memory) or in groups (durable).
+  WritePath(FrameTree* tree, store::LocalStore* store, int max_frames,
+            std::function<void()> on_published);
+  // A replicated store: it commits, and its change stream (started here) feeds the tree.
+  WritePath(FrameTree* tree, store::ReplicatedStore* store, int max_frames,
+            std::function<void()> on_published);
+  // Whichever of the two `store` holds.
   WritePath(FrameTree* tree, store::Store* store, int max_frames,
             std::function<void()> on_published);
-  // Drains the queue, then stops the committer. Every Submit and SubmitExpiry must have
-  // returned, not only been answered (the server has stopped calling in): a leader's last
-  // unlock may still be running after its answers.
+  // Drains the queue, then stops the committer (a replicated store: stops it). Every Submit
+  // and SubmitExpiry must have returned, not only been answered (the server has stopped
+  // calling in): a leader's last unlock may still be running after its answers.
   ~WritePath();
 
   // Commits `batch`; `done` gets the event, or the error (nothing applied). `check`, if
@@ -61,57 +68,38 @@ class WritePath {
   void Flush();
 
  private:
-  struct Job {
-    bool expiry = false;
-    TimeNs now_ns = 0;
-    WriteBatch batch;
-    Done done;
-    Check check;
-  };
-  absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const;
+  WritePath(FrameTree* tree, store::LocalStore* local, store::ReplicatedStore* replicated,
+            int max_frames, std::function<void()> on_published);
   // Stages one job; returns its event, or nullptr for an expiry with nothing to expire.
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(Job& job);
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(store::WriteJob& job);
   // A caller's answer, made by whoever committed its group, once the group is durable (or
   // refused).
   struct Answer {
     Done done;
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> result;
   };
-  // Who commits: no one, a submitting thread (the leader) or the committer thread; at most one
-  // at a time, so groups are committed in order.
-  enum class Active { kNone, kLeader, kCommitter };
   void RunCommitter();
-  // Queues a durable job; if no one commits, leads when `may_lead` and the queue is small,
-  // else hands the queue to the committer thread.
-  void Enqueue(Job job, bool may_lead);
-  // Commits groups on the calling thread until the queue is empty or too big (then hands off).
-  void Lead();
-  // Moves the next group (at most kMaxGroup jobs, half the retained revisions) out of the queue.
-  void TakeGroup(std::vector<Job>* jobs) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Queues a durable job; leads if the queue says so (see store::WriteQueue).
+  void Enqueue(store::WriteJob job, bool may_lead);
   // Commits `jobs` as one group, wakes the watchers and answers the jobs (no lock held).
-  void CommitAndAnswer(std::vector<Job>& jobs);
+  void CommitAndAnswer(std::vector<store::WriteJob>& jobs);
   // Commits a group; returns the answers of its jobs (those that have a callback) and sets
   // `*published` if it published a revision.
-  std::vector<Answer> CommitGroup(std::vector<Job>& jobs, bool* published);
+  std::vector<Answer> CommitGroup(std::vector<store::WriteJob>& jobs, bool* published);
 
   FrameTree* const tree_;
-  store::Store* const store_;
-  store::ReplicatedStore* replicated_ = nullptr;  // set when store_ is one (etcd)
+  // Exactly one is set.
+  store::LocalStore* const local_;
+  store::ReplicatedStore* const replicated_;
   const int max_frames_;
   const std::function<void()> on_published_;
 
   absl::Mutex inline_mu_;  // memory store: serialises inline commits
 
-  absl::Mutex mu_;
-  std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);
-  int64_t submitted_ ABSL_GUARDED_BY(mu_) = 0;
-  int64_t answered_ ABSL_GUARDED_BY(mu_) = 0;
-  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
-  Active active_ ABSL_GUARDED_BY(mu_) = Active::kNone;
-  int64_t queued_ops_ ABSL_GUARDED_BY(mu_) = 0;  // frame operations in queue_ (an expiry: 1)
+  store::WriteQueue queue_;  // durable store
   std::thread committer_;
 
-  // Statistics of whoever commits (one at a time, handed over under mu_), logged when the
+  // Statistics of whoever commits (one at a time, handed over by the queue), logged when the
   // committer has stopped: revisions made durable in groups_ store transactions, and the
   // largest group.
   int64_t jobs_ = 0, groups_ = 0, largest_group_ = 0;

@@ -14,122 +14,22 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/match.h"
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
-#include "absl/synchronization/notification.h"
 #include "etcd/rpc.grpc.pb.h"
 #include "frametree/core/status_macros.h"
+#include "store/etcd_grpc.h"
 #include "store/etcd_values.h"
+#include "store/write_queue.h"
 
 namespace frametree::store {
 namespace {
 
-// ---- etcd keys --------------------------------------------------------------------------------
-
-// The end of the range of keys that start with `prefix` (etcd's prefix convention).
-std::string PrefixEnd(std::string prefix) {
-  while (!prefix.empty()) {
-    if (static_cast<unsigned char>(prefix.back()) < 0xff) {
-      prefix.back() = static_cast<char>(static_cast<unsigned char>(prefix.back()) + 1);
-      return prefix;
-    }
-    prefix.pop_back();
-  }
-  return std::string(1, '\0');
-}
-
-absl::Status FromGrpc(const grpc::Status& s, absl::string_view what) {
-  const auto code = static_cast<absl::StatusCode>(s.error_code());
-  return absl::Status(code == absl::StatusCode::kOk ? absl::StatusCode::kUnknown : code,
-                      absl::StrCat("etcd ", what, ": ", s.error_message()));
-}
-
-bool OutcomeUnknown(const grpc::Status& s) {
-  return s.error_code() == grpc::StatusCode::UNAVAILABLE ||
-         s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
-         s.error_code() == grpc::StatusCode::CANCELLED ||
-         s.error_code() == grpc::StatusCode::UNKNOWN ||
-         s.error_code() == grpc::StatusCode::INTERNAL;
-}
-
-// ---- the store --------------------------------------------------------------------------------
-
-// The Watch stream through gRPC's callback API, read by a thread that blocks on this object's
-// own lock. A thread blocked in a synchronous stream's Read() polls gRPC's shared epoll set in
-// 1.51 and takes server events with it: with one in the process, the server answered 20-50%
-// fewer Lookups (measured with frametree-load against a memory server with and without such a
-// thread; a callback-API stream cost nothing).
-class WatchStream final
-    : public grpc::ClientBidiReactor<etcdserverpb::WatchRequest, etcdserverpb::WatchResponse> {
- public:
-  // Starts the call on `ctx` (which must outlive this object) with `first` as its first message.
-  WatchStream(etcdserverpb::Watch::Stub* stub, grpc::ClientContext* ctx,
-              etcdserverpb::WatchRequest first)
-      : ctx_(ctx), first_(std::move(first)) {
-    stub->async()->Watch(ctx, this);
-    StartWrite(&first_);
-    StartRead(&buffer_);
-    StartCall();
-  }
-  // Cancels the call if it is still running and waits until gRPC is done with this object.
-  ~WatchStream() override {
-    ctx_->TryCancel();
-    done_.WaitForNotification();  // safe to destroy once notified (absl::Notification's rule)
-  }
-
-  // The next response; false once the stream has ended (then Finish() gives its status).
-  bool Read(etcdserverpb::WatchResponse* out) {
-    absl::MutexLock lock(&mu_);
-    mu_.Await(absl::Condition(
-        +[](WatchStream* w)
-             ABSL_NO_THREAD_SAFETY_ANALYSIS { return !w->queue_.empty() || w->read_closed_; },
-        this));
-    if (queue_.empty()) return false;
-    *out = std::move(queue_.front());
-    queue_.pop_front();
-    return true;
-  }
-  grpc::Status Finish() {
-    done_.WaitForNotification();
-    absl::MutexLock lock(&mu_);
-    return status_;
-  }
-
-  void OnWriteDone(bool /*ok*/) override {}
-  void OnReadDone(bool ok) override {
-    {
-      absl::MutexLock lock(&mu_);
-      if (!ok) {
-        read_closed_ = true;
-        return;
-      }
-      queue_.push_back(std::move(buffer_));
-    }
-    buffer_.Clear();
-    StartRead(&buffer_);
-  }
-  void OnDone(const grpc::Status& status) override {
-    {
-      absl::MutexLock lock(&mu_);
-      status_ = status;
-      read_closed_ = true;
-    }
-    done_.Notify();  // the last touch of this object by gRPC's thread
-  }
-
- private:
-  grpc::ClientContext* const ctx_;
-  etcdserverpb::WatchRequest first_;
-  etcdserverpb::WatchResponse buffer_;  // owned by gRPC between StartRead and OnReadDone
-  absl::Mutex mu_;
-  std::deque<etcdserverpb::WatchResponse> queue_ ABSL_GUARDED_BY(mu_);
-  bool read_closed_ ABSL_GUARDED_BY(mu_) = false;
-  grpc::Status status_ ABSL_GUARDED_BY(mu_);
-  absl::Notification done_;
-};
+using etcd::FromGrpc;
+using etcd::OutcomeUnknown;
+using etcd::PrefixEnd;
+using etcd::WatchStream;
 
 class EtcdStore final : public ReplicatedStore {
  public:
@@ -198,39 +98,17 @@ class EtcdStore final : public ReplicatedStore {
     return absl::OkStatus();
   }
 
-  void Submit(WriteBatch batch, Done done, Check check) override {
-    {
-      absl::MutexLock lock(&mu_);
-      if (!stopping_) {
-        ++submitted_;
-        queue_.push_back(Job{false, 0, std::move(batch), std::move(done), std::move(check)});
-        return;
-      }
-    }
-    done(absl::UnavailableError("server shutting down"));
+  void Submit(WriteBatch batch, WriteDone done, WriteCheck check) override {
+    queue_.Push(WriteJob{false, 0, std::move(batch), std::move(done), std::move(check)},
+                /*may_lead=*/false);
   }
 
   void SubmitExpiry(TimeNs now_ns) override {
-    absl::MutexLock lock(&mu_);
-    if (stopping_ || expiry_queued_) return;
-    expiry_queued_ = true;
-    ++submitted_;
-    queue_.push_back(Job{true, now_ns, {}, nullptr, nullptr});
+    queue_.Push(WriteJob{true, now_ns, {}, nullptr, nullptr}, /*may_lead=*/false);
   }
 
-  void Flush() override {
-    absl::MutexLock lock(&mu_);
-    struct Arg {
-      EtcdStore* self;
-      int64_t target;
-    } arg{this, submitted_};
-    // Bounded: each queued write gives up after write_timeout.
-    mu_.AwaitWithTimeout(
-        absl::Condition(
-            +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->self->answered_ >= a->target; },
-            &arg),
-        options_.write_timeout + absl::Seconds(1));
-  }
+  // Bounded: each queued write gives up after write_timeout.
+  void Flush() override { queue_.Flush(options_.write_timeout + absl::Seconds(1)); }
 
   void Stop() override {
     {
@@ -239,6 +117,7 @@ class EtcdStore final : public ReplicatedStore {
       stopping_ = true;
       if (watch_ctx_ != nullptr) watch_ctx_->TryCancel();
     }
+    queue_.Stop();
     if (committer_.joinable()) committer_.join();
     if (follower_.joinable()) follower_.join();
   }
@@ -247,19 +126,12 @@ class EtcdStore final : public ReplicatedStore {
     absl::MutexLock lock(&mu_);
     return caught_up_;
   }
-  int64_t reloads() const {
+  int64_t reloads() const override {
     absl::MutexLock lock(&mu_);
     return reloads_;
   }
 
  private:
-  struct Job {
-    bool expiry = false;
-    TimeNs now_ns = 0;
-    WriteBatch batch;
-    Done done;
-    Check check;
-  };
   struct Loaded {
     PersistedState state;
     int64_t header_revision = 0;
@@ -491,56 +363,30 @@ class EtcdStore final : public ReplicatedStore {
 
   // ---- the committer ----------------------------------------------------------------------
 
+  // One job at a time (each is its own etcd transaction); once stopping, what is still queued
+  // is answered UNAVAILABLE.
   void RunCommitter() {
-    while (true) {
-      Job job;
-      {
-        absl::MutexLock lock(&mu_);
-        mu_.Await(absl::Condition(
-            +[](EtcdStore* self) ABSL_NO_THREAD_SAFETY_ANALYSIS {
-              return !self->queue_.empty() || self->stopping_;
-            },
-            this));
-        if (queue_.empty()) return;
-        job = std::move(queue_.front());
-        queue_.pop_front();
-        if (job.expiry) expiry_queued_ = false;
+    std::vector<WriteJob> jobs;
+    while (queue_.TakeToCommit(&jobs)) {
+      for (WriteJob& job : jobs) {
+        bool stopping;
+        {
+          absl::MutexLock lock(&mu_);
+          stopping = stopping_;
+        }
+        absl::StatusOr<std::shared_ptr<const ChangeEvent>> result =
+            stopping ? absl::UnavailableError("server shutting down") : Commit(job);
+        if (job.done) job.done(std::move(result));
       }
-      bool stopping;
-      {
-        absl::MutexLock lock(&mu_);
-        stopping = stopping_;
-      }
-      absl::StatusOr<std::shared_ptr<const ChangeEvent>> result =
-          stopping ? absl::UnavailableError("server shutting down") : Commit(job);
-      if (job.done) job.done(std::move(result));
-      absl::MutexLock lock(&mu_);
-      ++answered_;
+      queue_.Answered(static_cast<int64_t>(jobs.size()));
+      jobs.clear();
     }
-  }
-
-  absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const {
-    int64_t created = 0;
-    std::set<std::string> seen;
-    for (const FrameOp& op : batch.ops) {
-      if (const auto* put = std::get_if<PutFrame>(&op);
-          put != nullptr && !base.Contains(put->name) && seen.insert(put->name).second) {
-        ++created;
-      }
-    }
-    const int64_t total = base.frame_count() + created;
-    if (total > max_frames_) {
-      return absl::ResourceExhaustedError(absl::StrCat("the batch would bring the tree to ", total,
-                                                       " frames, more than the server's limit of ",
-                                                       max_frames_, " (--max_frames)"));
-    }
-    return absl::OkStatus();
   }
 
   // Stages the job on the applied tree, builds its Txn, and forgets the staged revision.
   // Returns the Txn (nullopt: an expiry with nothing to expire) and the guard revision it
   // compares against.
-  absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> BuildTxn(const Job& job,
+  absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> BuildTxn(const WriteJob& job,
                                                                    const std::string& write_id,
                                                                    int64_t* guard) {
     absl::MutexLock apply(&apply_mu_);
@@ -548,15 +394,10 @@ class EtcdStore final : public ReplicatedStore {
       absl::MutexLock lock(&mu_);
       *guard = guard_revision_;
     }
-    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
-    if (job.expiry) {
-      event = tree_->StageExpiry(job.now_ns);
-    } else {
-      WriteBatch batch = job.batch;  // as given: the check completes it on this base
-      if (job.check) FRAMETREE_RETURN_IF_ERROR(job.check(*tree_->snapshot(), batch));
-      FRAMETREE_RETURN_IF_ERROR(CheckFrameLimit(batch, *tree_->snapshot()));
-      event = tree_->Stage(std::move(batch));
-    }
+    // A copy of the batch as given: the check completes it on this base, every re-stage anew.
+    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
+        job.expiry ? tree_->StageExpiry(job.now_ns)
+                   : StageWrite(*tree_, job.batch, job.check, max_frames_);
     if (!event.ok()) return event.status();
     if (*event == nullptr) return std::optional<etcdserverpb::TxnRequest>();
     // The staged snapshot is read while the revision is still staged: discarding it undoes
@@ -613,7 +454,7 @@ class EtcdStore final : public ReplicatedStore {
     return std::shared_ptr<const ChangeEvent>(std::move(event));
   }
 
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(const Job& job) {
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(const WriteJob& job) {
     const absl::Time deadline = absl::Now() + options_.write_timeout;
     const std::string write_id = absl::StrCat(replica_id_, ":", ++write_seq_);
     absl::Status last = absl::UnavailableError("not attempted");
@@ -767,52 +608,14 @@ class EtcdStore final : public ReplicatedStore {
   std::map<std::string, int64_t> recent_ ABSL_GUARDED_BY(mu_);  // write id -> revision
   std::deque<std::string> recent_order_ ABSL_GUARDED_BY(mu_);
   grpc::ClientContext* watch_ctx_ ABSL_GUARDED_BY(mu_) = nullptr;
-  std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);
-  bool expiry_queued_ ABSL_GUARDED_BY(mu_) = false;
-  int64_t submitted_ ABSL_GUARDED_BY(mu_) = 0;
-  int64_t answered_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  WriteQueue queue_{WriteQueue::Options{/*max_group=*/1, /*max_leader_ops=*/0,
+                                        /*coalesce_expiries=*/true}};
   std::thread follower_;
   std::thread committer_;
 };
 
 }  // namespace
-
-absl::StatusOr<EtcdOptions> ParseEtcdSpec(const std::string& spec) {
-  constexpr absl::string_view kScheme = "etcd://";
-  if (!absl::StartsWith(spec, kScheme)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--store: '", spec, "' does not start with etcd://"));
-  }
-  absl::string_view rest = absl::string_view(spec).substr(kScheme.size());
-  EtcdOptions options;
-  const size_t slash = rest.find('/');
-  absl::string_view hosts = rest.substr(0, slash);
-  if (slash != absl::string_view::npos) {
-    std::string prefix(rest.substr(slash));
-    while (prefix.size() > 1 && prefix.back() == '/') prefix.pop_back();
-    if (prefix == "/") {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "--store: '", spec, "' has an empty key prefix (e.g. etcd://127.0.0.1:2379/frametree)"));
-    }
-    options.prefix = prefix;
-  }
-  for (absl::string_view h : absl::StrSplit(hosts, ',', absl::SkipEmpty())) {
-    const size_t colon = h.rfind(':');
-    uint32_t port = 0;
-    if (colon == absl::string_view::npos || colon == 0 ||
-        !absl::SimpleAtoi(h.substr(colon + 1), &port) || port == 0 || port > 65535) {
-      return absl::InvalidArgumentError(absl::StrCat("--store: etcd endpoint '", h, "' in '", spec,
-                                                     "' is not HOST:PORT (e.g. 127.0.0.1:2379)"));
-    }
-    options.endpoints.emplace_back(h);
-  }
-  if (options.endpoints.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--store: '", spec, "' names no etcd endpoint (e.g. etcd://127.0.0.1:2379/frametree)"));
-  }
-  return options;
-}
 
 absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions& options) {
   auto store = std::make_unique<EtcdStore>(options);
@@ -820,16 +623,14 @@ absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions
   return std::unique_ptr<ReplicatedStore>(std::move(store));
 }
 
-int64_t EtcdStoreReloads(const Store& store) {
-  const auto* etcd = dynamic_cast<const EtcdStore*>(&store);
-  return etcd == nullptr ? -1 : etcd->reloads();
-}
-
 absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec) {
-  if (!absl::StartsWith(spec, "etcd://")) return OpenStore(spec);
+  if (!absl::StartsWith(spec, "etcd://")) {
+    FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<LocalStore> local, OpenStore(spec));
+    return std::make_unique<Store>(std::move(local));
+  }
   FRAMETREE_ASSIGN_OR_RETURN(EtcdOptions options, ParseEtcdSpec(spec));
   FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<ReplicatedStore> store, OpenEtcdStore(options));
-  return std::unique_ptr<Store>(std::move(store));
+  return std::make_unique<Store>(std::move(store));
 }
 
 }  // namespace frametree::store

@@ -36,6 +36,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "store/replicated_store.h"
 #include "store/store.h"
 
 namespace frametree::store {
@@ -58,10 +59,6 @@ absl::StatusOr<EtcdOptions> ParseEtcdSpec(const std::string& spec);
 
 // Connects to etcd; UNAVAILABLE if no endpoint answers within the request timeout.
 absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions& options);
-
-// How many times an etcd store reloaded its whole state (compaction overtook its watch); -1
-// for another store. For tests and logs.
-int64_t EtcdStoreReloads(const Store& store);
 
 // OpenStore, plus "etcd://..." specs.
 absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec);

@@ -69,7 +69,7 @@ struct SqliteStoreOptions {
   bool fold_on_close = true;
 };
 
-class SqliteStore final : public Store {
+class SqliteStore final : public LocalStore {
  public:
   // Schema version stored in the file (PRAGMA user_version). Versions 1 and 2 are migrated on
   // open; a file with another version is refused.

@@ -1,15 +1,15 @@
-// Durability of committed revisions. A Store knows core types only (no gRPC): the server
-// stages a batch on the frame tree, hands the resulting events to Append(), and publishes them
-// only once Append() returned OK, so an acknowledged write is durable and a failed one leaves
-// the tree equal to what is stored.
-//
-// A replicated backend (etcd, ReplicatedStore below) commits remotely instead, and its own
-// change stream feeds the tree through FrameTree::Replay.
+// Durability of committed revisions. A store knows core types only (no gRPC). Two kinds:
+//   - a LocalStore (memory, SQLite): the server stages a batch on the frame tree, hands the
+//     resulting revisions to Append(), and publishes them only once Append() returned OK, so
+//     an acknowledged write is durable and a failed one leaves the tree equal to what is
+//     stored;
+//   - a ReplicatedStore (etcd, replicated_store.h): the store commits remotely, and its own
+//     change stream feeds the tree.
+// Store holds the one the server runs on, as --store chose it.
 #ifndef FRAMETREE_STORE_STORE_H_
 #define FRAMETREE_STORE_STORE_H_
 
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -21,6 +21,8 @@
 
 namespace frametree::store {
 
+class ReplicatedStore;
+
 // What a store holds: the last committed revision and every frame as of that revision (for
 // FrameTree::Restore).
 struct PersistedState {
@@ -29,9 +31,9 @@ struct PersistedState {
   std::vector<FrameRecord> frames;
 };
 
-class Store {
+class LocalStore {
  public:
-  virtual ~Store() = default;
+  virtual ~LocalStore() = default;
   // The state to start from: revision 0 and no frames for a new store.
   virtual absl::StatusOr<PersistedState> Load() = 0;
   // Makes `revisions` (consecutive snapshots, oldest first, each with the event that made it)
@@ -49,7 +51,7 @@ class Store {
 };
 
 // Keeps nothing: the tree lives and dies with the process.
-class MemoryStore final : public Store {
+class MemoryStore final : public LocalStore {
  public:
   absl::StatusOr<PersistedState> Load() override { return PersistedState{}; }
   absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>>) override {
@@ -59,41 +61,29 @@ class MemoryStore final : public Store {
   std::string Describe() const override { return "memory"; }
 };
 
-// A replicated store (etcd, see etcd_store.h): a write commits remotely, and the tree is fed
-// only by the store's own change stream, every replica's writes alike. The server builds the
-// tree from Load(), then hands it to Start(); Append is not used.
-class ReplicatedStore : public Store {
+// The store the server runs on: exactly one of a local and a replicated store.
+class Store final {
  public:
-  using Done = std::function<void(absl::StatusOr<std::shared_ptr<const ChangeEvent>>)>;
-  // Runs on the revision a batch is staged on, before it is sent; an error refuses the batch.
-  // It may complete the batch from `base` (fields a request left to keep their stored value),
-  // and must then be repeatable (it runs again, on the batch as given, at every re-stage).
-  using Check = std::function<absl::Status(const Snapshot& base, WriteBatch& batch)>;
-  absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>>) override {
-    return absl::FailedPreconditionError("a replicated store commits through Submit");
-  }
-  bool durable() const override { return true; }
-  // Follows the change stream from where Load() left off, applying each revision to `tree`
-  // (the tree Load()'s state was restored into); `on_applied` runs after each one.
-  virtual absl::Status Start(FrameTree* tree, int max_frames, std::function<void()> on_applied) = 0;
-  // Commits `batch` remotely; `done` gets its event once this replica's tree has applied it
-  // (read-your-writes), or the error (nothing applied). Never blocks the caller. `check`, if
-  // set, must pass on the revision the batch is staged on (again on every re-stage).
-  virtual void Submit(WriteBatch batch, Done done, Check check) = 0;
-  // Deletes the frames whose time-to-live ran out (whichever replica gets there first).
-  virtual void SubmitExpiry(TimeNs now_ns) = 0;
-  // Blocks until everything submitted so far is answered.
-  virtual void Flush() = 0;
-  // Ends the change stream and the committer (answers what is queued with UNAVAILABLE).
-  virtual void Stop() = 0;
-  // True while the replica follows the stream and has applied everything committed before it
-  // (re)connected; health is NOT_SERVING otherwise.
-  virtual bool caught_up() const = 0;
+  explicit Store(std::unique_ptr<LocalStore> local);
+  explicit Store(std::unique_ptr<ReplicatedStore> replicated);
+  ~Store();
+
+  LocalStore* local() const { return local_.get(); }
+  ReplicatedStore* replicated() const { return replicated_.get(); }
+
+  absl::StatusOr<PersistedState> Load();
+  std::string Describe() const;
+  // A local store's Close (a replicated store stops with the write path that started it).
+  absl::Status Close();
+
+ private:
+  std::unique_ptr<LocalStore> local_;
+  std::unique_ptr<ReplicatedStore> replicated_;
 };
 
 // "memory" -> MemoryStore; anything else is a SQLite file path (see sqlite_store.h). The etcd
 // store ("etcd://...") lives in its own library: store::OpenAnyStore in etcd_store.h.
-absl::StatusOr<std::unique_ptr<Store>> OpenStore(const std::string& spec);
+absl::StatusOr<std::unique_ptr<LocalStore>> OpenStore(const std::string& spec);
 
 }  // namespace frametree::store
 

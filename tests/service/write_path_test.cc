@@ -81,7 +81,7 @@ WriteBatch WorldAnd(int children) {
 // 1) passes once n <= the allowance (Allow(n); SetOpen(true): all, SetOpen(false): none from
 // now on). It can be made to fail from a given call on. Groups are committed one at a time:
 // the test that owns a GateStore fails if two Append calls ever overlapped.
-class GateStore final : public store::Store {
+class GateStore final : public store::LocalStore {
  public:
   ~GateStore() override {
     absl::MutexLock lock(&mu_);
@@ -750,7 +750,8 @@ TEST(WritePathTest, ReadsAreAnsweredThroughGrpcWhileALeaderWaitsInTheStore) {
   GateStore* store = owned.get();
   ServiceOptions service_options;
   service_options.ttl_sweep_interval = absl::ZeroDuration();
-  auto service = FrameTreeService::Create({}, service_options, std::move(owned));
+  auto service = FrameTreeService::Create({}, service_options,
+                                          std::make_unique<store::Store>(std::move(owned)));
   ASSERT_TRUE(service.ok()) << service.status();
   int port = 0;
   grpc::ServerBuilder builder;

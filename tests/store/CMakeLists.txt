@@ -1,4 +1,5 @@
-add_executable(store_tests sqlite_store_test.cc legacy_sqlite_test.cc frame_record_codec_test.cc)
+add_executable(store_tests sqlite_store_test.cc legacy_sqlite_test.cc frame_record_codec_test.cc
+  write_queue_test.cc)
 # ZLIB: the tests re-seal edited log rows with their checksum.
 find_package(ZLIB REQUIRED)
 target_link_libraries(store_tests PRIVATE frametree::store ZLIB::ZLIB GTest::gtest_main)

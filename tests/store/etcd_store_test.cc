@@ -497,11 +497,11 @@ TEST_F(EtcdStoreTest, CompactionOvertakingAReplicaMakesItReload) {
     etcdserverpb::CompactionResponse resp;
     ASSERT_TRUE(Kv()->Compact(&ctx, req, &resp).ok());
   }
-  EXPECT_EQ(EtcdStoreReloads(*slow->store), 0);
+  EXPECT_EQ(slow->store->reloads(), 0);
   EXPECT_FALSE(slow->store->caught_up());
   proxy.SetBackend(etcd_->client_port());
   ASSERT_TRUE(slow->AwaitRevision(last, absl::Seconds(15)));
-  EXPECT_EQ(EtcdStoreReloads(*slow->store), 1);
+  EXPECT_EQ(slow->store->reloads(), 1);
   EXPECT_EQ(slow->tree->revision(), last);
   EXPECT_EQ(Contents(*slow->tree), Contents(*writer->tree));
   EXPECT_FALSE(slow->tree->snapshot()->Contains("gone"));

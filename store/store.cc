@@ -1,0 +1,23 @@
+#include "store/store.h"
+
+#include <utility>
+
+#include "store/replicated_store.h"
+
+namespace frametree::store {
+
+Store::Store(std::unique_ptr<LocalStore> local) : local_(std::move(local)) {}
+Store::Store(std::unique_ptr<ReplicatedStore> replicated) : replicated_(std::move(replicated)) {}
+Store::~Store() = default;
+
+absl::StatusOr<PersistedState> Store::Load() {
+  return local_ ? local_->Load() : replicated_->Load();
+}
+
+std::string Store::Describe() const {
+  return local_ ? local_->Describe() : replicated_->Describe();
+}
+
+absl::Status Store::Close() { return local_ ? local_->Close() : absl::OkStatus(); }
+
+}  // namespace frametree::store
