@@ -7,7 +7,7 @@
 //   store_append PATH [GROUPS=256] [WRITERS=4] [FRAMES=100] [BATCHES_PER_GROUP=4] [FOLD_EVERY]
 //
 // FOLD_EVERY: SqliteStoreOptions::fold_every_groups (default: the store's default; 1 writes
-// every group into `frames` directly, as schema version 2 did). At the end it prints the log's
+// every group into `frames` directly, without log rows). At the end it prints the log's
 // rows and bytes before the store is closed.
 //
 // Instructions per Append call, Append alone:

@@ -234,9 +234,8 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous = FULL"));
   // Every frame's row stays in memory: an Append then reads no page from disk.
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA cache_size = -65536"));
-  // Debian's SQLite zeroes every freed page (SQLITE_SECURE_DELETE), which made each fold write
-  // the log's ~800 freed overflow pages again; FAST zeroes deleted content only in pages that
-  // are written anyway.
+  // Debian's SQLite zeroes every freed page (SQLITE_SECURE_DELETE), so a fold would write the
+  // log's freed overflow pages again; FAST zeroes deleted content only in pages written anyway.
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA secure_delete = FAST"));
   if (migrate_from != 0) FRAMETREE_RETURN_IF_ERROR(store->Migrate(migrate_from));
   FRAMETREE_RETURN_IF_ERROR(store->Prepare());

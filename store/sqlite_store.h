@@ -57,11 +57,10 @@ struct SqliteStoreOptions {
   // A group's transaction folds the log into `frames` when it is the fold_every_groups-th
   // group since the last fold (1: every group writes `frames` directly, no log rows), or when
   // the group's images would take the log beyond fold_max_log_bytes (a group larger than that
-  // folds directly). 64 groups amortise the fold's one
-  // upsert per touched frame over 64 transactions (a publisher re-sending the same frames
-  // touches each of them once per fold, not once per group), while a restart replays at most
-  // 63 log rows; 8 MiB bounds the log (and the replay) when groups are large or touch many
-  // different frames (about 60,000 frame images).
+  // folds directly). 64 groups amortise the fold's one upsert per touched frame over 64
+  // transactions (a publisher re-sending the same frames touches each of them once per fold,
+  // not once per group), while a restart replays at most 63 log rows; 8 MiB bounds the log
+  // (and the replay) when groups are large or touch many different frames.
   int fold_every_groups = 64;
   size_t fold_max_log_bytes = size_t{8} << 20;
   // Fold on close (if this connection appended), so that the next start replays nothing.

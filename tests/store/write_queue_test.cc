@@ -5,6 +5,8 @@
 #include "store/write_queue.h"
 
 #include <atomic>
+#include <cstdio>
+#include <cstdlib>
 #include <future>
 #include <string>
 #include <thread>
@@ -34,6 +36,20 @@ WriteJob Expiry(TimeNs now) {
   return job;
 }
 
+// TakeToCommit, bounded: a queue that never hands the committer its jobs aborts the test with
+// a message rather than hanging it.
+bool TakeToCommitSoon(WriteQueue& q, std::vector<WriteJob>* group) {
+  std::packaged_task<bool()> take([&] { return q.TakeToCommit(group); });
+  std::future<bool> taken = take.get_future();
+  std::thread thread(std::move(take));
+  if (taken.wait_for(kPatience) != std::future_status::ready) {
+    std::fprintf(stderr, "TakeToCommit did not return within 10 s\n");
+    std::abort();
+  }
+  thread.join();
+  return taken.get();
+}
+
 WriteQueue::Options Leading(int64_t max_leader_ops, size_t max_group = 100) {
   WriteQueue::Options o;
   o.max_group = max_group;
@@ -60,7 +76,7 @@ TEST(WriteQueue, ABigQueueGoesToTheCommitterAndPushesWithoutMayLeadNeverLead) {
   WriteQueue q(Leading(4));
   EXPECT_EQ(q.Push(Batch(5), true), Pushed::kQueued);  // more than 4 operations
   std::vector<WriteJob> group;
-  ASSERT_TRUE(q.TakeToCommit(&group));  // handed to the committer: returns at once
+  ASSERT_TRUE(TakeToCommitSoon(q, &group));  // handed to the committer: returns at once
   EXPECT_EQ(group.size(), 1u);
   group.clear();
   // The committer is still active: it finds the queue empty and waits; the push of an
@@ -74,7 +90,7 @@ TEST(WriteQueue, ABigQueueGoesToTheCommitterAndPushesWithoutMayLeadNeverLead) {
   EXPECT_EQ(group[0].now_ns, 7);
   q.Stop();
   group.clear();
-  EXPECT_FALSE(q.TakeToCommit(&group));
+  EXPECT_FALSE(TakeToCommitSoon(q, &group));
 }
 
 TEST(WriteQueue, ALeaderHandsAQueueGrownBeyondTheLimitToTheCommitter) {
@@ -86,13 +102,13 @@ TEST(WriteQueue, ALeaderHandsAQueueGrownBeyondTheLimitToTheCommitter) {
   EXPECT_FALSE(q.TakeToLead(&group));
   EXPECT_TRUE(group.empty());
   // Groups of at most max_group, in push order.
-  ASSERT_TRUE(q.TakeToCommit(&group));
+  ASSERT_TRUE(TakeToCommitSoon(q, &group));
   EXPECT_EQ(group.size(), 2u);
   group.clear();
-  ASSERT_TRUE(q.TakeToCommit(&group));
+  ASSERT_TRUE(TakeToCommitSoon(q, &group));
   EXPECT_EQ(group.size(), 2u);
   group.clear();
-  ASSERT_TRUE(q.TakeToCommit(&group));
+  ASSERT_TRUE(TakeToCommitSoon(q, &group));
   EXPECT_EQ(group.size(), 1u);
 }
 
@@ -103,7 +119,7 @@ TEST(WriteQueue, CoalescedExpiriesAreDroppedWhileOneWaits) {
   EXPECT_EQ(q.Push(Expiry(1), false), Pushed::kQueued);
   EXPECT_EQ(q.Push(Expiry(2), false), Pushed::kRefused);
   std::vector<WriteJob> group;
-  ASSERT_TRUE(q.TakeToCommit(&group));
+  ASSERT_TRUE(TakeToCommitSoon(q, &group));
   EXPECT_EQ(group[0].now_ns, 1);
   q.Answered(1);
   // Taken: the next one queues again.
@@ -124,7 +140,7 @@ TEST(WriteQueue, FlushWaitsForTheAnswersOfWhatWasPushedBeforeIt) {
     flushed = true;
   });
   std::vector<WriteJob> group;
-  ASSERT_TRUE(q.TakeToCommit(&group));
+  ASSERT_TRUE(TakeToCommitSoon(q, &group));
   q.Answered(1);
   EXPECT_FALSE(flushed.load()) << "one of two jobs answered";
   q.Answered(1);
@@ -149,10 +165,10 @@ TEST(WriteQueue, StopRefusesNewJobsAndTheCommitterDrainsTheQueued) {
             Pushed::kRefused);
   EXPECT_EQ(refused, "server shutting down");
   std::vector<WriteJob> group;
-  ASSERT_TRUE(q.TakeToCommit(&group));
+  ASSERT_TRUE(TakeToCommitSoon(q, &group));
   EXPECT_EQ(group.size(), 1u);
   group.clear();
-  EXPECT_FALSE(q.TakeToCommit(&group));
+  EXPECT_FALSE(TakeToCommitSoon(q, &group));
 }
 
 TEST(WriteQueue, AStoppedIdleCommitterIsWokenAndReturns) {
