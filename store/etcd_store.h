@@ -10,6 +10,7 @@
 //                     expected_revision keeps its meaning.
 //   PREFIX/f/NAME     one frame's record (parent, kind, limits, TTL, authority, last arrival)
 //                     and its newest sample, for a replica that starts or reloads.
+// The values' encodings: etcd_values.h.
 // Revisions are etcd's: increasing, not consecutive (other keys, fences and compactions take
 // numbers too).
 //

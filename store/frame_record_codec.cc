@@ -15,15 +15,22 @@ absl::Status Truncated(absl::string_view of, const ByteReader& in) {
   return absl::DataLossError(absl::StrCat("truncated in ", of, " (", in.size(), " bytes in all)"));
 }
 
-// The pose of a sample from its 8 dual-quaternion components.
-absl::StatusOr<RigidTransform> PoseOf(const double d[8], absl::string_view of) {
+// Reads a sample (i64 stamp_ns · f64 × 8, the pose's dual quaternion) into `r`.
+absl::Status DecodeSample(ByteReader& in, absl::string_view of, FrameRecord* r) {
+  int64_t stamp = 0;
+  double d[8];
+  if (!in.I64(&stamp)) return Truncated(of, in);
+  for (double& x : d) {
+    if (!in.F64(&x)) return Truncated(of, in);
+  }
   absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
       DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
   if (!X.ok()) {
     return absl::DataLossError(
         absl::StrCat("the pose of ", of, " is not a rigid transform: ", X.status().message()));
   }
-  return *X;
+  r->samples.push_back(Sample{stamp, *X});
+  return absl::OkStatus();
 }
 
 bool DecodeStr64(ByteReader& in, std::string* s) {
@@ -52,15 +59,7 @@ absl::StatusOr<FrameRecord> DecodeLayout2(ByteReader& in, FrameRecord r, absl::s
     return Truncated(of, in);
   }
   if (flags & kHasSample) {
-    int64_t stamp = 0;
-    double d[8];
-    if (!in.I64(&stamp)) return Truncated(of, in);
-    for (double& x : d) {
-      if (!in.F64(&x)) return Truncated(of, in);
-    }
-    absl::StatusOr<RigidTransform> X = PoseOf(d, of);
-    if (!X.ok()) return X.status();
-    r.samples.push_back(Sample{stamp, *X});
+    if (absl::Status st = DecodeSample(in, of, &r); !st.ok()) return st;
   }
   return r;
 }
@@ -87,15 +86,7 @@ absl::StatusOr<FrameRecord> DecodeLayout1(ByteReader& in, FrameRecord r, absl::s
     return Truncated(of, in);
   }
   if (has_sample != 0) {
-    int64_t stamp = 0;
-    double d[8];
-    if (!in.I64(&stamp)) return Truncated(of, in);
-    for (double& x : d) {
-      if (!in.F64(&x)) return Truncated(of, in);
-    }
-    absl::StatusOr<RigidTransform> X = PoseOf(d, of);
-    if (!X.ok()) return X.status();
-    r.samples.push_back(Sample{stamp, *X});
+    if (absl::Status st = DecodeSample(in, of, &r); !st.ok()) return st;
   }
   return r;
 }

@@ -1,4 +1,5 @@
-add_executable(store_tests sqlite_store_test.cc legacy_sqlite_test.cc frame_record_codec_test.cc
+add_executable(store_tests sqlite_store_test.cc sqlite_model_test.cc sqlite_log_test.cc
+  legacy_sqlite_test.cc frame_record_codec_test.cc
   write_queue_test.cc)
 # ZLIB: the tests re-seal edited log rows with their checksum.
 find_package(ZLIB REQUIRED)
@@ -19,6 +20,8 @@ gtest_discover_tests(etcd_values_tests TEST_PREFIX "store.")
 # The etcd store against a real etcd member the test starts itself (Debian's etcd-server).
 add_executable(etcd_store_tests etcd_store_test.cc)
 target_link_libraries(etcd_store_tests PRIVATE frametree::store_etcd GTest::gtest_main)
+target_compile_definitions(etcd_store_tests PRIVATE
+  FRAMETREE_STORE_TESTDATA="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 frametree_target_options(etcd_store_tests)
 add_test(NAME etcd.store COMMAND etcd_store_tests)
 set_tests_properties(etcd.store PROPERTIES LABELS etcd RUN_SERIAL TRUE TIMEOUT 120)

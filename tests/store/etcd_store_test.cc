@@ -5,14 +5,18 @@
 // overtaken by compaction (reloads).
 #include "store/etcd_store.h"
 
+#include <fstream>
 #include <future>
 #include <map>
+#include <sstream>
 #include <thread>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
 #include "store/etcd_values.h"
 #include "tests/store/etcd_process.h"
+#include "tests/store/legacy_data.h"
 #include "tests/testing/tcp_proxy.h"
 
 namespace frametree::store {
@@ -366,6 +370,52 @@ TEST_F(EtcdStoreTest, GuardMovedBySomeoneElseIsRetriedOnTheNewerTree) {
   ASSERT_TRUE(next.ok()) << next.status();
   ASSERT_TRUE(a->AwaitRevision((*next)->revision));
   EXPECT_EQ(Contents(*c->tree), Contents(*a->tree));
+}
+
+// Keys written by the previous release (frame records of format version 1, beside a guard
+// batch; tests/store/testdata) load frame for frame, and writes go on on top of them.
+TEST_F(EtcdStoreTest, KeysOfThePreviousReleaseLoadAndWritesGoOn) {
+  EtcdOptions o = Options();
+  std::ifstream in(frametree::testing::LegacyDataPath("etcd_values_v1.txt"));
+  ASSERT_TRUE(in.good());
+  etcdserverpb::TxnRequest txn;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream fields(line);
+    std::string kind, name, hex;
+    fields >> kind >> name >> hex;
+    std::string key;
+    if (kind == "frame" && name != "bare") key = o.prefix + "/f/" + name;
+    if (kind == "batch") key = o.prefix + "/guard";
+    if (key.empty()) continue;
+    auto* put = txn.add_success()->mutable_request_put();
+    put->set_key(key);
+    put->set_value(absl::HexStringToBytes(hex));
+  }
+  ASSERT_EQ(txn.success_size(), 5);
+  {
+    grpc::ClientContext ctx;
+    etcdserverpb::TxnResponse resp;
+    ASSERT_TRUE(Kv()->Txn(&ctx, txn, &resp).ok());
+  }
+  auto a = Replica::Open(o);
+  ASSERT_TRUE(a);
+  auto frames = a->tree->snapshot()->ListFrames("", /*with_samples=*/true);
+  ASSERT_TRUE(frames.ok()) << frames.status();
+  const auto want = frametree::testing::LegacyFrames();
+  ASSERT_EQ(frames->size(), want.size());
+  for (size_t i = 0; i < want.size(); ++i) {
+    frametree::testing::ExpectLegacyFrame((*frames)[i], want[i], /*with_modified=*/false);
+  }
+  // A write rewrites its frame's key in the current format; a replica loading both formats
+  // side by side sees the same tree.
+  auto e = a->Write(BatchOf({StaticAt("arm/cam", "idle", 9)}));
+  ASSERT_TRUE(e.ok()) << e.status();
+  auto b = Replica::Open(o);
+  ASSERT_TRUE(b);
+  EXPECT_EQ(Contents(*b->tree), Contents(*a->tree));
+  EXPECT_EQ(b->tree->snapshot()->GetFrame("arm/cam")->parent, "idle");
+  EXPECT_EQ(b->tree->snapshot()->GetFrame("arm")->ttl_ns, 5'000'000'000);
 }
 
 TEST_F(EtcdStoreTest, BatchesBeyondEtcdLimitsAreResourceExhaustedAndLeaveNothing) {
