@@ -19,45 +19,6 @@
 namespace frametree::store {
 namespace sqlite {
 
-// Schema version 3: one row per frame as of the fold revision, holding the frame's newest
-// sample (a static frame's pose at stamp 0; NULLs for a dynamic frame without a sample), and
-// the log of the groups since (kLogTable). Version 2 had no log; version 1 kept every sample
-// of the history window in a `samples` table. Open migrates both (see Migrate).
-const char* const kFramesTable = R"sql(
-CREATE TABLE frames (
-  name TEXT PRIMARY KEY,
-  parent TEXT NOT NULL,
-  kind INTEGER NOT NULL,
-  ttl_ns INTEGER,
-  window_ns INTEGER NOT NULL,
-  max_samples INTEGER NOT NULL,
-  authority TEXT NOT NULL,
-  modified_revision INTEGER NOT NULL,
-  last_arrival_ns INTEGER NOT NULL,
-  stamp_ns INTEGER,
-  rw REAL, rx REAL, ry REAL, rz REAL,
-  dw REAL, dx REAL, dy REAL, dz REAL
-) WITHOUT ROWID;
-)sql";
-
-const char* const kMetaTable = R"sql(
-CREATE TABLE meta (
-  key TEXT PRIMARY KEY,
-  value INTEGER NOT NULL
-) WITHOUT ROWID;
-INSERT INTO meta VALUES ('revision', 0), ('commit_time_ns', 0);
-)sql";
-
-// One row per group committed since the fold revision: the group's last revision, its commit
-// time and the after-images of the frames it touched (sqlite_log_images.h).
-const char* const kLogTable = R"sql(
-CREATE TABLE log (
-  revision INTEGER PRIMARY KEY,
-  commit_time_ns INTEGER NOT NULL,
-  images BLOB NOT NULL
-);
-)sql";
-
 absl::StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
   sqlite3_stmt* stmt = nullptr;
   int rc = sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr);
@@ -88,6 +49,45 @@ absl::StatusOr<std::string> QueryText(sqlite3* db, const char* sql) {
 }  // namespace sqlite
 
 namespace {
+
+// Schema version 3: one row per frame as of the fold revision, holding the frame's newest
+// sample (a static frame's pose at stamp 0; NULLs for a dynamic frame without a sample), and
+// the log of the groups since (kLogTable). Version 2 had no log; version 1 kept every sample
+// of the history window in a `samples` table. Open migrates both (see Migrate).
+constexpr const char* kFramesTable = R"sql(
+CREATE TABLE frames (
+  name TEXT PRIMARY KEY,
+  parent TEXT NOT NULL,
+  kind INTEGER NOT NULL,
+  ttl_ns INTEGER,
+  window_ns INTEGER NOT NULL,
+  max_samples INTEGER NOT NULL,
+  authority TEXT NOT NULL,
+  modified_revision INTEGER NOT NULL,
+  last_arrival_ns INTEGER NOT NULL,
+  stamp_ns INTEGER,
+  rw REAL, rx REAL, ry REAL, rz REAL,
+  dw REAL, dx REAL, dy REAL, dz REAL
+) WITHOUT ROWID;
+)sql";
+
+constexpr const char* kMetaTable = R"sql(
+CREATE TABLE meta (
+  key TEXT PRIMARY KEY,
+  value INTEGER NOT NULL
+) WITHOUT ROWID;
+INSERT INTO meta VALUES ('revision', 0), ('commit_time_ns', 0);
+)sql";
+
+// One row per group committed since the fold revision: the group's last revision, its commit
+// time and the after-images of the frames it touched (sqlite_log_images.h).
+constexpr const char* kLogTable = R"sql(
+CREATE TABLE log (
+  revision INTEGER PRIMARY KEY,
+  commit_time_ns INTEGER NOT NULL,
+  images BLOB NOT NULL
+);
+)sql";
 
 using sqlite::QueryInt;
 using sqlite::QueryText;
@@ -255,9 +255,9 @@ absl::Status SqliteStore::CreateNew(const std::string& path) {
   SqliteStore store(tmp, db);  // closes the file when done
   FRAMETREE_RETURN_IF_ERROR(store.Exec("PRAGMA synchronous = FULL"));
   FRAMETREE_RETURN_IF_ERROR(store.Exec("BEGIN"));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec(sqlite::kMetaTable));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec(sqlite::kFramesTable));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec(sqlite::kLogTable));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec(kMetaTable));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec(kFramesTable));
+  FRAMETREE_RETURN_IF_ERROR(store.Exec(kLogTable));
   FRAMETREE_RETURN_IF_ERROR(
       store.Exec(absl::StrCat("PRAGMA application_id = ", kApplicationId).c_str()));
   FRAMETREE_RETURN_IF_ERROR(
@@ -277,11 +277,11 @@ absl::Status SqliteStore::Migrate(int64_t from_version) {
   absl::Status status;
   if (from_version == 1) {
     status = Exec(kMigrateFromV1);
-    if (status.ok()) status = Exec(sqlite::kFramesTable);
+    if (status.ok()) status = Exec(kFramesTable);
     if (status.ok()) status = Exec(kMigrateFromV1Copy);
   }
   // 2 -> 3: an empty log (the frames table holds everything, as of meta's revision).
-  if (status.ok()) status = Exec(sqlite::kLogTable);
+  if (status.ok()) status = Exec(kLogTable);
   if (status.ok()) status = Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str());
   if (status.ok()) status = Exec("COMMIT");
   if (!status.ok()) {

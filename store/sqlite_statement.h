@@ -62,11 +62,6 @@ class Stmt {
 absl::StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql);
 absl::StatusOr<std::string> QueryText(sqlite3* db, const char* sql);
 
-// The SQL of schema version 3 (created by SqliteStore::CreateNew, reached by Migrate).
-extern const char* const kFramesTable;
-extern const char* const kMetaTable;
-extern const char* const kLogTable;
-
 }  // namespace frametree::store::sqlite
 
 #endif  // FRAMETREE_STORE_SQLITE_STATEMENT_H_

@@ -127,7 +127,7 @@ absl::Status SqliteStore::Prepare() {
 }
 
 absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
-  // The columns of kFramesTable, in order.
+  // The columns of the frames table (kFramesTable, sqlite_open.cc), in order.
   enum Column {
     kName,
     kParent,
