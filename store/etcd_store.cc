@@ -3,7 +3,6 @@
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
-#include <cstring>
 #include <deque>
 #include <map>
 #include <random>
@@ -15,298 +14,22 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/match.h"
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
-#include "absl/synchronization/notification.h"
 #include "etcd/rpc.grpc.pb.h"
 #include "frametree/core/status_macros.h"
+#include "store/etcd_grpc.h"
+#include "store/etcd_values.h"
+#include "store/write_queue.h"
 
 namespace frametree::store {
 namespace {
 
-// ---- byte encoding ----------------------------------------------------------------------------
-
-constexpr uint8_t kFormatVersion = 1;
-
-class Writer {
- public:
-  void U8(uint8_t v) { out_.push_back(static_cast<char>(v)); }
-  void I64(int64_t v) {
-    char b[8];
-    std::memcpy(b, &v, 8);
-    out_.append(b, 8);
-  }
-  void F64(double v) {
-    char b[8];
-    std::memcpy(b, &v, 8);
-    out_.append(b, 8);
-  }
-  void Str(const std::string& s) {
-    I64(static_cast<int64_t>(s.size()));
-    out_.append(s);
-  }
-  void OptI64(const std::optional<int64_t>& v) {
-    U8(v.has_value() ? 1 : 0);
-    if (v) I64(*v);
-  }
-  void X(const RigidTransform& X) {
-    const DualQuaternion& q = X.dual_quaternion();
-    for (double d : {q.real().w(), q.real().x(), q.real().y(), q.real().z(), q.dual().w(),
-                     q.dual().x(), q.dual().y(), q.dual().z()}) {
-      F64(d);
-    }
-  }
-  std::string Take() { return std::move(out_); }
-
- private:
-  std::string out_;
-};
-
-class Reader {
- public:
-  explicit Reader(const std::string& in) : in_(in) {}
-  bool ok() const { return ok_; }
-  bool done() const { return pos_ == in_.size(); }
-  uint8_t U8() {
-    if (!Need(1)) return 0;
-    return static_cast<uint8_t>(in_[pos_++]);
-  }
-  int64_t I64() {
-    if (!Need(8)) return 0;
-    int64_t v;
-    std::memcpy(&v, in_.data() + pos_, 8);
-    pos_ += 8;
-    return v;
-  }
-  double F64() {
-    if (!Need(8)) return 0;
-    double v;
-    std::memcpy(&v, in_.data() + pos_, 8);
-    pos_ += 8;
-    return v;
-  }
-  std::string Str() {
-    const int64_t n = I64();
-    if (n < 0 || !Need(static_cast<size_t>(n))) {
-      ok_ = false;
-      return "";
-    }
-    std::string s = in_.substr(pos_, static_cast<size_t>(n));
-    pos_ += static_cast<size_t>(n);
-    return s;
-  }
-  std::optional<int64_t> OptI64() {
-    if (U8() == 0) return std::nullopt;
-    return I64();
-  }
-  RigidTransform X() {
-    double d[8];
-    for (double& v : d) v = F64();
-    absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
-        DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
-    if (!X.ok()) {
-      ok_ = false;
-      return RigidTransform::Identity();
-    }
-    return *X;
-  }
-
- private:
-  bool Need(size_t n) {
-    if (!ok_ || in_.size() - pos_ < n) {
-      ok_ = false;
-      return false;
-    }
-    return true;
-  }
-  const std::string& in_;
-  size_t pos_ = 0;
-  bool ok_ = true;
-};
-
-void WriteOp(Writer& w, const FrameOp& op) {
-  if (const auto* put = std::get_if<PutFrame>(&op)) {
-    w.U8(0);
-    w.Str(put->name);
-    w.Str(put->parent);
-    w.U8(static_cast<uint8_t>(put->kind));
-    w.I64(static_cast<int64_t>(put->poses.size()));
-    for (const PoseInput& p : put->poses) {
-      w.OptI64(p.stamp_ns);
-      w.X(p.X_PC);
-    }
-    w.OptI64(put->ttl_ns);
-    w.U8(put->history.has_value() ? 1 : 0);
-    if (put->history) {
-      w.I64(put->history->window_ns);
-      w.I64(put->history->max_samples);
-    }
-  } else if (const auto* move = std::get_if<MoveFrame>(&op)) {
-    w.U8(1);
-    w.Str(move->name);
-    w.X(move->delta);
-    w.U8(static_cast<uint8_t>(move->side));
-    w.OptI64(move->stamp_ns);
-  } else {
-    const auto& del = std::get<DeleteFrame>(op);
-    w.U8(2);
-    w.Str(del.name);
-    w.U8(del.recursive ? 1 : 0);
-  }
-}
-
-bool ReadOp(Reader& r, FrameOp* op) {
-  switch (r.U8()) {
-    case 0: {
-      PutFrame put;
-      put.name = r.Str();
-      put.parent = r.Str();
-      put.kind = r.U8() == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
-      const int64_t n = r.I64();
-      if (n < 0 || n > (int64_t{1} << 28)) return false;
-      for (int64_t i = 0; i < n && r.ok(); ++i) {
-        PoseInput p;
-        p.stamp_ns = r.OptI64();
-        p.X_PC = r.X();
-        put.poses.push_back(p);
-      }
-      put.ttl_ns = r.OptI64();
-      if (r.U8() != 0) {
-        HistoryLimits h;
-        h.window_ns = r.I64();
-        h.max_samples = static_cast<int32_t>(r.I64());
-        put.history = h;
-      }
-      *op = std::move(put);
-      return r.ok();
-    }
-    case 1: {
-      MoveFrame move;
-      move.name = r.Str();
-      move.delta = r.X();
-      move.side = r.U8() == 0 ? MoveFrame::Side::kInParent : MoveFrame::Side::kInFrame;
-      move.stamp_ns = r.OptI64();
-      *op = std::move(move);
-      return r.ok();
-    }
-    case 2: {
-      DeleteFrame del;
-      del.name = r.Str();
-      del.recursive = r.U8() != 0;
-      *op = std::move(del);
-      return r.ok();
-    }
-    default:
-      return false;
-  }
-}
-
-// ---- etcd keys --------------------------------------------------------------------------------
-
-// The end of the range of keys that start with `prefix` (etcd's prefix convention).
-std::string PrefixEnd(std::string prefix) {
-  while (!prefix.empty()) {
-    if (static_cast<unsigned char>(prefix.back()) < 0xff) {
-      prefix.back() = static_cast<char>(static_cast<unsigned char>(prefix.back()) + 1);
-      return prefix;
-    }
-    prefix.pop_back();
-  }
-  return std::string(1, '\0');
-}
-
-absl::Status FromGrpc(const grpc::Status& s, absl::string_view what) {
-  const auto code = static_cast<absl::StatusCode>(s.error_code());
-  return absl::Status(code == absl::StatusCode::kOk ? absl::StatusCode::kUnknown : code,
-                      absl::StrCat("etcd ", what, ": ", s.error_message()));
-}
-
-bool OutcomeUnknown(const grpc::Status& s) {
-  return s.error_code() == grpc::StatusCode::UNAVAILABLE ||
-         s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
-         s.error_code() == grpc::StatusCode::CANCELLED ||
-         s.error_code() == grpc::StatusCode::UNKNOWN ||
-         s.error_code() == grpc::StatusCode::INTERNAL;
-}
-
-// ---- the store --------------------------------------------------------------------------------
-
-// The Watch stream through gRPC's callback API, read by a thread that blocks on this object's
-// own lock. A thread blocked in a synchronous stream's Read() polls gRPC's shared epoll set in
-// 1.51 and takes server events with it: with one in the process, the server answered 20-50%
-// fewer Lookups (measured with frametree-load against a memory server with and without such a
-// thread; a callback-API stream cost nothing).
-class WatchStream final
-    : public grpc::ClientBidiReactor<etcdserverpb::WatchRequest, etcdserverpb::WatchResponse> {
- public:
-  // Starts the call on `ctx` (which must outlive this object) with `first` as its first message.
-  WatchStream(etcdserverpb::Watch::Stub* stub, grpc::ClientContext* ctx,
-              etcdserverpb::WatchRequest first)
-      : ctx_(ctx), first_(std::move(first)) {
-    stub->async()->Watch(ctx, this);
-    StartWrite(&first_);
-    StartRead(&buffer_);
-    StartCall();
-  }
-  // Cancels the call if it is still running and waits until gRPC is done with this object.
-  ~WatchStream() override {
-    ctx_->TryCancel();
-    done_.WaitForNotification();  // safe to destroy once notified (absl::Notification's rule)
-  }
-
-  // The next response; false once the stream has ended (then Finish() gives its status).
-  bool Read(etcdserverpb::WatchResponse* out) {
-    absl::MutexLock lock(&mu_);
-    mu_.Await(absl::Condition(
-        +[](WatchStream* w)
-             ABSL_NO_THREAD_SAFETY_ANALYSIS { return !w->queue_.empty() || w->read_closed_; },
-        this));
-    if (queue_.empty()) return false;
-    *out = std::move(queue_.front());
-    queue_.pop_front();
-    return true;
-  }
-  grpc::Status Finish() {
-    done_.WaitForNotification();
-    absl::MutexLock lock(&mu_);
-    return status_;
-  }
-
-  void OnWriteDone(bool /*ok*/) override {}
-  void OnReadDone(bool ok) override {
-    {
-      absl::MutexLock lock(&mu_);
-      if (!ok) {
-        read_closed_ = true;
-        return;
-      }
-      queue_.push_back(std::move(buffer_));
-    }
-    buffer_.Clear();
-    StartRead(&buffer_);
-  }
-  void OnDone(const grpc::Status& status) override {
-    {
-      absl::MutexLock lock(&mu_);
-      status_ = status;
-      read_closed_ = true;
-    }
-    done_.Notify();  // the last touch of this object by gRPC's thread
-  }
-
- private:
-  grpc::ClientContext* const ctx_;
-  etcdserverpb::WatchRequest first_;
-  etcdserverpb::WatchResponse buffer_;  // owned by gRPC between StartRead and OnReadDone
-  absl::Mutex mu_;
-  std::deque<etcdserverpb::WatchResponse> queue_ ABSL_GUARDED_BY(mu_);
-  bool read_closed_ ABSL_GUARDED_BY(mu_) = false;
-  grpc::Status status_ ABSL_GUARDED_BY(mu_);
-  absl::Notification done_;
-};
+using etcd::FromGrpc;
+using etcd::OutcomeUnknown;
+using etcd::PrefixEnd;
+using etcd::WatchStream;
 
 class EtcdStore final : public ReplicatedStore {
  public:
@@ -375,39 +98,17 @@ class EtcdStore final : public ReplicatedStore {
     return absl::OkStatus();
   }
 
-  void Submit(WriteBatch batch, Done done, Check check) override {
-    {
-      absl::MutexLock lock(&mu_);
-      if (!stopping_) {
-        ++submitted_;
-        queue_.push_back(Job{false, 0, std::move(batch), std::move(done), std::move(check)});
-        return;
-      }
-    }
-    done(absl::UnavailableError("server shutting down"));
+  void Submit(WriteBatch batch, WriteDone done, WriteCheck check) override {
+    queue_.Push(WriteJob{false, 0, std::move(batch), std::move(done), std::move(check)},
+                /*may_lead=*/false);
   }
 
   void SubmitExpiry(TimeNs now_ns) override {
-    absl::MutexLock lock(&mu_);
-    if (stopping_ || expiry_queued_) return;
-    expiry_queued_ = true;
-    ++submitted_;
-    queue_.push_back(Job{true, now_ns, {}, nullptr, nullptr});
+    queue_.Push(WriteJob{true, now_ns, {}, nullptr, nullptr}, /*may_lead=*/false);
   }
 
-  void Flush() override {
-    absl::MutexLock lock(&mu_);
-    struct Arg {
-      EtcdStore* self;
-      int64_t target;
-    } arg{this, submitted_};
-    // Bounded: each queued write gives up after write_timeout.
-    mu_.AwaitWithTimeout(
-        absl::Condition(
-            +[](Arg* a) ABSL_NO_THREAD_SAFETY_ANALYSIS { return a->self->answered_ >= a->target; },
-            &arg),
-        options_.write_timeout + absl::Seconds(1));
-  }
+  // Bounded: each queued write gives up after write_timeout.
+  void Flush() override { queue_.Flush(options_.write_timeout + absl::Seconds(1)); }
 
   void Stop() override {
     {
@@ -416,6 +117,7 @@ class EtcdStore final : public ReplicatedStore {
       stopping_ = true;
       if (watch_ctx_ != nullptr) watch_ctx_->TryCancel();
     }
+    queue_.Stop();
     if (committer_.joinable()) committer_.join();
     if (follower_.joinable()) follower_.join();
   }
@@ -424,19 +126,12 @@ class EtcdStore final : public ReplicatedStore {
     absl::MutexLock lock(&mu_);
     return caught_up_;
   }
-  int64_t reloads() const {
+  int64_t reloads() const override {
     absl::MutexLock lock(&mu_);
     return reloads_;
   }
 
  private:
-  struct Job {
-    bool expiry = false;
-    TimeNs now_ns = 0;
-    WriteBatch batch;
-    Done done;
-    Check check;
-  };
   struct Loaded {
     PersistedState state;
     int64_t header_revision = 0;
@@ -668,56 +363,30 @@ class EtcdStore final : public ReplicatedStore {
 
   // ---- the committer ----------------------------------------------------------------------
 
+  // One job at a time (each is its own etcd transaction); once stopping, what is still queued
+  // is answered UNAVAILABLE.
   void RunCommitter() {
-    while (true) {
-      Job job;
-      {
-        absl::MutexLock lock(&mu_);
-        mu_.Await(absl::Condition(
-            +[](EtcdStore* self) ABSL_NO_THREAD_SAFETY_ANALYSIS {
-              return !self->queue_.empty() || self->stopping_;
-            },
-            this));
-        if (queue_.empty()) return;
-        job = std::move(queue_.front());
-        queue_.pop_front();
-        if (job.expiry) expiry_queued_ = false;
+    std::vector<WriteJob> jobs;
+    while (queue_.TakeToCommit(&jobs)) {
+      for (WriteJob& job : jobs) {
+        bool stopping;
+        {
+          absl::MutexLock lock(&mu_);
+          stopping = stopping_;
+        }
+        absl::StatusOr<std::shared_ptr<const ChangeEvent>> result =
+            stopping ? absl::UnavailableError("server shutting down") : Commit(job);
+        if (job.done) job.done(std::move(result));
       }
-      bool stopping;
-      {
-        absl::MutexLock lock(&mu_);
-        stopping = stopping_;
-      }
-      absl::StatusOr<std::shared_ptr<const ChangeEvent>> result =
-          stopping ? absl::UnavailableError("server shutting down") : Commit(job);
-      if (job.done) job.done(std::move(result));
-      absl::MutexLock lock(&mu_);
-      ++answered_;
+      queue_.Answered(static_cast<int64_t>(jobs.size()));
+      jobs.clear();
     }
-  }
-
-  absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base) const {
-    int64_t created = 0;
-    std::set<std::string> seen;
-    for (const FrameOp& op : batch.ops) {
-      if (const auto* put = std::get_if<PutFrame>(&op);
-          put != nullptr && !base.Contains(put->name) && seen.insert(put->name).second) {
-        ++created;
-      }
-    }
-    const int64_t total = base.frame_count() + created;
-    if (total > max_frames_) {
-      return absl::ResourceExhaustedError(absl::StrCat("the batch would bring the tree to ", total,
-                                                       " frames, more than the server's limit of ",
-                                                       max_frames_, " (--max_frames)"));
-    }
-    return absl::OkStatus();
   }
 
   // Stages the job on the applied tree, builds its Txn, and forgets the staged revision.
   // Returns the Txn (nullopt: an expiry with nothing to expire) and the guard revision it
   // compares against.
-  absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> BuildTxn(const Job& job,
+  absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> BuildTxn(const WriteJob& job,
                                                                    const std::string& write_id,
                                                                    int64_t* guard) {
     absl::MutexLock apply(&apply_mu_);
@@ -725,15 +394,10 @@ class EtcdStore final : public ReplicatedStore {
       absl::MutexLock lock(&mu_);
       *guard = guard_revision_;
     }
-    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
-    if (job.expiry) {
-      event = tree_->StageExpiry(job.now_ns);
-    } else {
-      WriteBatch batch = job.batch;  // as given: the check completes it on this base
-      if (job.check) FRAMETREE_RETURN_IF_ERROR(job.check(*tree_->snapshot(), batch));
-      FRAMETREE_RETURN_IF_ERROR(CheckFrameLimit(batch, *tree_->snapshot()));
-      event = tree_->Stage(std::move(batch));
-    }
+    // A copy of the batch as given: the check completes it on this base, every re-stage anew.
+    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
+        job.expiry ? tree_->StageExpiry(job.now_ns)
+                   : StageWrite(*tree_, job.batch, job.check, max_frames_);
     if (!event.ok()) return event.status();
     if (*event == nullptr) return std::optional<etcdserverpb::TxnRequest>();
     // The staged snapshot is read while the revision is still staged: discarding it undoes
@@ -790,7 +454,7 @@ class EtcdStore final : public ReplicatedStore {
     return std::shared_ptr<const ChangeEvent>(std::move(event));
   }
 
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(const Job& job) {
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(const WriteJob& job) {
     const absl::Time deadline = absl::Now() + options_.write_timeout;
     const std::string write_id = absl::StrCat(replica_id_, ":", ++write_seq_);
     absl::Status last = absl::UnavailableError("not attempted");
@@ -944,156 +608,14 @@ class EtcdStore final : public ReplicatedStore {
   std::map<std::string, int64_t> recent_ ABSL_GUARDED_BY(mu_);  // write id -> revision
   std::deque<std::string> recent_order_ ABSL_GUARDED_BY(mu_);
   grpc::ClientContext* watch_ctx_ ABSL_GUARDED_BY(mu_) = nullptr;
-  std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);
-  bool expiry_queued_ ABSL_GUARDED_BY(mu_) = false;
-  int64_t submitted_ ABSL_GUARDED_BY(mu_) = 0;
-  int64_t answered_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  WriteQueue queue_{WriteQueue::Options{/*max_group=*/1, /*max_leader_ops=*/0,
+                                        /*coalesce_expiries=*/true}};
   std::thread follower_;
   std::thread committer_;
 };
 
 }  // namespace
-
-std::string EncodeBatchValue(const ChangeEvent& event, const std::string& write_id) {
-  Writer w;
-  w.U8('B');
-  w.U8(kFormatVersion);
-  w.Str(write_id);
-  w.I64(event.commit_time_ns);
-  w.U8(static_cast<uint8_t>(event.source));
-  w.Str(event.authority);
-  w.Str(event.batch.authority);
-  w.I64(static_cast<int64_t>(event.batch.ops.size()));
-  for (const FrameOp& op : event.batch.ops) WriteOp(w, op);
-  return w.Take();
-}
-
-std::string EncodeFenceValue(const std::string& write_id, int64_t tree_revision,
-                             TimeNs commit_time_ns) {
-  Writer w;
-  w.U8('F');
-  w.U8(kFormatVersion);
-  w.Str(write_id);
-  w.I64(tree_revision);
-  w.I64(commit_time_ns);
-  return w.Take();
-}
-
-absl::StatusOr<GuardValue> DecodeGuardValue(const std::string& bytes) {
-  Reader r(bytes);
-  GuardValue g;
-  const uint8_t tag = r.U8();
-  const uint8_t version = r.U8();
-  if (!r.ok() || (tag != 'B' && tag != 'F') || version != kFormatVersion) {
-    return absl::DataLossError(
-        "etcd store: the guard key does not hold a frametree batch of format version 1 (another "
-        "application's key, or a newer frametree?)");
-  }
-  g.fence = tag == 'F';
-  g.write_id = r.Str();
-  if (g.fence) {
-    g.fence_tree_revision = r.I64();
-    g.fence_commit_time_ns = r.I64();
-  } else {
-    g.event.commit_time_ns = r.I64();
-    g.event.source = r.U8() == 0 ? EventSource::kBatch : EventSource::kExpiry;
-    g.event.authority = r.Str();
-    g.event.batch.authority = r.Str();
-    const int64_t n = r.I64();
-    if (n < 0 || n > (int64_t{1} << 28)) return absl::DataLossError("etcd store: bad op count");
-    for (int64_t i = 0; i < n && r.ok(); ++i) {
-      FrameOp op;
-      if (!ReadOp(r, &op)) break;
-      g.event.batch.ops.push_back(std::move(op));
-    }
-  }
-  if (!r.ok() || !r.done()) return absl::DataLossError("etcd store: a truncated guard value");
-  return g;
-}
-
-std::string EncodeFrameValue(const FrameRecord& record, const std::optional<Sample>& newest) {
-  Writer w;
-  w.U8('R');
-  w.U8(kFormatVersion);
-  w.Str(record.parent);
-  w.U8(static_cast<uint8_t>(record.kind));
-  w.OptI64(record.ttl_ns);
-  w.I64(record.history.window_ns);
-  w.I64(record.history.max_samples);
-  w.Str(record.authority);
-  w.I64(record.last_arrival_ns);
-  w.U8(newest.has_value() ? 1 : 0);
-  if (newest) {
-    w.I64(newest->stamp_ns);
-    w.X(newest->X_PC);
-  }
-  return w.Take();
-}
-
-absl::StatusOr<FrameRecord> DecodeFrameValue(const std::string& name, const std::string& bytes) {
-  Reader r(bytes);
-  FrameRecord rec;
-  rec.name = name;
-  if (r.U8() != 'R' || r.U8() != kFormatVersion || !r.ok()) {
-    return absl::DataLossError(
-        absl::StrCat("etcd store: the key of frame '", name, "' is not a frametree record"));
-  }
-  rec.parent = r.Str();
-  rec.kind = r.U8() == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
-  rec.ttl_ns = r.OptI64();
-  rec.history.window_ns = r.I64();
-  rec.history.max_samples = static_cast<int32_t>(r.I64());
-  rec.authority = r.Str();
-  rec.last_arrival_ns = r.I64();
-  if (r.U8() != 0) {
-    Sample s;
-    s.stamp_ns = r.I64();
-    s.X_PC = r.X();
-    rec.samples.push_back(s);
-  }
-  if (!r.ok() || !r.done()) {
-    return absl::DataLossError(
-        absl::StrCat("etcd store: the record of frame '", name, "' is truncated or corrupt"));
-  }
-  return rec;
-}
-
-absl::StatusOr<EtcdOptions> ParseEtcdSpec(const std::string& spec) {
-  constexpr absl::string_view kScheme = "etcd://";
-  if (!absl::StartsWith(spec, kScheme)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--store: '", spec, "' does not start with etcd://"));
-  }
-  absl::string_view rest = absl::string_view(spec).substr(kScheme.size());
-  EtcdOptions options;
-  const size_t slash = rest.find('/');
-  absl::string_view hosts = rest.substr(0, slash);
-  if (slash != absl::string_view::npos) {
-    std::string prefix(rest.substr(slash));
-    while (prefix.size() > 1 && prefix.back() == '/') prefix.pop_back();
-    if (prefix == "/") {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "--store: '", spec, "' has an empty key prefix (e.g. etcd://127.0.0.1:2379/frametree)"));
-    }
-    options.prefix = prefix;
-  }
-  for (absl::string_view h : absl::StrSplit(hosts, ',', absl::SkipEmpty())) {
-    const size_t colon = h.rfind(':');
-    uint32_t port = 0;
-    if (colon == absl::string_view::npos || colon == 0 ||
-        !absl::SimpleAtoi(h.substr(colon + 1), &port) || port == 0 || port > 65535) {
-      return absl::InvalidArgumentError(absl::StrCat("--store: etcd endpoint '", h, "' in '", spec,
-                                                     "' is not HOST:PORT (e.g. 127.0.0.1:2379)"));
-    }
-    options.endpoints.emplace_back(h);
-  }
-  if (options.endpoints.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--store: '", spec, "' names no etcd endpoint (e.g. etcd://127.0.0.1:2379/frametree)"));
-  }
-  return options;
-}
 
 absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions& options) {
   auto store = std::make_unique<EtcdStore>(options);
@@ -1101,16 +623,14 @@ absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions
   return std::unique_ptr<ReplicatedStore>(std::move(store));
 }
 
-int64_t EtcdStoreReloads(const Store& store) {
-  const auto* etcd = dynamic_cast<const EtcdStore*>(&store);
-  return etcd == nullptr ? -1 : etcd->reloads();
-}
-
 absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec) {
-  if (!absl::StartsWith(spec, "etcd://")) return OpenStore(spec);
+  if (!absl::StartsWith(spec, "etcd://")) {
+    FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<LocalStore> local, OpenStore(spec));
+    return std::make_unique<Store>(std::move(local));
+  }
   FRAMETREE_ASSIGN_OR_RETURN(EtcdOptions options, ParseEtcdSpec(spec));
   FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<ReplicatedStore> store, OpenEtcdStore(options));
-  return std::unique_ptr<Store>(std::move(store));
+  return std::make_unique<Store>(std::move(store));
 }
 
 }  // namespace frametree::store

@@ -10,6 +10,7 @@
 //                     expected_revision keeps its meaning.
 //   PREFIX/f/NAME     one frame's record (parent, kind, limits, TTL, authority, last arrival)
 //                     and its newest sample, for a replica that starts or reloads.
+// The values' encodings: etcd_values.h.
 // Revisions are etcd's: increasing, not consecutive (other keys, fences and compactions take
 // numbers too).
 //
@@ -36,6 +37,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "store/replicated_store.h"
 #include "store/store.h"
 
 namespace frametree::store {
@@ -59,29 +61,8 @@ absl::StatusOr<EtcdOptions> ParseEtcdSpec(const std::string& spec);
 // Connects to etcd; UNAVAILABLE if no endpoint answers within the request timeout.
 absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions& options);
 
-// How many times an etcd store reloaded its whole state (compaction overtook its watch); -1
-// for another store. For tests and logs.
-int64_t EtcdStoreReloads(const Store& store);
-
 // OpenStore, plus "etcd://..." specs.
 absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec);
-
-// The byte encodings of the guard value and of a frame record (exposed for tests).
-std::string EncodeBatchValue(const ChangeEvent& event, const std::string& write_id);
-// A fence records the tree revision (and its commit time) it was written on: it moves the
-// guard without being a frametree revision.
-std::string EncodeFenceValue(const std::string& write_id, int64_t tree_revision,
-                             TimeNs commit_time_ns);
-struct GuardValue {
-  bool fence = false;
-  std::string write_id;
-  ChangeEvent event;                // revision unset (it is the key's mod_revision)
-  int64_t fence_tree_revision = 0;  // fences only
-  TimeNs fence_commit_time_ns = 0;  // fences only
-};
-absl::StatusOr<GuardValue> DecodeGuardValue(const std::string& bytes);
-std::string EncodeFrameValue(const FrameRecord& record, const std::optional<Sample>& newest);
-absl::StatusOr<FrameRecord> DecodeFrameValue(const std::string& name, const std::string& bytes);
 
 }  // namespace frametree::store
 

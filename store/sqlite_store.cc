@@ -1,15 +1,6 @@
 #include "store/sqlite_store.h"
 
-#include <sqlite3.h>
-#include <sys/stat.h>
-#include <sys/statvfs.h>
-#include <zlib.h>
-
 #include <algorithm>
-#include <cerrno>
-#include <cstdio>
-#include <cstring>
-#include <fstream>
 #include <limits>
 #include <map>
 #include <optional>
@@ -18,384 +9,16 @@
 
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_format.h"
 #include "frametree/core/status_macros.h"
+#include "store/frame_record_codec.h"
+#include "store/sqlite_log_images.h"
+#include "store/sqlite_statement.h"
 
 namespace frametree::store {
 namespace {
 
-// A prepared statement, reset after each use.
-class Stmt {
- public:
-  Stmt() = default;
-  Stmt(const Stmt&) = delete;
-  Stmt& operator=(const Stmt&) = delete;
-  ~Stmt() { sqlite3_finalize(stmt_); }
-  int Prepare(sqlite3* db, const char* sql) {
-    return sqlite3_prepare_v3(db, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt_, nullptr);
-  }
-  sqlite3_stmt* get() { return stmt_; }
-  // The text must outlive the statement's next Run() (it is not copied).
-  Stmt& Text(int i, absl::string_view s) {
-    sqlite3_bind_text(stmt_, i, s.data(), static_cast<int>(s.size()), SQLITE_STATIC);
-    return *this;
-  }
-  Stmt& Int(int i, int64_t v) {
-    sqlite3_bind_int64(stmt_, i, v);
-    return *this;
-  }
-  Stmt& Real(int i, double v) {
-    sqlite3_bind_double(stmt_, i, v);
-    return *this;
-  }
-  Stmt& Null(int i) {
-    sqlite3_bind_null(stmt_, i);
-    return *this;
-  }
-  // The bytes must outlive the statement's next Run() (they are not copied).
-  Stmt& Blob(int i, absl::string_view b) {
-    sqlite3_bind_blob(stmt_, i, b.data(), static_cast<int>(b.size()), SQLITE_STATIC);
-    return *this;
-  }
-  // Runs a statement that returns no rows; returns the SQLite result code.
-  int Run() {
-    const int rc = sqlite3_step(stmt_);
-    sqlite3_reset(stmt_);
-    sqlite3_clear_bindings(stmt_);
-    return rc == SQLITE_DONE || rc == SQLITE_ROW ? SQLITE_OK : rc;
-  }
-
- private:
-  sqlite3_stmt* stmt_ = nullptr;
-};
-
-// Schema version 3: one row per frame as of the fold revision, holding the frame's newest
-// sample (a static frame's pose at stamp 0; NULLs for a dynamic frame without a sample), and
-// the log of the groups since (kLogTable). Version 2 had no log; version 1 kept every sample
-// of the history window in a `samples` table. Open migrates both (see Migrate).
-constexpr const char* kFramesTable = R"sql(
-CREATE TABLE frames (
-  name TEXT PRIMARY KEY,
-  parent TEXT NOT NULL,
-  kind INTEGER NOT NULL,
-  ttl_ns INTEGER,
-  window_ns INTEGER NOT NULL,
-  max_samples INTEGER NOT NULL,
-  authority TEXT NOT NULL,
-  modified_revision INTEGER NOT NULL,
-  last_arrival_ns INTEGER NOT NULL,
-  stamp_ns INTEGER,
-  rw REAL, rx REAL, ry REAL, rz REAL,
-  dw REAL, dx REAL, dy REAL, dz REAL
-) WITHOUT ROWID;
-)sql";
-
-constexpr const char* kMetaTable = R"sql(
-CREATE TABLE meta (
-  key TEXT PRIMARY KEY,
-  value INTEGER NOT NULL
-) WITHOUT ROWID;
-INSERT INTO meta VALUES ('revision', 0), ('commit_time_ns', 0);
-)sql";
-
-// One row per group committed since the fold revision: the group's last revision, its commit
-// time and the after-images of the frames it touched (EncodeImages).
-constexpr const char* kLogTable = R"sql(
-CREATE TABLE log (
-  revision INTEGER PRIMARY KEY,
-  commit_time_ns INTEGER NOT NULL,
-  images BLOB NOT NULL
-);
-)sql";
-
-// Version 1 -> 2 (then 3, see Migrate): each frame keeps its newest sample.
-constexpr const char* kMigrateFromV1 = R"sql(
-ALTER TABLE frames RENAME TO frames_v1;
-)sql";
-constexpr const char* kMigrateFromV1Copy = R"sql(
-INSERT INTO frames
-SELECT f.name, f.parent, f.kind, f.ttl_ns, f.window_ns, f.max_samples, f.authority,
-       f.modified_revision, f.last_arrival_ns,
-       s.stamp_ns, s.rw, s.rx, s.ry, s.rz, s.dw, s.dx, s.dy, s.dz
-FROM frames_v1 AS f
-LEFT JOIN samples AS s ON s.frame = f.name AND s.stamp_ns =
-  (SELECT MAX(stamp_ns) FROM samples WHERE frame = f.name);
-DROP TABLE frames_v1;
-DROP TABLE samples;
-)sql";
-
-// ------------------------------------------------------------------- log images, format 2
-//
-//   blob   := u8 format (2) · u32 count · image{count} · u32 checksum
-//   image  := u8 tag (0: tombstone, 1: frame) · str name · [frame]
-//   frame  := str parent · u8 kind (0 static, 1 dynamic) · u8 flags (1: has ttl, 2: has sample)
-//             · [i64 ttl_ns] · i64 window_ns · i32 max_samples · str authority
-//             · i64 modified_revision · i64 last_arrival_ns
-//             · [i64 stamp_ns · f64 rw rx ry rz dw dx dy dz]
-//   str    := u32 byte length · bytes
-// Integers are little-endian two's complement, doubles IEEE-754 binary64 bit patterns
-// little-endian. The checksum is zlib's CRC-32 of the row's revision and commit time (i64
-// each) followed by every byte of the blob before the checksum: a damaged blob, or a blob
-// under another row's revision, is DATA_LOSS. (Format 1, without the checksum, existed only
-// during development of schema version 3 and is not read.)
-constexpr uint8_t kImageFormat = 2;
-
-// The checksum of a log row: revision, commit time, then the blob's bytes before the checksum.
-uint32_t LogChecksum(int64_t revision, int64_t commit_time_ns, absl::string_view bytes) {
-  unsigned char head[16];
-  for (int i = 0; i < 8; ++i) {
-    head[i] = static_cast<unsigned char>((static_cast<uint64_t>(revision) >> (8 * i)) & 0xff);
-    head[8 + i] =
-        static_cast<unsigned char>((static_cast<uint64_t>(commit_time_ns) >> (8 * i)) & 0xff);
-  }
-  uLong crc = crc32(0L, Z_NULL, 0);
-  crc = crc32(crc, head, sizeof(head));
-  // zlib takes a uInt length: a blob is far below 4 GiB (SQLite's own limit is 1 GB).
-  crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data()), static_cast<uInt>(bytes.size()));
-  return static_cast<uint32_t>(crc);
-}
-
-constexpr uint8_t kTombstone = 0;
-constexpr uint8_t kFrameImage = 1;
-constexpr uint8_t kHasTtl = 1;
-constexpr uint8_t kHasSample = 2;
-
-class ImageWriter {
- public:
-  // `frames`: how many images will be written (to size the buffer once).
-  explicit ImageWriter(size_t frames) {
-    out_.reserve(9 + frames * 160);
-    U8(kImageFormat);
-    U32(0);  // the count, set by Finish
-  }
-  void Tombstone(absl::string_view name) {
-    ++count_;
-    U8(kTombstone);
-    Str(name);
-  }
-  void Frame(const FrameRecord& r, const std::optional<Sample>& newest) {
-    ++count_;
-    U8(kFrameImage);
-    Str(r.name);
-    Str(r.parent);
-    U8(r.kind == FrameKind::kStatic ? 0 : 1);
-    U8((r.ttl_ns ? kHasTtl : 0) | (newest ? kHasSample : 0));
-    if (r.ttl_ns) U64(static_cast<uint64_t>(*r.ttl_ns));
-    U64(static_cast<uint64_t>(r.history.window_ns));
-    U32(static_cast<uint32_t>(r.history.max_samples));
-    Str(r.authority);
-    U64(static_cast<uint64_t>(r.modified_revision));
-    U64(static_cast<uint64_t>(r.last_arrival_ns));
-    if (newest) {
-      U64(static_cast<uint64_t>(newest->stamp_ns));
-      const DualQuaternion& q = newest->X_PC.dual_quaternion();
-      for (double v : {q.real().w(), q.real().x(), q.real().y(), q.real().z(), q.dual().w(),
-                       q.dual().x(), q.dual().y(), q.dual().z()}) {
-        uint64_t bits;
-        std::memcpy(&bits, &v, sizeof(bits));
-        U64(bits);
-      }
-    }
-  }
-  // The blob, with its count and the checksum for the row of `revision` and `commit_time_ns`.
-  std::string Finish(int64_t revision, int64_t commit_time_ns) {
-    for (int i = 0; i < 4; ++i) out_[1 + i] = static_cast<char>((count_ >> (8 * i)) & 0xff);
-    U32(LogChecksum(revision, commit_time_ns, out_));
-    return std::move(out_);
-  }
-
- private:
-  void U8(uint8_t v) { out_.push_back(static_cast<char>(v)); }
-  void U32(uint32_t v) {
-    char b[4];
-    for (int i = 0; i < 4; ++i) b[i] = static_cast<char>((v >> (8 * i)) & 0xff);
-    out_.append(b, sizeof(b));
-  }
-  void U64(uint64_t v) {
-    char b[8];
-    for (int i = 0; i < 8; ++i) b[i] = static_cast<char>((v >> (8 * i)) & 0xff);
-    out_.append(b, sizeof(b));
-  }
-  void Str(absl::string_view s) {
-    U32(static_cast<uint32_t>(s.size()));
-    out_.append(s.data(), s.size());
-  }
-
-  std::string out_;
-  uint32_t count_ = 0;
-};
-
-// One decoded image: a frame's state (with its newest sample, if any) or a tombstone.
-struct Image {
-  std::string name;
-  std::optional<FrameRecord> frame;  // none: deleted or expired
-};
-
-// The value checks a stored frame passes whichever table it comes from (`of` names it): no
-// negative time-to-live or history limit (a damaged TTL would make the next sweep delete a
-// subtree, durably), and a static frame has its pose.
-absl::Status CheckStoredFrame(const FrameRecord& r, absl::string_view of) {
-  if (r.ttl_ns && *r.ttl_ns < 0) {
-    return absl::DataLossError(absl::StrCat(of, " has a negative ttl_ns ", *r.ttl_ns));
-  }
-  if (r.history.window_ns < 0) {
-    return absl::DataLossError(
-        absl::StrCat(of, " has a negative history window_ns ", r.history.window_ns));
-  }
-  if (r.history.max_samples < 0) {
-    return absl::DataLossError(
-        absl::StrCat(of, " has a negative history max_samples ", r.history.max_samples));
-  }
-  if (r.kind == FrameKind::kStatic && r.samples.empty()) {
-    return absl::DataLossError(absl::StrCat(of, " is static and has no pose"));
-  }
-  return absl::OkStatus();
-}
-
-// Reads a blob written by ImageWriter for the row of `revision` and `commit_time_ns`: checks
-// the format byte and the checksum, then decodes, every read checking the bytes left. Errors
-// say what was wrong and where.
-class ImageReader {
- public:
-  ImageReader(absl::string_view in, int64_t revision, int64_t commit_time_ns)
-      : in_(in), revision_(revision), commit_time_ns_(commit_time_ns) {}
-
-  absl::StatusOr<std::vector<Image>> ReadAll() {
-    uint8_t format = 0;
-    if (!U8(&format)) return Truncated("the format byte");
-    if (format != kImageFormat) {
-      return absl::DataLossError(absl::StrCat("unknown image format ", format,
-                                              " (this server "
-                                              "reads format ",
-                                              kImageFormat, ")"));
-    }
-    // format, count, checksum
-    if (in_.size() < 9) return Truncated("the image count or the checksum");
-    {
-      const size_t body = in_.size() - 4;
-      pos_ = body;
-      uint32_t stored = 0;
-      U32(&stored);
-      const uint32_t computed = LogChecksum(revision_, commit_time_ns_, in_.substr(0, body));
-      if (stored != computed) {
-        return absl::DataLossError(absl::StrFormat(
-            "checksum mismatch (stored %08x, computed %08x over the row's revision, commit time "
-            "and %d bytes of images): the row is damaged",
-            stored, computed, body));
-      }
-      in_ = in_.substr(0, body);
-      pos_ = 1;
-    }
-    uint32_t count = 0;
-    if (!U32(&count)) return Truncated("the image count");
-    std::vector<Image> images;
-    // Every image takes at least 5 bytes: a count beyond that is not believed.
-    if (count > in_.size() / 5) {
-      return absl::DataLossError(
-          absl::StrCat("the image count ", count, " exceeds what ", in_.size(), " bytes can hold"));
-    }
-    images.reserve(count);
-    for (uint32_t i = 0; i < count; ++i) {
-      FRAMETREE_ASSIGN_OR_RETURN(Image image, ReadImage(i));
-      images.push_back(std::move(image));
-    }
-    if (pos_ != in_.size()) {
-      return absl::DataLossError(
-          absl::StrCat(in_.size() - pos_, " bytes after the last of ", count, " images"));
-    }
-    return images;
-  }
-
- private:
-  absl::StatusOr<Image> ReadImage(uint32_t index) {
-    Image image;
-    uint8_t tag = 0;
-    const std::string what = absl::StrCat("image ", index);
-    if (!U8(&tag)) return Truncated(what);
-    if (!Str(&image.name)) return Truncated(absl::StrCat(what, "'s name"));
-    if (tag == kTombstone) return image;
-    if (tag != kFrameImage) {
-      return absl::DataLossError(absl::StrCat(what, " ('", image.name, "') has unknown tag ", tag));
-    }
-    const std::string of = absl::StrCat(what, " (frame '", image.name, "')");
-    FrameRecord r;
-    r.name = image.name;
-    uint8_t kind = 0, flags = 0;
-    uint32_t max_samples = 0;
-    uint64_t v = 0;
-    if (!Str(&r.parent) || !U8(&kind) || !U8(&flags)) return Truncated(of);
-    if (kind > 1) return absl::DataLossError(absl::StrCat(of, " has unknown kind ", kind));
-    if ((flags & ~(kHasTtl | kHasSample)) != 0) {
-      return absl::DataLossError(absl::StrCat(of, " has unknown flags ", flags));
-    }
-    r.kind = kind == 0 ? FrameKind::kStatic : FrameKind::kDynamic;
-    if (flags & kHasTtl) {
-      if (!U64(&v)) return Truncated(of);
-      r.ttl_ns = static_cast<TimeNs>(v);
-    }
-    if (!U64(&v)) return Truncated(of);
-    r.history.window_ns = static_cast<TimeNs>(v);
-    if (!U32(&max_samples)) return Truncated(of);
-    r.history.max_samples = static_cast<int32_t>(max_samples);
-    if (!Str(&r.authority) || !U64(&v)) return Truncated(of);
-    r.modified_revision = static_cast<int64_t>(v);
-    if (!U64(&v)) return Truncated(of);
-    r.last_arrival_ns = static_cast<TimeNs>(v);
-    if (flags & kHasSample) {
-      uint64_t stamp = 0;
-      double d[8];
-      if (!U64(&stamp)) return Truncated(of);
-      for (double& x : d) {
-        if (!U64(&v)) return Truncated(of);
-        std::memcpy(&x, &v, sizeof(x));
-      }
-      absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
-          DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
-      if (!X.ok()) {
-        return absl::DataLossError(
-            absl::StrCat("the pose of ", of, " is not a rigid transform: ", X.status().message()));
-      }
-      r.samples.push_back(Sample{static_cast<TimeNs>(stamp), *X});
-    }
-    FRAMETREE_RETURN_IF_ERROR(CheckStoredFrame(r, of));
-    image.frame = std::move(r);
-    return image;
-  }
-
-  absl::Status Truncated(absl::string_view what) const {
-    return absl::DataLossError(
-        absl::StrCat("truncated in ", what, " (", in_.size(), " bytes in all)"));
-  }
-  bool U8(uint8_t* v) {
-    if (in_.size() - pos_ < 1) return false;
-    *v = static_cast<uint8_t>(in_[pos_++]);
-    return true;
-  }
-  bool U32(uint32_t* v) {
-    if (in_.size() - pos_ < 4) return false;
-    *v = 0;
-    for (int i = 0; i < 4; ++i) *v |= uint32_t{static_cast<uint8_t>(in_[pos_++])} << (8 * i);
-    return true;
-  }
-  bool U64(uint64_t* v) {
-    if (in_.size() - pos_ < 8) return false;
-    *v = 0;
-    for (int i = 0; i < 8; ++i) *v |= uint64_t{static_cast<uint8_t>(in_[pos_++])} << (8 * i);
-    return true;
-  }
-  bool Str(std::string* s) {
-    uint32_t n = 0;
-    if (!U32(&n) || in_.size() - pos_ < n) return false;
-    s->assign(in_.data() + pos_, n);
-    pos_ += n;
-    return true;
-  }
-
-  absl::string_view in_;
-  const int64_t revision_;
-  const int64_t commit_time_ns_;
-  size_t pos_ = 0;
-};
+using sqlite::QueryInt;
+using sqlite::Stmt;
 
 // DATA_LOSS for a row of the store at `path` that this store could not have written; `row`
 // names it ("the log row of revision 7").
@@ -403,57 +26,6 @@ absl::Status MalformedRow(const std::string& path, absl::string_view row, absl::
   return absl::DataLossError(
       absl::StrCat("store '", path, "': ", row, " is malformed: ", why,
                    ". frametree will not modify it; move it away or pass another --store"));
-}
-
-absl::Status Refuse(const std::string& path, absl::string_view why) {
-  return absl::FailedPreconditionError(
-      absl::StrCat("store '", path, "' is not usable: ", why,
-                   ". frametree will not modify it; move it away or pass another --store"));
-}
-
-// Checks what can be checked before SQLite opens the file: it is a regular file, not empty,
-// and starts with the SQLite header.
-absl::Status CheckExistingFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Refuse(path, "it cannot be read");
-  char header[100] = {};
-  in.read(header, sizeof(header));
-  const std::streamsize got = in.gcount();
-  if (got == 0) return Refuse(path, "the file is empty (truncated?)");
-  if (got < 16 || std::memcmp(header, "SQLite format 3", 16) != 0) {
-    return Refuse(path, "it is not a SQLite database (foreign file)");
-  }
-  if (got < static_cast<std::streamsize>(sizeof(header))) {
-    return Refuse(path, "the file is truncated (shorter than a SQLite header)");
-  }
-  return absl::OkStatus();
-}
-
-absl::StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
-  sqlite3_stmt* stmt = nullptr;
-  int rc = sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr);
-  if (rc != SQLITE_OK) return absl::UnavailableError(sqlite3_errmsg(db));
-  rc = sqlite3_step(stmt);
-  int64_t value = rc == SQLITE_ROW ? sqlite3_column_int64(stmt, 0) : 0;
-  std::string error = rc == SQLITE_ROW || rc == SQLITE_DONE ? "" : sqlite3_errmsg(db);
-  sqlite3_finalize(stmt);
-  if (!error.empty()) return absl::UnavailableError(error);
-  return value;
-}
-
-absl::StatusOr<std::string> QueryText(sqlite3* db, const char* sql) {
-  sqlite3_stmt* stmt = nullptr;
-  int rc = sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr);
-  if (rc != SQLITE_OK) return absl::UnavailableError(sqlite3_errmsg(db));
-  rc = sqlite3_step(stmt);
-  std::string value;
-  if (rc == SQLITE_ROW && sqlite3_column_text(stmt, 0) != nullptr) {
-    value = reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0));
-  }
-  std::string error = rc == SQLITE_ROW || rc == SQLITE_DONE ? "" : sqlite3_errmsg(db);
-  sqlite3_finalize(stmt);
-  if (!error.empty()) return absl::UnavailableError(error);
-  return value;
 }
 
 }  // namespace
@@ -465,146 +37,7 @@ struct SqliteStore::Statements {
   Stmt insert_log, clear_log;
 };
 
-absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path,
-                                                               SqliteStoreOptions options) {
-  struct stat st;
-  const bool exists = ::stat(path.c_str(), &st) == 0;
-  if (exists) {
-    if (!S_ISREG(st.st_mode)) return Refuse(path, "it is not a regular file");
-    FRAMETREE_RETURN_IF_ERROR(CheckExistingFile(path));
-  } else {
-    // A new store is built under a temporary name and renamed into place once its schema is
-    // committed, so a crash while creating it never leaves a half-made file at `path`.
-    FRAMETREE_RETURN_IF_ERROR(CreateNew(path));
-    return Open(path, options);
-  }
-  // A store on read-only storage is served read-only: reads work, writes fail (UNAVAILABLE).
-  // SQLite opens it as immutable, since its WAL index cannot be created there.
-  struct statvfs fs;
-  const bool read_only = exists && ::statvfs(path.c_str(), &fs) == 0 && (fs.f_flag & ST_RDONLY);
-  sqlite3* db = nullptr;
-  int rc = SQLITE_OK;
-  if (read_only) {
-    // Committed transactions may still be in the WAL, which an immutable open would not see.
-    struct stat wal;
-    if (::stat((path + "-wal").c_str(), &wal) == 0 && wal.st_size > 0) {
-      return Refuse(path,
-                    "it is on read-only storage with an unmerged write-ahead log beside it "
-                    "(open it once on writable storage)");
-    }
-    rc = sqlite3_open_v2(absl::StrCat("file:", path, "?immutable=1").c_str(), &db,
-                         SQLITE_OPEN_READONLY | SQLITE_OPEN_URI | SQLITE_OPEN_NOMUTEX, nullptr);
-  } else {
-    // One thread at a time uses the connection (Load before the committer starts, then only
-    // the committer): no per-call mutex (SQLite's multi-thread mode).
-    rc = sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr);
-  }
-  if (rc != SQLITE_OK) {
-    std::string message = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
-    sqlite3_close(db);
-    return absl::UnavailableError(absl::StrCat("cannot open store '", path, "': ", message));
-  }
-  std::unique_ptr<SqliteStore> store(new SqliteStore(path, db));
-  int64_t migrate_from = 0;
-  store->read_only_ = read_only;
-  store->options_ = options;
-  store->options_.fold_every_groups = std::max(1, options.fold_every_groups);
-  sqlite3_extended_result_codes(db, 1);
-  sqlite3_busy_timeout(db, 5000);
-  if (exists) {
-    absl::StatusOr<int64_t> app = QueryInt(db, "PRAGMA application_id");
-    if (!app.ok())
-      return Refuse(path, absl::StrCat("SQLite cannot read it: ", app.status().message()));
-    if (*app != kApplicationId) {
-      return Refuse(
-          path,
-          absl::StrCat("it is another application's SQLite database (application_id ", *app, ")"));
-    }
-    absl::StatusOr<int64_t> version = QueryInt(db, "PRAGMA user_version");
-    if (!version.ok()) return Refuse(path, version.status().message());
-    if (*version != kSchemaVersion && *version != 1 && *version != 2) {
-      return Refuse(path, absl::StrCat("its schema version is ", *version, ", this server reads ",
-                                       kSchemaVersion, " (and migrates 1 and 2)"));
-    }
-    if (*version != kSchemaVersion && read_only) {
-      return Refuse(path, absl::StrCat("its schema version is ", *version,
-                                       ", which this server migrates to ", kSchemaVersion,
-                                       ", but it is on read-only storage (open it once on "
-                                       "writable storage)"));
-    }
-    if (*version != kSchemaVersion) migrate_from = *version;
-    absl::StatusOr<std::string> check = QueryText(db, "PRAGMA quick_check");
-    if (!check.ok() || *check != "ok") {
-      return Refuse(path,
-                    absl::StrCat("it is corrupt (",
-                                 check.ok() ? *check : std::string(check.status().message()), ")"));
-    }
-    // The tables of its schema version are all there (a file without them would fail later,
-    // with a less clear error).
-    std::vector<const char*> tables = {"frames", "meta"};
-    tables.push_back(*version == 1 ? "samples" : *version == 2 ? nullptr : "log");
-    for (const char* table : tables) {
-      if (table == nullptr) continue;
-      absl::StatusOr<int64_t> found = QueryInt(
-          db, absl::StrCat("SELECT COUNT(*) FROM sqlite_schema WHERE type = 'table' AND name = '",
-                           table, "'")
-                  .c_str());
-      if (!found.ok()) return Refuse(path, found.status().message());
-      if (*found != 1) {
-        return Refuse(path, absl::StrCat("its table '", table, "' is missing (schema version ",
-                                         *version, " has the tables frames, meta",
-                                         *version == 1   ? " and samples"
-                                         : *version == 3 ? " and log"
-                                                         : "",
-                                         ")"));
-      }
-    }
-  }
-  if (read_only) return store;
-  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA journal_mode = WAL"));
-  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous = FULL"));
-  // Every frame's row stays in memory: an Append then reads no page from disk.
-  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA cache_size = -65536"));
-  // Debian's SQLite zeroes every freed page (SQLITE_SECURE_DELETE), which made each fold write
-  // the log's ~800 freed overflow pages again; FAST zeroes deleted content only in pages that
-  // are written anyway.
-  FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA secure_delete = FAST"));
-  if (migrate_from != 0) FRAMETREE_RETURN_IF_ERROR(store->Migrate(migrate_from));
-  FRAMETREE_RETURN_IF_ERROR(store->Prepare());
-  return store;
-}
-
 SqliteStore::SqliteStore(std::string path, sqlite3* db) : path_(std::move(path)), db_(db) {}
-
-absl::Status SqliteStore::CreateNew(const std::string& path) {
-  const std::string tmp = path + ".creating";
-  for (const char* suffix : {"", "-wal", "-shm", "-journal"}) std::remove((tmp + suffix).c_str());
-  sqlite3* db = nullptr;
-  int rc = sqlite3_open_v2(tmp.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
-  if (rc != SQLITE_OK) {
-    std::string message = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
-    sqlite3_close(db);
-    return absl::UnavailableError(absl::StrCat("cannot create store '", path, "': ", message));
-  }
-  SqliteStore store(tmp, db);  // closes the file when done
-  FRAMETREE_RETURN_IF_ERROR(store.Exec("PRAGMA synchronous = FULL"));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec("BEGIN"));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec(kMetaTable));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec(kFramesTable));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec(kLogTable));
-  FRAMETREE_RETURN_IF_ERROR(
-      store.Exec(absl::StrCat("PRAGMA application_id = ", kApplicationId).c_str()));
-  FRAMETREE_RETURN_IF_ERROR(
-      store.Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str()));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec("COMMIT"));
-  FRAMETREE_RETURN_IF_ERROR(store.Exec("PRAGMA journal_mode = WAL"));
-  FRAMETREE_RETURN_IF_ERROR(store.Close());
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    return absl::UnavailableError(absl::StrCat("cannot create store '", path, "': rename from '",
-                                               tmp, "' failed: ", std::strerror(errno)));
-  }
-  return absl::OkStatus();
-}
 
 absl::Status SqliteStore::Close() {
   if (db_ == nullptr) return absl::OkStatus();
@@ -668,26 +101,6 @@ absl::Status SqliteStore::Exec(const char* sql) {
   return rc == SQLITE_OK ? absl::OkStatus() : Error(rc, "executing SQL");
 }
 
-absl::Status SqliteStore::Migrate(int64_t from_version) {
-  FRAMETREE_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE"));
-  absl::Status status;
-  if (from_version == 1) {
-    status = Exec(kMigrateFromV1);
-    if (status.ok()) status = Exec(kFramesTable);
-    if (status.ok()) status = Exec(kMigrateFromV1Copy);
-  }
-  // 2 -> 3: an empty log (the frames table holds everything, as of meta's revision).
-  if (status.ok()) status = Exec(kLogTable);
-  if (status.ok()) status = Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion).c_str());
-  if (status.ok()) status = Exec("COMMIT");
-  if (!status.ok()) {
-    Exec("ROLLBACK").IgnoreError();
-    return absl::Status(status.code(), absl::StrCat("migrating from schema version ", from_version,
-                                                    ": ", status.message()));
-  }
-  return absl::OkStatus();
-}
-
 absl::Status SqliteStore::Prepare() {
   stmts_ = std::make_unique<Statements>();
   Statements& s = *stmts_;
@@ -714,7 +127,7 @@ absl::Status SqliteStore::Prepare() {
 }
 
 absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
-  // The columns of kFramesTable, in order.
+  // The columns of the frames table (kFramesTable, sqlite_open.cc), in order.
   enum Column {
     kName,
     kParent,
@@ -850,10 +263,10 @@ absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, F
     previous = row_revision;
     const char* data = static_cast<const char*>(sqlite3_column_blob(q, 2));
     const absl::string_view blob(data, data == nullptr ? 0 : sqlite3_column_bytes(q, 2));
-    absl::StatusOr<std::vector<Image>> images =
-        ImageReader(blob, row_revision, sqlite3_column_int64(q, 1)).ReadAll();
+    absl::StatusOr<std::vector<LogImage>> images =
+        ReadLogImages(blob, row_revision, sqlite3_column_int64(q, 1));
     if (!images.ok()) return malformed(images.status().message());
-    for (Image& image : *images) {
+    for (LogImage& image : *images) {
       if (frames != nullptr) {
         if (image.frame) {
           (*frames)[image.name] = *std::move(image.frame);
@@ -968,7 +381,7 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
   bool fold = log_groups_ + 1 >= options_.fold_every_groups;
   std::string blob;
   if (!fold) {
-    ImageWriter writer(touched.size());
+    LogImagesWriter writer(touched.size());
     for (absl::string_view name : touched) {
       absl::StatusOr<FrameRecord> record = after->GetFrame(name, /*with_samples=*/false);
       if (record.ok()) {
@@ -1011,7 +424,7 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::unique_ptr<Store>> OpenStore(const std::string& spec) {
+absl::StatusOr<std::unique_ptr<LocalStore>> OpenStore(const std::string& spec) {
   if (spec == "memory") return std::make_unique<MemoryStore>();
   if (spec.empty()) {
     return absl::InvalidArgumentError("--store: empty; give 'memory' or a file path");

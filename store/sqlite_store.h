@@ -13,8 +13,8 @@
 // Layout: `frames` (one row per frame) and `meta` (revision, commit time) hold the state as of
 // the fold revision F; the `log` table holds one row per Append after F (a write-behind log):
 // the group's last revision, its commit time, and a blob with the after-image of every frame
-// the group touched (a tombstone for a deleted or expired one; see sqlite_store.cc for the
-// encoding). An Append writes one log row, not one `frames` row per touched frame: that is most
+// the group touched (a tombstone for a deleted or expired one; see sqlite_log_images.h for
+// the encoding). An Append writes one log row, not one `frames` row per touched frame: that is most
 // of what a durable write costs in SQLite. Every `fold_every_groups` groups, or when a
 // group would take the log beyond `fold_max_log_bytes`, the group's own transaction instead writes
 // every frame touched since the last fold into `frames` (from the group's snapshot, the newest
@@ -57,11 +57,10 @@ struct SqliteStoreOptions {
   // A group's transaction folds the log into `frames` when it is the fold_every_groups-th
   // group since the last fold (1: every group writes `frames` directly, no log rows), or when
   // the group's images would take the log beyond fold_max_log_bytes (a group larger than that
-  // folds directly). 64 groups amortise the fold's one
-  // upsert per touched frame over 64 transactions (a publisher re-sending the same frames
-  // touches each of them once per fold, not once per group), while a restart replays at most
-  // 63 log rows; 8 MiB bounds the log (and the replay) when groups are large or touch many
-  // different frames (about 60,000 frame images).
+  // folds directly). 64 groups amortise the fold's one upsert per touched frame over 64
+  // transactions (a publisher re-sending the same frames touches each of them once per fold,
+  // not once per group), while a restart replays at most 63 log rows; 8 MiB bounds the log
+  // (and the replay) when groups are large or touch many different frames.
   int fold_every_groups = 64;
   size_t fold_max_log_bytes = size_t{8} << 20;
   // Fold on close (if this connection appended), so that the next start replays nothing.
@@ -69,7 +68,7 @@ struct SqliteStoreOptions {
   bool fold_on_close = true;
 };
 
-class SqliteStore final : public Store {
+class SqliteStore final : public LocalStore {
  public:
   // Schema version stored in the file (PRAGMA user_version). Versions 1 and 2 are migrated on
   // open; a file with another version is refused.
