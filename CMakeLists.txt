@@ -25,6 +25,7 @@ find_package(absl REQUIRED)
 add_subdirectory(core)
 add_subdirectory(store)
 add_subdirectory(proto)
+add_subdirectory(wire)
 add_subdirectory(server)
 add_subdirectory(client)
 

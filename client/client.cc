@@ -11,37 +11,16 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "frametree/core/status_macros.h"
-#include "google/rpc/status.pb.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "wire/frame_record.h"
+#include "wire/packed.h"
 
 namespace frametree {
 
 // ------------------------------------------------------------------------------------- errors
 
 std::optional<v1::ErrorDetail> GetErrorDetail(const absl::Status& status) {
-  auto payload = status.GetPayload(kErrorDetailPayloadUrl);
-  if (!payload) return std::nullopt;
-  v1::ErrorDetail detail;
-  if (!detail.ParseFromString(std::string(*payload))) return std::nullopt;
-  return detail;
-}
-
-absl::Status FromGrpcStatus(const grpc::Status& status) {
-  if (status.ok()) return absl::OkStatus();
-  absl::Status out(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
-  if (!status.error_details().empty()) {
-    google::rpc::Status rpc_status;
-    if (rpc_status.ParseFromString(status.error_details())) {
-      for (const google::protobuf::Any& any : rpc_status.details()) {
-        v1::ErrorDetail detail;
-        if (any.UnpackTo(&detail)) {
-          out.SetPayload(kErrorDetailPayloadUrl, absl::Cord(detail.SerializeAsString()));
-          break;
-        }
-      }
-    }
-  }
-  return out;
+  return wire::PayloadDetail(status);
 }
 
 const char* StatusCodeName(absl::StatusCode code) {
@@ -88,88 +67,6 @@ const char* StatusCodeName(absl::StatusCode code) {
 // ------------------------------------------------------------------------------------- wire
 
 namespace client {
-namespace {
-
-constexpr int64_t kNanosPerSecond = 1'000'000'000;
-
-void ToProto(const Vector3& v, v1::Vector3* out) {
-  out->set_x(v.x);
-  out->set_y(v.y);
-  out->set_z(v.z);
-}
-void ToProto(const Quaternion& q, v1::Quaternion* out) {
-  out->set_w(q.w());
-  out->set_x(q.x());
-  out->set_y(q.y());
-  out->set_z(q.z());
-}
-Quaternion FromProto(const v1::Quaternion& q) { return Quaternion(q.w(), q.x(), q.y(), q.z()); }
-
-google::protobuf::Duration ToDuration(TimeNs d) {
-  google::protobuf::Duration out;
-  out.set_seconds(d / kNanosPerSecond);
-  out.set_nanos(static_cast<int32_t>(d % kNanosPerSecond));
-  return out;
-}
-TimeNs FromDuration(const google::protobuf::Duration& d) {
-  return d.seconds() * kNanosPerSecond + d.nanos();
-}
-
-v1::Interpolation ToProto(Interpolation i) {
-  return i == Interpolation::kSlerpLerp ? v1::INTERPOLATION_SLERP_LERP : v1::INTERPOLATION_SCLERP;
-}
-v1::TimeMode ToProto(LookupTime::Mode mode) {
-  switch (mode) {
-    case LookupTime::Mode::kLatest:
-      return v1::TIME_MODE_LATEST;
-    case LookupTime::Mode::kLatestCommon:
-      return v1::TIME_MODE_LATEST_COMMON;
-    case LookupTime::Mode::kAt:
-      return v1::TIME_MODE_AT;
-  }
-  return v1::TIME_MODE_UNSPECIFIED;
-}
-
-}  // namespace
-
-void ToProto(const RigidTransform& X, v1::TransformInput* out) {
-  auto* rt = out->mutable_rotation_translation();
-  ToProto(X.rotation(), rt->mutable_rotation());
-  ToProto(X.translation(), rt->mutable_translation());
-}
-
-absl::StatusOr<RigidTransform> FromProto(const v1::Transform& t) {
-  if (!t.has_dual_quaternion()) return absl::InternalError("server sent a transform without value");
-  return RigidTransform::FromDualQuaternion(
-      DualQuaternion(FromProto(t.dual_quaternion().real()), FromProto(t.dual_quaternion().dual())));
-}
-
-absl::StatusOr<RigidTransform> FromProto(const v1::TransformInput& t) {
-  if (t.has_dual_quaternion()) {
-    return RigidTransform::FromDualQuaternion(DualQuaternion(
-        FromProto(t.dual_quaternion().real()), FromProto(t.dual_quaternion().dual())));
-  }
-  const v1::Vector3& p = t.rotation_translation().translation();
-  return RigidTransform::FromRotationTranslationChecked(
-      FromProto(t.rotation_translation().rotation()), Vector3(p.x(), p.y(), p.z()));
-}
-
-google::protobuf::Timestamp ToTimestamp(TimeNs t) {
-  google::protobuf::Timestamp out;
-  int64_t seconds = t / kNanosPerSecond;
-  int64_t nanos = t % kNanosPerSecond;
-  if (nanos < 0) {
-    nanos += kNanosPerSecond;
-    seconds -= 1;
-  }
-  out.set_seconds(seconds);
-  out.set_nanos(static_cast<int32_t>(nanos));
-  return out;
-}
-
-TimeNs FromTimestamp(const google::protobuf::Timestamp& t) {
-  return t.seconds() * kNanosPerSecond + t.nanos();
-}
 
 void ToProto(const LookupQuery& query, v1::LookupRequest* out) {
   out->set_target_frame(query.target);
@@ -196,30 +93,21 @@ absl::Status ToProto(const ComposeTerm& term, v1::ComposeTerm* out) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<LookupResult> FromProto(const v1::LookupResponse& response) {
-  LookupResult result;
-  FRAMETREE_ASSIGN_OR_RETURN(result.X_TS, FromProto(response.transform()));
-  if (response.has_time_used()) result.time_ns = FromTimestamp(response.time_used());
-  result.revision = response.revision();
-  result.path.assign(response.path().begin(), response.path().end());
-  return result;
-}
-
 absl::StatusOr<FrameInfo> FromProto(const v1::Frame& frame) {
   FrameInfo info;
   info.name = frame.name();
   info.parent = frame.parent();
-  info.kind = frame.kind() == v1::FRAME_KIND_DYNAMIC ? FrameKind::kDynamic : FrameKind::kStatic;
+  info.kind = wire::FrameKindFromProto(frame.kind());
   if (frame.has_pose()) {
     FRAMETREE_ASSIGN_OR_RETURN(info.X_PC, FromProto(frame.pose()));
   }
   if (frame.has_newest_stamp()) info.newest_stamp_ns = FromTimestamp(frame.newest_stamp());
   if (frame.has_oldest_stamp()) info.oldest_stamp_ns = FromTimestamp(frame.oldest_stamp());
   info.sample_count = frame.sample_count();
-  if (frame.has_time_to_live()) info.ttl_ns = FromDuration(frame.time_to_live());
+  if (frame.has_time_to_live()) info.ttl_ns = wire::FromDuration(frame.time_to_live());
   if (frame.has_history_window() || frame.max_samples() > 0) {
     HistoryLimits limits;
-    if (frame.has_history_window()) limits.window_ns = FromDuration(frame.history_window());
+    if (frame.has_history_window()) limits.window_ns = wire::FromDuration(frame.history_window());
     if (frame.max_samples() > 0) limits.max_samples = frame.max_samples();
     info.history = limits;
   }
@@ -228,53 +116,6 @@ absl::StatusOr<FrameInfo> FromProto(const v1::Frame& frame) {
   info.depth = frame.depth();
   info.child_count = frame.child_count();
   return info;
-}
-
-absl::Status ToProto(const WriteBatch& batch, v1::PutFramesRequest* out) {
-  for (const FrameOp& op : batch.ops) {
-    v1::FrameOperation* o = out->add_operations();
-    if (const auto* put = std::get_if<PutFrame>(&op)) {
-      v1::UpsertFrame* u = o->mutable_upsert();
-      u->set_name(put->name);
-      u->set_parent(put->parent);
-      if (put->kind == FrameKind::kStatic) {
-        u->set_kind(v1::FRAME_KIND_STATIC);
-        if (put->poses.size() > 1) {
-          return absl::InvalidArgumentError(
-              absl::StrCat("frame '", put->name, "': a static frame takes exactly one pose"));
-        }
-        if (!put->poses.empty()) ToProto(put->poses[0].X_PC, u->mutable_pose());
-      } else {
-        u->set_kind(v1::FRAME_KIND_DYNAMIC);
-        for (const PoseInput& pose : put->poses) {
-          v1::Sample* s = u->add_samples();
-          if (pose.stamp_ns) *s->mutable_stamp() = ToTimestamp(*pose.stamp_ns);
-          ToProto(pose.X_PC, s->mutable_pose());
-        }
-        if (put->ttl_ns) *u->mutable_time_to_live() = ToDuration(*put->ttl_ns);
-        if (put->history) {
-          *u->mutable_history_window() = ToDuration(put->history->window_ns);
-          u->set_max_samples(put->history->max_samples);
-        }
-      }
-    } else if (const auto* move = std::get_if<MoveFrame>(&op)) {
-      v1::MoveFrame* m = o->mutable_move();
-      m->set_name(move->name);
-      ToProto(move->delta, m->mutable_delta());
-      m->set_expressed_in(move->side == MoveFrame::Side::kInParent
-                              ? v1::MoveFrame::EXPRESSED_IN_PARENT
-                              : v1::MoveFrame::EXPRESSED_IN_FRAME);
-      if (move->stamp_ns) *m->mutable_stamp() = ToTimestamp(*move->stamp_ns);
-    } else {
-      const auto& del = std::get<DeleteFrame>(op);
-      o->mutable_delete_()->set_name(del.name);
-      o->mutable_delete_()->set_recursive(del.recursive);
-    }
-  }
-  if (batch.expected_revision)
-    out->mutable_expected_revision()->set_value(*batch.expected_revision);
-  out->set_authority(batch.authority);
-  return absl::OkStatus();
 }
 
 }  // namespace client
@@ -490,10 +331,7 @@ absl::StatusOr<LookupBatchResult> Client::LookupBatch(const std::vector<LookupQu
     if (result.has_response()) {
       out.results.push_back(client::FromProto(result.response()));
     } else {
-      absl::Status error(static_cast<absl::StatusCode>(result.error().code()),
-                         result.error().message());
-      error.SetPayload(kErrorDetailPayloadUrl, absl::Cord(result.error().SerializeAsString()));
-      out.results.push_back(std::move(error));
+      out.results.push_back(wire::StatusOf(result.error()));
     }
   }
   return out;
@@ -523,16 +361,8 @@ absl::StatusOr<ApplyResult> Client::Apply(const ComposeTerm& X_AB,
                                           int64_t at_revision, const CallOptions& call) {
   v1::ApplyRequest request;
   FRAMETREE_RETURN_IF_ERROR(client::ToProto(X_AB, request.mutable_transform()));
-  for (const Vector3& p : points_B) {
-    request.add_points(p.x);
-    request.add_points(p.y);
-    request.add_points(p.z);
-  }
-  for (const Vector3& v : vectors_B) {
-    request.add_vectors(v.x);
-    request.add_vectors(v.y);
-    request.add_vectors(v.z);
-  }
+  wire::AppendTriples(points_B, request.mutable_points());
+  wire::AppendTriples(vectors_B, request.mutable_vectors());
   for (const RigidTransform& X : poses_B) client::ToProto(X, request.add_poses());
   request.set_at_revision(at_revision);
   v1::ApplyResponse response;
@@ -546,13 +376,8 @@ absl::StatusOr<ApplyResult> Client::Apply(const ComposeTerm& X_AB,
   }
   ApplyResult out;
   FRAMETREE_ASSIGN_OR_RETURN(out.X_AB, client::FromProto(response.transform()));
-  for (int i = 0; i + 2 < response.points_size(); i += 3) {
-    out.points_A.emplace_back(response.points(i), response.points(i + 1), response.points(i + 2));
-  }
-  for (int i = 0; i + 2 < response.vectors_size(); i += 3) {
-    out.vectors_A.emplace_back(response.vectors(i), response.vectors(i + 1),
-                               response.vectors(i + 2));
-  }
+  out.points_A = wire::Triples(response.points());
+  out.vectors_A = wire::Triples(response.vectors());
   for (const v1::Transform& pose : response.poses()) {
     FRAMETREE_ASSIGN_OR_RETURN(RigidTransform X_AC, client::FromProto(pose));
     out.poses_A.push_back(X_AC);
@@ -739,14 +564,15 @@ std::unique_ptr<Watch> Client::WatchTree(const WatchTreeOptions& options,
       request.set_start_after_revision(want_snapshot ? 0 : last);
       std::unique_ptr<grpc::ClientReader<v1::WatchTreeEvent>> reader =
           stub_->WatchTree(&context, request);
-      v1::WatchTreeEvent wire;
+      v1::WatchTreeEvent received;
       bool progressed = false;
-      while (reader->Read(&wire)) {
+      while (reader->Read(&received)) {
         // Drop anything already delivered (a server resending after a resume).
-        if (!(wire.snapshot() && want_snapshot) && wire.revision() <= st->last_revision.load()) {
+        if (!(received.snapshot() && want_snapshot) &&
+            received.revision() <= st->last_revision.load()) {
           continue;
         }
-        absl::StatusOr<TreeEvent> event = FromProto(wire);
+        absl::StatusOr<TreeEvent> event = FromProto(received);
         if (!event.ok()) {
           context.TryCancel();
           reader->Finish().ok();
@@ -801,9 +627,8 @@ std::unique_ptr<Watch> Client::WatchTransform(const std::string& target, const s
   query.interpolation = options.interpolation;
   client::ToProto(query, request.mutable_lookup());
   if (options.min_interval > absl::ZeroDuration()) {
-    const int64_t ns = absl::ToInt64Nanoseconds(options.min_interval);
-    request.mutable_min_interval()->set_seconds(ns / 1'000'000'000);
-    request.mutable_min_interval()->set_nanos(static_cast<int32_t>(ns % 1'000'000'000));
+    *request.mutable_min_interval() =
+        wire::ToDuration(absl::ToInt64Nanoseconds(options.min_interval));
   }
   request.set_deadband_angle_rad(options.deadband_angle_rad);
   request.set_deadband_distance_m(options.deadband_distance_m);
@@ -813,19 +638,16 @@ std::unique_ptr<Watch> Client::WatchTransform(const std::string& target, const s
     StreamFn stream = [&](grpc::ClientContext& context) {
       std::unique_ptr<grpc::ClientReader<v1::WatchTransformEvent>> reader =
           stub_->WatchTransform(&context, request);
-      v1::WatchTransformEvent wire;
+      v1::WatchTransformEvent received;
       bool progressed = false;
-      while (reader->Read(&wire)) {
+      while (reader->Read(&received)) {
         TransformEvent event;
-        if (wire.has_value()) {
-          event.revision = wire.value().revision();
-          event.value = client::FromProto(wire.value());
+        if (received.has_value()) {
+          event.revision = received.value().revision();
+          event.value = client::FromProto(received.value());
         } else {
-          event.revision = wire.error().revision();
-          absl::Status error(static_cast<absl::StatusCode>(wire.error().code()),
-                             wire.error().message());
-          error.SetPayload(kErrorDetailPayloadUrl, absl::Cord(wire.error().SerializeAsString()));
-          event.value = std::move(error);
+          event.revision = received.error().revision();
+          event.value = wire::StatusOf(received.error());
         }
         // After a reconnect the server first sends the current value: already delivered when
         // no revision came in between.

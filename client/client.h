@@ -34,14 +34,19 @@
 #include "frametree/core/rigid_transform.h"
 #include "frametree/core/vector3.h"
 #include "frametree/v1/frametree.grpc.pb.h"
+#include "wire/error_detail.h"
+#include "wire/grpc_status.h"
+#include "wire/lookup.h"
+#include "wire/time.h"
+#include "wire/transform.h"
+#include "wire/write_batch.h"
 
 namespace frametree {
 
 // ------------------------------------------------------------------------------------- errors
 
 // The type URL of the ErrorDetail payload on the absl::Status values the client returns.
-inline constexpr absl::string_view kErrorDetailPayloadUrl =
-    "type.googleapis.com/frametree.v1.ErrorDetail";
+inline constexpr absl::string_view kErrorDetailPayloadUrl = wire::kErrorDetailTypeUrl;
 
 // The server's ErrorDetail of an error returned by a Client method (frame, edge, field, time
 // range, revision), or nullopt when the status carries none (e.g. a connection failure).
@@ -49,7 +54,7 @@ std::optional<v1::ErrorDetail> GetErrorDetail(const absl::Status& status);
 
 // grpc::Status -> absl::Status: same code and message, the ErrorDetail found in the
 // google.rpc.Status details (grpc::Status::error_details()) attached as a payload.
-absl::Status FromGrpcStatus(const grpc::Status& status);
+using wire::FromGrpcStatus;
 
 // The canonical upper-case name of a status code ("NOT_FOUND").
 const char* StatusCodeName(absl::StatusCode code);
@@ -382,19 +387,20 @@ class Client {
 };
 
 // ------------------------------------------------------------------------------------- wire
-// Conversions between core types and the wire types (used by the client and the CLI).
+// Conversions between core types and the wire types: those of core types from the wire library
+// (wire/), those of the client's own types (LookupQuery, ComposeTerm, FrameInfo) here.
 namespace client {
 
-void ToProto(const RigidTransform& X, v1::TransformInput* out);
-absl::StatusOr<RigidTransform> FromProto(const v1::Transform& t);
-absl::StatusOr<RigidTransform> FromProto(const v1::TransformInput& t);
-google::protobuf::Timestamp ToTimestamp(TimeNs t);
-TimeNs FromTimestamp(const google::protobuf::Timestamp& t);
+// ToProto(RigidTransform, TransformInput*), ToProto(WriteBatch, PutFramesRequest*),
+// FromProto(Transform), FromProto(TransformInput), FromProto(LookupResponse), ...
+using wire::FromProto;
+using wire::FromTimestamp;
+using wire::ToProto;
+using wire::ToTimestamp;
+
 void ToProto(const LookupQuery& query, v1::LookupRequest* out);
 absl::Status ToProto(const ComposeTerm& term, v1::ComposeTerm* out);
-absl::StatusOr<LookupResult> FromProto(const v1::LookupResponse& response);
 absl::StatusOr<FrameInfo> FromProto(const v1::Frame& frame);
-absl::Status ToProto(const WriteBatch& batch, v1::PutFramesRequest* out);
 
 }  // namespace client
 }  // namespace frametree

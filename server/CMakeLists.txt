@@ -9,27 +9,31 @@ target_include_directories(frametree_watch_hub PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_watch_hub PUBLIC absl::status absl::strings absl::synchronization)
 frametree_target_options(frametree_watch_hub)
 
-# The service, its wire <-> core conversions and the server assembly; linked by the binary and
-# by the service tests.
+# The service and the server assembly (the wire <-> core conversions live in frametree::wire);
+# linked by the binary and by the service tests.
 add_library(frametree_server_lib STATIC
   auth.cc
-  convert.cc
-  errors.cc
-  frame_access.cc
+  handlers_read.cc
+  handlers_watch.cc
+  handlers_write.cc
   log.cc
   memory_trim.cc
   overflow.cc
   protobuf_log.cc
+  request_auth.cc
   request_parse_errors.cc
+  run_lookup.cc
   server.cc
   service.cc
   revision_waiters.cc
+  watchers.cc
   write_errors.cc
   write_path.cc)
 add_library(frametree::server ALIAS frametree_server_lib)
 target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_server_lib PUBLIC
-  frametree::core frametree::store frametree::store_etcd frametree::proto frametree::watch_hub
+  frametree::core frametree::wire frametree::store frametree::store_etcd frametree::proto
+  frametree::watch_hub
   gRPC::grpc++ gRPC::grpc++_reflection OpenSSL::Crypto
   absl::flat_hash_map absl::status absl::statusor absl::strings absl::time absl::synchronization)
 frametree_target_options(frametree_server_lib)

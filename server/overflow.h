@@ -10,7 +10,7 @@
 #include "absl/strings/string_view.h"
 #include "frametree/core/frame_tree.h"
 #include "frametree/core/rigid_transform.h"
-#include "server/convert.h"
+#include "server/run_lookup.h"
 
 namespace frametree::server {
 

@@ -1,5 +1,7 @@
 // The frametree.v1.FrameTree service: thin handlers over the core's FrameTree (callback API).
-// Each handler converts the request (server/convert.h), calls the core, converts the answer.
+// Each handler authorizes the call (server/request_auth.h), converts the request (wire/),
+// calls the core and converts the answer: reads in handlers_read.cc, writes in
+// handlers_write.cc, watches in handlers_watch.cc (their streams in server/watchers.h).
 // Writes are serialised through one write path; watches pull committed events from the core's
 // change feed, so a slow stream holds no buffer of its own: one that falls behind the retained
 // revisions is ended with RESOURCE_EXHAUSTED.
@@ -26,15 +28,16 @@
 #include "frametree/v1/frametree.grpc.pb.h"
 #include "server/arena_allocator.h"
 #include "server/auth.h"
-#include "server/convert.h"
+#include "server/method.h"
 #include "server/revision_waiters.h"
 #include "server/write_path.h"
 #include "store/store.h"
+#include "wire/write_batch.h"
 
 namespace frametree::server {
 
 struct ServiceOptions {
-  RequestLimits limits;
+  wire::RequestLimits limits;
   // Most frames the tree may hold; a batch that would exceed it fails with RESOURCE_EXHAUSTED.
   int max_frames = 1'000'000;
   // Most concurrent WatchTree + WatchTransform streams; more fail with RESOURCE_EXHAUSTED.
@@ -50,27 +53,6 @@ struct ServiceOptions {
   // waits for it (then OUT_OF_RANGE).
   absl::Duration replica_read_wait = absl::Seconds(2);
 };
-
-// The RPC methods, for per-method statistics.
-enum class Method : int {
-  kPutFrames,
-  kDeleteFrames,
-  kListFrames,
-  kGetFrame,
-  kLookup,
-  kLookupBatch,
-  kCompose,
-  kApply,
-  kWatchTree,
-  kWatchTransform,
-  kGetStats,
-  kCount,
-};
-
-// The method's name as in the proto ("PutFrames").
-absl::string_view MethodName(Method method);
-// The least role that may call `method`.
-Role RequiredRole(Method method);
 
 class SharedLookups;
 class WatchHub;
@@ -181,12 +163,12 @@ class FrameTreeService final
   std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> errors_{};
   absl::Notification stop_sweeper_;
   std::thread sweeper_;
-  // LookupBatch's request and response live on one arena per call: 1 MiB first blocks
-  // (a batch of 1,000 lookups needs about 0.6 MiB), up to 8 kept for reuse.
+  // LookupBatch's request and response live on one arena per call, its first block sized for
+  // a batch of about a thousand lookups; up to 8 arenas kept for reuse.
   ArenaMessageAllocator<v1::LookupBatchRequest, v1::LookupBatchResponse> batch_allocator_{1 << 20,
                                                                                           8};
-  // PutFrames' too: 64 KiB first blocks (a batch of 100 sample upserts needs about 45 KiB), up
-  // to 32 kept for reuse.
+  // PutFrames' too, its first block sized for a batch of about a hundred sample upserts; up to
+  // 32 kept for reuse.
   ArenaMessageAllocator<v1::PutFramesRequest, v1::PutFramesResponse> put_allocator_{64 << 10, 32};
 };
 

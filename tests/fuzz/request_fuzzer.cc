@@ -1,6 +1,6 @@
 // libFuzzer target: request decoding and validation at the server's edge, then the core.
 // The first byte picks the request type; the rest is parsed as that Protobuf message, run
-// through the server's conversions (server/convert.h) and, when valid, through the frame tree.
+// through the wire conversions (wire/) and, when valid, through the frame tree.
 // Invariants checked: no crash or sanitizer report; a rejected write leaves the revision as it
 // was; an accepted write advances it by exactly one. The response side: every error, as the
 // server sends it (write errors in wire terms, then grpc::Status with its google.rpc.Status
@@ -13,9 +13,11 @@
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.pb.h"
 #include "google/rpc/status.pb.h"
-#include "server/convert.h"
 #include "server/errors.h"
+#include "server/run_lookup.h"
 #include "server/write_errors.h"
+#include "wire/lookup.h"
+#include "wire/write_batch.h"
 
 namespace {
 
@@ -41,7 +43,7 @@ std::unique_ptr<FrameTree> MakeTree() {
     rt->mutable_rotation()->set_w(1);
     rt->mutable_translation()->set_x(i);
   }
-  auto batch = frametree::server::FromProto(seed, frametree::server::RequestLimits{});
+  auto batch = frametree::wire::FromProto(seed, frametree::wire::RequestLimits{});
   if (!batch.ok() || !tree->Commit(*std::move(batch)).ok()) std::abort();
   return tree;
 }
@@ -77,7 +79,7 @@ bool AnyName(absl::string_view) { return true; }
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
   static FrameTree* tree = MakeTree().release();
-  const frametree::server::RequestLimits limits{.max_batch_operations = 64,
+  const frametree::wire::RequestLimits limits{.max_batch_operations = 64,
                                                 .max_samples_per_frame_op = 64,
                                                 .max_lookups_per_batch = 64,
                                                 .max_compose_terms = 64};
@@ -87,13 +89,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (kind == 0) {
     frametree::v1::PutFramesRequest request;
     if (!request.ParseFromArray(bytes, n)) return 0;
-    std::vector<frametree::server::UnsetFields> unset;
-    auto batch = frametree::server::FromProto(request, limits, &unset);
+    std::vector<frametree::wire::UnsetFields> unset;
+    auto batch = frametree::wire::FromProto(request, limits, &unset);
     if (!batch.ok()) {
       CheckErrorReply(batch.status());
       return 0;
     }
-    frametree::server::ResolveUnset(*tree->snapshot(), tree->options().default_history, unset,
+    frametree::wire::ResolveUnset(*tree->snapshot(), tree->options().default_history, unset,
                                     *batch);
     const int64_t before = tree->revision();
     auto event = tree->Commit(*std::move(batch));
@@ -102,7 +104,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   } else if (kind == 1) {
     frametree::v1::DeleteFramesRequest request;
     if (!request.ParseFromArray(bytes, n)) return 0;
-    auto batch = frametree::server::FromProto(request, limits);
+    auto batch = frametree::wire::FromProto(request, limits);
     if (!batch.ok()) {
       CheckErrorReply(batch.status());
       return 0;
@@ -114,7 +116,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   } else {
     frametree::v1::LookupRequest request;
     if (!request.ParseFromArray(bytes, n)) return 0;
-    auto spec = frametree::server::FromProto(request, "lookups[0]");
+    auto spec = frametree::wire::FromProto(request, "lookups[0]");
     if (!spec.ok()) {
       CheckErrorReply(spec.status());
       return 0;
@@ -123,7 +125,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     CheckErrorReply(result.status());
     if (result.ok()) {
       frametree::v1::LookupResponse response;
-      frametree::server::ToProto(*result, &response);
+      frametree::wire::ToProto(*result, &response);
       frametree::v1::LookupResponse parsed;
       if (!parsed.ParseFromString(response.SerializeAsString())) std::abort();
     }

@@ -1,4 +1,4 @@
-#include "server/frame_access.h"
+#include "server/request_auth.h"
 
 #include <algorithm>
 #include <string>
@@ -15,6 +15,35 @@ namespace {
 constexpr absl::string_view kOutsidePrefixes = "(a frame outside the caller's prefixes)";
 
 }  // namespace
+
+Role RequiredRole(Method method) {
+  switch (method) {
+    case Method::kPutFrames:
+    case Method::kDeleteFrames:
+      return Role::kWrite;
+    case Method::kGetStats:
+      return Role::kAdmin;
+    case Method::kListFrames:
+    case Method::kGetFrame:
+    case Method::kLookup:
+    case Method::kLookupBatch:
+    case Method::kCompose:
+    case Method::kApply:
+    case Method::kWatchTree:
+    case Method::kWatchTransform:
+    case Method::kCount:
+      break;
+  }
+  return Role::kRead;
+}
+
+absl::StatusOr<Caller> AuthorizeMethod(const Authorizer* auth,
+                                       const grpc::CallbackServerContext& context, Method method) {
+  if (auth == nullptr) return Caller();
+  FRAMETREE_ASSIGN_OR_RETURN(Caller caller, auth->Authenticate(context));
+  FRAMETREE_RETURN_IF_ERROR(caller.Require(RequiredRole(method), MethodName(method)));
+  return caller;
+}
 
 absl::Status CheckWrites(const Caller& caller, const WriteBatch& batch, bool delete_request) {
   if (!caller.authenticated()) return absl::OkStatus();

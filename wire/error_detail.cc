@@ -1,32 +1,18 @@
-#include "server/errors.h"
+#include "wire/error_detail.h"
 
 #include <algorithm>
 #include <utility>
 
+#include "absl/strings/cord.h"
 #include "absl/strings/str_cat.h"
 #include "frametree/core/frame_name.h"
-#include "google/protobuf/any.pb.h"
-#include "google/rpc/status.pb.h"
 
-namespace frametree::server {
-
-// The numeric codes of absl and gRPC are the same (both follow google.rpc.Code).
-static_assert(static_cast<int>(absl::StatusCode::kInvalidArgument) ==
-              static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT));
-static_assert(static_cast<int>(absl::StatusCode::kUnauthenticated) ==
-              static_cast<int>(grpc::StatusCode::UNAUTHENTICATED));
-static_assert(static_cast<int>(absl::StatusCode::kOutOfRange) ==
-              static_cast<int>(grpc::StatusCode::OUT_OF_RANGE));
-static_assert(static_cast<int>(absl::StatusCode::kDataLoss) ==
-              static_cast<int>(grpc::StatusCode::DATA_LOSS));
+namespace frametree::wire {
 
 absl::Status WithDetail(absl::Status status, const v1::ErrorDetail& detail) {
   if (status.ok()) return status;
   v1::ErrorDetail merged = detail;
-  if (auto old = status.GetPayload(kErrorDetailTypeUrl)) {
-    v1::ErrorDetail existing;
-    if (existing.ParseFromString(std::string(*old))) merged.MergeFrom(existing);
-  }
+  if (std::optional<v1::ErrorDetail> existing = PayloadDetail(status)) merged.MergeFrom(*existing);
   status.SetPayload(kErrorDetailTypeUrl, absl::Cord(merged.SerializeAsString()));
   return status;
 }
@@ -47,6 +33,23 @@ absl::Status TooManyEntries(absl::string_view field, int count, int limit) {
   return WithDetail(absl::ResourceExhaustedError(absl::StrCat(
                         field, ": ", count, " entries, more than the server's limit of ", limit)),
                     detail);
+}
+
+absl::Status CheckFrameName(absl::string_view name, absl::string_view field) {
+  absl::Status s = ValidateFrameName(name, field);
+  if (s.ok()) return s;
+  v1::ErrorDetail detail;
+  detail.set_field(std::string(field));
+  // An invalid name may be longer than a name can be, or not even text: cut on a code point.
+  detail.set_frame(ValidUtf8(name, kMaxFrameNameBytes));
+  return WithDetail(std::move(s), detail);
+}
+
+absl::Status CheckRevision(int64_t revision, absl::string_view field) {
+  if (revision < 0) {
+    return InvalidField(field, "", absl::StrCat("must be >= 0 (0 = the newest), got ", revision));
+  }
+  return absl::OkStatus();
 }
 
 namespace {
@@ -95,11 +98,16 @@ std::string ValidUtf8(absl::string_view text, size_t max_bytes) {
   return out;
 }
 
-v1::ErrorDetail DetailOf(const absl::Status& status) {
+std::optional<v1::ErrorDetail> PayloadDetail(const absl::Status& status) {
+  auto payload = status.GetPayload(kErrorDetailTypeUrl);
+  if (!payload) return std::nullopt;
   v1::ErrorDetail detail;
-  if (auto payload = status.GetPayload(kErrorDetailTypeUrl)) {
-    detail.ParseFromString(std::string(*payload));
-  }
+  if (!detail.ParseFromString(std::string(*payload))) return std::nullopt;
+  return detail;
+}
+
+v1::ErrorDetail DetailOf(const absl::Status& status) {
+  v1::ErrorDetail detail = PayloadDetail(status).value_or(v1::ErrorDetail());
   detail.set_code(static_cast<int>(status.code()));
   detail.set_message(ValidUtf8(status.message()));
   detail.set_frame(ValidUtf8(detail.frame(), kMaxFrameNameBytes));
@@ -108,15 +116,10 @@ v1::ErrorDetail DetailOf(const absl::Status& status) {
   return detail;
 }
 
-grpc::Status ToGrpcStatus(const absl::Status& status) {
-  if (status.ok()) return grpc::Status::OK;
-  google::rpc::Status rpc_status;
-  rpc_status.set_code(static_cast<int>(status.code()));
-  v1::ErrorDetail detail = DetailOf(status);
-  rpc_status.set_message(detail.message());
-  rpc_status.add_details()->PackFrom(detail);
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), detail.message(),
-                      rpc_status.SerializeAsString());
+absl::Status StatusOf(const v1::ErrorDetail& detail) {
+  absl::Status status(static_cast<absl::StatusCode>(detail.code()), detail.message());
+  status.SetPayload(kErrorDetailTypeUrl, absl::Cord(detail.SerializeAsString()));
+  return status;
 }
 
-}  // namespace frametree::server
+}  // namespace frametree::wire

@@ -1,17 +1,30 @@
-// What a caller limited to frame prefixes may touch, checked per request once its frames are
-// known (server/auth.h checks the role): the frames it writes, the subtrees it deletes, the
-// frames its lookups name, and what of a lookup's path it may see.
-#ifndef FRAMETREE_SERVER_FRAME_ACCESS_H_
-#define FRAMETREE_SERVER_FRAME_ACCESS_H_
+// Per-request authorization. First the method: who calls (UNAUTHENTICATED if nobody known)
+// and whether their role may call it (PERMISSION_DENIED); server/auth.h knows the credentials.
+// Then, once the request's frames are known, what a caller limited to frame prefixes may touch:
+// the frames it writes, the subtrees it deletes, the frames its lookups name, and what of a
+// lookup's path and errors it may see.
+#ifndef FRAMETREE_SERVER_REQUEST_AUTH_H_
+#define FRAMETREE_SERVER_REQUEST_AUTH_H_
+
+#include <grpcpp/grpcpp.h>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.pb.h"
 #include "server/auth.h"
+#include "server/method.h"
 #include "server/write_path.h"
 
 namespace frametree::server {
+
+// The least role that may call `method`.
+Role RequiredRole(Method method);
+// The caller of `context` and its right to call `method`; `auth` nullptr: every caller may do
+// everything.
+absl::StatusOr<Caller> AuthorizeMethod(const Authorizer* auth,
+                                       const grpc::CallbackServerContext& context, Method method);
 
 // The frames a batch writes must all be the caller's; per-frame history limits need admin.
 absl::Status CheckWrites(const Caller& caller, const WriteBatch& batch, bool delete_request);
@@ -32,4 +45,4 @@ absl::Status RedactError(const Caller& caller, const absl::Status& status);
 
 }  // namespace frametree::server
 
-#endif  // FRAMETREE_SERVER_FRAME_ACCESS_H_
+#endif  // FRAMETREE_SERVER_REQUEST_AUTH_H_

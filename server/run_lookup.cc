@@ -1,0 +1,62 @@
+#include "server/run_lookup.h"
+
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "server/errors.h"
+#include "server/overflow.h"
+#include "wire/time.h"
+
+namespace frametree::server {
+
+absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpec& spec) {
+  absl::StatusOr<LookupResult> result =
+      spec.fixed_frame.empty()
+          ? snapshot.Lookup(spec.target, spec.source, spec.time, spec.options)
+          : snapshot.LookupTimeTravel(spec.target, spec.time, spec.source, spec.source_time,
+                                      spec.fixed_frame, spec.options);
+  if (result.ok()) {
+    if (!IsFinite(result->X_TS)) return LookupOverflow(snapshot, spec);
+    return result;
+  }
+  // Structured detail for the client: the edge out of range and its available interval.
+  v1::ErrorDetail detail;
+  detail.set_revision(snapshot.revision());
+  const auto field_of = [&spec](absl::string_view leaf) {
+    return spec.field.empty() ? std::string(leaf) : absl::StrCat(spec.field, ".", leaf);
+  };
+  if (result.status().code() == absl::StatusCode::kNotFound) {
+    for (const auto& [name, leaf] :
+         {std::pair{&spec.target, "target_frame"}, std::pair{&spec.source, "source_frame"},
+          std::pair{&spec.fixed_frame, "fixed_frame"}}) {
+      if (!name->empty() && !snapshot.Contains(*name)) {
+        detail.set_frame(*name);
+        detail.set_field(field_of(leaf));
+        break;
+      }
+    }
+  } else if (result.status().code() == absl::StatusCode::kFailedPrecondition) {
+    // Different trees: the source cannot reach the target.
+    detail.set_frame(spec.source);
+    detail.set_field(field_of("source_frame"));
+  }
+  if (std::optional<OutOfRangeDetail> range = GetOutOfRangeDetail(result.status())) {
+    if (!range->edges.empty()) {
+      detail.set_edge(range->edges.front());
+      detail.set_frame(range->edges.front());
+      absl::StatusOr<FrameRecord> edge = snapshot.GetFrame(range->edges.front(), true);
+      if (edge.ok() && !edge->samples.empty()) {
+        *detail.mutable_available_from() = wire::ToTimestamp(edge->samples.front().stamp_ns);
+        *detail.mutable_available_until() = wire::ToTimestamp(edge->samples.back().stamp_ns);
+      }
+    }
+    if (range->time_ns) *detail.mutable_requested_time() = wire::ToTimestamp(*range->time_ns);
+    // The time asked (TIME_MODE_AT), or the mode that chose one.
+    detail.set_field(field_of(spec.time.mode == LookupTime::Mode::kAt ? "time" : "mode"));
+  }
+  return WithDetail(result.status(), detail);
+}
+
+}  // namespace frametree::server
