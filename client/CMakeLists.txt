@@ -13,7 +13,21 @@ target_link_libraries(frametree_client PUBLIC
 frametree_target_options(frametree_client)
 
 # The CLI.
-add_executable(frametree cli_main.cc cli_format.cc cli_load.cc)
+add_executable(frametree
+  cli_apply.cc
+  cli_common.cc
+  cli_compose.cc
+  cli_delete.cc
+  cli_format.cc
+  cli_get.cc
+  cli_health.cc
+  cli_load.cc
+  cli_lookup.cc
+  cli_main.cc
+  cli_put.cc
+  cli_stats.cc
+  cli_tree.cc
+  cli_watch.cc)
 target_link_libraries(frametree PRIVATE
   frametree::client absl::flags absl::flags_parse absl::flags_usage absl::flags_reflection
   absl::str_format nlohmann_json::nlohmann_json)

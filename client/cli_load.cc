@@ -10,9 +10,15 @@
 #include <set>
 #include <sstream>
 
+#include "absl/flags/flag.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "client/cli_commands.h"
+#include "client/cli_common.h"
+#include "client/cli_flags.h"
 #include "client/cli_format.h"
+#include "client/client.h"
+#include "client/exit_codes.h"
 
 namespace frametree::cli {
 namespace {
@@ -342,6 +348,24 @@ absl::StatusOr<WriteBatch> LoadTreeFile(const std::string& path) {
     text << in.rdbuf();
   }
   return ParseTreeFile(text.str(), absl::EndsWith(path, ".json"));
+}
+
+int Load(const std::vector<std::string>& args) {
+  if (args.size() != 1) return Usage("load FILE.yaml|FILE.json|-");
+  absl::StatusOr<WriteBatch> batch = LoadTreeFile(args[0]);
+  if (!batch.ok()) return Fail(batch.status());
+  if (batch->ops.empty()) return Fail(absl::InvalidArgumentError("the file lists no frame"));
+  auto client = Connect();
+  if (!client.ok()) return Fail(client.status());
+  absl::StatusOr<WriteResult> result = (*client)->PutFrames(*batch);
+  if (!result.ok()) return Fail(result.status());
+  if (absl::GetFlag(FLAGS_json)) {
+    PrintJson({{"frames", batch->ops.size()}, {"revision", result->revision}});
+  } else {
+    std::printf("loaded %zu frames: revision %lld\n", batch->ops.size(),
+                static_cast<long long>(result->revision));
+  }
+  return client::kExitOk;
 }
 
 }  // namespace frametree::cli

@@ -80,9 +80,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
   static FrameTree* tree = MakeTree().release();
   const frametree::wire::RequestLimits limits{.max_batch_operations = 64,
-                                                .max_samples_per_frame_op = 64,
-                                                .max_lookups_per_batch = 64,
-                                                .max_compose_terms = 64};
+                                              .max_samples_per_frame_op = 64,
+                                              .max_lookups_per_batch = 64,
+                                              .max_compose_terms = 64};
   const uint8_t kind = data[0] % 3;
   const char* bytes = reinterpret_cast<const char*>(data + 1);
   const int n = static_cast<int>(size - 1);
@@ -96,7 +96,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       return 0;
     }
     frametree::wire::ResolveUnset(*tree->snapshot(), tree->options().default_history, unset,
-                                    *batch);
+                                  *batch);
     const int64_t before = tree->revision();
     auto event = tree->Commit(*std::move(batch));
     if (tree->revision() != before + (event.ok() ? 1 : 0)) std::abort();
