@@ -13,7 +13,7 @@ if(FRAMETREE_TSAN)
   link_libraries(frametree_tsan_absl_sync)
 endif()
 
-foreach(dir core tree conformance store service client e2e interop etcd lint)
+foreach(dir core tree conformance store wire service client e2e interop etcd lint)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()
