@@ -69,10 +69,8 @@ TEST(WireTransform, RotationChecks) {
   EXPECT_DOUBLE_EQ(q->w(), 1.0);
 }
 
-TEST(WireTransform, TransformInputRoundTrips) {
-  v1::TransformInput proto;
-  ToProto(SomePose(), &proto);
-  ASSERT_TRUE(proto.has_rotation_translation());
+// The checked read (a client's request) and the trusting one (a server's event) agree.
+void ExpectBothReadsGiveSomePose(const v1::TransformInput& proto) {
   absl::StatusOr<RigidTransform> checked = FromProto(proto, "pose");
   ASSERT_TRUE(checked.ok()) << checked.status();
   ExpectNear(*checked, SomePose());
@@ -81,18 +79,20 @@ TEST(WireTransform, TransformInputRoundTrips) {
   ExpectNear(*trusted, SomePose());
 }
 
+TEST(WireTransform, TransformInputRoundTrips) {
+  v1::TransformInput proto;
+  ToProto(SomePose(), &proto);
+  ASSERT_TRUE(proto.has_rotation_translation());
+  ExpectBothReadsGiveSomePose(proto);
+}
+
 TEST(WireTransform, TransformInputAsDualQuaternion) {
   const RigidTransform X = SomePose();
   const DualQuaternion& q = X.dual_quaternion();
   v1::TransformInput proto;
   ToProto(q.real(), proto.mutable_dual_quaternion()->mutable_real());
   ToProto(q.dual(), proto.mutable_dual_quaternion()->mutable_dual());
-  absl::StatusOr<RigidTransform> checked = FromProto(proto, "pose");
-  ASSERT_TRUE(checked.ok()) << checked.status();
-  ExpectNear(*checked, SomePose());
-  absl::StatusOr<RigidTransform> trusted = FromProto(proto);
-  ASSERT_TRUE(trusted.ok()) << trusted.status();
-  ExpectNear(*trusted, SomePose());
+  ExpectBothReadsGiveSomePose(proto);
 }
 
 TEST(WireTransform, TransformInputChecksNameTheLeaf) {
