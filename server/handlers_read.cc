@@ -1,6 +1,9 @@
 // The read handlers: ListFrames, GetFrame, Lookup, LookupBatch, Compose, Apply. Each runs on
 // one snapshot (ReadAt) and answers from it.
+#include <cmath>
+#include <memory>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -28,6 +31,34 @@ absl::Status FrameError(const absl::Status& status, absl::string_view frame,
   detail.set_frame(std::string(frame));
   detail.set_field(std::string(field));
   return WithDetail(status, detail);
+}
+
+// X_AB applied to the request's points, vectors and poses, into the response; OUT_OF_RANGE
+// naming the first result that overflows double.
+absl::Status ApplyTo(const RigidTransform& X_AB, const v1::ApplyRequest& request,
+                     const std::vector<RigidTransform>& poses_B, v1::ApplyResponse* response) {
+  response->mutable_points()->Resize(request.points_size(), 0.0);
+  TransformPackedPoints(
+      X_AB, absl::MakeConstSpan(request.points().data(), request.points_size()),
+      absl::MakeSpan(response->mutable_points()->mutable_data(), response->points_size()));
+  response->mutable_vectors()->Resize(request.vectors_size(), 0.0);
+  RotatePackedVectors(
+      X_AB, absl::MakeConstSpan(request.vectors().data(), request.vectors_size()),
+      absl::MakeSpan(response->mutable_vectors()->mutable_data(), response->vectors_size()));
+  for (const auto& [values, name, what] :
+       {std::tuple{&response->points(), "points", "X_AB applied to the point"},
+        std::tuple{&response->vectors(), "vectors", "R_AB applied to the vector"}}) {
+    for (int i = 0; i < values->size(); ++i) {
+      if (!std::isfinite((*values)[i]))
+        return ResultOverflow(absl::StrCat(name, "[", i, "]"), what);
+    }
+  }
+  for (size_t i = 0; i < poses_B.size(); ++i) {
+    const RigidTransform X_AC = X_AB * poses_B[i];
+    if (!IsFinite(X_AC)) return ResultOverflow(absl::StrCat("poses[", i, "]"), "X_AB * X_BC");
+    wire::ToProto(X_AC, response->add_poses());
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace
@@ -264,43 +295,20 @@ grpc::ServerUnaryReactor* FrameTreeService::Apply(grpc::CallbackServerContext* c
     return fail(s);
   }
   if (absl::Status s = wire::CheckApplyArrays(*request); !s.ok()) return fail(s);
-  return ReadAt(
-      context, Method::kApply, request->at_revision(),
-      [this, request, response,
-       caller = *std::move(caller)](const Snapshot& snapshot) -> absl::Status {
-        absl::StatusOr<RigidTransform> term =
-            EvaluateTerm(snapshot, request->transform(), "transform");
-        if (!term.ok()) return RedactError(caller, term.status());
-        const RigidTransform X_AB = *term;
-        FRAMETREE_ASSIGN_OR_RETURN(const std::vector<RigidTransform> poses,
-                                   wire::PosesFromProto(*request));
-        response->mutable_points()->Resize(request->points_size(), 0.0);
-        TransformPackedPoints(
-            X_AB, absl::MakeConstSpan(request->points().data(), request->points_size()),
-            absl::MakeSpan(response->mutable_points()->mutable_data(), response->points_size()));
-        response->mutable_vectors()->Resize(request->vectors_size(), 0.0);
-        RotatePackedVectors(
-            X_AB, absl::MakeConstSpan(request->vectors().data(), request->vectors_size()),
-            absl::MakeSpan(response->mutable_vectors()->mutable_data(), response->vectors_size()));
-        for (int i = 0; i < response->points_size(); ++i) {
-          if (!std::isfinite(response->points(i))) {
-            return ResultOverflow(absl::StrCat("points[", i, "]"), "X_AB applied to the point");
-          }
-        }
-        for (int i = 0; i < response->vectors_size(); ++i) {
-          if (!std::isfinite(response->vectors(i))) {
-            return ResultOverflow(absl::StrCat("vectors[", i, "]"), "R_AB applied to the vector");
-          }
-        }
-        for (size_t i = 0; i < poses.size(); ++i) {
-          const RigidTransform X_AC = X_AB * poses[i];
-          if (!IsFinite(X_AC)) return ResultOverflow(absl::StrCat("poses[", i, "]"), "X_AB * X_BC");
-          wire::ToProto(X_AC, response->add_poses());
-        }
-        wire::ToProto(X_AB, response->mutable_transform());
-        response->set_revision(snapshot.revision());
-        return absl::OkStatus();
-      });
+  return ReadAt(context, Method::kApply, request->at_revision(),
+                [this, request, response,
+                 caller = *std::move(caller)](const Snapshot& snapshot) -> absl::Status {
+                  absl::StatusOr<RigidTransform> term =
+                      EvaluateTerm(snapshot, request->transform(), "transform");
+                  if (!term.ok()) return RedactError(caller, term.status());
+                  const RigidTransform X_AB = *term;
+                  FRAMETREE_ASSIGN_OR_RETURN(const std::vector<RigidTransform> poses,
+                                             wire::PosesFromProto(*request));
+                  FRAMETREE_RETURN_IF_ERROR(ApplyTo(X_AB, *request, poses, response));
+                  wire::ToProto(X_AB, response->mutable_transform());
+                  response->set_revision(snapshot.revision());
+                  return absl::OkStatus();
+                });
 }
 
 }  // namespace frametree::server
