@@ -118,9 +118,9 @@ class FrameTreeService final
   // Counts a finished call of `method` (errors when !ok).
   void Count(Method method, bool ok);
 
-  // The one check at the top of every handler: who calls (UNAUTHENTICATED if nobody known)
-  // and whether their role may call `method` (PERMISSION_DENIED). Frame-level checks follow
-  // in each handler, once the request's frames are known.
+  // The one check at the top of every handler: UNAVAILABLE once shutting down, then who calls
+  // and whether their role may call `method` (AuthorizeMethod, server/request_auth.h).
+  // Frame-level checks follow in each handler, once the request's frames are known.
   absl::StatusOr<Caller> Authorize(const grpc::CallbackServerContext& context, Method method) const;
 
  private:
