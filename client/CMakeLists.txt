@@ -3,16 +3,31 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 
 # The client library users link: channels, typed calls returning core types, watches.
-add_library(frametree_client STATIC channel.cc client.cc)
+add_library(frametree_client STATIC call_context.cc channel.cc client.cc watch.cc)
 add_library(frametree::client ALIAS frametree_client)
 target_include_directories(frametree_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_client PUBLIC
-  frametree::core frametree::proto gRPC::grpc++ absl::time absl::synchronization absl::cord
+  frametree::core frametree::wire frametree::proto gRPC::grpc++ absl::time absl::synchronization
+  absl::cord
   absl::status absl::statusor)
 frametree_target_options(frametree_client)
 
 # The CLI.
-add_executable(frametree cli_main.cc cli_format.cc cli_load.cc)
+add_executable(frametree
+  cli_apply.cc
+  cli_common.cc
+  cli_compose.cc
+  cli_delete.cc
+  cli_format.cc
+  cli_get.cc
+  cli_health.cc
+  cli_load.cc
+  cli_lookup.cc
+  cli_main.cc
+  cli_put.cc
+  cli_stats.cc
+  cli_tree.cc
+  cli_watch.cc)
 target_link_libraries(frametree PRIVATE
   frametree::client absl::flags absl::flags_parse absl::flags_usage absl::flags_reflection
   absl::str_format nlohmann_json::nlohmann_json)
