@@ -4,7 +4,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/core_bench.cc)
   add_executable(core_bench core_bench.cc)
-  target_link_libraries(core_bench PRIVATE frametree::core benchmark::benchmark Eigen3::Eigen)
+  target_link_libraries(core_bench PRIVATE frametree::math benchmark::benchmark Eigen3::Eigen)
   frametree_target_options(core_bench)
 endif()
 
@@ -28,7 +28,7 @@ if(FRAMETREE_TF2_INCLUDE_DIR AND FRAMETREE_GEOMETRY_MSGS_INCLUDE_DIR AND FRAMETR
     ${FRAMETREE_TF2_LIBRARY} ${FRAMETREE_ROSTIME_LIBRARY} ${FRAMETREE_CONSOLE_BRIDGE_LIBRARY})
   frametree_target_options(tree_bench_tf2)
   add_executable(tree_bench tree_bench.cc)
-  target_link_libraries(tree_bench PRIVATE frametree::core benchmark::benchmark tree_bench_tf2)
+  target_link_libraries(tree_bench PRIVATE frametree::tree benchmark::benchmark tree_bench_tf2)
   frametree_target_options(tree_bench)
 else()
   message(STATUS "tf2 (libtf2-dev) not found: tree_bench is not built")

@@ -7,7 +7,7 @@ add_library(frametree_client STATIC channel.cc client.cc)
 add_library(frametree::client ALIAS frametree_client)
 target_include_directories(frametree_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_client PUBLIC
-  frametree::core frametree::proto gRPC::grpc++ absl::time absl::synchronization absl::cord
+  frametree::tree frametree::proto gRPC::grpc++ absl::time absl::synchronization absl::cord
   absl::status absl::statusor)
 frametree_target_options(frametree_client)
 

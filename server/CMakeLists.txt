@@ -29,7 +29,7 @@ add_library(frametree_server_lib STATIC
 add_library(frametree::server ALIAS frametree_server_lib)
 target_include_directories(frametree_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_server_lib PUBLIC
-  frametree::core frametree::store frametree::store_etcd frametree::proto frametree::watch_hub
+  frametree::tree frametree::store frametree::store_etcd frametree::proto frametree::watch_hub
   gRPC::grpc++ gRPC::grpc++_reflection OpenSSL::Crypto
   absl::flat_hash_map absl::status absl::statusor absl::strings absl::time absl::synchronization)
 frametree_target_options(frametree_server_lib)

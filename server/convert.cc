@@ -566,11 +566,12 @@ absl::StatusOr<LookupSpec> FromProto(const v1::LookupRequest& request, absl::str
 }
 
 absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpec& spec) {
+  ErrorDetail core_detail;
   absl::StatusOr<LookupResult> result =
       spec.fixed_frame.empty()
-          ? snapshot.Lookup(spec.target, spec.source, spec.time, spec.options)
+          ? snapshot.Lookup(spec.target, spec.source, spec.time, spec.options, &core_detail)
           : snapshot.LookupTimeTravel(spec.target, spec.time, spec.source, spec.source_time,
-                                      spec.fixed_frame, spec.options);
+                                      spec.fixed_frame, spec.options, &core_detail);
   if (result.ok()) {
     if (!IsFinite(result->X_TS)) return LookupOverflow(snapshot, spec);
     return result;
@@ -596,7 +597,7 @@ absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpe
     detail.set_frame(spec.source);
     detail.set_field(field_of("source_frame"));
   }
-  if (std::optional<OutOfRangeDetail> range = GetOutOfRangeDetail(result.status())) {
+  if (const ErrorDetail* range = absl::IsOutOfRange(result.status()) ? &core_detail : nullptr) {
     if (!range->edges.empty()) {
       detail.set_edge(range->edges.front());
       detail.set_frame(range->edges.front());

@@ -7,7 +7,7 @@ find_package(ZLIB REQUIRED)
 add_library(frametree_store STATIC sqlite_store.cc)
 add_library(frametree::store ALIAS frametree_store)
 target_include_directories(frametree_store PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(frametree_store PUBLIC frametree::core SQLite::SQLite3 absl::flat_hash_set
+target_link_libraries(frametree_store PUBLIC frametree::tree SQLite::SQLite3 absl::flat_hash_set
   absl::status absl::statusor absl::strings absl::str_format absl::span)
 target_link_libraries(frametree_store PRIVATE ZLIB::ZLIB)
 frametree_target_options(frametree_store)

@@ -9,7 +9,7 @@ add_executable(frametree_vectors
 set_target_properties(frametree_vectors PROPERTIES OUTPUT_NAME frametree-vectors)
 target_include_directories(frametree_vectors PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(frametree_vectors PRIVATE
-  frametree::core
+  frametree::tree
   nlohmann_json::nlohmann_json
   absl::strings
   absl::str_format

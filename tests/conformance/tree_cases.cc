@@ -156,7 +156,9 @@ std::optional<std::string> CheckTimedQuery(const Snapshot& snap, const nlohmann:
                    mode == "at" ? absl::StrCat(" ", NsText(time.time_ns)) : "");
   for (const Interpolation method : {Interpolation::kScLerp, Interpolation::kSlerpLerp}) {
     const char* method_name = method == Interpolation::kScLerp ? "sclerp" : "slerp+lerp";
-    absl::StatusOr<LookupResult> got = snap.Lookup(target, source, time, LookupOptions{method});
+    ErrorDetail error;
+    absl::StatusOr<LookupResult> got =
+        snap.Lookup(target, source, time, LookupOptions{method}, &error);
     if (expected.contains("error")) {
       if (got.ok()) {
         return absl::StrCat(what, " (", method_name, "): expected ",
@@ -165,7 +167,7 @@ std::optional<std::string> CheckTimedQuery(const Snapshot& snap, const nlohmann:
       if (got.status().code() != absl::StatusCode::kOutOfRange) {
         return absl::StrCat(what, ": expected OUT_OF_RANGE, got ", got.status().ToString());
       }
-      std::optional<OutOfRangeDetail> detail = GetOutOfRangeDetail(got.status());
+      std::optional<ErrorDetail> detail = error;
       if (!detail.has_value() || detail->edges.empty()) {
         return absl::StrCat(what, ": OUT_OF_RANGE without edge detail: ", got.status().ToString());
       }

@@ -3,6 +3,7 @@
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 add_executable(frametree_core_test
+  dq_kernels_test.cc
   dual_number_test.cc
   dual_quaternion_test.cc
   quaternion_test.cc
@@ -11,7 +12,7 @@ add_executable(frametree_core_test
 )
 target_include_directories(frametree_core_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(frametree_core_test PRIVATE
-  frametree::core
+  frametree::math
   Eigen3::Eigen
   absl::str_format
   GTest::gtest_main

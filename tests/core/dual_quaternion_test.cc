@@ -32,7 +32,7 @@ TEST(DualQuaternion, ProductMatchesDefinition) {
     // Q₁Q₂ = r₁r₂ + ε(r₁d₂ + d₁r₂) (eq. 7 corrected, eq. 8's starting point).
     EXPECT_TRUE(QuaternionNear(ab.real(), a.real() * b.real(), kTol));
     EXPECT_TRUE(QuaternionNear(ab.dual(), a.real() * b.dual() + a.dual() * b.real(), kTol));
-    // The SSE path and the scalar expression agree.
+    // operator* and the product spelled out as quaternion products agree.
     EXPECT_TRUE(DualQuaternionNear(ab, a.ScalarProduct(b), kTol));
   }
 }

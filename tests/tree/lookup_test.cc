@@ -6,6 +6,7 @@
 
 #include "frametree/core/frame_tree.h"
 #include "gtest/gtest.h"
+#include "internal/path_product.h"
 #include "tree_test_util.h"
 
 namespace frametree {
@@ -173,25 +174,36 @@ TEST_F(DynamicTreeTest, RangeEndsAreInclusiveToTheNanosecond) {
 }
 
 TEST_F(DynamicTreeTest, OutOfRangeNamesEdgeDirectionAndRange) {
-  absl::Status s = tree_.snapshot()->Lookup("cam", "arm", LookupTime::At(1 * kSec)).status();
+  ErrorDetail error;
+  absl::Status s =
+      tree_.snapshot()->Lookup("cam", "arm", LookupTime::At(1 * kSec), {}, &error).status();
   EXPECT_TRUE(HasCode(s, absl::StatusCode::kOutOfRange, "edge 'arm'"));
   EXPECT_TRUE(HasCode(s, absl::StatusCode::kOutOfRange, "[2000000000, 6000000000]"));
   EXPECT_TRUE(HasCode(s, absl::StatusCode::kOutOfRange, "before"));
-  auto detail = GetOutOfRangeDetail(s);
-  ASSERT_TRUE(detail.has_value());
   // Walk order: from the source (arm, base) up, then from the target (cam).
-  EXPECT_EQ(detail->edges, (std::vector<std::string>{"arm", "cam"}));
-  EXPECT_EQ(detail->time_ns, 1 * kSec);
-  EXPECT_FALSE(GetOutOfRangeDetail(absl::NotFoundError("x")).has_value());
+  EXPECT_EQ(error.edges, (std::vector<std::string>{"arm", "cam"}));
+  EXPECT_EQ(error.time_ns, 1 * kSec);
+  // The first edge and its range, as the message names them.
+  EXPECT_EQ(error.frame, "arm");
+  EXPECT_EQ(error.available_from, 2 * kSec);
+  EXPECT_EQ(error.available_until, 6 * kSec);
+  // Other errors leave it empty.
+  ErrorDetail other;
+  EXPECT_FALSE(tree_.snapshot()->Lookup("cam", "nowhere", LookupTime::Latest(), {}, &other).ok());
+  EXPECT_TRUE(other.edges.empty());
+  EXPECT_TRUE(other.frame.empty());
+  EXPECT_FALSE(other.time_ns.has_value());
 }
 
 TEST_F(DynamicTreeTest, LatestCommonOutOfRangeReportsTheCommonTime) {
   // cam2 covers only [0, 1 s]; arm starts at 2 s: no common time on the path.
   MustCommit(tree_, Batch(Dynamic("cam2", "world",
                                   {{0, Translation(0, 0, 0)}, {1 * kSec, Translation(0, 0, 1)}})));
-  absl::Status s = tree_.snapshot()->Lookup("cam2", "arm", LookupTime::LatestCommon()).status();
+  ErrorDetail error;
+  absl::Status s =
+      tree_.snapshot()->Lookup("cam2", "arm", LookupTime::LatestCommon(), {}, &error).status();
   EXPECT_TRUE(HasCode(s, absl::StatusCode::kOutOfRange, "edge 'arm'"));
-  EXPECT_EQ(GetOutOfRangeDetail(s)->time_ns, 1 * kSec);
+  EXPECT_EQ(error.time_ns, 1 * kSec);
 }
 
 TEST_F(DynamicTreeTest, OnlyEdgesOnThePathAreConsulted) {

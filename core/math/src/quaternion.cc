@@ -4,20 +4,10 @@
 #include <cmath>
 
 namespace frametree {
-namespace {
 
-// True if q should be negated to get the canonical sign (w > 0, or w = 0 and the first
-// non-zero of x, y, z positive).
-bool NeedsFlip(const Quaternion& q) {
-  if (q.w() != 0) return q.w() < 0;
-  if (q.x() != 0) return q.x() < 0;
-  if (q.y() != 0) return q.y() < 0;
-  return q.z() < 0;
+Quaternion Quaternion::Canonicalized() const {
+  return kernels::NeedsSignFlip(*this) ? -*this : *this;
 }
-
-}  // namespace
-
-Quaternion Quaternion::Canonicalized() const { return NeedsFlip(*this) ? -*this : *this; }
 
 Quaternion Quaternion::FromAxisAngle(const Vector3& unit_axis, double angle_rad) {
   const double half = 0.5 * angle_rad;

@@ -26,19 +26,19 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "absl/time/time.h"
-#include "frametree/core/frame_tree_internal.h"
+#include "frametree/core/error_detail.h"
 #include "frametree/core/frame_tree_types.h"
 
 namespace frametree {
 
-// The structured part of an OUT_OF_RANGE lookup error (also spelled out in its message).
-struct OutOfRangeDetail {
-  std::vector<std::string> edges;  // offending edges (child frame names), in walk order
-  std::optional<TimeNs> time_ns;   // the time that was asked for (or the common time)
-};
-// The detail attached to an OUT_OF_RANGE status returned by a lookup; nullopt for any other
-// status.
-std::optional<OutOfRangeDetail> GetOutOfRangeDetail(const absl::Status& status);
+// Implementation types (src/internal/, not installed).
+namespace tree_internal {
+struct FrameInfo;
+struct FrameNode;
+class SampleRef;
+struct SnapshotData;
+}  // namespace tree_internal
+class TreeWriter;
 
 // One immutable revision of the tree. Thread-safe: every method is const and never blocks.
 class Snapshot {
@@ -51,7 +51,7 @@ class Snapshot {
 
   // The id of a frame in this snapshot (kNoFrame if absent). Ids are stable while a frame
   // exists; a deleted frame's id may be reused by a later frame.
-  FrameId Find(absl::string_view name) const { return names_->Find(name); }
+  FrameId Find(absl::string_view name) const;
   bool Contains(absl::string_view name) const { return Find(name) != kNoFrame; }
 
   // NOT_FOUND for an unknown frame.
@@ -67,18 +67,21 @@ class Snapshot {
   // X_TS (target T, source S) through the nearest common ancestor. Errors: NOT_FOUND (unknown
   // frame), FAILED_PRECONDITION (different trees, naming both roots), OUT_OF_RANGE (a dynamic
   // edge on the path has no sample at the time asked, naming the edge, before/after and its
-  // range; GetOutOfRangeDetail gives the edges).
+  // range). `detail`, when given, receives the structured part of an OUT_OF_RANGE error: the
+  // edges, the time and the first edge's range.
   absl::StatusOr<LookupResult> Lookup(absl::string_view target, absl::string_view source,
                                       LookupTime time = LookupTime::Latest(),
-                                      LookupOptions options = {}) const;
+                                      LookupOptions options = {},
+                                      ErrorDetail* detail = nullptr) const;
   absl::StatusOr<LookupResult> Lookup(FrameId target, FrameId source,
                                       LookupTime time = LookupTime::Latest(),
-                                      LookupOptions options = {}) const;
+                                      LookupOptions options = {},
+                                      ErrorDetail* detail = nullptr) const;
   // tf2's advanced form: X_T(t₁)S(t₂) = X_TF(t₁) · X_FS(t₂) through the fixed frame F.
   absl::StatusOr<LookupResult> LookupTimeTravel(absl::string_view target, LookupTime target_time,
                                                 absl::string_view source, LookupTime source_time,
-                                                absl::string_view fixed,
-                                                LookupOptions options = {}) const;
+                                                absl::string_view fixed, LookupOptions options = {},
+                                                ErrorDetail* detail = nullptr) const;
 
   // The edges (child frame ids) on the path between target and source, in walk order: from
   // the source up to the nearest common ancestor, then from the target up to it.
@@ -87,7 +90,7 @@ class Snapshot {
   // The last revision that changed frame `id` (0 if it does not exist).
   int64_t ModifiedRevision(FrameId id) const;
   // The frame's name (precondition: a valid id of this snapshot).
-  const std::string& Name(FrameId id) const { return nodes_[id].info->name; }
+  const std::string& Name(FrameId id) const;
 
   // Approximate heap bytes owned by this snapshot alone if it were the only one (samples,
   // nodes, names), for memory accounting in benchmarks and tests.
@@ -96,11 +99,11 @@ class Snapshot {
  private:
   friend class FrameTree;
   friend class TreeWriter;
-  // Only the tree makes snapshots; the key lets std::make_shared call the constructor (one
-  // allocation for the snapshot and its count).
+  friend struct tree_internal::SnapshotData;
+  // Only the tree makes snapshots (each one a tree_internal::SnapshotData, which holds the
+  // node table and the names); the key lets std::make_shared call the constructor.
   class Key {
-    friend class FrameTree;
-    friend class TreeWriter;
+    friend struct tree_internal::SnapshotData;
     Key() = default;
   };
 
@@ -113,14 +116,15 @@ class Snapshot {
   bool ComposeFast(FrameId target, FrameId source, const LookupTime& time,
                    Interpolation interpolation, LookupResult* result) const;
   absl::StatusOr<LookupResult> LookupResolved(FrameId target, FrameId source, LookupTime time,
-                                              const LookupOptions& options) const;
+                                              const LookupOptions& options,
+                                              ErrorDetail* detail) const;
   absl::Status NotFound(absl::string_view name, absl::string_view role) const;
+  // This snapshot's node table and names (defined in internal/snapshot_data.h).
+  const tree_internal::SnapshotData& data() const;
 
   int64_t revision_ = 0;
   TimeNs commit_time_ns_ = 0;
   int32_t frame_count_ = 0;
-  tree_internal::PersistentTable<tree_internal::FrameNode> nodes_;
-  std::shared_ptr<const tree_internal::NameIndex> names_;
   std::shared_ptr<const ChangeEvent> event_;
   // The PreparedSample (its serial) whose frame, parent and authority event_'s strings hold,
   // written by CommitSample's in-place path; 0 when unknown.
@@ -231,6 +235,7 @@ class PreparedSample {
 class FrameTree {
  public:
   explicit FrameTree(FrameTreeOptions options = {});
+  ~FrameTree();
   FrameTree(const FrameTree&) = delete;
   FrameTree& operator=(const FrameTree&) = delete;
 

@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 
+#include "frametree/core/dq_kernels.h"
 #include "frametree/core/vector3.h"
 
 namespace frametree {
@@ -47,12 +48,9 @@ class Quaternion {
   constexpr double z() const { return z_; }
   constexpr Vector3 vec() const { return {x_, y_, z_}; }
 
-  // Hamilton product.
+  // Hamilton product (kernels::HamiltonProduct).
   constexpr Quaternion operator*(const Quaternion& b) const {
-    return {w_ * b.w_ - x_ * b.x_ - y_ * b.y_ - z_ * b.z_,
-            w_ * b.x_ + x_ * b.w_ + y_ * b.z_ - z_ * b.y_,
-            w_ * b.y_ - x_ * b.z_ + y_ * b.w_ + z_ * b.x_,
-            w_ * b.z_ + x_ * b.y_ - y_ * b.x_ + z_ * b.w_};
+    return kernels::HamiltonProduct(*this, b);
   }
   constexpr Quaternion operator+(const Quaternion& b) const {
     return {w_ + b.w_, x_ + b.x_, y_ + b.y_, z_ + b.z_};

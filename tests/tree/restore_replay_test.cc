@@ -1,12 +1,17 @@
-// Replay at larger revisions (a replicated store's numbering, e.g. etcd's) and Reset: the
-// snapshot in effect at a revision in a gap, the change feed across gaps, and an in-place
-// reload.
+// Replay of persisted events (with and without revision gaps), restore and reset
+// (restore_replay.cc).
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/time/clock.h"
 #include "frametree/core/frame_tree.h"
 #include "gtest/gtest.h"
 #include "tree_test_util.h"
 
 namespace frametree {
 namespace {
+
 using namespace frametree::testing;  // NOLINT
 
 ChangeEvent EventAt(int64_t revision, WriteBatch batch) {
@@ -16,6 +21,104 @@ ChangeEvent EventAt(int64_t revision, WriteBatch batch) {
   e.authority = batch.authority;
   e.batch = std::move(batch);
   return e;
+}
+using testing::Batch;
+using testing::Dynamic;
+using testing::FakeClock;
+using testing::HasCode;
+using testing::MustCommit;
+using testing::Near;
+using testing::RotZ;
+using testing::Static;
+using testing::Translation;
+
+constexpr TimeNs kSec = 1'000'000'000;
+
+// Builds a tree through several kinds of writes, including an expiry.
+void WriteHistory(FrameTree& tree, FakeClock& clock) {
+  clock.now = 100 * kSec;
+  PutFrame robot = Dynamic("robot", "world", {{99 * kSec, Translation(1, 0, 0)}});
+  robot.ttl_ns = 10 * kSec;
+  MustCommit(tree, Batch(Static("world", "", RigidTransform::Identity()), robot,
+                         Dynamic("arm", "world", {})));
+  clock.now = 101 * kSec;
+  PutFrame unstamped = Dynamic("arm", "world", {});
+  unstamped.poses.push_back(PoseInput{std::nullopt, RotZ(0.5)});
+  MustCommit(tree, Batch(unstamped, Static("tool", "arm", Translation(0, 0, 1))));
+  clock.now = 102 * kSec;
+  MustCommit(tree, Batch(MoveFrame{"arm", RotZ(0.25), MoveFrame::Side::kInFrame, std::nullopt}));
+  ASSERT_TRUE(tree.ExpireStale(120 * kSec).ok());
+  clock.now = 121 * kSec;
+  MustCommit(tree, Batch(Static("robot", "world", Translation(7, 0, 0))));
+}
+
+TEST(Replay, PersistedEventsRebuildTheSameTree) {
+  FakeClock clock;
+  FrameTreeOptions options;
+  options.clock = clock.AsFunction();
+  FrameTree original(options);
+  WriteHistory(original, clock);
+  ASSERT_EQ(original.revision(), 5);
+  auto events = original.ChangesSince(0);
+  ASSERT_TRUE(events.ok());
+  // A different clock: the recorded commit times must be used, not this one.
+  FrameTreeOptions other;
+  other.clock = [] { return TimeNs{-1}; };
+  FrameTree copy(other);
+  for (const auto& e : *events) {
+    // Through a value copy, as a store would deserialise it.
+    ChangeEvent stored = *e;
+    ASSERT_TRUE(copy.Replay(stored).ok());
+  }
+  EXPECT_EQ(copy.revision(), 5);
+  for (const char* f : {"world", "robot", "arm", "tool"}) {
+    auto a = original.snapshot()->GetFrame(f);
+    auto b = copy.snapshot()->GetFrame(f);
+    ASSERT_TRUE(a.ok() && b.ok()) << f;
+    EXPECT_EQ(a->parent, b->parent);
+    ASSERT_EQ(a->samples.size(), b->samples.size()) << f;
+    for (std::size_t i = 0; i < a->samples.size(); ++i) {
+      EXPECT_EQ(a->samples[i].stamp_ns, b->samples[i].stamp_ns);
+      EXPECT_TRUE(Near(a->samples[i].X_PC, b->samples[i].X_PC, 1e-15));
+    }
+    EXPECT_EQ(a->modified_revision, b->modified_revision);
+    EXPECT_EQ(a->last_arrival_ns, b->last_arrival_ns);
+  }
+  EXPECT_EQ(copy.ChangesSince(3).value()[0]->source, EventSource::kExpiry);
+  // Gaps are refused.
+  ChangeEvent future = *(*events)[0];
+  future.revision = 9;
+  EXPECT_TRUE(HasCode(copy.Replay(future), absl::StatusCode::kFailedPrecondition, "replay"));
+}
+
+TEST(Restore, FromExportedRecords) {
+  FakeClock clock;
+  FrameTreeOptions options;
+  options.clock = clock.AsFunction();
+  FrameTree original(options);
+  WriteHistory(original, clock);
+  auto records = original.snapshot()->ListFrames("", /*with_samples=*/true);
+  ASSERT_TRUE(records.ok());
+  std::reverse(records->begin(), records->end());  // any order
+  auto restored = FrameTree::Restore(options, original.revision(),
+                                     original.snapshot()->commit_time_ns(), *records);
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ((*restored)->revision(), original.revision());
+  auto want = original.snapshot()->Lookup("tool", "robot");
+  auto got = (*restored)->snapshot()->Lookup("tool", "robot");
+  ASSERT_TRUE(want.ok() && got.ok());
+  EXPECT_TRUE(Near(got->X_TS, want->X_TS, 1e-15));
+  EXPECT_TRUE((*restored)->ChangesSince(original.revision())->empty());
+  // Writes continue from there.
+  EXPECT_EQ(MustCommit(**restored, Batch(Static("new", "world", Translation(1, 0, 0)))),
+            original.revision() + 1);
+  // Inconsistent records.
+  std::vector<FrameRecord> orphan(1);
+  orphan[0].name = "x";
+  orphan[0].parent = "missing";
+  orphan[0].samples.push_back(Sample{});
+  EXPECT_TRUE(HasCode(FrameTree::Restore(options, 1, 0, orphan).status(),
+                      absl::StatusCode::kNotFound, "'missing'"));
 }
 
 TEST(ReplayGap, RevisionsWithGapsAreReadableAndFollowable) {

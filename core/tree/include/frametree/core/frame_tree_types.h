@@ -18,6 +18,10 @@ namespace frametree {
 // Time is int64 nanoseconds since the Unix epoch (what google.protobuf.Timestamp carries).
 using TimeNs = int64_t;
 
+// A frame's index in a snapshot; stable while the frame exists (see Snapshot::Find).
+using FrameId = int32_t;
+inline constexpr FrameId kNoFrame = -1;
+
 // 10 s, the default history window of a dynamic edge.
 inline constexpr TimeNs kDefaultHistoryWindowNs = 10'000'000'000;
 // The default bound on the number of samples kept per dynamic edge.

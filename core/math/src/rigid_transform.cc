@@ -5,6 +5,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "frametree/core/dq_kernels.h"
 
 namespace frametree {
 namespace {
@@ -16,14 +17,6 @@ bool IsFinite(const Matrix34& m) {
     }
   }
   return true;
-}
-
-// Same rule as Quaternion::Canonicalized.
-bool NeedsFlip(const Quaternion& q) {
-  if (q.w() != 0) return q.w() < 0;
-  if (q.x() != 0) return q.x() < 0;
-  if (q.y() != 0) return q.y() < 0;
-  return q.z() < 0;
 }
 
 }  // namespace
@@ -233,17 +226,14 @@ RigidTransform RigidTransform::ScLerp(const RigidTransform& a, const RigidTransf
                                       double tau) {
   if (tau == 0) return a;
   if (tau == 1) return b;
-  // Log() takes the shorter path (w ≥ 0 of r_a† r_b, i.e. r_a·r_b' ≥ 0).
-  return a * (a.Inverse() * b).Power(tau);
+  return RigidTransform(kernels::ScLerp(a.q_, b.q_, tau)).Normalized();
 }
 
 RigidTransform RigidTransform::SlerpLerp(const RigidTransform& a, const RigidTransform& b,
                                          double tau) {
   if (tau == 0) return a;
   if (tau == 1) return b;
-  const Quaternion r = Quaternion::Slerp(a.rotation(), b.rotation(), tau);
-  const Vector3 t = a.translation() * (1.0 - tau) + b.translation() * tau;
-  return FromUnitRotationTranslation(r, t);
+  return RigidTransform(kernels::SlerpLerp(a.q_, b.q_, tau));
 }
 
 RigidTransform RigidTransform::Normalized() const {
@@ -255,7 +245,7 @@ RigidTransform RigidTransform::Normalized() const {
 }
 
 RigidTransform RigidTransform::Canonicalized() const {
-  return NeedsFlip(q_.real()) ? RigidTransform(-q_) : *this;
+  return kernels::NeedsSignFlip(q_.real()) ? RigidTransform(-q_) : *this;
 }
 
 bool RigidTransform::IsApprox(const RigidTransform& other, double rot_tol_rad,

@@ -1,7 +1,5 @@
-// Reuse of the snapshots and change events that fall out of the retention window: the tree
-// keeps one for a later revision only when nobody else holds it, so an object a reader,
-// watcher or caller still holds never changes, and every retained revision reads what it read
-// when it was the newest.
+// Retention of the last K revisions and the reuse of evicted snapshots and events
+// (retention.cc).
 #include <atomic>
 #include <string>
 #include <thread>
@@ -17,11 +15,14 @@ namespace {
 
 using testing::Batch;
 using testing::Dynamic;
+using testing::HasCode;
 using testing::MustCommit;
+using testing::NearPoint;
 using testing::Static;
 using testing::Translation;
 
 constexpr TimeNs kMs = 1'000'000;
+
 constexpr TimeNs kT0 = 1'000'000'000;
 
 RigidTransform Pose(int i) {
@@ -72,6 +73,35 @@ WriteBatch Tick(int i) {
     return Batch(Dynamic("arm", "world", {{t, Pose(i)}}), Dynamic("leg", "world", {{t, Pose(i)}}));
   }
   return Batch(Dynamic("arm", "world", {{t, Pose(i)}}));
+}
+
+TEST(Snapshots, LastKRevisionsStayReadableOlderAreCompacted) {
+  FrameTreeOptions options;
+  options.retained_revisions = 4;
+  FrameTree tree(options);
+  for (int i = 1; i <= 10; ++i) {
+    MustCommit(tree, Batch(Static("f", "", Translation(i, 0, 0))));
+  }
+  EXPECT_EQ(tree.oldest_retained_revision(), 7);
+  for (int64_t r = 7; r <= 10; ++r) {
+    auto snap = tree.SnapshotAt(r);
+    ASSERT_TRUE(snap.ok()) << snap.status();
+    EXPECT_EQ((*snap)->revision(), r);
+    // Each reads its own value.
+    EXPECT_TRUE(NearPoint((*snap)->GetFrame("f")->samples[0].X_PC.translation(),
+                          Vector3(static_cast<double>(r), 0, 0)));
+  }
+  EXPECT_TRUE(HasCode(tree.SnapshotAt(6).status(), absl::StatusCode::kOutOfRange, "compacted"));
+  EXPECT_TRUE(
+      HasCode(tree.SnapshotAt(11).status(), absl::StatusCode::kOutOfRange, "not committed"));
+}
+
+TEST(Snapshots, DefaultRetentionIs64) {
+  FrameTree tree;
+  EXPECT_EQ(tree.options().retained_revisions, 64);
+  for (int i = 1; i <= 70; ++i) MustCommit(tree, Batch(Static("f", "", Translation(i, 0, 0))));
+  EXPECT_TRUE(tree.SnapshotAt(7).ok());
+  EXPECT_FALSE(tree.SnapshotAt(6).ok());
 }
 
 TEST(Recycle, HeldSnapshotsAndEventsStayIntactWhileOthersAreReused) {

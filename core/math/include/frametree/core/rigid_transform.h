@@ -9,6 +9,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
+#include "frametree/core/dq_kernels.h"
 #include "frametree/core/dual_quaternion.h"
 #include "frametree/core/quaternion.h"
 #include "frametree/core/vector3.h"
@@ -135,13 +136,7 @@ class RigidTransform {
   // The unit rotation quaternion r (sign as stored).
   Quaternion rotation() const { return q_.real(); }
   // t = 2 d r†.
-  Vector3 translation() const {
-    const Quaternion& r = q_.real();
-    const Quaternion& d = q_.dual();
-    const Vector3 u = r.vec();
-    const Vector3 dv = d.vec();
-    return (dv * r.w() - u * d.w() + u.Cross(dv)) * 2.0;
-  }
+  Vector3 translation() const { return kernels::Translation(q_); }
   const DualQuaternion& dual_quaternion() const { return q_; }
   Matrix3 RotationMatrix() const { return q_.real().ToRotationMatrix(); }
   Matrix34 ToMatrix34() const;
