@@ -40,6 +40,72 @@ ABSL_ATTRIBUTE_ALWAYS_INLINE constexpr DualQuat DualProduct(const DualQuat& p, c
                   HamiltonProduct(p.real(), q.dual()) + HamiltonProduct(p.dual(), q.real()));
 }
 
+#if defined(__GNUC__)
+// The same product two lanes at a time, (w, x) and (y, z), for the baseline vector unit (SSE2,
+// NEON): DualQuaternion::operator*. Lane for lane the operations of HamiltonProduct, in its
+// order, so again the scalar form's bits.
+namespace pair {
+
+typedef double V2 __attribute__((vector_size(16)));
+typedef double V2u __attribute__((vector_size(16), aligned(8), may_alias));
+
+typedef long long V2i __attribute__((vector_size(16)));
+
+// x with the sign of the lanes set in `mask` flipped (x * -1 there, exactly).
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline V2 FlipSigns(const V2& x, const V2i& mask) {
+  return __builtin_bit_cast(V2, __builtin_bit_cast(V2i, x) ^ mask);
+}
+
+// a b for a = (alo, ahi), b = (blo, bhi), written to (*lo, *hi). The signs of the permutations
+// are put on a's components instead (a_x (−b_x) = (−a_x) b_x exactly), once per a.
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline void HamiltonProduct(const V2& alo, const V2& ahi,
+                                                         const V2& blo, const V2& bhi, V2* lo,
+                                                         V2* hi) {
+  constexpr long long kSign = -0x7fffffffffffffffLL - 1;
+  const V2 aw = __builtin_shufflevector(alo, alo, 0, 0);
+  const V2 ax = FlipSigns(__builtin_shufflevector(alo, alo, 1, 1), V2i{kSign, 0});
+  const V2 ay = __builtin_shufflevector(ahi, ahi, 0, 0);
+  const V2 az = __builtin_shufflevector(ahi, ahi, 1, 1);
+  const V2 bls = __builtin_shufflevector(blo, blo, 1, 0);  // (b_x, b_w)
+  const V2 bhs = __builtin_shufflevector(bhi, bhi, 1, 0);  // (b_z, b_y)
+  *lo = (aw * blo + ax * bls) +
+        (FlipSigns(ay, V2i{kSign, 0}) * bhi + FlipSigns(az, V2i{kSign, kSign}) * bhs);
+  *hi = (aw * bhi + ax * bhs) + (FlipSigns(ay, V2i{0, kSign}) * blo + az * bls);
+}
+
+// kernels::DualProduct(p, q) for dual quaternions stored as eight doubles.
+template <typename DualQuat>
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuat DualProduct(const DualQuat& p, const DualQuat& q) {
+  static_assert(sizeof(DualQuat) == 8 * sizeof(double));
+  using Quat = std::remove_cvref_t<decltype(p.real())>;
+  // Unaligned loads (a dual quaternion is 8-byte aligned) into aligned registers.
+  const V2u* pu = reinterpret_cast<const V2u*>(&p);
+  const V2u* qu = reinterpret_cast<const V2u*>(&q);
+  const V2 pr_lo = pu[0], pr_hi = pu[1], pd_lo = pu[2], pd_hi = pu[3];
+  const V2 qr_lo = qu[0], qr_hi = qu[1], qd_lo = qu[2], qd_hi = qu[3];
+  V2 rlo, rhi, dlo, dhi, elo, ehi;
+  HamiltonProduct(pr_lo, pr_hi, qr_lo, qr_hi, &rlo, &rhi);
+  HamiltonProduct(pr_lo, pr_hi, qd_lo, qd_hi, &dlo, &dhi);
+  HamiltonProduct(pd_lo, pd_hi, qr_lo, qr_hi, &elo, &ehi);
+  dlo += elo;
+  dhi += ehi;
+  return DualQuat(Quat(rlo[0], rlo[1], rhi[0], rhi[1]), Quat(dlo[0], dlo[1], dhi[0], dhi[1]));
+}
+
+}  // namespace pair
+#endif
+
+// DualProduct as DualQuaternion::operator* computes it: two lanes at a time where the compiler
+// has vectors (the same bits).
+template <typename DualQuat>
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuat FastDualProduct(const DualQuat& p, const DualQuat& q) {
+#if defined(__GNUC__)
+  return pair::DualProduct(p, q);
+#else
+  return DualProduct(p, q);
+#endif
+}
+
 // Translation t = 2 vec(d r†) of a unit dual quaternion r + εd.
 template <typename DualQuat>
 ABSL_ATTRIBUTE_ALWAYS_INLINE inline auto Translation(const DualQuat& q) {
@@ -65,9 +131,10 @@ constexpr bool NeedsSignFlip(const Quat& r) {
 // NeedsSignFlip, through the dual-angle form Q = cos φ̂ + n̂ sin φ̂ (φ̂ = φ + ερ, n̂ = n + εm), for
 // which Q^τ = cos τφ̂ + n̂ sin τφ̂: one atan2 and one sincos.
 template <typename DualQuat>
-DualQuat ScLerp(const DualQuat& a, const DualQuat& b, double tau) {
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuat ScLerp(const DualQuat& a, const DualQuat& b,
+                                                    double tau) {
   using Quat = std::remove_cvref_t<decltype(a.real())>;
-  DualQuat rel = DualProduct(a.QuaternionConjugate(), b);
+  DualQuat rel = FastDualProduct(a.QuaternionConjugate(), b);
   if (NeedsSignFlip(rel.real())) rel = -rel;
   const Quat& r = rel.real();
   const Quat& d = rel.dual();
@@ -76,7 +143,7 @@ DualQuat ScLerp(const DualQuat& a, const DualQuat& b, double tau) {
   if (s < 1e-100) {
     // No rotation (to far below round-off): a pure translation, Q^τ = 1 + ετ d to first
     // order in the (vanishing) angle.
-    return DualProduct(a, DualQuat(Quat(1, v * tau), d * tau));
+    return FastDualProduct(a, DualQuat(Quat(1, v * tau), d * tau));
   }
   const double phi = std::atan2(s, r.w());
   const double inv_s = 1.0 / s;
@@ -86,12 +153,13 @@ DualQuat ScLerp(const DualQuat& a, const DualQuat& b, double tau) {
   double sn, c;
   sincos(tau * phi, &sn, &c);
   const double trho = tau * rho;
-  return DualProduct(a, DualQuat(Quat(c, n * sn), Quat(-trho * sn, n * (trho * c) + m * sn)));
+  return FastDualProduct(a, DualQuat(Quat(c, n * sn), Quat(-trho * sn, n * (trho * c) + m * sn)));
 }
 
 // tf2's curve: slerp of the rotations (shorter path), lerp of the translations.
 template <typename DualQuat>
-DualQuat SlerpLerp(const DualQuat& a, const DualQuat& b, double tau) {
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuat SlerpLerp(const DualQuat& a, const DualQuat& b,
+                                                       double tau) {
   using Quat = std::remove_cvref_t<decltype(a.real())>;
   Quat rel = HamiltonProduct(a.real().Conjugate(), b.real());
   if (NeedsSignFlip(rel)) rel = -rel;

@@ -2,6 +2,8 @@
 #ifndef FRAMETREE_CORE_DUAL_QUATERNION_H_
 #define FRAMETREE_CORE_DUAL_QUATERNION_H_
 
+#include <type_traits>
+
 #include "absl/status/statusor.h"
 #include "frametree/core/dq_kernels.h"
 #include "frametree/core/dual_number.h"
@@ -40,7 +42,8 @@ class DualQuaternion {
   }
   // Q₁Q₂ = r₁r₂ + ε(r₁d₂ + d₁r₂) (kernels::DualProduct).
   constexpr DualQuaternion operator*(const DualQuaternion& o) const {
-    return kernels::DualProduct(*this, o);
+    if (std::is_constant_evaluated()) return kernels::DualProduct(*this, o);
+    return kernels::FastDualProduct(*this, o);
   }
   // The same product as operator*, spelled out as three quaternion products (equal bits).
   constexpr DualQuaternion ScalarProduct(const DualQuaternion& o) const {
