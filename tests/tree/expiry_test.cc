@@ -15,14 +15,9 @@ using testing::FakeClock;
 using testing::MustCommit;
 using testing::Static;
 using testing::Translation;
+using testing::WithClock;
 
 constexpr TimeNs kSec = 1'000'000'000;
-
-FrameTreeOptions WithClock(FakeClock& clock) {
-  FrameTreeOptions o;
-  o.clock = clock.AsFunction();
-  return o;
-}
 
 // ---- TTL ----
 

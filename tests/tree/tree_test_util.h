@@ -107,6 +107,13 @@ struct FakeClock {
   }
 };
 
+// Tree options whose clock is `clock`.
+inline FrameTreeOptions WithClock(FakeClock& clock) {
+  FrameTreeOptions o;
+  o.clock = clock.AsFunction();
+  return o;
+}
+
 }  // namespace frametree::testing
 
 #endif  // FRAMETREE_TESTS_TREE_TREE_TEST_UTIL_H_

@@ -20,14 +20,9 @@ using testing::NearPoint;
 using testing::RotZ;
 using testing::Static;
 using testing::Translation;
+using testing::WithClock;
 
 constexpr TimeNs kSec = 1'000'000'000;
-
-FrameTreeOptions WithClock(FakeClock& clock) {
-  FrameTreeOptions o;
-  o.clock = clock.AsFunction();
-  return o;
-}
 
 TEST(FrameTreeBatch, RevisionsStartAtOneAndIncrement) {
   FrameTree tree;
