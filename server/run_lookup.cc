@@ -1,6 +1,5 @@
 #include "server/run_lookup.h"
 
-#include <optional>
 #include <string>
 #include <utility>
 
@@ -12,11 +11,12 @@
 namespace frametree::server {
 
 absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpec& spec) {
+  ErrorDetail core_detail;
   absl::StatusOr<LookupResult> result =
       spec.fixed_frame.empty()
-          ? snapshot.Lookup(spec.target, spec.source, spec.time, spec.options)
+          ? snapshot.Lookup(spec.target, spec.source, spec.time, spec.options, &core_detail)
           : snapshot.LookupTimeTravel(spec.target, spec.time, spec.source, spec.source_time,
-                                      spec.fixed_frame, spec.options);
+                                      spec.fixed_frame, spec.options, &core_detail);
   if (result.ok()) {
     if (!IsFinite(result->X_TS)) return LookupOverflow(snapshot, spec);
     return result;
@@ -42,14 +42,14 @@ absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpe
     detail.set_frame(spec.source);
     detail.set_field(field_of("source_frame"));
   }
-  if (std::optional<OutOfRangeDetail> range = GetOutOfRangeDetail(result.status())) {
+  if (absl::IsOutOfRange(result.status())) {
+    const ErrorDetail* range = &core_detail;
     if (!range->edges.empty()) {
       detail.set_edge(range->edges.front());
       detail.set_frame(range->edges.front());
-      absl::StatusOr<FrameRecord> edge = snapshot.GetFrame(range->edges.front(), true);
-      if (edge.ok() && !edge->samples.empty()) {
-        *detail.mutable_available_from() = wire::ToTimestamp(edge->samples.front().stamp_ns);
-        *detail.mutable_available_until() = wire::ToTimestamp(edge->samples.back().stamp_ns);
+      if (range->available_from && range->available_until) {
+        *detail.mutable_available_from() = wire::ToTimestamp(*range->available_from);
+        *detail.mutable_available_until() = wire::ToTimestamp(*range->available_until);
       }
     }
     if (range->time_ns) *detail.mutable_requested_time() = wire::ToTimestamp(*range->time_ns);

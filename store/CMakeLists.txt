@@ -8,7 +8,7 @@ add_library(frametree_store STATIC frame_record_codec.cc sqlite_log_images.cc sq
   sqlite_store.cc store.cc write_job.cc write_queue.cc)
 add_library(frametree::store ALIAS frametree_store)
 target_include_directories(frametree_store PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(frametree_store PUBLIC frametree::core SQLite::SQLite3 absl::flat_hash_set
+target_link_libraries(frametree_store PUBLIC frametree::tree SQLite::SQLite3 absl::flat_hash_set
   absl::status absl::statusor absl::strings absl::str_format absl::span absl::synchronization
   absl::time)
 target_link_libraries(frametree_store PRIVATE ZLIB::ZLIB)

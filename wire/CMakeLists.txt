@@ -15,6 +15,6 @@ add_library(frametree_wire STATIC
 add_library(frametree::wire ALIAS frametree_wire)
 target_include_directories(frametree_wire PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_wire PUBLIC
-  frametree::core frametree::proto gRPC::grpc++ absl::cord absl::status absl::statusor
+  frametree::tree frametree::proto gRPC::grpc++ absl::cord absl::status absl::statusor
   absl::strings)
 frametree_target_options(frametree_wire)
