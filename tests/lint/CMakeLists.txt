@@ -41,3 +41,22 @@ set_tests_properties(
   lint.dockerfile lint.dockerfile_policy lint.linter_reports_errors lint.linter_reports_warnings
   lint.warnings_fail_the_lint lint.policy_catches_violations
   PROPERTIES LABELS lint)
+
+# The layering check (cmake/FrametreeLayering.cmake) on a stand-in of the targets: it accepts the
+# project's shape and refuses each forbidden link, naming it.
+set(_layering "${CMAKE_CURRENT_SOURCE_DIR}/layering")
+foreach(case none math_links_tree tree_links_protobuf math_links_grpc client_links_server)
+  add_test(NAME lint.layering_${case}
+           COMMAND ${CMAKE_COMMAND} -S "${_layering}" -B "${CMAKE_CURRENT_BINARY_DIR}/layering_${case}"
+                   -DVIOLATION=${case})
+  set_tests_properties(lint.layering_${case} PROPERTIES LABELS lint)
+endforeach()
+set_tests_properties(lint.layering_none PROPERTIES PASS_REGULAR_EXPRESSION "layering: accepted")
+set_tests_properties(lint.layering_math_links_tree PROPERTIES
+  PASS_REGULAR_EXPRESSION "layering: frametree_math links frametree_tree")
+set_tests_properties(lint.layering_tree_links_protobuf PROPERTIES
+  PASS_REGULAR_EXPRESSION "layering: frametree_tree links protobuf::libprotobuf")
+set_tests_properties(lint.layering_math_links_grpc PROPERTIES
+  PASS_REGULAR_EXPRESSION "layering: frametree_math links gRPC::grpc\\+\\+")
+set_tests_properties(lint.layering_client_links_server PROPERTIES
+  PASS_REGULAR_EXPRESSION "layering: frametree_client links frametree_server_lib")
