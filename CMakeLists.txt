@@ -39,3 +39,7 @@ endif()
 if(FRAMETREE_BUILD_FUZZERS)
   add_subdirectory(tests/fuzz)
 endif()
+
+# What may depend on what (docs/architecture.md), checked on every configure.
+include(FrametreeLayering)
+frametree_check_layering()
