@@ -4,7 +4,7 @@ add_executable(service_tests
   error_detail_test.cc
   revision_waiters_test.cc
   health_service_test.cc
-  frametree_service_test.cc
+  frametree_service_test.cc frametree_service_watch_test.cc
   prefix_access_test.cc
   presence_test.cc
   watch_hub_test.cc
