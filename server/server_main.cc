@@ -215,9 +215,8 @@ int Run() {
 int main(int argc, char** argv) {
   // Debian builds Abseil without NDEBUG, which leaves absl::Mutex's deadlock detection on: every
   // lock in the process, gRPC's included, then takes one global spin lock and updates a graph
-  // of lock orders (about 14% of the server's instructions in a WatchTransform fan-out, 17% of
-  // a unary Lookup's: callgrind). It is a debugging aid (the tests that link the library keep
-  // it); the server turns it off before any thread starts.
+  // of lock orders, a large share of every call's cost (BENCHMARKS.md). It is a debugging aid
+  // (the tests that link the library keep it); the server turns it off before any thread starts.
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
 
   // Block the stop signals before any gRPC thread exists, so every thread inherits the mask.

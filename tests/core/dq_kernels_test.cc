@@ -123,15 +123,18 @@ TEST(DqKernels, ScLerpIsThePowerOfTheRelativeScrew) {
   }
 }
 
-// slerp+lerp against Quaternion::Slerp and a lerp of the translations.
+// slerp+lerp against Eigen's slerp of the rotations and a lerp of the translations.
 TEST(DqKernels, SlerpLerpIsSlerpOfRotationsAndLerpOfTranslations) {
   std::mt19937_64 rng(15);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   for (int n = 0; n < 1000; ++n) {
     const RigidTransform a = RandomTransform(rng), b = RandomTransform(rng);
     const double tau = u(rng);
+    const Quaternion qa = a.rotation(), qb = b.rotation();
+    const Eigen::Quaterniond e = Eigen::Quaterniond(qa.w(), qa.x(), qa.y(), qa.z())
+                                     .slerp(tau, Eigen::Quaterniond(qb.w(), qb.x(), qb.y(), qb.z()));
     const RigidTransform expected = RigidTransform::FromUnitRotationTranslation(
-        Quaternion::Slerp(a.rotation(), b.rotation(), tau),
+        Quaternion(e.w(), e.x(), e.y(), e.z()),
         a.translation() * (1 - tau) + b.translation() * tau);
     const DualQuaternion got = kernels::SlerpLerp(a.dual_quaternion(), b.dual_quaternion(), tau);
     EXPECT_TRUE(TransformNear(

@@ -101,10 +101,8 @@ Quaternion Quaternion::Exp(const Vector3& rotation_vector) {
 
 Quaternion Quaternion::Slerp(const Quaternion& a, const Quaternion& b, double t) {
   if (t == 0) return a;
-  const Quaternion b_near = a.Dot(b) < 0 ? -b : b;
-  if (t == 1) return b_near;
-  const Quaternion rel = a.Conjugate() * b_near;
-  return a * Exp(rel.Log() * t);
+  if (t == 1) return kernels::NeedsSignFlip(a.Conjugate() * b) ? -b : b;
+  return kernels::Slerp(a, b, t);
 }
 
 double Quaternion::AngleTo(const Quaternion& other) const {

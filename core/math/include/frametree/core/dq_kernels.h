@@ -1,7 +1,8 @@
 // The kernels every dual-quaternion product and interpolation goes through: the Hamilton
-// product (a scalar form and a 4-wide vector form that round alike), the translation of a unit
-// dual quaternion, ScLERP and slerp+lerp. Quaternion, DualQuaternion, RigidTransform and the
-// frame tree's lookups all call these, so one formula gives one answer everywhere.
+// product (a scalar form, and a 2-wide and a 4-wide vector form that round alike), the
+// translation of a unit dual quaternion, slerp, ScLERP and slerp+lerp. Quaternion, DualQuaternion,
+// RigidTransform and the frame tree's lookups all call these, so one formula gives one answer
+// everywhere.
 //
 // The functions are templates over the quaternion and dual-quaternion types so that
 // quaternion.h can use the product before DualQuaternion exists; they are instantiated only
@@ -156,23 +157,26 @@ ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuat ScLerp(const DualQuat& a, const Dua
   return FastDualProduct(a, DualQuat(Quat(c, n * sn), Quat(-trho * sn, n * (trho * c) + m * sn)));
 }
 
+// Slerp of unit quaternions on the shorter path: a (a† b')^τ with b' = ±b chosen by
+// NeedsSignFlip.
+template <typename Quat>
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline Quat Slerp(const Quat& a, const Quat& b, double tau) {
+  Quat rel = HamiltonProduct(a.Conjugate(), b);
+  if (NeedsSignFlip(rel)) rel = -rel;
+  const auto v = rel.vec();
+  const double s = v.Norm();
+  if (s < 1e-100) return HamiltonProduct(a, Quat(1, v * tau));
+  double sn, c;
+  sincos(tau * std::atan2(s, rel.w()), &sn, &c);
+  return HamiltonProduct(a, Quat(c, v * (sn / s)));
+}
+
 // tf2's curve: slerp of the rotations (shorter path), lerp of the translations.
 template <typename DualQuat>
 ABSL_ATTRIBUTE_ALWAYS_INLINE inline DualQuat SlerpLerp(const DualQuat& a, const DualQuat& b,
                                                        double tau) {
   using Quat = std::remove_cvref_t<decltype(a.real())>;
-  Quat rel = HamiltonProduct(a.real().Conjugate(), b.real());
-  if (NeedsSignFlip(rel)) rel = -rel;
-  const auto v = rel.vec();
-  const double s = v.Norm();
-  Quat r;
-  if (s < 1e-100) {
-    r = HamiltonProduct(a.real(), Quat(1, v * tau));
-  } else {
-    double sn, c;
-    sincos(tau * std::atan2(s, rel.w()), &sn, &c);
-    r = HamiltonProduct(a.real(), Quat(c, v * (sn / s)));
-  }
+  const Quat r = Slerp(a.real(), b.real(), tau);
   const auto t = Translation(a) * (1.0 - tau) + Translation(b) * tau;
   // d = ½ t r, t pure: ½(−t·u, w t + t × u).
   const auto u = r.vec();
