@@ -1,6 +1,7 @@
 // The write handlers: PutFrames and DeleteFrames. A batch is converted and checked here, then
 // committed by the write path, which answers the call once it is durable.
 #include <functional>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -39,16 +40,20 @@ grpc::ServerUnaryReactor* FrameTreeService::SubmitWrite(
     };
   }
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  // The tree's refusal as a struct, held by the answer until it runs.
+  auto refused = std::make_shared<ErrorDetail>();
+  ErrorDetail* refused_out = refused.get();
   writes_->Submit(
       *std::move(batch),
-      [this, reactor, method, &request, caller = *caller, answer = std::move(answer)](auto event) {
+      [this, reactor, method, &request, caller = *caller, answer = std::move(answer),
+       refused = std::move(refused)](auto event) {
         if (event.ok()) answer(**event);
-        FinishWrite(reactor, method,
-                    WireWriteError(event.status(), request, [&caller](absl::string_view frame) {
-                      return caller.MayRead(frame);
-                    }));
+        FinishWrite(
+            reactor, method,
+            WireWriteError(event.status(), *refused, request,
+                           [&caller](absl::string_view frame) { return caller.MayRead(frame); }));
       },
-      std::move(check));
+      std::move(check), refused_out);
   return reactor;
 }
 

@@ -72,14 +72,14 @@ WritePath::~WritePath() {
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> WritePath::Stage(store::WriteJob& job) {
   if (job.expiry) return tree_->StageExpiry(job.now_ns);
-  return store::StageWrite(*tree_, std::move(job.batch), job.check, max_frames_);
+  return store::StageWrite(*tree_, std::move(job.batch), job.check, max_frames_, job.detail);
 }
 
-void WritePath::Submit(WriteBatch batch, Done done, Check check) {
+void WritePath::Submit(WriteBatch batch, Done done, Check check, ErrorDetail* detail) {
   if (replicated_ != nullptr) {
-    return replicated_->Submit(std::move(batch), std::move(done), std::move(check));
+    return replicated_->Submit(std::move(batch), std::move(done), std::move(check), detail);
   }
-  store::WriteJob job{false, 0, std::move(batch), std::move(done), std::move(check)};
+  store::WriteJob job{false, 0, std::move(batch), std::move(done), std::move(check), detail};
   if (!local_->durable()) {
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event;
     {
@@ -180,8 +180,12 @@ std::vector<WritePath::Answer> WritePath::CommitGroup(std::vector<store::WriteJo
   std::vector<Answer> answers;
   answers.reserve(jobs.size());
   for (auto& [job, status] : refused) {
-    if (job->done) {
-      answers.push_back({std::move(job->done), durable.ok() || staged.empty() ? status : durable});
+    if (!job->done) continue;
+    if (durable.ok() || staged.empty()) {
+      answers.push_back({std::move(job->done), status});
+    } else {
+      if (job->detail != nullptr) *job->detail = ErrorDetail();  // the store's error instead
+      answers.push_back({std::move(job->done), durable});
     }
   }
   for (size_t i = 0; i < staged.size(); ++i) {

@@ -61,7 +61,8 @@ class WritePath {
   // Commits `batch`; `done` gets the event, or the error (nothing applied). `check`, if
   // given, must pass on the revision the batch applies to. With a durable store the calling
   // thread may lead (see above): `done` may then run before Submit returns, on this thread.
-  void Submit(WriteBatch batch, Done done, Check check = nullptr);
+  // `detail` (may be null) gets the tree's refusal before `done` runs (store::WriteJob::detail).
+  void Submit(WriteBatch batch, Done done, Check check = nullptr, ErrorDetail* detail = nullptr);
   // Deletes the frames whose time-to-live ran out, as a revision of its own (if any).
   void SubmitExpiry(TimeNs now_ns);
   // Blocks until everything submitted so far is answered (shutdown: flush the store).

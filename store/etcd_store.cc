@@ -98,10 +98,7 @@ class EtcdStore final : public ReplicatedStore {
     return absl::OkStatus();
   }
 
-  void Submit(WriteBatch batch, WriteDone done, WriteCheck check) override {
-    queue_.Push(WriteJob{false, 0, std::move(batch), std::move(done), std::move(check)},
-                /*may_lead=*/false);
-  }
+  void Queue(WriteJob job) override { queue_.Push(std::move(job), /*may_lead=*/false); }
 
   void SubmitExpiry(TimeNs now_ns) override {
     queue_.Push(WriteJob{true, now_ns, {}, nullptr, nullptr}, /*may_lead=*/false);
@@ -385,10 +382,11 @@ class EtcdStore final : public ReplicatedStore {
 
   // Stages the job on the applied tree, builds its Txn, and forgets the staged revision.
   // Returns the Txn (nullopt: an expiry with nothing to expire) and the guard revision it
-  // compares against.
+  // compares against; `*refused` gets the detail of the tree's refusal.
   absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> BuildTxn(const WriteJob& job,
                                                                    const std::string& write_id,
-                                                                   int64_t* guard) {
+                                                                   int64_t* guard,
+                                                                   ErrorDetail* refused) {
     absl::MutexLock apply(&apply_mu_);
     {
       absl::MutexLock lock(&mu_);
@@ -397,7 +395,7 @@ class EtcdStore final : public ReplicatedStore {
     // A copy of the batch as given: the check completes it on this base, every re-stage anew.
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
         job.expiry ? tree_->StageExpiry(job.now_ns)
-                   : StageWrite(*tree_, job.batch, job.check, max_frames_);
+                   : StageWrite(*tree_, job.batch, job.check, max_frames_, refused);
     if (!event.ok()) return event.status();
     if (*event == nullptr) return std::optional<etcdserverpb::TxnRequest>();
     // The staged snapshot is read while the revision is still staged: discarding it undoes
@@ -464,9 +462,16 @@ class EtcdStore final : public ReplicatedStore {
         if (stopping_) return absl::UnavailableError("server shutting down");
       }
       int64_t guard = 0;
-      absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> txn = BuildTxn(job, write_id, &guard);
+      ErrorDetail refused;
+      absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> txn =
+          BuildTxn(job, write_id, &guard, &refused);
       if (!txn.ok()) {
-        if (absl::IsResourceExhausted(txn.status())) return txn.status();
+        // The refusal that stands is answered with its detail.
+        const auto refuse = [&] {
+          if (job.detail != nullptr) *job.detail = std::move(refused);
+          return txn.status();
+        };
+        if (absl::IsResourceExhausted(txn.status())) return refuse();
         // The batch may only have failed against a stale tree (a parent another replica just
         // created, a compare-and-set naming a revision not applied here yet): if etcd holds a
         // newer revision, catch up and stage again; else the error stands.
@@ -475,7 +480,7 @@ class EtcdStore final : public ReplicatedStore {
             AwaitGuard(*newest, std::min(deadline, absl::Now() + absl::Seconds(5)))) {
           continue;
         }
-        return txn.status();
+        return refuse();
       }
       if (!txn->has_value()) return std::shared_ptr<const ChangeEvent>();
       grpc::ClientContext ctx;

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <utility>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -28,8 +29,11 @@ class ReplicatedStore {
   virtual absl::Status Start(FrameTree* tree, int max_frames, std::function<void()> on_applied) = 0;
   // Commits `batch` remotely; `done` gets its event once this replica's tree has applied it
   // (read-your-writes), or the error (nothing applied). Never blocks the caller. `check`, if
-  // set, must pass on the revision the batch is staged on (again on every re-stage).
-  virtual void Submit(WriteBatch batch, WriteDone done, WriteCheck check) = 0;
+  // set, must pass on the revision the batch is staged on (again on every re-stage). `detail`
+  // (may be null) gets the tree's refusal as WriteJob::detail says.
+  void Submit(WriteBatch batch, WriteDone done, WriteCheck check, ErrorDetail* detail = nullptr) {
+    Queue(WriteJob{false, 0, std::move(batch), std::move(done), std::move(check), detail});
+  }
   // Deletes the frames whose time-to-live ran out (whichever replica gets there first).
   virtual void SubmitExpiry(TimeNs now_ns) = 0;
   // Blocks until everything submitted so far is answered.
@@ -41,6 +45,10 @@ class ReplicatedStore {
   virtual bool caught_up() const = 0;
   // How many times the replica reloaded its whole state (the stream it followed was gone).
   virtual int64_t reloads() const = 0;
+
+ protected:
+  // Submit's job, to commit.
+  virtual void Queue(WriteJob job) = 0;
 };
 
 }  // namespace frametree::store

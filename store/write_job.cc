@@ -30,13 +30,13 @@ absl::Status CheckFrameLimit(const WriteBatch& batch, const Snapshot& base, int 
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageWrite(FrameTree& tree, WriteBatch batch,
                                                               const WriteCheck& check,
-                                                              int max_frames) {
+                                                              int max_frames, ErrorDetail* detail) {
   std::shared_ptr<const Snapshot> base = tree.staged_snapshot();
   if (check) {
     if (absl::Status s = check(*base, batch); !s.ok()) return s;
   }
   if (absl::Status s = CheckFrameLimit(batch, *base, max_frames); !s.ok()) return s;
-  return tree.Stage(std::move(batch));
+  return tree.Stage(std::move(batch), detail);
 }
 
 }  // namespace frametree::store

@@ -26,14 +26,18 @@ struct WriteJob {
   WriteBatch batch;
   WriteDone done;    // may be empty
   WriteCheck check;  // may be empty
+  // May be null; else gets the structured detail of the tree's refusal before `done` runs (it
+  // must outlive the answer).
+  ErrorDetail* detail = nullptr;
 };
 
 // Stages `batch` on `tree`, on top of what is staged already: `check` (if set) on that base,
 // the frame limit (RESOURCE_EXHAUSTED if the batch would bring the tree beyond `max_frames`),
-// then the batch itself.
+// then the batch itself (whose refusal `detail`, when given, gets as FrameTree::Stage fills it).
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageWrite(FrameTree& tree, WriteBatch batch,
                                                               const WriteCheck& check,
-                                                              int max_frames);
+                                                              int max_frames,
+                                                              ErrorDetail* detail = nullptr);
 
 }  // namespace frametree::store
 

@@ -98,9 +98,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     frametree::wire::ResolveUnset(*tree->snapshot(), tree->options().default_history, unset,
                                   *batch);
     const int64_t before = tree->revision();
-    auto event = tree->Commit(*std::move(batch));
+    frametree::ErrorDetail refused;
+    auto event = tree->Commit(*std::move(batch), &refused);
     if (tree->revision() != before + (event.ok() ? 1 : 0)) std::abort();
-    CheckErrorReply(frametree::server::WireWriteError(event.status(), request, AnyName));
+    CheckErrorReply(frametree::server::WireWriteError(event.status(), refused, request, AnyName));
   } else if (kind == 1) {
     frametree::v1::DeleteFramesRequest request;
     if (!request.ParseFromArray(bytes, n)) return 0;
@@ -110,9 +111,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       return 0;
     }
     const int64_t before = tree->revision();
-    auto event = tree->Commit(*std::move(batch));
+    frametree::ErrorDetail refused;
+    auto event = tree->Commit(*std::move(batch), &refused);
     if (tree->revision() != before + (event.ok() ? 1 : 0)) std::abort();
-    CheckErrorReply(frametree::server::WireWriteError(event.status(), request, AnyName));
+    CheckErrorReply(frametree::server::WireWriteError(event.status(), refused, request, AnyName));
   } else {
     frametree::v1::LookupRequest request;
     if (!request.ParseFromArray(bytes, n)) return 0;

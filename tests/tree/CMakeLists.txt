@@ -15,6 +15,7 @@ add_executable(frametree_tree_test
   restore_replay_test.cc
   retention_test.cc
   snapshot_reads_test.cc
+  tree_writer_error_detail_test.cc
   tree_writer_test.cc
 )
 target_link_libraries(frametree_tree_test PRIVATE frametree::tree frametree_tree_internal

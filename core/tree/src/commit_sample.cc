@@ -69,7 +69,8 @@ const FrameNode* FrameTree::SampleTargetLocked(const Snapshot& base,
   return &n;
 }
 
-absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const PoseInput& pose) {
+absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const PoseInput& pose,
+                                                ErrorDetail* detail) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
   if (!staged_.empty()) {
     return absl::FailedPreconditionError(
@@ -94,7 +95,7 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
   if (buffer == nullptr) {
     // Everything else, as the batch it stands for.
     absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
-        StageLocked(prepared.ToBatch(pose), /*undoable=*/false, now);
+        StageLocked(prepared.ToBatch(pose), /*undoable=*/false, now, detail);
     if (!event.ok()) return event.status();
     PublishStagedLocked();
     return revision;

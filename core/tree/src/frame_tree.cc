@@ -107,14 +107,15 @@ int64_t FrameTree::AwaitRevisionAfter(int64_t after_revision, absl::Time deadlin
   return retained_.back()->revision();
 }
 
-absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Commit(WriteBatch batch) {
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Commit(WriteBatch batch,
+                                                                     ErrorDetail* detail) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
   if (!staged_.empty()) {
     return absl::FailedPreconditionError(
         "Commit: revisions are staged; publish or discard them first");
   }
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
-      StageLocked(std::move(batch), /*undoable=*/false);
+      StageLocked(std::move(batch), /*undoable=*/false, std::nullopt, detail);
   if (event.ok()) PublishStagedLocked();
   return event;
 }

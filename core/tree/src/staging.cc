@@ -13,7 +13,7 @@
 namespace frametree {
 
 absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(
-    WriteBatch&& batch, bool undoable, std::optional<TimeNs> clock_read) {
+    WriteBatch&& batch, bool undoable, std::optional<TimeNs> clock_read, ErrorDetail* detail) {
   // Kept alive by retained_ or staged_ (both change only under write_mu_).
   const Snapshot* base = staged_.empty() ? retained_.back().get() : staged_.back().get();
   if (batch.ops.empty()) return absl::InvalidArgumentError("ops: the batch has no operations");
@@ -44,7 +44,7 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(
     TreeWriter writer(*base, options_, &free_ids_, revision, now, batch.authority, false, log);
     writer.ReserveChanges(batch.ops.size());  // (retained with the event: no growth slack)
     for (std::size_t i = 0; i < batch.ops.size(); ++i) {
-      FRAMETREE_RETURN_IF_ERROR(writer.Apply(batch.ops[i], i));
+      FRAMETREE_RETURN_IF_ERROR(writer.Apply(batch.ops[i], i, detail));
     }
     event->revision = revision;
     event->commit_time_ns = now;
@@ -59,9 +59,10 @@ absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::StageLocked(
   }
 }
 
-absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Stage(WriteBatch batch) {
+absl::StatusOr<std::shared_ptr<const ChangeEvent>> FrameTree::Stage(WriteBatch batch,
+                                                                    ErrorDetail* detail) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
-  return StageLocked(std::move(batch), /*undoable=*/true);
+  return StageLocked(std::move(batch), /*undoable=*/true, std::nullopt, detail);
 }
 
 std::shared_ptr<const Snapshot> FrameTree::StagedBaseLocked() const {

@@ -46,9 +46,39 @@ int ChangeRank(ChangeKind kind) {
 
 }  // namespace
 
-absl::Status CheckName(absl::string_view name, const FieldName& field, absl::string_view suffix) {
-  if (ValidateFrameName(name, "").ok()) return absl::OkStatus();
-  return ValidateFrameName(name, absl::StrCat(field.str(), suffix));
+absl::Status RefuseOp(absl::StatusCode code, const FieldName& field, ErrorDetail::Field part,
+                      ErrorDetail detail, ErrorDetail* out) {
+  static constexpr absl::string_view kParts[] = {"", ".name", ".parent", ".pose"};
+  std::string message = absl::StrCat("ops[", field.op, "]");
+  if (field.pose >= 0) absl::StrAppend(&message, ".poses[", field.pose, "]");
+  absl::StrAppend(&message, kParts[static_cast<int>(part)], detail.Reason(true));
+  if (out != nullptr) {
+    detail.op = field.op;
+    if (field.pose >= 0) detail.pose = static_cast<std::size_t>(field.pose);
+    detail.field = part;
+    *out = std::move(detail);
+  }
+  return absl::Status(code, message);
+}
+
+absl::Status CheckName(absl::string_view name, const FieldName& field, ErrorDetail::Field part,
+                       absl::string_view frame, ErrorDetail* out) {
+  // ValidateFrameName(name, f) reads f + ValidateFrameName(name, "").
+  const absl::Status problem = ValidateFrameName(name, "");
+  if (problem.ok()) return problem;
+  ErrorDetail detail;
+  detail.frame = std::string(frame);
+  detail.reason = std::string(problem.message());
+  return RefuseOp(problem.code(), field, part, std::move(detail), out);
+}
+
+absl::Status TreeWriter::Refuse(absl::StatusCode code, const FieldName& field,
+                                ErrorDetail::Field part, absl::string_view frame,
+                                std::string reason) const {
+  ErrorDetail detail;
+  detail.frame = std::string(frame);
+  detail.reason = std::move(reason);
+  return RefuseOp(code, field, part, std::move(detail), detail_);
 }
 
 // Restore: creates a frame from a record (parents first).
@@ -70,7 +100,9 @@ absl::Status TreeWriter::Restore(const FrameRecord& r) {
   info->authority = r.authority;
   info->ttl_ns = r.ttl_ns;
   info->history = r.history;
-  FRAMETREE_RETURN_IF_ERROR(ValidateLimits(info->history, r.name));
+  if (std::string problem = LimitsProblem(info->history); !problem.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(r.name, ": ", problem));
+  }
   const FrameId id = Create(r.name, parent, r.kind, std::move(info));
   FrameNode& n = MutableNode(id);
   n.modified_revision = r.modified_revision;
@@ -192,16 +224,12 @@ std::shared_ptr<const FrameInfo> TreeWriter::InfoWithAuthority(
   return copy;
 }
 
-absl::Status TreeWriter::ValidateLimits(const HistoryLimits& h, absl::string_view where) {
-  if (h.window_ns <= 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(where, ": history.window_ns must be > 0, got ", h.window_ns));
-  }
+std::string TreeWriter::LimitsProblem(const HistoryLimits& h) {
+  if (h.window_ns <= 0) return absl::StrCat("history.window_ns must be > 0, got ", h.window_ns);
   if (h.max_samples < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(where, ": history.max_samples must be >= 1, got ", h.max_samples));
+    return absl::StrCat("history.max_samples must be >= 1, got ", h.max_samples);
   }
-  return absl::OkStatus();
+  return std::string();
 }
 
 FrameId TreeWriter::Create(const std::string& name, FrameId parent, FrameKind kind,
@@ -299,11 +327,11 @@ absl::Status TreeWriter::InsertSample(FrameNode& n, TimeNs stamp, const RigidTra
   } else {
     const TimeNs oldest_allowed = SaturatingSub(newest, limits.window_ns);
     if (stamp < oldest_allowed) {
-      return absl::OutOfRangeError(
-          absl::StrCat(field.str(), ": sample of frame '", n.info->name, "' at stamp ", stamp,
-                       " ns is older than its history window: window_ns = ", limits.window_ns,
-                       " behind the newest stamp ", newest, " ns, so stamps before ",
-                       oldest_allowed, " ns are rejected"));
+      return Refuse(absl::StatusCode::kOutOfRange, field, ErrorDetail::Field::kNone, n.info->name,
+                    absl::StrCat(": sample of frame '", n.info->name, "' at stamp ", stamp,
+                                 " ns is older than its history window: window_ns = ",
+                                 limits.window_ns, " behind the newest stamp ", newest,
+                                 " ns, so stamps before ", oldest_allowed, " ns are rejected"));
     }
     const TimeNs* stamps = h.buffer->stamps() + h.begin;
     const uint32_t pos =
@@ -335,7 +363,10 @@ void TreeWriter::Trim(HistoryView& h, const HistoryLimits& limits) {
 absl::Status TreeWriter::ApplyPut(PutFrame& op, const FieldName& field) {
   // A name found in the index is valid (only valid names get there); others are checked.
   FrameId id = Find(op.name);
-  if (id == kNoFrame) FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+  if (id == kNoFrame) {
+    FRAMETREE_RETURN_IF_ERROR(
+        CheckName(op.name, field, ErrorDetail::Field::kName, op.name, detail_));
+  }
   // The frame's current parent, when op.parent names it (no second lookup).
   FrameId same_parent = kNoFrame;
   if (!op.parent.empty()) {
@@ -344,39 +375,47 @@ absl::Status TreeWriter::ApplyPut(PutFrame& op, const FieldName& field) {
       if (p != kNoFrame && NameOf(p) == op.parent) same_parent = p;
     }
     if (same_parent == kNoFrame) {
-      FRAMETREE_RETURN_IF_ERROR(CheckName(op.parent, field, ".parent"));
+      FRAMETREE_RETURN_IF_ERROR(
+          CheckName(op.parent, field, ErrorDetail::Field::kParent, op.name, detail_));
     }
   }
-  const auto where = [&] { return absl::StrCat(field.str(), " (frame '", op.name, "')"); };
+  // An error of the whole operation, about its frame.
+  const auto refuse = [&](absl::StatusCode code, absl::string_view problem) {
+    return Refuse(code, field, ErrorDetail::Field::kNone, op.name,
+                  absl::StrCat(" (frame '", op.name, "'): ", problem));
+  };
+  constexpr absl::StatusCode kInvalid = absl::StatusCode::kInvalidArgument;
   // A static put without a pose keeps the pose of a frame that was static (re-parented or
   // not); a new root, or a root made static, is the identity.
   const bool keep_pose = op.kind == FrameKind::kStatic && op.poses.empty() && id != kNoFrame &&
                          nodes_.Get(id).kind == FrameKind::kStatic;
   if (op.kind == FrameKind::kStatic) {
     if (op.poses.size() > 1) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          where(), ": a static frame takes at most one pose in 'poses', got ", op.poses.size()));
+      return refuse(kInvalid, absl::StrCat("a static frame takes at most one pose in 'poses', got ",
+                                           op.poses.size()));
     }
     if (op.poses.empty() && !keep_pose && !op.parent.empty()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field.str(), ".pose: frame '", op.name,
-                       "' needs its pose X_parent_frame (a new static frame, or a dynamic "
-                       "one made static)"));
+      return Refuse(kInvalid, field, ErrorDetail::Field::kPose, op.name,
+                    absl::StrCat(": frame '", op.name,
+                                 "' needs its pose X_parent_frame (a new static frame, or a "
+                                 "dynamic one made static)"));
     }
     if (op.ttl_ns.has_value() && *op.ttl_ns != 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(where(), ": ttl_ns applies to dynamic frames only"));
+      return refuse(kInvalid, "ttl_ns applies to dynamic frames only");
     }
     if (op.history.has_value()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(where(), ": history limits apply to dynamic frames only"));
+      return refuse(kInvalid, "history limits apply to dynamic frames only");
     }
   } else {
     if (op.ttl_ns.has_value() && *op.ttl_ns < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(where(), ": ttl_ns must be >= 0 (0 removes the TTL), got ", *op.ttl_ns));
+      return refuse(kInvalid,
+                    absl::StrCat("ttl_ns must be >= 0 (0 removes the TTL), got ", *op.ttl_ns));
     }
-    if (op.history.has_value()) FRAMETREE_RETURN_IF_ERROR(ValidateLimits(*op.history, where()));
+    if (op.history.has_value()) {
+      if (std::string problem = LimitsProblem(*op.history); !problem.empty()) {
+        return refuse(kInvalid, problem);
+      }
+    }
     for (PoseInput& p : op.poses) {
       if (!p.stamp_ns.has_value()) p.stamp_ns = commit_time_;  // recorded in the event
     }
@@ -384,13 +423,14 @@ absl::Status TreeWriter::ApplyPut(PutFrame& op, const FieldName& field) {
   FrameId parent = kNoFrame;
   if (!op.parent.empty()) {
     if (op.parent == op.name) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(where(), ": a frame cannot be its own parent"));
+      return refuse(absl::StatusCode::kFailedPrecondition, "a frame cannot be its own parent");
     }
     parent = same_parent != kNoFrame ? same_parent : Find(op.parent);
     if (parent == kNoFrame) {
-      return absl::NotFoundError(absl::StrCat(field.str(), ".parent: parent frame '", op.parent,
-                                              "' of frame '", op.name, "' does not exist"));
+      // About the missing parent.
+      return Refuse(
+          absl::StatusCode::kNotFound, field, ErrorDetail::Field::kParent, op.parent,
+          absl::StrCat(": parent frame '", op.parent, "' of frame '", op.name, "' does not exist"));
     }
   }
   ChangeKind kind = ChangeKind::kUpdated;
@@ -413,9 +453,9 @@ absl::Status TreeWriter::ApplyPut(PutFrame& op, const FieldName& field) {
     if (reparent) {
       for (FrameId a = parent; a != kNoFrame; a = nodes_.Get(a).parent) {
         if (a == id) {
-          return absl::FailedPreconditionError(
-              absl::StrCat(where(), ": re-parenting under '", op.parent, "' would make a cycle: '",
-                           op.parent, "' is a descendant of '", op.name, "'"));
+          return refuse(absl::StatusCode::kFailedPrecondition,
+                        absl::StrCat("re-parenting under '", op.parent, "' would make a cycle: '",
+                                     op.parent, "' is a descendant of '", op.name, "'"));
         }
       }
       const FrameId old_parent = old.parent;
@@ -480,11 +520,11 @@ absl::Status TreeWriter::ApplyPut(PutFrame& op, const FieldName& field) {
 }
 
 absl::Status TreeWriter::ApplyMove(MoveFrame& op, const FieldName& field) {
-  FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+  FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ErrorDetail::Field::kName, op.name, detail_));
   const FrameId id = Find(op.name);
   if (id == kNoFrame) {
-    return absl::NotFoundError(
-        absl::StrCat(field.str(), ".name: frame '", op.name, "' to move does not exist"));
+    return Refuse(absl::StatusCode::kNotFound, field, ErrorDetail::Field::kName, op.name,
+                  absl::StrCat(": frame '", op.name, "' to move does not exist"));
   }
   FrameNode& n = MutableNode(id);
   const auto moved = [&](const RigidTransform& X_PC) {
@@ -494,8 +534,8 @@ absl::Status TreeWriter::ApplyMove(MoveFrame& op, const FieldName& field) {
     n.set_static_X_PC(moved(n.static_X_PC()));
   } else {
     if (n.history.empty()) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(field.str(), ": dynamic frame '", op.name, "' has no sample to move"));
+      return Refuse(absl::StatusCode::kFailedPrecondition, field, ErrorDetail::Field::kNone,
+                    op.name, absl::StrCat(": dynamic frame '", op.name, "' has no sample to move"));
     }
     if (!op.stamp_ns.has_value()) op.stamp_ns = commit_time_;
     const RigidTransform X_new = moved(n.history.pose(n.history.size() - 1));
@@ -509,24 +549,27 @@ absl::Status TreeWriter::ApplyMove(MoveFrame& op, const FieldName& field) {
 }
 
 absl::Status TreeWriter::ApplyDelete(const DeleteFrame& op, const FieldName& field) {
-  FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ".name"));
+  FRAMETREE_RETURN_IF_ERROR(CheckName(op.name, field, ErrorDetail::Field::kName, op.name, detail_));
   const FrameId id = Find(op.name);
   if (id == kNoFrame) {
-    return absl::NotFoundError(
-        absl::StrCat(field.str(), ".name: frame '", op.name, "' to delete does not exist"));
+    return Refuse(absl::StatusCode::kNotFound, field, ErrorDetail::Field::kName, op.name,
+                  absl::StrCat(": frame '", op.name, "' to delete does not exist"));
   }
   const FrameNode& n = nodes_.Get(id);
   if (n.child_count > 0 && !op.recursive) {
-    std::string example;
+    ErrorDetail detail;
+    detail.frame = op.name;
     for (FrameId d : Descendants(id)) {
       if (nodes_.Get(d).parent == id) {
-        example = NameOf(d);
+        detail.example_frame = NameOf(d);
         break;
       }
     }
-    return absl::FailedPreconditionError(absl::StrCat(
-        field.str(), ": frame '", op.name, "' has ", n.child_count, " child frame(s) (e.g. '",
-        example, "'); set recursive to delete its subtree"));
+    detail.reason = absl::StrCat(": frame '", op.name, "' has ", n.child_count, " child frame(s)");
+    detail.example_at = detail.reason.size();
+    absl::StrAppend(&detail.reason, "; set recursive to delete its subtree");
+    return RefuseOp(absl::StatusCode::kFailedPrecondition, field, ErrorDetail::Field::kNone,
+                    std::move(detail), detail_);
   }
   DeleteSubtree(id);
   return absl::OkStatus();

@@ -17,6 +17,7 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
+#include "frametree/core/error_detail.h"
 #include "frametree/core/frame_tree.h"
 #include "internal/frame_node.h"
 #include "internal/history.h"
@@ -33,18 +34,22 @@ using tree_internal::NameIndex;
 using tree_internal::PersistentTable;
 using tree_internal::SampleBuffer;
 
-// The field an error message names ("ops[3]", "ops[3].poses[1]"), formatted only on error.
+// Where in a batch an error is: an operation, and one of its poses.
 struct FieldName {
   std::size_t op;
   int pose = -1;
-  std::string str() const {
-    return pose < 0 ? absl::StrCat("ops[", op, "]")
-                    : absl::StrCat("ops[", op, "].poses[", pose, "]");
-  }
 };
 
-// A name check that formats the field only on error.
-absl::Status CheckName(absl::string_view name, const FieldName& field, absl::string_view suffix);
+// An operation's refusal: the status reads "ops[3].poses[1]" (with `part`'s ".name",
+// ".parent" or ".pose") + detail.reason, and `*out`, when given, gets `detail` with the
+// field's op, pose and part filled in.
+absl::Status RefuseOp(absl::StatusCode code, const FieldName& field, ErrorDetail::Field part,
+                      ErrorDetail detail, ErrorDetail* out);
+
+// A name check that formats the error only when the name is invalid; `frame` is the frame the
+// error is about.
+absl::Status CheckName(absl::string_view name, const FieldName& field, ErrorDetail::Field part,
+                       absl::string_view frame, ErrorDetail* out);
 
 // In-place appends to sample buffers shared with the base, with each buffer's size before the
 // append, so that discarded staged revisions can be undone (FrameTree::DiscardStaged).
@@ -66,7 +71,9 @@ class TreeWriter {
         authority_(authority),
         expiry_(expiry) {}
 
-  absl::Status Apply(FrameOp& op, std::size_t index) {
+  // `detail`, when given, gets the structured form of an error.
+  absl::Status Apply(FrameOp& op, std::size_t index, ErrorDetail* detail = nullptr) {
+    detail_ = detail;
     const FieldName field{index};
     if (auto* put = std::get_if<PutFrame>(&op)) return ApplyPut(*put, field);
     if (auto* move = std::get_if<MoveFrame>(&op)) return ApplyMove(*move, field);
@@ -145,7 +152,11 @@ class TreeWriter {
   void Record(const std::string& frame, FrameId id, ChangeKind kind,
               std::string last_parent = std::string());
   std::shared_ptr<const FrameInfo> InfoWithAuthority(const std::shared_ptr<const FrameInfo>& info);
-  static absl::Status ValidateLimits(const HistoryLimits& h, absl::string_view where);
+  // What is wrong with `h` ("history.window_ns must be > 0, got 0"), or "" when nothing is.
+  static std::string LimitsProblem(const HistoryLimits& h);
+  // An error of the operation `field`, in `detail_` too.
+  absl::Status Refuse(absl::StatusCode code, const FieldName& field, ErrorDetail::Field part,
+                      absl::string_view frame, std::string reason) const;
   FrameId Create(const std::string& name, FrameId parent, FrameKind kind,
                  std::shared_ptr<const FrameInfo> info);
   // Every descendant of `root` (not `root` itself). O(frames).
@@ -178,6 +189,7 @@ class TreeWriter {
   TimeNs commit_time_;
   absl::string_view authority_;
   bool expiry_;
+  ErrorDetail* detail_ = nullptr;  // Apply's
   std::vector<FrameChange> changes_;
   absl::InlinedVector<FrameId, 4> change_ids_;  // beside changes_
   absl::flat_hash_map<std::string, std::size_t> change_index_;

@@ -244,13 +244,16 @@ class FrameTree {
   // pose, TTL on a static frame, ...), NOT_FOUND (unknown frame or parent),
   // FAILED_PRECONDITION (cycle or self-parenting, delete with children without `recursive`,
   // move of a dynamic frame with no sample), OUT_OF_RANGE (sample older than the window),
-  // ABORTED (expected_revision mismatch).
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(WriteBatch batch);
+  // ABORTED (expected_revision mismatch). An operation's error is also filled into `*detail`,
+  // when given: the operation, its pose and field, the reason and the frame it is about.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Commit(WriteBatch batch,
+                                                            ErrorDetail* detail = nullptr);
   // Commits prepared.ToBatch(pose) as the next revision (see PreparedSample) and returns that
   // revision; its event is SnapshotAt(revision)->event() and in ChangesSince. The errors are
   // Commit's for that batch (e.g. NOT_FOUND for an unknown parent, OUT_OF_RANGE for a stamp
   // older than the window, FAILED_PRECONDITION while revisions are staged).
-  absl::StatusOr<int64_t> CommitSample(PreparedSample& prepared, const PoseInput& pose);
+  absl::StatusOr<int64_t> CommitSample(PreparedSample& prepared, const PoseInput& pose,
+                                       ErrorDetail* detail = nullptr);
   // Deletes every dynamic frame with a TTL whose last pose arrived at or before now - ttl,
   // with its subtree, as one revision (source kExpiry). Returns nullptr (and commits nothing)
   // when nothing expired.
@@ -259,8 +262,10 @@ class FrameTree {
   // revision (or the published one when none is staged) without publishing it: readers do not
   // see it. PublishStaged() publishes every staged revision, in order; DiscardStaged() forgets
   // them, leaving the tree as it was before the first Stage(). Commit() is Stage() followed by
-  // PublishStaged(). Errors of Stage() are those of Commit() and stage nothing.
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(WriteBatch batch);
+  // PublishStaged(). Errors of Stage() are those of Commit() (with the same `detail`) and stage
+  // nothing.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Stage(WriteBatch batch,
+                                                           ErrorDetail* detail = nullptr);
   // ExpireStale's staged form: nullptr (nothing staged) when nothing expired.
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiry(TimeNs now_ns);
   // The snapshot after the newest staged revision, or the newest published one. Read it before
@@ -344,8 +349,10 @@ class FrameTree {
   // `undoable`: log in-place appends so that DiscardStaged can undo them (Stage, not Commit).
   // `clock_read`: the commit time already read from the clock by the caller (CommitSample), so
   // that one commit reads the clock once, as Commit does.
+  // `detail`: Commit's.
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageLocked(
-      WriteBatch&& batch, bool undoable, std::optional<TimeNs> clock_read = std::nullopt);
+      WriteBatch&& batch, bool undoable, std::optional<TimeNs> clock_read = std::nullopt,
+      ErrorDetail* detail = nullptr);
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> StageExpiryLocked(TimeNs now_ns);
   void PublishStagedLocked();
   std::shared_ptr<const Snapshot> StagedBaseLocked() const;
