@@ -404,6 +404,31 @@ TEST_F(AuthServiceTest, RecursiveDeleteMayNotReachAnotherPrefix) {
   EXPECT_EQ(deleted.deleted_size(), 2);
 }
 
+TEST_F(AuthServiceTest, DeleteWithChildrenNamesAnExampleOnlyToWhoMayReadIt) {
+  v1::PutFramesRequest put;
+  *put.add_operations() = Static("robot2/tool", "robot1/arm", Translation(0, 0, 0));
+  v1::PutFramesResponse response;
+  ASSERT_TRUE(Put(put, "tok-writer", &response).ok());
+  v1::DeleteFramesRequest del;
+  del.add_names("robot1/arm");
+  v1::DeleteFramesResponse deleted;
+  grpc::ClientContext inside;
+  Authorize(inside, "tok-r1-writer");
+  const grpc::Status refused = stub_->DeleteFrames(&inside, del, &deleted);
+  EXPECT_EQ(refused.error_code(), StatusCode::FAILED_PRECONDITION);
+  EXPECT_EQ(refused.error_message(),
+            "names[0]: frame 'robot1/arm' has 1 child frame(s); set recursive to delete its "
+            "subtree");
+  EXPECT_EQ(refused.error_details().find("robot2"), std::string::npos);
+  EXPECT_EQ(DetailOf(refused).frame(), "robot1/arm");
+  EXPECT_EQ(DetailOf(refused).field(), "names[0]");
+  grpc::ClientContext everywhere;
+  Authorize(everywhere, "tok-writer");
+  EXPECT_EQ(stub_->DeleteFrames(&everywhere, del, &deleted).error_message(),
+            "names[0]: frame 'robot1/arm' has 1 child frame(s) (e.g. 'robot2/tool'); set "
+            "recursive to delete its subtree");
+}
+
 TEST_F(AuthServiceTest, HistoryLimitsNeedAdmin) {
   v1::PutFramesRequest put;
   *put.add_operations() = Dynamic("robot1/arm", "robot1/base", now_ns_ + 1, Translation(0, 2, 0));
