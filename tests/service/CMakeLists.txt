@@ -8,6 +8,7 @@ add_executable(service_tests
   prefix_access_test.cc
   presence_test.cc
   watch_hub_test.cc
+  write_path_error_detail_test.cc
   write_path_test.cc
   time_travel_test.cc
   watch_transform_test.cc
