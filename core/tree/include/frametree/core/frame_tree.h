@@ -251,7 +251,7 @@ class FrameTree {
   // Commits prepared.ToBatch(pose) as the next revision (see PreparedSample) and returns that
   // revision; its event is SnapshotAt(revision)->event() and in ChangesSince. The errors are
   // Commit's for that batch (e.g. NOT_FOUND for an unknown parent, OUT_OF_RANGE for a stamp
-  // older than the window, FAILED_PRECONDITION while revisions are staged).
+  // older than the window, FAILED_PRECONDITION while revisions are staged), with its `detail`.
   absl::StatusOr<int64_t> CommitSample(PreparedSample& prepared, const PoseInput& pose,
                                        ErrorDetail* detail = nullptr);
   // Deletes every dynamic frame with a TTL whose last pose arrived at or before now - ttl,
