@@ -131,8 +131,9 @@ TEST(DqKernels, SlerpLerpIsSlerpOfRotationsAndLerpOfTranslations) {
     const RigidTransform a = RandomTransform(rng), b = RandomTransform(rng);
     const double tau = u(rng);
     const Quaternion qa = a.rotation(), qb = b.rotation();
-    const Eigen::Quaterniond e = Eigen::Quaterniond(qa.w(), qa.x(), qa.y(), qa.z())
-                                     .slerp(tau, Eigen::Quaterniond(qb.w(), qb.x(), qb.y(), qb.z()));
+    const Eigen::Quaterniond e =
+        Eigen::Quaterniond(qa.w(), qa.x(), qa.y(), qa.z())
+            .slerp(tau, Eigen::Quaterniond(qb.w(), qb.x(), qb.y(), qb.z()));
     const RigidTransform expected = RigidTransform::FromUnitRotationTranslation(
         Quaternion(e.w(), e.x(), e.y(), e.z()),
         a.translation() * (1 - tau) + b.translation() * tau);

@@ -4,6 +4,7 @@
 // revision reads exactly what it read when it was the newest, and what the general writer
 // produces for the same batches.
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <map>
@@ -426,6 +427,7 @@ TEST(FastAppend, ReadersAtRetainedRevisionsWhileTheWriterAppends) {
   std::atomic<bool> done{false};
   std::atomic<int> failures{0};
   std::atomic<int64_t> reads{0};
+  std::atomic<int> readers_reading{0};  // readers that have done their first read
   auto reader = [&](int seed) {
     int64_t n = 0;
     uint64_t x = static_cast<uint64_t>(seed) * 2654435761u + 1;
@@ -446,12 +448,19 @@ TEST(FastAppend, ReadersAtRetainedRevisionsWhileTheWriterAppends) {
           latest->time_ns != r * kMs || after.ok() || (r > kMaxSamples && before.ok())) {
         failures.fetch_add(1);
       }
-      ++n;
+      if (++n == 1) readers_reading.fetch_add(1);
     }
     reads.fetch_add(n);
   };
   std::vector<std::thread> readers;
   for (int i = 0; i < 2; ++i) readers.emplace_back(reader, i);
+  // The writer starts once both readers read, so that they overlap it however threads are
+  // scheduled (a generous deadline turns a stuck reader into a failure, not a hang).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (readers_reading.load() < 2 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::yield();
+  }
+  EXPECT_EQ(readers_reading.load(), 2) << "the readers did not start within 60 s";
   for (int i = 2; i <= kBatches; ++i) {
     MustCommit(tree, Batch(Dynamic("mover", "world", {{i * kMs, Translation(i, 0, 0)}})));
   }
