@@ -13,18 +13,25 @@ frametree_target_options(frametree_watch_hub)
 # linked by the binary and by the service tests.
 add_library(frametree_server_lib STATIC
   auth.cc
+  compose_term.cc
+  get_frame.cc
   handlers_read.cc
   handlers_watch.cc
   handlers_write.cc
+  list_frames.cc
   log.cc
   memory_trim.cc
   overflow.cc
   protobuf_log.cc
   request_auth.cc
   request_parse_errors.cc
+  run_apply.cc
+  run_compose.cc
   run_lookup.cc
+  run_lookup_batch.cc
   server.cc
   service.cc
+  stats.cc
   revision_waiters.cc
   watchers.cc
   write_errors.cc

@@ -11,6 +11,7 @@ namespace frametree::server {
 
 using wire::CheckFrameName;
 using wire::DetailOf;
+using wire::FrameError;
 using wire::InvalidField;
 using wire::kErrorDetailTypeUrl;
 using wire::ToGrpcStatus;

@@ -3,7 +3,6 @@
 #include <memory>
 #include <string>
 #include <utility>
-#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
@@ -13,7 +12,6 @@
 #include "server/request_auth.h"
 #include "server/watch_hub.h"
 #include "server/watchers.h"
-#include "wire/time.h"
 
 namespace frametree::server {
 
@@ -108,10 +106,7 @@ absl::StatusOr<Caller> FrameTreeService::Authorize(const grpc::CallbackServerCon
   return AuthorizeMethod(options_.auth.get(), context, method);
 }
 
-void FrameTreeService::Count(Method method, bool ok) {
-  calls_[static_cast<int>(method)].fetch_add(1, std::memory_order_relaxed);
-  if (!ok) errors_[static_cast<int>(method)].fetch_add(1, std::memory_order_relaxed);
-}
+void FrameTreeService::Count(Method method, bool ok) { counters_.Count(method, ok); }
 
 grpc::ServerUnaryReactor* FrameTreeService::Finish(grpc::CallbackServerContext* context,
                                                    Method method, const absl::Status& status) {
@@ -140,38 +135,6 @@ absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTreeService::SnapshotFor(
 void FrameTreeService::SweepExpired() {
   writes_->SubmitExpiry(tree_->options().clock ? tree_->options().clock()
                                                : absl::ToUnixNanos(absl::Now()));
-}
-
-grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext* context,
-                                                     const v1::GetStatsRequest* /*request*/,
-                                                     v1::GetStatsResponse* response) {
-  if (absl::StatusOr<Caller> caller = Authorize(*context, Method::kGetStats); !caller.ok()) {
-    return Finish(context, Method::kGetStats, caller.status());
-  }
-  std::shared_ptr<const Snapshot> snapshot = tree_->snapshot();
-  response->set_revision(snapshot->revision());
-  response->set_frames(snapshot->frame_count());
-  int64_t samples = 0;
-  if (absl::StatusOr<std::vector<FrameRecord>> frames = snapshot->ListFrames("", true);
-      frames.ok()) {
-    for (const FrameRecord& frame : *frames) samples += static_cast<int64_t>(frame.samples.size());
-  }
-  response->set_samples(samples);
-  response->set_oldest_retained_revision(tree_->oldest_retained_revision());
-  response->set_retained_revisions(tree_->retained_count());
-  response->set_watchers(hub_->count());
-  *response->mutable_start_time() = wire::ToTimestamp(absl::ToUnixNanos(start_time_));
-  // This call counts itself, so a client sees at least one GetStats call.
-  Count(Method::kGetStats, true);
-  for (int i = 0; i < static_cast<int>(Method::kCount); ++i) {
-    v1::MethodStats* m = response->add_methods();
-    m->set_method(std::string(MethodName(static_cast<Method>(i))));
-    m->set_calls(calls_[i].load(std::memory_order_relaxed));
-    m->set_errors(errors_[i].load(std::memory_order_relaxed));
-  }
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  reactor->Finish(grpc::Status::OK);
-  return reactor;
 }
 
 }  // namespace frametree::server

@@ -1,6 +1,6 @@
 // The frametree.v1.FrameTree service: thin handlers over the core's FrameTree (callback API).
 // Each handler authorizes the call (server/request_auth.h), converts the request (wire/),
-// calls the core and converts the answer: reads in handlers_read.cc, writes in
+// calls the one function that does the work and finishes: reads in handlers_read.cc, writes in
 // handlers_write.cc, watches in handlers_watch.cc (their streams in server/watchers.h).
 // Writes are serialised through one write path; watches pull committed events from the core's
 // change feed, so a slow stream holds no buffer of its own: one that falls behind the retained
@@ -20,6 +20,7 @@
 #include <thread>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/functional/function_ref.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
@@ -30,6 +31,7 @@
 #include "server/auth.h"
 #include "server/method.h"
 #include "server/revision_waiters.h"
+#include "server/stats.h"
 #include "server/write_path.h"
 #include "store/store.h"
 #include "wire/write_batch.h"
@@ -143,11 +145,11 @@ class FrameTreeService final
   template <typename Read>
   grpc::ServerUnaryReactor* ReadAt(grpc::CallbackServerContext* context, Method method,
                                    int64_t revision, Read read);
+  // A parked read's status, once its revision arrived, its wait ran out or shutdown began.
+  absl::Status RunParkedRead(int64_t revision, absl::Time deadline,
+                             absl::FunctionRef<absl::Status()> run) const;
   FrameTreeService(ServiceOptions options, std::unique_ptr<FrameTree> tree,
                    std::unique_ptr<store::Store> store);
-  // X for a Compose/Apply term.
-  absl::StatusOr<RigidTransform> EvaluateTerm(const Snapshot& snapshot, const v1::ComposeTerm& term,
-                                              absl::string_view field) const;
   void SweepExpired();
 
   ServiceOptions options_;
@@ -159,8 +161,7 @@ class FrameTreeService final
   std::atomic<bool> shutting_down_{false};         // BeginShutdown ran
   std::unique_ptr<WritePath> writes_;
   absl::Time start_time_;
-  std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> calls_{};
-  std::array<std::atomic<int64_t>, static_cast<int>(Method::kCount)> errors_{};
+  MethodCounters counters_;
   absl::Notification stop_sweeper_;
   std::thread sweeper_;
   // LookupBatch's request and response live on one arena per call, its first block sized for

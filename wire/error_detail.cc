@@ -27,6 +27,14 @@ absl::Status InvalidField(absl::string_view field, absl::string_view frame,
   return WithDetail(absl::InvalidArgumentError(message), detail);
 }
 
+absl::Status FrameError(const absl::Status& status, absl::string_view frame,
+                        absl::string_view field) {
+  v1::ErrorDetail detail;
+  detail.set_frame(std::string(frame));
+  detail.set_field(std::string(field));
+  return WithDetail(status, detail);
+}
+
 absl::Status TooManyEntries(absl::string_view field, int count, int limit) {
   v1::ErrorDetail detail;
   detail.set_field(std::string(field));

@@ -25,6 +25,9 @@ absl::Status WithDetail(absl::Status status, const v1::ErrorDetail& detail);
 // with field and frame in the detail.
 absl::Status InvalidField(absl::string_view field, absl::string_view frame,
                           absl::string_view reason);
+// `status` about the frame a request field names, with both in its detail.
+absl::Status FrameError(const absl::Status& status, absl::string_view frame,
+                        absl::string_view field);
 // RESOURCE_EXHAUSTED "<field>: <count> entries, more than the server's limit of <limit>", with
 // the field in the detail.
 absl::Status TooManyEntries(absl::string_view field, int count, int limit);
