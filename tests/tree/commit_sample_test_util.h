@@ -31,37 +31,11 @@ inline PutFrame Seeded(std::string name, std::string parent, int n, TimeNs first
   return Dynamic(std::move(name), std::move(parent), std::move(samples));
 }
 
-// Bit for bit.
-inline bool Same(const RigidTransform& a, const RigidTransform& b) {
-  return std::memcmp(&a.dual_quaternion(), &b.dual_quaternion(), sizeof(DualQuaternion)) == 0;
-}
-
 // Commits and fails the test on error; returns the new revision (-1 on error).
 inline int64_t MustCommitSample(FrameTree& tree, PreparedSample& prepared, const PoseInput& pose) {
   absl::StatusOr<int64_t> r = tree.CommitSample(prepared, pose);
   EXPECT_TRUE(r.ok()) << r.status();
   return r.ok() ? *r : -1;
-}
-
-inline ::testing::AssertionResult SameRecord(const FrameRecord& a, const FrameRecord& b) {
-  if (a.name != b.name || a.parent != b.parent || a.kind != b.kind ||
-      a.modified_revision != b.modified_revision || a.last_arrival_ns != b.last_arrival_ns ||
-      a.authority != b.authority || a.ttl_ns != b.ttl_ns ||
-      a.history.window_ns != b.history.window_ns ||
-      a.history.max_samples != b.history.max_samples || a.samples.size() != b.samples.size()) {
-    return ::testing::AssertionFailure()
-           << "records of '" << a.name << "' differ: modified " << a.modified_revision << " vs "
-           << b.modified_revision << ", arrival " << a.last_arrival_ns << " vs "
-           << b.last_arrival_ns << ", samples " << a.samples.size() << " vs " << b.samples.size()
-           << ", authority '" << a.authority << "' vs '" << b.authority << "'";
-  }
-  for (std::size_t i = 0; i < a.samples.size(); ++i) {
-    if (a.samples[i].stamp_ns != b.samples[i].stamp_ns ||
-        !Same(a.samples[i].X_PC, b.samples[i].X_PC)) {
-      return ::testing::AssertionFailure() << "sample " << i << " of '" << a.name << "' differs";
-    }
-  }
-  return ::testing::AssertionSuccess();
 }
 
 }  // namespace frametree::testing

@@ -24,6 +24,8 @@ using testing::FakeClock;
 using testing::HasCode;
 using testing::MustCommit;
 using testing::Near;
+using testing::Same;
+using testing::SameRecord;
 using testing::Static;
 using testing::Translation;
 
@@ -44,31 +46,6 @@ Reading Read(const Snapshot& snap, const std::string& frame, TimeNs at) {
             snap.Lookup("world", frame, LookupTime::LatestCommon()),
             snap.ModifiedRevision(snap.Find(frame))};
   return r;
-}
-
-// Bit for bit.
-bool Same(const RigidTransform& a, const RigidTransform& b) {
-  return std::memcmp(&a.dual_quaternion(), &b.dual_quaternion(), sizeof(DualQuaternion)) == 0;
-}
-
-::testing::AssertionResult SameRecord(const FrameRecord& a, const FrameRecord& b) {
-  if (a.name != b.name || a.parent != b.parent || a.kind != b.kind ||
-      a.modified_revision != b.modified_revision || a.last_arrival_ns != b.last_arrival_ns ||
-      a.authority != b.authority || a.ttl_ns != b.ttl_ns ||
-      a.history.window_ns != b.history.window_ns ||
-      a.history.max_samples != b.history.max_samples || a.samples.size() != b.samples.size()) {
-    return ::testing::AssertionFailure()
-           << "records differ: " << a.name << " modified " << a.modified_revision << " vs "
-           << b.modified_revision << ", arrival " << a.last_arrival_ns << " vs "
-           << b.last_arrival_ns << ", samples " << a.samples.size() << " vs " << b.samples.size();
-  }
-  for (std::size_t i = 0; i < a.samples.size(); ++i) {
-    if (a.samples[i].stamp_ns != b.samples[i].stamp_ns ||
-        !Same(a.samples[i].X_PC, b.samples[i].X_PC)) {
-      return ::testing::AssertionFailure() << "sample " << i << " differs";
-    }
-  }
-  return ::testing::AssertionSuccess();
 }
 
 ::testing::AssertionResult SameResult(const absl::StatusOr<LookupResult>& a,

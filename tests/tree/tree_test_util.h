@@ -3,6 +3,8 @@
 #define FRAMETREE_TESTS_TREE_TREE_TEST_UTIL_H_
 
 #include <cmath>
+#include <cstddef>
+#include <cstring>
 #include <string>
 #include <utility>
 #include <vector>
@@ -112,6 +114,33 @@ inline FrameTreeOptions WithClock(FakeClock& clock) {
   FrameTreeOptions o;
   o.clock = clock.AsFunction();
   return o;
+}
+
+// Bit for bit.
+inline bool Same(const RigidTransform& a, const RigidTransform& b) {
+  return std::memcmp(&a.dual_quaternion(), &b.dual_quaternion(), sizeof(DualQuaternion)) == 0;
+}
+
+// Two frame records alike, their samples bit for bit.
+inline ::testing::AssertionResult SameRecord(const FrameRecord& a, const FrameRecord& b) {
+  if (a.name != b.name || a.parent != b.parent || a.kind != b.kind ||
+      a.modified_revision != b.modified_revision || a.last_arrival_ns != b.last_arrival_ns ||
+      a.authority != b.authority || a.ttl_ns != b.ttl_ns ||
+      a.history.window_ns != b.history.window_ns ||
+      a.history.max_samples != b.history.max_samples || a.samples.size() != b.samples.size()) {
+    return ::testing::AssertionFailure()
+           << "records of '" << a.name << "' differ: modified " << a.modified_revision << " vs "
+           << b.modified_revision << ", arrival " << a.last_arrival_ns << " vs "
+           << b.last_arrival_ns << ", samples " << a.samples.size() << " vs " << b.samples.size()
+           << ", authority '" << a.authority << "' vs '" << b.authority << "'";
+  }
+  for (std::size_t i = 0; i < a.samples.size(); ++i) {
+    if (a.samples[i].stamp_ns != b.samples[i].stamp_ns ||
+        !Same(a.samples[i].X_PC, b.samples[i].X_PC)) {
+      return ::testing::AssertionFailure() << "sample " << i << " of '" << a.name << "' differs";
+    }
+  }
+  return ::testing::AssertionSuccess();
 }
 
 }  // namespace frametree::testing
