@@ -27,5 +27,14 @@ ABSL_DECLARE_FLAG(std::string, durable_cases);
 ABSL_DECLARE_FLAG(std::string, durable_echo_dir);
 ABSL_DECLARE_FLAG(std::string, mixed_kind);
 ABSL_DECLARE_FLAG(int, mixed_index);
+ABSL_DECLARE_FLAG(std::string, scale_sizes);
+ABSL_DECLARE_FLAG(std::string, scale_server);
+ABSL_DECLARE_FLAG(std::string, scale_server_flags);
+ABSL_DECLARE_FLAG(std::string, scale_dir);
+ABSL_DECLARE_FLAG(int, scale_batch);
+ABSL_DECLARE_FLAG(int, scale_writes);
+ABSL_DECLARE_FLAG(int, scale_lookups);
+ABSL_DECLARE_FLAG(absl::Duration, scale_settle);
+ABSL_DECLARE_FLAG(absl::Duration, scale_timeout);
 
 #endif  // FRAMETREE_BENCH_LOAD_FLAGS_H_

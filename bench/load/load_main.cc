@@ -4,6 +4,8 @@
 // reported beside its echo baseline, as a ratio, with p50/p99 latencies, as one JSON document.
 //
 //   frametree-load --target=127.0.0.1:PORT [--durable_target=127.0.0.1:PORT2] --out=FILE
+//   frametree-load --workloads=scale [--scale_sizes=1e4,1e5,1e6] --out=FILE
+//     (the scale workload starts servers of its own: no --target, no echo server)
 //
 // Roles (internal): --role=echo_server (the baseline server; prints "PORT n", exits on stdin
 // EOF) and --role=mixed_child (one client process of the mixed run; prints one JSON line).
@@ -39,7 +41,7 @@ ABSL_FLAG(std::string, durable_target, "",
 ABSL_FLAG(std::string, echo, "", "Use this running echo server instead of starting one.");
 ABSL_FLAG(std::string, out, "", "Write the JSON results here (default: stdout).");
 ABSL_FLAG(std::string, workloads, "lookup,batch,apply,put,watch,mixed,durable,tls",
-          "Comma-separated workloads to run.");
+          "Comma-separated workloads to run; 'scale' (not in the default list) runs alone.");
 ABSL_FLAG(absl::Duration, duration, absl::Seconds(2), "Measured time of each run.");
 ABSL_FLAG(absl::Duration, warmup, absl::Milliseconds(300), "Unmeasured time before each run.");
 ABSL_FLAG(int, repeats, 3,
@@ -75,6 +77,25 @@ ABSL_FLAG(std::string, tls_target, "",
 ABSL_FLAG(std::string, tls_ca, "", "PEM CA that signed --tls_target's certificate.");
 ABSL_FLAG(std::string, tls_server_name, "localhost", "The name in --tls_target's certificate.");
 ABSL_FLAG(int, mixed_index, 0, "mixed_child: this process's index (its own frames).");
+// scale only (scale_workload.cc).
+ABSL_FLAG(std::string, scale_sizes, "1e4,1e5,1e6",
+          "scale: the tree sizes, frames in all (world, N/100 groups, their leaves), each run "
+          "--repeats times on a fresh server and store.");
+ABSL_FLAG(std::string, scale_server, "",
+          "scale: the frametree-server binary (default: the one beside frametree-load).");
+ABSL_FLAG(std::string, scale_server_flags, "",
+          "scale: extra frametree-server flags, comma-separated (e.g. --retained_revisions=8).");
+ABSL_FLAG(std::string, scale_dir, "",
+          "scale: where each run's store directory is made (default: $TMPDIR or /tmp).");
+ABSL_FLAG(int, scale_batch, 10000, "scale: frames per PutFrames call of the load.");
+ABSL_FLAG(int, scale_writes, 400, "scale: single-frame PutFrames timed after load and restart.");
+ABSL_FLAG(int, scale_lookups, 2000, "scale: leaf-to-world Lookups timed after load and restart.");
+ABSL_FLAG(absl::Duration, scale_settle, absl::Seconds(2),
+          "scale: how long after the load and after SERVING the server's memory is read (its "
+          "trimmer returns freed heap once a second).");
+ABSL_FLAG(absl::Duration, scale_timeout, absl::Seconds(300),
+          "scale: the bound of each phase (start, load, stop, restart, list, watch); a phase "
+          "that overruns ends that size's runs with an error.");
 ABSL_FLAG(std::string, baseline_target, "",
           "A second frametree-server for the 'lookup_pair' workload: the same unary Lookup on "
           "--target and on this one, alternating (e.g. a replica against --store=memory).");
@@ -102,7 +123,20 @@ void PinCallbackQueue(ft::FrameTree::Stub* stub) {
   cv.wait(lock, [&] { return done; });
 }
 
+int WriteOut(const json& out) {
+  const std::string path = absl::GetFlag(FLAGS_out);
+  if (path.empty()) {
+    std::printf("%s\n", out.dump(2).c_str());
+  } else {
+    std::ofstream(path) << out.dump(2) << "\n";
+  }
+  return 0;
+}
+
 int RunClient() {
+  if (absl::GetFlag(FLAGS_workloads) == "scale") {
+    return WriteOut({{"tool", "frametree-load"}, {"scale", ScaleWorkload()}});
+  }
   Env env;
   env.target = absl::GetFlag(FLAGS_target);
   env.durable_target = absl::GetFlag(FLAGS_durable_target);
@@ -167,6 +201,10 @@ int RunClient() {
       {"watch", &WatchWorkload},           {"mixed", &MixedWorkload},
       {"durable", &DurableWorkload},       {"tls", &TlsWorkload},
       {"lookup_pair", &LookupPairWorkload}};
+  if (workloads.count("scale") != 0) {
+    std::fprintf(stderr, "frametree-load: run the scale workload alone (--workloads=scale)\n");
+    return 2;
+  }
   if (workloads.count("lookup_pair") != 0 && env.baseline_service == nullptr) {
     std::fprintf(stderr, "frametree-load: the lookup_pair workload needs --baseline_target\n");
     return 2;
@@ -175,14 +213,7 @@ int RunClient() {
     if (workloads.count(name) != 0) out[name] = run(env);
   }
   if (echo_child.pid > 0) Reap(echo_child);
-
-  const std::string path = absl::GetFlag(FLAGS_out);
-  if (path.empty()) {
-    std::printf("%s\n", out.dump(2).c_str());
-  } else {
-    std::ofstream(path) << out.dump(2) << "\n";
-  }
-  return 0;
+  return WriteOut(out);
 }
 
 }  // namespace

@@ -43,6 +43,9 @@ int RunMixedChild();
 // Concurrent writers on the memory and durable servers and the echo Append
 // (durable_workload.cc).
 json DurableWorkload(Env& env);
+// Servers of its own at each --scale_sizes: load, restart, list, watch, single-frame calls
+// (scale_workload.cc). Needs no Env.
+json ScaleWorkload();
 
 }  // namespace frametree::load
 
