@@ -42,6 +42,16 @@ add_executable(store_append store_append.cc)
 target_link_libraries(store_append PRIVATE frametree::store absl::strings)
 frametree_target_options(store_append)
 
+# A restart's cost by tree size: Restore, and the SQLite store's Load then Restore.
+add_executable(restore_bench restore_bench.cc)
+target_link_libraries(restore_bench PRIVATE frametree::store benchmark::benchmark absl::strings)
+frametree_target_options(restore_bench)
+
+# The SQLite store's one-frame write latency after a bulk load (p50, p99, max).
+add_executable(store_write_latency store_write_latency.cc)
+target_link_libraries(store_write_latency PRIVATE frametree::store absl::strings)
+frametree_target_options(store_write_latency)
+
 # tf2's networked path, for the table beside frametree-load's unary Lookup.
 add_subdirectory(tf2_ros)
 

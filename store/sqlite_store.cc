@@ -7,6 +7,7 @@
 #include <utility>
 #include <vector>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "frametree/core/status_macros.h"
@@ -142,12 +143,15 @@ absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
     kPose
   };
   const bool named = sqlite3_column_type(q, kName) == SQLITE_TEXT;
-  const std::string name =
-      named ? reinterpret_cast<const char*>(sqlite3_column_text(q, kName)) : "";
-  const std::string row =
-      named ? absl::StrCat("the frames row of frame '", absl::CHexEscape(name), "'")
-            : std::string("the frames row without a name");
-  auto malformed = [&](absl::string_view why) { return MalformedRow(path_, row, why); };
+  std::string name = named ? reinterpret_cast<const char*>(sqlite3_column_text(q, kName)) : "";
+  // The row's description, formatted only for an error.
+  auto malformed = [&](absl::string_view why) {
+    return MalformedRow(path_,
+                        named
+                            ? absl::StrCat("the frames row of frame '", absl::CHexEscape(name), "'")
+                            : std::string("the frames row without a name"),
+                        why);
+  };
   if (!named) return malformed("its name is not text");
   auto is = [q](int column, int type) { return sqlite3_column_type(q, column) == type; };
   const char* columns[] = {"name",
@@ -172,7 +176,6 @@ absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
     }
   }
   FrameRecord r;
-  r.name = name;
   r.parent = reinterpret_cast<const char*>(sqlite3_column_text(q, kParent));
   const int64_t kind = sqlite3_column_int64(q, kKind);
   if (kind != 0 && kind != 1) return malformed(absl::StrCat("unknown kind ", kind));
@@ -203,6 +206,7 @@ absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
     r.samples.push_back(Sample{sqlite3_column_int64(q, kStamp), *X});
   }
   if (absl::Status s = CheckStoredFrame(r, "it"); !s.ok()) return malformed(s.message());
+  r.name = std::move(name);
   return r;
 }
 
@@ -214,32 +218,52 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'revision'"));
   FRAMETREE_ASSIGN_OR_RETURN(state.commit_time_ns,
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'commit_time_ns'"));
-  std::map<std::string, FrameRecord> frames;
+  // One pass over the table in key order (a WITHOUT ROWID table's order: no sort), into one
+  // vector; the log's images then replace, add or remove frames in it (ReadLog).
+  std::vector<FrameRecord> frames;
+  FRAMETREE_ASSIGN_OR_RETURN(int64_t rows, QueryInt(db_, "SELECT COUNT(*) FROM frames"));
+  frames.reserve(static_cast<size_t>(rows));
   Stmt select;
-  if (int rc = select.Prepare(db_, "SELECT * FROM frames"); rc != SQLITE_OK) {
+  if (int rc = select.Prepare(db_, "SELECT * FROM frames ORDER BY name"); rc != SQLITE_OK) {
     return Error(rc, "reading frames");
   }
   int rc;
   while ((rc = sqlite3_step(select.get())) == SQLITE_ROW) {
     absl::StatusOr<FrameRecord> r = ReadFrameRow(select.get());
     if (!r.ok()) return r.status();
-    std::string name = r->name;
-    frames.emplace(std::move(name), *std::move(r));
+    frames.push_back(*std::move(r));
   }
   if (rc != SQLITE_DONE) return Error(rc, "reading frames");
   FRAMETREE_RETURN_IF_ERROR(
       ReadLog(state.revision, &frames, &state.revision, &state.commit_time_ns));
-  state.frames.reserve(frames.size());
-  for (auto& [name, record] : frames) state.frames.push_back(std::move(record));
+  state.frames = std::move(frames);
   return state;
 }
 
-absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, FrameRecord>* frames,
+absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::vector<FrameRecord>* frames,
                                   int64_t* revision, TimeNs* commit_time_ns) {
+  // Images of frames in `frames` (found by binary search: it is in name order) replace them in
+  // place or mark them removed; images of other frames go to `added`. Merged at the end.
+  std::vector<bool> removed(frames != nullptr ? frames->size() : 0, false);
+  std::map<std::string, FrameRecord> added;
+  auto apply = [&](LogImage& image) {
+    auto it = std::lower_bound(
+        frames->begin(), frames->end(), image.name,
+        [](const FrameRecord& r, const std::string& name) { return r.name < name; });
+    if (it != frames->end() && it->name == image.name) {
+      const size_t at = static_cast<size_t>(it - frames->begin());
+      removed[at] = !image.frame;
+      if (image.frame) *it = *std::move(image.frame);
+    } else if (image.frame) {
+      added[image.name] = *std::move(image.frame);
+    } else {
+      added.erase(image.name);
+    }
+  };
   log_known_ = false;
   log_groups_ = 0;
   log_bytes_ = 0;
-  log_frames_.clear();
+  pending_.clear();
   Stmt select;
   if (int rc = select.Prepare(db_,
                               "SELECT revision, commit_time_ns, images FROM log ORDER BY "
@@ -267,14 +291,8 @@ absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, F
         ReadLogImages(blob, row_revision, sqlite3_column_int64(q, 1));
     if (!images.ok()) return malformed(images.status().message());
     for (LogImage& image : *images) {
-      if (frames != nullptr) {
-        if (image.frame) {
-          (*frames)[image.name] = *std::move(image.frame);
-        } else {
-          frames->erase(image.name);
-        }
-      }
-      log_frames_.insert(std::move(image.name));
+      if (frames != nullptr) apply(image);
+      pending_.insert(std::move(image.name));
     }
     ++log_groups_;
     log_bytes_ += blob.size();
@@ -283,16 +301,27 @@ absl::Status SqliteStore::ReadLog(int64_t fold_revision, std::map<std::string, F
   }
   if (rc != SQLITE_DONE) return Error(rc, "reading the log");
   log_known_ = true;
+  if (frames != nullptr &&
+      (!added.empty() || std::find(removed.begin(), removed.end(), true) != removed.end())) {
+    std::vector<FrameRecord> merged;
+    merged.reserve(frames->size() + added.size());
+    auto next = added.begin();
+    for (size_t i = 0; i < frames->size(); ++i) {
+      FrameRecord& r = (*frames)[i];
+      for (; next != added.end() && next->first < r.name; ++next) {
+        merged.push_back(std::move(next->second));
+      }
+      if (!removed[i]) merged.push_back(std::move(r));
+    }
+    for (; next != added.end(); ++next) merged.push_back(std::move(next->second));
+    *frames = std::move(merged);
+  }
   return absl::OkStatus();
 }
 
-absl::Status SqliteStore::Fold(const Snapshot& after, absl::Span<const absl::string_view> also) {
+absl::Status SqliteStore::WriteFrames(const Snapshot& after,
+                                      absl::Span<const absl::string_view> names) {
   Statements& s = *stmts_;
-  std::vector<absl::string_view> names(also.begin(), also.end());
-  names.insert(names.end(), log_frames_.begin(), log_frames_.end());
-  // In key order: neighbouring rows share pages.
-  std::sort(names.begin(), names.end());
-  names.erase(std::unique(names.begin(), names.end()), names.end());
   for (absl::string_view name : names) {
     absl::StatusOr<FrameRecord> record = after.GetFrame(name, /*with_samples=*/false);
     if (!record.ok()) {  // deleted or expired
@@ -330,6 +359,17 @@ absl::Status SqliteStore::Fold(const Snapshot& after, absl::Span<const absl::str
     }
     if (int rc = up.Run(); rc != SQLITE_OK) return Error(rc, "writing a frame");
   }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::Fold(const Snapshot& after, absl::Span<const absl::string_view> also) {
+  Statements& s = *stmts_;
+  std::vector<absl::string_view> names(also.begin(), also.end());
+  names.insert(names.end(), pending_.begin(), pending_.end());
+  // In key order: neighbouring rows share pages.
+  std::sort(names.begin(), names.end());
+  names.erase(std::unique(names.begin(), names.end()), names.end());
+  FRAMETREE_RETURN_IF_ERROR(WriteFrames(after, names));
   if (log_groups_ > 0) {
     if (int rc = s.clear_log.Run(); rc != SQLITE_OK) return Error(rc, "clearing the log");
   }
@@ -376,11 +416,30 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
     }
   }
   const std::shared_ptr<const Snapshot>& after = revisions.back();
-  // The fold_every_groups-th group folds; so does a group whose images would take the log
-  // beyond fold_max_log_bytes (a group larger than the bound folds directly).
-  bool fold = log_groups_ + 1 >= options_.fold_every_groups;
+  // A fold starts at the fold_every_groups-th group since the last one, or at a group whose
+  // images would take the log beyond fold_max_log_bytes; both stay true until it completes
+  // (the log only grows until then). While it runs, each group writes at most `budget`
+  // pending frames into `frames` (in key order), besides its log row: work in proportion to
+  // the group, however much the log holds. The group that can write every frame still pending
+  // (its own included) completes the fold instead of writing a log row: it clears the log and
+  // moves `meta` to its revision. A group larger than the byte bound with little pending thus
+  // folds directly.
+  //
+  // Crash safety: a fold's partial steps change only rows of frames some log row touched, and
+  // they write those frames' newest state; Load replays every log row after meta's revision
+  // onto `frames`, and the last row touching a frame holds its newest acknowledged image,
+  // whatever its `frames` row says. So a crash at any point (every transaction is atomic)
+  // recovers exactly the last acknowledged state; the log is cleared and meta moved only in
+  // the transaction that leaves no frame pending, when `frames` alone is that state.
+  const size_t budget = options_.fold_step_frames + 2 * touched.size();
+  std::vector<absl::string_view> own(touched);
+  std::sort(own.begin(), own.end());
+  size_t own_new = 0;  // the group's frames not already pending
+  for (absl::string_view name : own) own_new += pending_.contains(name) ? 0 : 1;
+  bool folding = log_groups_ + 1 >= options_.fold_every_groups;
+  bool completes = folding && pending_.size() + own_new <= budget;
   std::string blob;
-  if (!fold) {
+  if (!completes) {
     LogImagesWriter writer(touched.size());
     for (absl::string_view name : touched) {
       absl::StatusOr<FrameRecord> record = after->GetFrame(name, /*with_samples=*/false);
@@ -391,18 +450,42 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
       }
     }
     blob = writer.Finish(after->revision(), after->commit_time_ns());
-    fold = log_bytes_ + blob.size() > options_.fold_max_log_bytes;
+    if (!folding && log_bytes_ + blob.size() > options_.fold_max_log_bytes) {
+      folding = true;
+      completes = pending_.size() + own_new <= budget;
+    }
+  }
+  // A step of a fold that does not complete: the first `budget` names, in key order, of the
+  // pending frames and the group's own.
+  std::vector<absl::string_view> step;
+  if (folding && !completes) {
+    step.reserve(budget);
+    auto p = pending_.begin();
+    auto o = own.begin();
+    while (step.size() < budget && (p != pending_.end() || o != own.end())) {
+      if (o == own.end() || (p != pending_.end() && absl::string_view(*p) < *o)) {
+        step.push_back(*p++);
+      } else {
+        if (p != pending_.end() && absl::string_view(*p) == *o) ++p;
+        step.push_back(*o++);
+      }
+    }
   }
   if (int rc = s.begin.Run(); rc != SQLITE_OK) return Error(rc, "starting a transaction");
   absl::Status status;
-  if (fold) {
+  if (completes) {
     status = Fold(*after, touched);
-  } else if (int rc = s.insert_log.Int(1, after->revision())
-                          .Int(2, after->commit_time_ns())
-                          .Blob(3, blob)
-                          .Run();
-             rc != SQLITE_OK) {
-    status = Error(rc, "writing the log");
+  } else {
+    status = WriteFrames(*after, step);
+    if (status.ok()) {
+      if (int rc = s.insert_log.Int(1, after->revision())
+                       .Int(2, after->commit_time_ns())
+                       .Blob(3, blob)
+                       .Run();
+          rc != SQLITE_OK) {
+        status = Error(rc, "writing the log");
+      }
+    }
   }
   if (status.ok()) {
     if (int rc = s.commit.Run(); rc != SQLITE_OK) status = Error(rc, "committing");
@@ -411,14 +494,17 @@ absl::Status SqliteStore::Append(absl::Span<const std::shared_ptr<const Snapshot
     s.rollback.Run();
     return status;
   }
-  if (fold) {
+  if (completes) {
     log_groups_ = 0;
     log_bytes_ = 0;
-    log_frames_.clear();
+    pending_.clear();
   } else {
     ++log_groups_;
     log_bytes_ += blob.size();
-    for (absl::string_view name : touched) log_frames_.emplace(name);
+    // The step's names first: they may point into pending_.
+    std::vector<std::string> written(step.begin(), step.end());
+    for (absl::string_view name : own) pending_.emplace(name);
+    for (const std::string& name : written) pending_.erase(name);
   }
   last_appended_ = after;
   return absl::OkStatus();

@@ -16,9 +16,12 @@
 // the group touched (a tombstone for a deleted or expired one; see sqlite_log_images.h for
 // the encoding). An Append writes one log row, not one `frames` row per touched frame: that is most
 // of what a durable write costs in SQLite. Every `fold_every_groups` groups, or when a
-// group would take the log beyond `fold_max_log_bytes`, the group's own transaction instead writes
-// every frame touched since the last fold into `frames` (from the group's snapshot, the newest
-// state), deletes the log rows and moves `meta` to the group's revision: no extra fsync. Load()
+// group would take the log beyond `fold_max_log_bytes`, a fold starts: the groups' own
+// transactions write the frames touched since the last fold into `frames` (from each group's
+// snapshot, the newest state), a bounded step per group (`fold_step_frames` and twice the
+// group's own frames), and the group that can write every frame still pending deletes the log
+// rows and moves `meta` to its revision: no extra fsync, and no write pays for a bulk load
+// before it. Load()
 // reads `frames`, then replays the log rows in revision order; a malformed log row (its CRC-32 does
 // not match) is DATA_LOSS. A close folds too, if this connection appended since the last fold (a
 // store only opened and loaded leaves its log to be replayed again); recovery does not depend on
@@ -40,11 +43,11 @@
 
 #include <cstddef>
 #include <cstdint>
-#include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
-#include "absl/container/flat_hash_set.h"
+#include "absl/container/btree_set.h"
 #include "absl/status/statusor.h"
 #include "store/store.h"
 
@@ -63,6 +66,11 @@ struct SqliteStoreOptions {
   // (and the replay) when groups are large or touch many different frames.
   int fold_every_groups = 64;
   size_t fold_max_log_bytes = size_t{8} << 20;
+  // A fold that more frames are pending for than a group may write proceeds in steps: each
+  // group writes up to fold_step_frames + twice its own frames (key order), so a one-frame
+  // write after a bulk load does a bounded step, not the whole load's frames; the group that
+  // can write all that is left completes the fold.
+  size_t fold_step_frames = 256;
   // Fold on close (if this connection appended), so that the next start replays nothing.
   // Tests turn it off to close like a crash between groups.
   bool fold_on_close = true;
@@ -106,11 +114,15 @@ class SqliteStore final : public LocalStore {
   absl::StatusOr<FrameRecord> ReadFrameRow(sqlite3_stmt* q) const;
   // Reads and checks the log's rows in revision order (all after `fold_revision`), notes them
   // for the next fold, and if `frames` is not null replays them onto it (the state as of the
-  // fold), setting `revision` and `commit_time_ns` to the last row's.
-  absl::Status ReadLog(int64_t fold_revision, std::map<std::string, FrameRecord>* frames,
-                       int64_t* revision, TimeNs* commit_time_ns);
-  // Inside a transaction: writes every frame the log touched, and `also`, into `frames` as
-  // they stand in `after`, deletes the log rows and sets `meta` to `after`.
+  // fold, in name order; still in name order after), setting `revision` and `commit_time_ns`
+  // to the last row's.
+  absl::Status ReadLog(int64_t fold_revision, std::vector<FrameRecord>* frames, int64_t* revision,
+                       TimeNs* commit_time_ns);
+  // Inside a transaction: writes each of `names` into `frames` as it stands in `after` (a
+  // frame `after` lacks: its row is deleted).
+  absl::Status WriteFrames(const Snapshot& after, absl::Span<const absl::string_view> names);
+  // Inside a transaction: writes every pending frame, and `also`, into `frames` as they stand
+  // in `after`, deletes the log rows and sets `meta` to `after`.
   absl::Status Fold(const Snapshot& after, absl::Span<const absl::string_view> also);
   absl::Status Prepare();
   absl::Status Exec(const char* sql);
@@ -120,12 +132,13 @@ class SqliteStore final : public LocalStore {
   sqlite3* db_;
   bool read_only_ = false;
   SqliteStoreOptions options_;
-  // The log since the last fold: its rows, the bytes of their images and every frame they
-  // touched (known once Load or the first Append read the log).
+  // The log since the last fold: its rows, the bytes of their images, and the frames they
+  // touched whose `frames` row a fold has not yet written since, in key order (known once Load
+  // or the first Append read the log; after a restart every frame the log touched).
   bool log_known_ = false;
   int log_groups_ = 0;
   size_t log_bytes_ = 0;
-  absl::flat_hash_set<std::string> log_frames_;
+  absl::btree_set<std::string> pending_;
   // The newest state made durable by this connection (for the fold on close).
   std::shared_ptr<const Snapshot> last_appended_;
   struct Statements;

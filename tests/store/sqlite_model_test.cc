@@ -77,18 +77,28 @@ class Model {
 };
 
 // The fold period under test: 3 groups (a fold every few steps, so that reopening finds the
-// last step folded or not, in turn), and the default.
-class StoreModel : public testing::TestWithParam<int> {
+// last step folded or not, in turn), and the default; and the fold's step: the default (every
+// fold here completes in the group that starts it) and 1 (each group writes 1 + twice its own
+// frames, so folds run over several groups and crashes fall in their middle).
+struct FoldParams {
+  int every;  // 0: the default
+  size_t step;
+};
+
+class StoreModel : public testing::TestWithParam<FoldParams> {
  protected:
   SqliteStoreOptions Options() const {
     SqliteStoreOptions options;
-    if (GetParam() > 0) options.fold_every_groups = GetParam();
+    if (GetParam().every > 0) options.fold_every_groups = GetParam().every;
+    if (GetParam().step > 0) options.fold_step_frames = GetParam().step;
     return options;
   }
+  bool stepped() const { return GetParam().step > 0; }
 };
 
 TEST_P(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAfterCrashesAndAfterReopen) {
-  const std::string path = TempPath(absl::StrCat("model-", GetParam(), ".db"));
+  const std::string path =
+      TempPath(absl::StrCat("model-", GetParam().every, "-", GetParam().step, ".db"));
   RemoveStore(path);
   Model model(424242);
   FrameTreeOptions options;
@@ -103,6 +113,7 @@ TEST_P(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAfterCrashesAndAfte
   std::unique_ptr<SqliteStore> store = *std::move(opened);
   int committed = 0;
   int folded_steps = 0, logged_steps = 0, reopens = 0;
+  int fold_steps = 0;  // groups in the middle of a fold
   int64_t max_log_rows = 0;
   for (int step = 0; step < 400; ++step) {
     // One to three batches per store transaction (group commit), some of them rejected by the
@@ -127,10 +138,14 @@ TEST_P(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAfterCrashesAndAfte
     ExpectSameState(*state, *tree.snapshot(), absl::StrCat("step ", step));
     if (HasFatalFailure()) return;
     // The log holds the groups since the last fold: fewer than the fold period, and none
-    // right after a fold.
+    // right after a fold. With folds in steps, each step leaves at least one frame fewer
+    // pending (13 names at most) and a reopen counts every frame of the log pending again
+    // (once per fold at most: a fold lasts fewer steps than the 23 between reopens).
     const int64_t log_rows = SqlInt(path, "SELECT COUNT(*) FROM log");
-    ASSERT_LT(log_rows, store_options.fold_every_groups) << "step " << step;
+    ASSERT_LT(log_rows, store_options.fold_every_groups + (stepped() ? 2 * 13 : 0))
+        << "step " << step;
     if (!group.empty()) (log_rows == 0 ? folded_steps : logged_steps)++;
+    if (log_rows >= store_options.fold_every_groups) ++fold_steps;
     max_log_rows = std::max(max_log_rows, log_rows);
     {  // a crash right after this step (the files as they are on disk)
       auto crashed = LoadCrashCopy(path);
@@ -162,15 +177,24 @@ TEST_P(StoreModel, RandomOperationsMatchTheTreeAfterEveryStepAfterCrashesAndAfte
   EXPECT_GT(committed, 300);
   // Both kinds of step happened.
   EXPECT_GT(logged_steps, 100);
-  EXPECT_GT(folded_steps, GetParam() == 3 ? 50 : 1);
-  EXPECT_EQ(max_log_rows, store_options.fold_every_groups - 1);
+  EXPECT_GT(folded_steps, GetParam().every == 3 ? (stepped() ? 20 : 50) : 1);
+  if (stepped()) {
+    EXPECT_GT(fold_steps, 50);
+  } else {
+    EXPECT_EQ(fold_steps, 0);
+    EXPECT_EQ(max_log_rows, store_options.fold_every_groups - 1);
+  }
   RemoveStore(path);
 }
 
-INSTANTIATE_TEST_SUITE_P(FoldEvery, StoreModel, testing::Values(3, 0),
-                         [](const testing::TestParamInfo<int>& info) {
-                           return info.param == 0 ? std::string("Default")
-                                                  : absl::StrCat(info.param, "Groups");
+INSTANTIATE_TEST_SUITE_P(FoldEvery, StoreModel,
+                         testing::Values(FoldParams{3, 0}, FoldParams{0, 0}, FoldParams{3, 1}),
+                         [](const testing::TestParamInfo<FoldParams>& info) {
+                           std::string name = info.param.every == 0
+                                                  ? std::string("Default")
+                                                  : absl::StrCat(info.param.every, "Groups");
+                           if (info.param.step > 0) absl::StrAppend(&name, "Step", info.param.step);
+                           return name;
                          });
 
 }  // namespace

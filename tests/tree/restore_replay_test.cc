@@ -1,9 +1,12 @@
 // Replay of persisted events (with and without revision gaps), restore and reset
 // (restore_replay.cc).
+#include <algorithm>
+#include <random>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "frametree/core/frame_tree.h"
 #include "gtest/gtest.h"
@@ -119,6 +122,106 @@ TEST(Restore, FromExportedRecords) {
   orphan[0].samples.push_back(Sample{});
   EXPECT_TRUE(HasCode(FrameTree::Restore(options, 1, 0, orphan).status(),
                       absl::StatusCode::kNotFound, "'missing'"));
+}
+
+// A static frame's record as a store keeps it: one sample at stamp 0.
+FrameRecord StaticRecord(std::string name, std::string parent, double x) {
+  FrameRecord r;
+  r.name = std::move(name);
+  r.parent = std::move(parent);
+  r.samples.push_back(Sample{0, Translation(x, 0, 0)});
+  r.modified_revision = 1;
+  return r;
+}
+
+// A deep chain (c0 under world, c1 under c0, ...) and a wide forest (groups under world with
+// leaves), given children first and then shuffled: every frame is restored under its parent,
+// child counts and depths are right, and the tree takes writes and deletes afterwards.
+TEST(Restore, ChildrenBeforeParentsDeepAndWide) {
+  std::vector<FrameRecord> records;
+  records.push_back(StaticRecord("world", "", 0));
+  constexpr int kChain = 3000;
+  for (int i = 0; i < kChain; ++i) {
+    records.push_back(
+        StaticRecord(absl::StrCat("c", i), i == 0 ? "world" : absl::StrCat("c", i - 1), 1));
+  }
+  constexpr int kGroups = 300, kLeaves = 99;
+  for (int g = 0; g < kGroups; ++g) {
+    records.push_back(StaticRecord(absl::StrCat("g", g), "world", g));
+    for (int l = 0; l < kLeaves; ++l) {
+      records.push_back(StaticRecord(absl::StrCat("g", g, "_l", l), absl::StrCat("g", g), 0.5));
+    }
+  }
+  const int32_t total = static_cast<int32_t>(records.size());
+  for (bool shuffle : {false, true}) {
+    SCOPED_TRACE(shuffle ? "shuffled" : "children first");
+    std::vector<FrameRecord> input = records;
+    std::reverse(input.begin(), input.end());
+    if (shuffle) std::shuffle(input.begin(), input.end(), std::mt19937(27));
+    auto restored = FrameTree::Restore({}, 7, 1000, input);
+    ASSERT_TRUE(restored.ok()) << restored.status();
+    FrameTree& tree = **restored;
+    std::shared_ptr<const Snapshot> snap = tree.snapshot();
+    EXPECT_EQ(snap->frame_count(), total);
+    auto tip = snap->GetFrame(absl::StrCat("c", kChain - 1));
+    ASSERT_TRUE(tip.ok()) << tip.status();
+    EXPECT_EQ(tip->depth, kChain);
+    EXPECT_EQ(tip->parent, absl::StrCat("c", kChain - 2));
+    auto X_WT = snap->Lookup("world", absl::StrCat("c", kChain - 1));
+    ASSERT_TRUE(X_WT.ok()) << X_WT.status();
+    EXPECT_TRUE(Near(X_WT->X_TS, Translation(kChain, 0, 0), 1e-9));
+    auto listed = snap->ListFrames();
+    ASSERT_TRUE(listed.ok());
+    ASSERT_EQ(listed->size(), records.size());
+    for (const FrameRecord& r : *listed) {
+      const bool group = r.name[0] == 'g' && r.name.find('_') == std::string::npos;
+      if (group) {
+        EXPECT_EQ(r.child_count, kLeaves) << r.name;
+        EXPECT_EQ(r.parent, "world");
+      } else if (r.name == "world") {
+        EXPECT_EQ(r.child_count, kGroups + 1);
+      } else if (r.name[0] == 'g') {
+        EXPECT_EQ(r.depth, 2) << r.name;
+        EXPECT_EQ(r.parent, r.name.substr(0, r.name.find('_'))) << r.name;
+      }
+    }
+    // The restored structures take writes: a recursive delete removes exactly one group.
+    ASSERT_EQ(MustCommit(tree, Batch(DeleteFrame{"g17", /*recursive=*/true})), 8);
+    EXPECT_EQ(tree.snapshot()->frame_count(), total - 1 - kLeaves);
+    EXPECT_FALSE(tree.snapshot()->Contains("g17_l5"));
+    EXPECT_TRUE(tree.snapshot()->Contains("g18_l5"));
+    MustCommit(tree, Batch(Static("new", "c5", Translation(0, 1, 0))));
+    EXPECT_EQ(tree.snapshot()->GetFrame("new")->depth, 7);
+  }
+}
+
+// Inconsistent records are refused, naming a frame: parents forming a cycle (a frame its
+// own parent, a loop of two, frames under a loop) are FAILED_PRECONDITION, a parent that no
+// record names is NOT_FOUND (also when it comes after thousands of good records), and a name
+// given twice is INVALID_ARGUMENT.
+TEST(Restore, CyclesMissingParentsAndDuplicatesAreRefused) {
+  std::vector<FrameRecord> good;
+  good.push_back(StaticRecord("world", "", 0));
+  for (int i = 0; i < 5000; ++i) good.push_back(StaticRecord(absl::StrCat("f", i), "world", i));
+  auto refused = [&](std::vector<FrameRecord> extra) {
+    std::vector<FrameRecord> input = good;
+    input.insert(input.end(), extra.begin(), extra.end());
+    return FrameTree::Restore({}, 3, 0, input).status();
+  };
+  EXPECT_TRUE(HasCode(refused({StaticRecord("self", "self", 0)}),
+                      absl::StatusCode::kFailedPrecondition, "cycle (e.g. frame 'self')"));
+  EXPECT_TRUE(HasCode(refused({StaticRecord("under", "a", 0), StaticRecord("a", "b", 0),
+                               StaticRecord("b", "a", 0)}),
+                      absl::StatusCode::kFailedPrecondition, "cycle (e.g. frame 'under')"));
+  EXPECT_TRUE(HasCode(
+      refused({StaticRecord("a", "b", 0), StaticRecord("b", "c", 0), StaticRecord("c", "a", 0)}),
+      absl::StatusCode::kFailedPrecondition, "cycle (e.g. frame 'a')"));
+  EXPECT_TRUE(HasCode(refused({StaticRecord("lost", "nowhere", 0)}), absl::StatusCode::kNotFound,
+                      "parent 'nowhere' of frame 'lost' is not among the records"));
+  EXPECT_TRUE(HasCode(refused({StaticRecord("f7", "world", 0)}), absl::StatusCode::kInvalidArgument,
+                      "frame 'f7' appears twice"));
+  // Parents given after their children are no error.
+  EXPECT_TRUE(refused({StaticRecord("z2", "z1", 0), StaticRecord("z1", "f3", 0)}).ok());
 }
 
 TEST(ReplayGap, RevisionsWithGapsAreReadableAndFollowable) {

@@ -82,19 +82,8 @@ absl::Status TreeWriter::Refuse(absl::StatusCode code, const FieldName& field,
 }
 
 // Restore: creates a frame from a record (parents first).
-absl::Status TreeWriter::Restore(const FrameRecord& r) {
+absl::StatusOr<FrameId> TreeWriter::Restore(const FrameRecord& r, FrameId parent) {
   FRAMETREE_RETURN_IF_ERROR(ValidateFrameName(r.name, "frames[].name"));
-  if (Find(r.name) != kNoFrame) {
-    return absl::InvalidArgumentError(absl::StrCat("frame '", r.name, "' appears twice"));
-  }
-  FrameId parent = kNoFrame;
-  if (!r.parent.empty()) {
-    parent = Find(r.parent);
-    if (parent == kNoFrame) {
-      return absl::NotFoundError(
-          absl::StrCat("parent '", r.parent, "' of frame '", r.name, "' does not exist"));
-    }
-  }
   auto info = std::make_shared<FrameInfo>();
   info->name = r.name;
   info->authority = r.authority;
@@ -126,7 +115,7 @@ absl::Status TreeWriter::Restore(const FrameRecord& r) {
     }
     n.history = HistoryView{std::move(buf), 0, static_cast<uint32_t>(r.samples.size())};
   }
-  return absl::OkStatus();
+  return id;
 }
 
 std::vector<FrameChange> TreeWriter::TakeChanges() {

@@ -40,11 +40,19 @@ class NameIndex {
   // Copy-on-write mutation of one shard (the caller owns this NameIndex copy).
   void Set(const std::string& name, FrameId id) { MutableShard(name)[name] = id; }
   void Erase(const std::string& name) { MutableShard(name).erase(name); }
+  // Room for `frames` more names in all, spread evenly over the shards (a restore's one
+  // sizing, instead of each shard rehashing as it grows).
+  void Reserve(std::size_t frames) {
+    for (std::size_t s = 0; s < kShards; ++s) {
+      Shard& shard = MutableShard(s);
+      shard.reserve(shard.size() + frames / kShards + frames / (4 * kShards) + 1);
+    }
+  }
   std::size_t AllocatedBytes() const;
 
  private:
-  Shard& MutableShard(absl::string_view name) {
-    const std::size_t s = ShardOf(name);
+  Shard& MutableShard(absl::string_view name) { return MutableShard(ShardOf(name)); }
+  Shard& MutableShard(std::size_t s) {
     if (owned_[s] == nullptr) {
       auto copy = std::make_shared<Shard>(*shards_[s]);
       owned_[s] = copy.get();

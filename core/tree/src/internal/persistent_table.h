@@ -49,7 +49,7 @@ class PersistentTable {
    public:
     explicit Builder(const PersistentTable& base)
         : groups_(base.groups_ ? *base.groups_ : std::vector<std::shared_ptr<const Group>>()),
-          owned_groups_(groups_.size(), nullptr),
+          owned_groups_(groups_.size(), OwnedGroup{}),
           size_(base.size_) {}
     // (owned_groups_ is inline for trees of up to 4 groups: no allocation for it.)
 
@@ -64,28 +64,26 @@ class PersistentTable {
     template <typename OnCopy>
     T& Mutable(FrameId i, OnCopy on_copy) {
       const std::size_t g = static_cast<std::size_t>(i >> (kChunkBits + kGroupBits));
-      Group* group = owned_groups_[g];
-      if (group == nullptr) {
+      OwnedGroup& owned = owned_groups_[g];
+      if (owned.group == nullptr) {
         auto copy = std::make_shared<Group>(*groups_[g]);
-        group = copy.get();
+        owned.group = copy.get();
         groups_[g] = std::move(copy);
-        owned_groups_[g] = group;
       }
-      const int32_t chunk_key = i >> kChunkBits;
-      Chunk* chunk = nullptr;
-      for (const auto& [key, owned] : owned_chunks_) {
-        if (key == chunk_key) {
-          chunk = owned;
-          break;
-        }
-      }
-      if (chunk == nullptr) {
-        std::shared_ptr<const Chunk>& slot = group->chunks[chunk_key & (kGroupSize - 1)];
+      // Which chunks of the group this builder copied: one bit each, so a write of many
+      // frames (a restore of the whole tree) finds each chunk in O(1).
+      const int c = (i >> kChunkBits) & (kGroupSize - 1);
+      std::shared_ptr<const Chunk>& slot = owned.group->chunks[c];
+      Chunk* chunk;
+      if (owned.chunks & (uint32_t{1} << c)) {
+        chunk = const_cast<Chunk*>(slot.get());  // made non-const below, by this builder
+      } else {
         auto copy = slot ? std::make_shared<Chunk>(*slot) : std::make_shared<Chunk>();
         chunk = copy.get();
         for (T& item : chunk->items) on_copy(item);
         slot = std::move(copy);
-        owned_chunks_.emplace_back(chunk_key, chunk);
+        owned.chunks |= uint32_t{1} << c;
+        owned_chunks_.push_back(chunk);
       }
       return chunk->items[i & (kChunkSize - 1)];
     }
@@ -94,7 +92,7 @@ class PersistentTable {
       const FrameId i = size_++;
       if (static_cast<std::size_t>(i) >= groups_.size() * kItemsPerGroup) {
         groups_.push_back(std::make_shared<const Group>());
-        owned_groups_.push_back(nullptr);
+        owned_groups_.push_back(OwnedGroup{});
       }
       return i;
     }
@@ -102,7 +100,7 @@ class PersistentTable {
     // it changed).
     template <typename Fn>
     void ForEachOwned(Fn fn) {
-      for (auto& [key, chunk] : owned_chunks_) {
+      for (Chunk* chunk : owned_chunks_) {
         for (T& item : chunk->items) fn(item);
       }
     }
@@ -116,9 +114,15 @@ class PersistentTable {
     }
 
    private:
+    // A group this builder copied (null: shared with the base) and the chunks of it it copied.
+    struct OwnedGroup {
+      Group* group = nullptr;
+      uint32_t chunks = 0;
+    };
+    static_assert(kGroupSize <= 32, "one bit per chunk of a group");
     std::vector<std::shared_ptr<const Group>> groups_;
-    absl::InlinedVector<Group*, 4> owned_groups_;
-    absl::InlinedVector<std::pair<int32_t, Chunk*>, 8> owned_chunks_;
+    absl::InlinedVector<OwnedGroup, 4> owned_groups_;
+    absl::InlinedVector<Chunk*, 8> owned_chunks_;
     int32_t size_;
   };
 

@@ -15,6 +15,7 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/container/inlined_vector.h"
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "frametree/core/error_detail.h"
@@ -83,8 +84,12 @@ class TreeWriter {
   // Deletes the frames whose TTL elapsed at `now`; appends the DeleteFrames to `ops`
   // (expiry.cc).
   void Expire(TimeNs now, std::vector<FrameOp>* ops);
-  // Restore: creates a frame from a record (parents first).
-  absl::Status Restore(const FrameRecord& r);
+  // Restore: creates a frame from a record (parents first) whose name is not in the tree and
+  // whose parent is `parent` (kNoFrame: a root), as FrameTree::Restore has checked; returns
+  // the frame's id.
+  absl::StatusOr<FrameId> Restore(const FrameRecord& r, FrameId parent);
+  // Sizes the name index once for `frames` restored frames.
+  void ReserveRestore(std::size_t frames) { MutableNames().Reserve(frames); }
 
   // The fast path of a batch that only appends samples to existing dynamic frames (same
   // parent and kind, the same settings and authority, every stamp newer than the frame's
