@@ -44,6 +44,11 @@ ABSL_FLAG(int, max_samples, 1000,
           "Default most samples kept per dynamic frame (a frame may set its own).");
 ABSL_FLAG(int, retained_revisions, 64,
           "How many recent revisions stay readable with at_revision and resumable by WatchTree.");
+ABSL_FLAG(int64_t, retained_bytes, frametree::kDefaultRetainedBytes,
+          "Most bytes the retained revisions older than the newest may pin (their change events "
+          "and the nodes, names and samples later writes replaced): past it the oldest are "
+          "dropped before --retained_revisions would (the newest always stays); 0 = no byte "
+          "bound.");
 ABSL_FLAG(int, max_frames, 1000000,
           "Most frames the tree may hold; a write beyond it fails with RESOURCE_EXHAUSTED.");
 ABSL_FLAG(int, max_batch, 10000,
@@ -98,6 +103,7 @@ int Run() {
       absl::ToInt64Nanoseconds(absl::GetFlag(FLAGS_history_window));
   options.tree.default_history.max_samples = absl::GetFlag(FLAGS_max_samples);
   options.tree.retained_revisions = absl::GetFlag(FLAGS_retained_revisions);
+  options.tree.retained_bytes = absl::GetFlag(FLAGS_retained_bytes);
   options.service.max_frames = absl::GetFlag(FLAGS_max_frames);
   options.service.max_watchers = absl::GetFlag(FLAGS_max_watchers);
   options.service.watch_fanout_threads = absl::GetFlag(FLAGS_watch_fanout_threads);
@@ -125,6 +131,7 @@ int Run() {
            IntRange{"--max_metadata_kb", absl::GetFlag(FLAGS_max_metadata_kb), 1, 1024},
            IntRange{"--max_samples", absl::GetFlag(FLAGS_max_samples), 1, 1 << 24},
            IntRange{"--retained_revisions", absl::GetFlag(FLAGS_retained_revisions), 1, 1 << 20},
+           IntRange{"--retained_bytes", absl::GetFlag(FLAGS_retained_bytes), 0, int64_t{1} << 40},
            IntRange{"--max_frames", absl::GetFlag(FLAGS_max_frames), 1, 1 << 30},
            IntRange{"--max_batch", max_batch, 1, 1 << 24},
            IntRange{"--max_watchers", absl::GetFlag(FLAGS_max_watchers), 0, 1 << 20},

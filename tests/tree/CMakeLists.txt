@@ -13,6 +13,7 @@ add_executable(frametree_tree_test
   pair_watch_test.cc
   path_product_test.cc
   restore_replay_test.cc
+  retained_bytes_test.cc
   retention_test.cc
   snapshot_reads_test.cc
   tree_writer_error_detail_test.cc

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -14,6 +15,18 @@
 namespace frametree {
 
 using tree_internal::NameIndex;
+
+namespace {
+// What the retention window holds, for the messages of compacted revisions.
+std::string RetentionBounds(const FrameTreeOptions& options) {
+  std::string out = absl::StrCat("the last ", options.retained_revisions);
+  if (options.retained_bytes > 0) {
+    absl::StrAppend(&out, ", fewer when the older ones pin more than ", options.retained_bytes,
+                    " bytes");
+  }
+  return out;
+}
+}  // namespace
 
 FrameTree::FrameTree(FrameTreeOptions options) : options_(std::move(options)) {
   if (!options_.clock) {
@@ -26,6 +39,7 @@ FrameTree::FrameTree(FrameTreeOptions options) : options_(std::move(options)) {
     };
   }
   if (options_.retained_revisions < 1) options_.retained_revisions = 1;
+  if (options_.retained_bytes < 0) options_.retained_bytes = 0;
   auto empty = std::make_shared<tree_internal::SnapshotData>();
   empty->names = std::make_shared<const NameIndex>();
   std::lock_guard<std::mutex> lock(mu_);
@@ -58,7 +72,7 @@ absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTree::SnapshotAt(int64_t re
   if (revision < oldest) {
     return absl::OutOfRangeError(
         absl::StrCat("revision ", revision, " was compacted: only revisions ", oldest, " to ",
-                     current, " are retained (the last ", options_.retained_revisions, ")"));
+                     current, " are retained (", RetentionBounds(options_), ")"));
   }
   return retained_[RetainedIndexLocked(revision)];
 }
@@ -86,8 +100,8 @@ absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> FrameTree::Chang
     return absl::OutOfRangeError(absl::StrCat("changes after revision ", after_revision,
                                               " were compacted: the change feed holds "
                                               "revisions ",
-                                              first_event, " to ", current, " (the last ",
-                                              options_.retained_revisions, ")"));
+                                              first_event, " to ", current, " (",
+                                              RetentionBounds(options_), ")"));
   }
   std::vector<std::shared_ptr<const ChangeEvent>> out;
   if (after_revision == current) return out;

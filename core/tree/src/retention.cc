@@ -1,4 +1,5 @@
-// Retention: the last K snapshots stay readable; evicted ones nobody holds are reused.
+// Retention: the last K snapshots stay readable, as long as those older than the newest pin at
+// most retained_bytes; evicted ones nobody holds are reused.
 #include <algorithm>
 #include <atomic>
 #include <memory>
@@ -8,6 +9,7 @@
 #include <vector>
 
 #include "frametree/core/frame_tree.h"
+#include "internal/retained_bytes.h"
 #include "internal/snapshot_data.h"
 
 // Whether ThreadSanitizer instruments this build (GCC's macro, or Clang's feature test).
@@ -37,16 +39,40 @@ std::size_t FrameTree::RetainedIndexLocked(int64_t revision) const {
   return static_cast<std::size_t>(it - retained_.begin()) - 1;
 }
 
+bool FrameTree::OverRetentionBoundLocked() const {
+  if (retained_.size() > static_cast<std::size_t>(options_.retained_revisions)) return true;
+  return options_.retained_bytes > 0 && retained_.size() > 1 &&
+         RetainedBytesLocked() > static_cast<uint64_t>(options_.retained_bytes);
+}
+
+uint64_t FrameTree::RetainedBytesLocked() const {
+  // The events of the oldest to the one before the newest, and what each revision after the
+  // oldest replaced of the one before it (cumulative_bytes sums both, see SnapshotData).
+  const tree_internal::SnapshotData& oldest = tree_internal::Data(*retained_.front());
+  const tree_internal::SnapshotData& newest = tree_internal::Data(*retained_.back());
+  return newest.cumulative_bytes - oldest.cumulative_bytes + oldest.event_bytes -
+         newest.event_bytes;
+}
+
+int64_t FrameTree::retained_bytes() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return static_cast<int64_t>(RetainedBytesLocked());
+}
+
 void FrameTree::Publish(std::shared_ptr<Snapshot> next) {
   // Destroyed (or kept for reuse) outside the lock: one per publication, more only when a
-  // Reset left more than K.
+  // Reset left more than K or a big revision went over the byte bound.
   std::shared_ptr<const Snapshot> dropped;
   const int64_t revision = next->revision();
+  tree_internal::SnapshotData& data = tree_internal::Data(*next);
+  data.event_bytes = next->event_ != nullptr ? tree_internal::EventBytes(*next->event_) : 0;
+  data.cumulative_bytes = tree_internal::Data(*retained_.back()).cumulative_bytes +
+                          data.event_bytes + data.replaced_bytes;
   bool waited_for;
   {
     std::lock_guard<std::mutex> lock(mu_);
     retained_.push_back(std::move(next));
-    if (retained_.size() > static_cast<std::size_t>(options_.retained_revisions)) {
+    if (OverRetentionBoundLocked()) {
       dropped = std::move(retained_.front());
       retained_.pop_front();
     }
@@ -57,7 +83,8 @@ void FrameTree::Publish(std::shared_ptr<Snapshot> next) {
   }
   if (waited_for) published_.notify_all();
   RecycleLocked(std::move(dropped));
-  while (retained_.size() > static_cast<std::size_t>(options_.retained_revisions)) {
+  // (retained_ changes only under write_mu_, which the caller holds: read without mu_.)
+  while (OverRetentionBoundLocked()) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       dropped = std::move(retained_.front());

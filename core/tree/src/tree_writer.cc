@@ -13,6 +13,7 @@
 #include "frametree/core/frame_tree.h"
 #include "frametree/core/status_macros.h"
 #include "internal/history.h"
+#include "internal/retained_bytes.h"
 
 namespace frametree {
 
@@ -173,6 +174,8 @@ std::shared_ptr<Snapshot> TreeWriter::Finish(std::shared_ptr<const ChangeEvent> 
   snap->revision_ = revision_;
   snap->commit_time_ns_ = commit_time_;
   snap->frame_count_ = frame_count_;
+  snap->replaced_bytes = nodes_.ReplacedBytes(tree_internal::ReplacedNodeBytes);
+  if (owned_names_) snap->replaced_bytes += names_->ReplacedBytes(*owned_names_);
   tree_internal::Data(*snap).nodes = std::move(nodes_).Build();
   tree_internal::Data(*snap).names =
       owned_names_ ? std::shared_ptr<const NameIndex>(std::move(owned_names_)) : std::move(names_);

@@ -11,6 +11,7 @@
 
 #include "absl/container/inlined_vector.h"
 #include "frametree/core/frame_tree_types.h"
+#include "internal/allocation_bytes.h"
 
 namespace frametree {
 namespace tree_internal {
@@ -50,6 +51,8 @@ class PersistentTable {
     explicit Builder(const PersistentTable& base)
         : groups_(base.groups_ ? *base.groups_ : std::vector<std::shared_ptr<const Group>>()),
           owned_groups_(groups_.size(), nullptr),
+          base_groups_(groups_.size()),
+          base_vector_bytes_(base.groups_ ? VectorBlockBytes(*base.groups_) : 0),
           size_(base.size_) {}
     // (owned_groups_ is inline for trees of up to 4 groups: no allocation for it.)
 
@@ -73,9 +76,9 @@ class PersistentTable {
       }
       const int32_t chunk_key = i >> kChunkBits;
       Chunk* chunk = nullptr;
-      for (const auto& [key, owned] : owned_chunks_) {
-        if (key == chunk_key) {
-          chunk = owned;
+      for (const OwnedChunk& owned : owned_chunks_) {
+        if (owned.key == chunk_key) {
+          chunk = owned.chunk;
           break;
         }
       }
@@ -84,8 +87,9 @@ class PersistentTable {
         auto copy = slot ? std::make_shared<Chunk>(*slot) : std::make_shared<Chunk>();
         chunk = copy.get();
         for (T& item : chunk->items) on_copy(item);
+        // (The base chunk stays alive with the base table, which outlives the builder.)
+        owned_chunks_.push_back(OwnedChunk{chunk_key, chunk, slot.get()});
         slot = std::move(copy);
-        owned_chunks_.emplace_back(chunk_key, chunk);
       }
       return chunk->items[i & (kChunkSize - 1)];
     }
@@ -102,9 +106,27 @@ class PersistentTable {
     // it changed).
     template <typename Fn>
     void ForEachOwned(Fn fn) {
-      for (auto& [key, chunk] : owned_chunks_) {
-        for (T& item : chunk->items) fn(item);
+      for (OwnedChunk& owned : owned_chunks_) {
+        for (T& item : owned.chunk->items) fn(item);
       }
+    }
+    // The bytes of the base table that the built one no longer shares: its group list, the
+    // groups and chunks this builder copied, and `item_bytes(old, now)` for every item of a
+    // copied chunk. O(copied chunks and groups).
+    template <typename ItemBytes>
+    std::size_t ReplacedBytes(ItemBytes item_bytes) const {
+      std::size_t bytes = base_vector_bytes_;
+      for (std::size_t g = 0; g < base_groups_; ++g) {
+        if (owned_groups_[g] != nullptr) bytes += SharedBlockBytes<Group>();
+      }
+      for (const OwnedChunk& owned : owned_chunks_) {
+        if (owned.base == nullptr) continue;  // a new chunk replaced nothing
+        bytes += SharedBlockBytes<Chunk>();
+        for (int32_t k = 0; k < kChunkSize; ++k) {
+          bytes += item_bytes(owned.base->items[k], owned.chunk->items[k]);
+        }
+      }
+      return bytes;
     }
     PersistentTable Build() && {
       PersistentTable t;
@@ -116,11 +138,23 @@ class PersistentTable {
     }
 
    private:
+    struct OwnedChunk {
+      int32_t key;
+      Chunk* chunk;
+      const Chunk* base;  // the chunk it copies (nullptr for a new one)
+    };
     std::vector<std::shared_ptr<const Group>> groups_;
     absl::InlinedVector<Group*, 4> owned_groups_;
-    absl::InlinedVector<std::pair<int32_t, Chunk*>, 8> owned_chunks_;
+    absl::InlinedVector<OwnedChunk, 8> owned_chunks_;
+    std::size_t base_groups_;
+    std::size_t base_vector_bytes_;
     int32_t size_;
   };
+
+  // The group list's block and its array.
+  static std::size_t VectorBlockBytes(const std::vector<std::shared_ptr<const Group>>& v) {
+    return SharedBlockBytes<std::vector<std::shared_ptr<const Group>>>() + VectorHeapBytes(v);
+  }
 
   std::size_t AllocatedBytes() const {
     if (!groups_) return 0;

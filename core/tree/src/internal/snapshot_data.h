@@ -3,6 +3,8 @@
 #ifndef FRAMETREE_TREE_INTERNAL_SNAPSHOT_DATA_H_
 #define FRAMETREE_TREE_INTERNAL_SNAPSHOT_DATA_H_
 
+#include <cstddef>
+#include <cstdint>
 #include <memory>
 
 #include "frametree/core/frame_tree.h"
@@ -20,6 +22,12 @@ struct SnapshotData final : Snapshot {
 
   NodeTable nodes;
   std::shared_ptr<const NameIndex> names;
+  // For the byte bound of retention (retained_bytes.h): what this revision's write replaced
+  // of the revision before (set by the writer), its event's bytes, and the sum of both over
+  // every revision up to this one since the tree was made or restored (set by Publish).
+  std::size_t replaced_bytes = 0;
+  std::size_t event_bytes = 0;
+  uint64_t cumulative_bytes = 0;
 };
 
 inline SnapshotData& Data(Snapshot& s) { return static_cast<SnapshotData&>(s); }

@@ -131,11 +131,20 @@ class Snapshot {
   uint64_t event_sample_serial_ = 0;
 };
 
+// The default byte bound of retained revisions (FrameTreeOptions::retained_bytes): 16 MiB.
+inline constexpr int64_t kDefaultRetainedBytes = int64_t{16} << 20;
+
 struct FrameTreeOptions {
   // History limits of dynamic frames that do not set their own.
   HistoryLimits default_history;
   // How many revisions (snapshots and change events) stay readable, >= 1.
   int32_t retained_revisions = 64;
+  // How many bytes the retained revisions older than the newest may pin: their change events
+  // and what later revisions replaced of them (nodes, names, sample buffers). Past it the
+  // oldest are dropped, whatever retained_revisions allows; the newest is always kept. 0: no
+  // byte bound. (A bulk load's revisions each pin a copy of much of the tree; small writes pin
+  // a few KiB each.)
+  int64_t retained_bytes = kDefaultRetainedBytes;
   // The commit time (ns since the epoch) for unstamped poses and the TTL clock. Default: the
   // system clock.
   std::function<TimeNs()> clock;
@@ -302,6 +311,9 @@ class FrameTree {
   // How many snapshots are retained (at most K). Not newest - oldest + 1 where revisions have
   // gaps (Replay with allow_gap, e.g. a replica's etcd revisions).
   int64_t retained_count() const;
+  // The bytes the retained revisions older than the newest pin (at most retained_bytes, when
+  // set): the estimate the byte bound drops them by.
+  int64_t retained_bytes() const;
 
   // The events of revisions after `after_revision`, in order, with no gap (empty if none).
   // OUT_OF_RANGE if some of them were compacted or after_revision is in the future.
@@ -333,6 +345,10 @@ class FrameTree {
   friend class SnapshotReader;
   // Require write_mu_.
   void Publish(std::shared_ptr<Snapshot> next);
+  // Require mu_ or write_mu_: whether the oldest retained revision must go (more than K, or
+  // over the byte bound with more than one), and the bytes the bound counts.
+  bool OverRetentionBoundLocked() const;
+  uint64_t RetainedBytesLocked() const;
   // Keeps an evicted snapshot (and its event) for reuse when no one else holds it, else lets
   // it go; NewEventLocked takes a kept event (its fields to be overwritten) or makes one.
   void RecycleLocked(std::shared_ptr<const Snapshot> evicted);
