@@ -42,6 +42,11 @@ add_executable(store_append store_append.cc)
 target_link_libraries(store_append PRIVATE frametree::store absl::strings)
 frametree_target_options(store_append)
 
+# One small write on a big static tree, for callgrind instruction counts (write_scale.cc).
+add_executable(write_scale write_scale.cc)
+target_link_libraries(write_scale PRIVATE frametree::tree absl::strings)
+frametree_target_options(write_scale)
+
 # tf2's networked path, for the table beside frametree-load's unary Lookup.
 add_subdirectory(tf2_ros)
 

@@ -108,10 +108,12 @@ absl::StatusOr<std::vector<FrameRecord>> Snapshot::ListFrames(absl::string_view 
 
 std::size_t tree_internal::NameIndex::AllocatedBytes() const {
   std::size_t bytes = sizeof(*this);
-  for (const auto& s : shards_) {
-    bytes += sizeof(Shard) + s->capacity() * (sizeof(std::pair<std::string, FrameId>) + 1);
-    for (const auto& [name, id] : *s) {
-      if (name.capacity() > 15) bytes += name.capacity() + 1;
+  for (const auto& g : groups_) {
+    bytes += sizeof(Group);
+    for (std::size_t s = 0; s < kShardsPerGroup; ++s) {
+      if (g->shards[s]->capacity() == 0) continue;  // (the empty shards are one, shared)
+      bytes += sizeof(Shard) + g->shards[s]->capacity() * (sizeof(Shard::value_type) + 1) +
+               g->string_bytes[s];
     }
   }
   return bytes;

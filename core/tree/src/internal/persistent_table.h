@@ -16,17 +16,24 @@
 namespace frametree {
 namespace tree_internal {
 
-// A persistent (copy-on-write) array of T indexed by FrameId: groups of chunks of items. A
-// writer copies only the group and chunk it changes, so a commit costs O(chunk + group +
-// frames / items per group) pointer copies, and a read is three dependent loads.
+// A persistent (copy-on-write) array of T indexed by FrameId: supers of groups of chunks of
+// items. A writer copies only the super, group and chunk it changes and the list of supers
+// (one per 16,384 items), so a one-item commit costs about 100 pointer copies up to a million
+// items. A read is two dependent loads in the first 256 items, three in the first 16,384, five
+// beyond.
 template <typename T>
 class PersistentTable {
  public:
   static constexpr int kChunkBits = 3;  // 8 items per chunk
   static constexpr int kGroupBits = 5;  // 32 chunks per group
+  static constexpr int kSuperBits = 6;  // 64 groups per super
   static constexpr int32_t kChunkSize = 1 << kChunkBits;
   static constexpr int32_t kGroupSize = 1 << kGroupBits;
-  static constexpr int32_t kItemsPerGroup = kChunkSize * kGroupSize;
+  static constexpr int32_t kSuperSize = 1 << kSuperBits;
+  static constexpr int kGroupShift = kChunkBits + kGroupBits;
+  static constexpr int kSuperShift = kGroupShift + kSuperBits;
+  static constexpr int32_t kItemsPerGroup = 1 << kGroupShift;
+  static constexpr int32_t kItemsPerSuper = 1 << kSuperShift;
 
   struct Chunk {
     std::array<T, kChunkSize> items;
@@ -34,14 +41,23 @@ class PersistentTable {
   struct Group {
     std::array<std::shared_ptr<const Chunk>, kGroupSize> chunks;
   };
+  struct Super {
+    std::array<std::shared_ptr<const Group>, kSuperSize> groups;
+  };
+  using Supers = std::vector<std::shared_ptr<const Super>>;
 
   int32_t size() const { return size_; }
   // Whether both are the same table (a copy of one another, no write between).
-  bool SharesWith(const PersistentTable& o) const { return groups_ == o.groups_; }
+  bool SharesWith(const PersistentTable& o) const { return supers_ == o.supers_; }
   const T& operator[](FrameId i) const {
-    // The first group is cached: for trees of up to 256 frames a read is two dependent loads.
-    const Group* group =
-        i < kItemsPerGroup ? first_group_ : (*groups_)[i >> (kChunkBits + kGroupBits)].get();
+    // The first group and super are cached.
+    const Group* group;
+    if (i < kItemsPerGroup) {
+      group = first_group_;
+    } else {
+      const Super* super = i < kItemsPerSuper ? first_super_ : (*supers_)[i >> kSuperShift].get();
+      group = super->groups[(i >> kGroupShift) & (kSuperSize - 1)].get();
+    }
     return group->chunks[(i >> kChunkBits) & (kGroupSize - 1)]->items[i & (kChunkSize - 1)];
   }
 
@@ -49,56 +65,54 @@ class PersistentTable {
   class Builder {
    public:
     explicit Builder(const PersistentTable& base)
-        : groups_(base.groups_ ? *base.groups_ : std::vector<std::shared_ptr<const Group>>()),
-          owned_groups_(groups_.size(), nullptr),
-          base_groups_(groups_.size()),
-          base_vector_bytes_(base.groups_ ? VectorBlockBytes(*base.groups_) : 0),
+        : supers_(base.supers_ ? *base.supers_ : Supers()),
+          owned_super_(supers_.size(), 0),
+          base_supers_(supers_.size()),
+          base_vector_bytes_(base.supers_ ? VectorBlockBytes(*base.supers_) : 0),
+          group_count_(base.group_count_),
           size_(base.size_) {}
-    // (owned_groups_ is inline for trees of up to 4 groups: no allocation for it.)
+    // (owned_super_ is inline for tables of up to 65,536 items: no allocation for it.)
 
     int32_t size() const { return size_; }
     const T& Get(FrameId i) const {
-      return groups_[i >> (kChunkBits + kGroupBits)]
+      return supers_[i >> kSuperShift]
+          ->groups[(i >> kGroupShift) & (kSuperSize - 1)]
           ->chunks[(i >> kChunkBits) & (kGroupSize - 1)]
           ->items[i & (kChunkSize - 1)];
     }
-    // A writable item, copying its chunk and group on first use; `on_copy(T&)` is called on
-    // every item of a chunk when this builder copies it (before any change).
+    // A writable item, copying its chunk, group and super on first use; `on_copy(T&)` is
+    // called on every item of a chunk when this builder copies it (before any change).
     template <typename OnCopy>
     T& Mutable(FrameId i, OnCopy on_copy) {
-      const std::size_t g = static_cast<std::size_t>(i >> (kChunkBits + kGroupBits));
-      Group* group = owned_groups_[g];
-      if (group == nullptr) {
-        auto copy = std::make_shared<Group>(*groups_[g]);
-        group = copy.get();
-        groups_[g] = std::move(copy);
-        owned_groups_[g] = group;
-      }
-      const int32_t chunk_key = i >> kChunkBits;
-      Chunk* chunk = nullptr;
-      for (const OwnedChunk& owned : owned_chunks_) {
-        if (owned.key == chunk_key) {
-          chunk = owned.chunk;
-          break;
-        }
-      }
-      if (chunk == nullptr) {
-        std::shared_ptr<const Chunk>& slot = group->chunks[chunk_key & (kGroupSize - 1)];
+      OwnedGroup& group = MutableGroup(i >> kGroupShift);
+      int32_t& c = group.chunks[(i >> kChunkBits) & (kGroupSize - 1)];
+      if (c == 0) {
+        std::shared_ptr<const Chunk>& slot =
+            group.group->chunks[(i >> kChunkBits) & (kGroupSize - 1)];
         auto copy = slot ? std::make_shared<Chunk>(*slot) : std::make_shared<Chunk>();
-        chunk = copy.get();
-        for (T& item : chunk->items) on_copy(item);
+        for (T& item : copy->items) on_copy(item);
         // (The base chunk stays alive with the base table, which outlives the builder.)
-        owned_chunks_.push_back(OwnedChunk{chunk_key, chunk, slot.get()});
+        owned_chunks_.push_back(OwnedChunk{copy.get(), slot.get()});
         slot = std::move(copy);
+        c = static_cast<int32_t>(owned_chunks_.size());
       }
-      return chunk->items[i & (kChunkSize - 1)];
+      return owned_chunks_[c - 1].chunk->items[i & (kChunkSize - 1)];
     }
     // Appends a default item and returns its index.
     FrameId Grow() {
       const FrameId i = size_++;
-      if (static_cast<std::size_t>(i) >= groups_.size() * kItemsPerGroup) {
-        groups_.push_back(std::make_shared<const Group>());
-        owned_groups_.push_back(nullptr);
+      if (i >= group_count_ * kItemsPerGroup) {
+        // A new group (in a new super when the last is full), owned by this builder.
+        const int32_t g = group_count_++;
+        if (static_cast<std::size_t>(g >> kSuperBits) >= supers_.size()) {
+          supers_.push_back(std::make_shared<const Super>());
+          owned_super_.push_back(0);
+        }
+        OwnedSuper& super = MutableSuper(g >> kSuperBits);
+        auto group = std::make_shared<Group>();
+        owned_groups_.push_back(OwnedGroup{group.get(), nullptr, {}});
+        super.groups[g & (kSuperSize - 1)] = static_cast<int32_t>(owned_groups_.size());
+        super.super->groups[g & (kSuperSize - 1)] = std::move(group);
       }
       return i;
     }
@@ -110,14 +124,17 @@ class PersistentTable {
         for (T& item : owned.chunk->items) fn(item);
       }
     }
-    // The bytes of the base table that the built one no longer shares: its group list, the
-    // groups and chunks this builder copied, and `item_bytes(old, now)` for every item of a
-    // copied chunk. O(copied chunks and groups).
+    // The bytes of the base table that the built one no longer shares: its list of supers, the
+    // supers, groups and chunks this builder copied, and `item_bytes(old, now)` for every item
+    // of a copied chunk. O(copied chunks, groups and supers).
     template <typename ItemBytes>
     std::size_t ReplacedBytes(ItemBytes item_bytes) const {
       std::size_t bytes = base_vector_bytes_;
-      for (std::size_t g = 0; g < base_groups_; ++g) {
-        if (owned_groups_[g] != nullptr) bytes += SharedBlockBytes<Group>();
+      for (std::size_t s = 0; s < base_supers_; ++s) {
+        if (owned_super_[s] != 0) bytes += SharedBlockBytes<Super>();
+      }
+      for (const OwnedGroup& owned : owned_groups_) {
+        if (owned.base != nullptr) bytes += SharedBlockBytes<Group>();
       }
       for (const OwnedChunk& owned : owned_chunks_) {
         if (owned.base == nullptr) continue;  // a new chunk replaced nothing
@@ -130,43 +147,83 @@ class PersistentTable {
     }
     PersistentTable Build() && {
       PersistentTable t;
-      t.first_group_ = groups_.empty() ? nullptr : groups_[0].get();
-      t.groups_ =
-          std::make_shared<const std::vector<std::shared_ptr<const Group>>>(std::move(groups_));
+      t.supers_ = std::make_shared<const Supers>(std::move(supers_));
+      t.first_super_ = t.supers_->empty() ? nullptr : (*t.supers_)[0].get();
+      t.first_group_ = t.first_super_ == nullptr ? nullptr : t.first_super_->groups[0].get();
+      t.group_count_ = group_count_;
       t.size_ = size_;
       return t;
     }
 
    private:
-    struct OwnedChunk {
-      int32_t key;
-      Chunk* chunk;
-      const Chunk* base;  // the chunk it copies (nullptr for a new one)
+    // What this builder copied, each copy with the one it replaced (nullptr for a new one).
+    // Indices are 1-based positions in owned_supers_ / owned_groups_ / owned_chunks_, 0 for
+    // not copied yet.
+    struct OwnedSuper {
+      Super* super;
+      std::array<int32_t, kSuperSize> groups;
     };
-    std::vector<std::shared_ptr<const Group>> groups_;
-    absl::InlinedVector<Group*, 4> owned_groups_;
+    struct OwnedGroup {
+      Group* group;
+      const Group* base;
+      std::array<int32_t, kGroupSize> chunks;
+    };
+    struct OwnedChunk {
+      Chunk* chunk;
+      const Chunk* base;
+    };
+
+    OwnedSuper& MutableSuper(std::size_t s) {
+      if (owned_super_[s] == 0) {
+        auto copy = std::make_shared<Super>(*supers_[s]);
+        owned_supers_.push_back(OwnedSuper{copy.get(), {}});
+        owned_super_[s] = static_cast<int32_t>(owned_supers_.size());
+        supers_[s] = std::move(copy);
+      }
+      return owned_supers_[owned_super_[s] - 1];
+    }
+    OwnedGroup& MutableGroup(int32_t g) {
+      OwnedSuper& super = MutableSuper(static_cast<std::size_t>(g >> kSuperBits));
+      int32_t& index = super.groups[g & (kSuperSize - 1)];
+      if (index == 0) {
+        std::shared_ptr<const Group>& slot = super.super->groups[g & (kSuperSize - 1)];
+        auto copy = std::make_shared<Group>(*slot);
+        owned_groups_.push_back(OwnedGroup{copy.get(), slot.get(), {}});
+        slot = std::move(copy);
+        index = static_cast<int32_t>(owned_groups_.size());
+      }
+      return owned_groups_[index - 1];
+    }
+
+    Supers supers_;
+    absl::InlinedVector<int32_t, 4> owned_super_;  // by super: 1 + its index in owned_supers_
+    absl::InlinedVector<OwnedSuper, 1> owned_supers_;
+    absl::InlinedVector<OwnedGroup, 2> owned_groups_;
     absl::InlinedVector<OwnedChunk, 8> owned_chunks_;
-    std::size_t base_groups_;
+    std::size_t base_supers_;
     std::size_t base_vector_bytes_;
+    int32_t group_count_;
     int32_t size_;
   };
 
-  // The group list's block and its array.
-  static std::size_t VectorBlockBytes(const std::vector<std::shared_ptr<const Group>>& v) {
-    return SharedBlockBytes<std::vector<std::shared_ptr<const Group>>>() + VectorHeapBytes(v);
+  // The list of supers' block and its array.
+  static std::size_t VectorBlockBytes(const Supers& v) {
+    return SharedBlockBytes<Supers>() + VectorHeapBytes(v);
   }
 
   std::size_t AllocatedBytes() const {
-    if (!groups_) return 0;
-    return groups_->capacity() * sizeof(std::shared_ptr<const Group>) +
-           groups_->size() * sizeof(Group) +
+    if (!supers_) return 0;
+    return VectorBlockBytes(*supers_) + supers_->size() * sizeof(Super) +
+           static_cast<std::size_t>(group_count_) * sizeof(Group) +
            static_cast<std::size_t>((size_ + kChunkSize - 1) / kChunkSize) * sizeof(Chunk);
   }
 
  private:
   // Shared by the snapshots of revisions that changed no frame node (a copy is one count).
-  std::shared_ptr<const std::vector<std::shared_ptr<const Group>>> groups_;
-  const Group* first_group_ = nullptr;  // (*groups_)[0], owned by it
+  std::shared_ptr<const Supers> supers_;
+  const Super* first_super_ = nullptr;  // (*supers_)[0], owned by it
+  const Group* first_group_ = nullptr;  // first_super_->groups[0], owned by it
+  int32_t group_count_ = 0;
   int32_t size_ = 0;
 };
 
