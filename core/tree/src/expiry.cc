@@ -17,7 +17,9 @@ using tree_internal::SaturatingSub;
 // Deletes the frames whose TTL elapsed at `now`; appends the DeleteFrames to `ops`.
 void TreeWriter::Expire(TimeNs now, std::vector<FrameOp>* ops) {
   std::vector<FrameId> expired;
-  for (FrameId i = 0; i < nodes_.size(); ++i) {
+  if (ttl_frames_ == nullptr) return;
+  // Only the frames with a TTL (the base's set), in id order as a scan of all would find them.
+  for (FrameId i : *ttl_frames_) {
     const FrameNode& n = nodes_.Get(i);
     if (!n.alive || n.kind != FrameKind::kDynamic || !n.info->ttl_ns.has_value()) continue;
     const TimeNs arrival = ArrivalAt(n, ResolveHistory(n, std::numeric_limits<int64_t>::max()));

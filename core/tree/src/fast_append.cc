@@ -114,6 +114,7 @@ std::shared_ptr<Snapshot> TreeWriter::SharingSnapshot(
   snap->frame_count_ = base.frame_count_;
   tree_internal::Data(*snap).nodes = tree_internal::Data(base).nodes;
   tree_internal::Data(*snap).names = tree_internal::Data(base).names;
+  tree_internal::Data(*snap).ttl_frames = tree_internal::Data(base).ttl_frames;
   tree_internal::Data(*snap).replaced_bytes = 0;  // (appends in place replace nothing)
   return snap;
 }

@@ -144,6 +144,7 @@ void FrameTree::RecycleLocked(std::shared_ptr<const Snapshot> evicted) {
       tree_internal::Data(*snap).names != tree_internal::Data(newest).names) {
     tree_internal::Data(*snap).nodes = tree_internal::NodeTable();
     tree_internal::Data(*snap).names = nullptr;
+    tree_internal::Data(*snap).ttl_frames = nullptr;
   }
   spare_snapshots_.push_back(std::move(snap));
   ++recycled_snapshots_;
@@ -166,6 +167,7 @@ void FrameTree::ReleaseSpareTablesLocked() {
   for (std::shared_ptr<Snapshot>& s : spare_snapshots_) {
     tree_internal::Data(*s).nodes = tree_internal::NodeTable();
     tree_internal::Data(*s).names = nullptr;
+    tree_internal::Data(*s).ttl_frames = nullptr;
   }
 }
 

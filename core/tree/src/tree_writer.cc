@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <iterator>
 #include <memory>
 #include <string>
 #include <utility>
@@ -174,6 +175,7 @@ std::shared_ptr<Snapshot> TreeWriter::Finish(std::shared_ptr<const ChangeEvent> 
   snap->revision_ = revision_;
   snap->commit_time_ns_ = commit_time_;
   snap->frame_count_ = frame_count_;
+  tree_internal::Data(*snap).ttl_frames = TtlFramesAfter();
   snap->replaced_bytes = nodes_.ReplacedBytes(tree_internal::ReplacedNodeBytes);
   if (owned_names_) snap->replaced_bytes += names_->ReplacedBytes(*owned_names_);
   tree_internal::Data(*snap).nodes = std::move(nodes_).Build();
@@ -184,6 +186,38 @@ std::shared_ptr<Snapshot> TreeWriter::Finish(std::shared_ptr<const ChangeEvent> 
   free_ids_->resize(free_ids_->size() - taken_ids_);
   free_ids_->insert(free_ids_->end(), freed_ids_.begin(), freed_ids_.end());
   return snap;
+}
+
+namespace {
+bool HasTtl(const FrameNode& n) {
+  return n.alive && n.kind == FrameKind::kDynamic && n.info->ttl_ns.has_value();
+}
+}  // namespace
+
+std::shared_ptr<const std::vector<FrameId>> TreeWriter::TtlFramesAfter() const {
+  std::vector<FrameId> gained, lost;
+  nodes_.ForEachOwnedWithBase([&](FrameId id, const FrameNode* old, const FrameNode& now) {
+    const bool had = old != nullptr && HasTtl(*old);
+    const bool has = HasTtl(now);
+    if (had && !has) lost.push_back(id);
+    if (has && !had) gained.push_back(id);
+  });
+  if (gained.empty() && lost.empty()) return ttl_frames_;
+  // (Both ascending: chunks are visited in the order they were copied, so sort.)
+  std::sort(gained.begin(), gained.end());
+  std::sort(lost.begin(), lost.end());
+  auto next = std::make_shared<std::vector<FrameId>>();
+  const std::vector<FrameId> none;
+  const std::vector<FrameId>& base = ttl_frames_ ? *ttl_frames_ : none;
+  next->reserve(base.size() + gained.size() - std::min(lost.size(), base.size()));
+  std::set_difference(base.begin(), base.end(), lost.begin(), lost.end(),
+                      std::back_inserter(*next));
+  const std::size_t middle = next->size();
+  next->insert(next->end(), gained.begin(), gained.end());
+  std::inplace_merge(next->begin(), next->begin() + static_cast<std::ptrdiff_t>(middle),
+                     next->end());
+  if (next->empty()) return nullptr;
+  return next;
 }
 
 void TreeWriter::Record(const std::string& frame, FrameId id, ChangeKind kind,

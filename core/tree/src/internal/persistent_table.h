@@ -92,7 +92,7 @@ class PersistentTable {
         auto copy = slot ? std::make_shared<Chunk>(*slot) : std::make_shared<Chunk>();
         for (T& item : copy->items) on_copy(item);
         // (The base chunk stays alive with the base table, which outlives the builder.)
-        owned_chunks_.push_back(OwnedChunk{copy.get(), slot.get()});
+        owned_chunks_.push_back(OwnedChunk{copy.get(), slot.get(), i & ~(kChunkSize - 1)});
         slot = std::move(copy);
         c = static_cast<int32_t>(owned_chunks_.size());
       }
@@ -122,6 +122,17 @@ class PersistentTable {
     void ForEachOwned(Fn fn) {
       for (OwnedChunk& owned : owned_chunks_) {
         for (T& item : owned.chunk->items) fn(item);
+      }
+    }
+    // Calls fn(index, old, now) on every item of the chunks this builder copied: `old` is the
+    // base table's item (nullptr where the chunk is new), `now` this builder's.
+    template <typename Fn>
+    void ForEachOwnedWithBase(Fn fn) const {
+      for (const OwnedChunk& owned : owned_chunks_) {
+        for (int32_t k = 0; k < kChunkSize; ++k) {
+          fn(owned.first + k, owned.base == nullptr ? nullptr : &owned.base->items[k],
+             owned.chunk->items[k]);
+        }
       }
     }
     // The bytes of the base table that the built one no longer shares: its list of supers, the
@@ -171,6 +182,7 @@ class PersistentTable {
     struct OwnedChunk {
       Chunk* chunk;
       const Chunk* base;
+      FrameId first;  // the index of its first item
     };
 
     OwnedSuper& MutableSuper(std::size_t s) {

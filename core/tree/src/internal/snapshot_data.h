@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <vector>
 
 #include "frametree/core/frame_tree.h"
 #include "internal/frame_node.h"
@@ -22,6 +23,9 @@ struct SnapshotData final : Snapshot {
 
   NodeTable nodes;
   std::shared_ptr<const NameIndex> names;
+  // The frames with a TTL (alive, dynamic, ttl_ns set), ascending, for the expiry sweep;
+  // nullptr for none. Shared until a write changes which frames have one.
+  std::shared_ptr<const std::vector<FrameId>> ttl_frames;
   // For the byte bound of retention (retained_bytes.h): what this revision's write replaced
   // of the revision before (set by the writer), its event's bytes, and the sum of both over
   // every revision up to this one since the tree was made or restored (set by Publish).

@@ -65,6 +65,7 @@ class TreeWriter {
         free_ids_(free_ids),
         nodes_(tree_internal::Data(base).nodes),
         names_(tree_internal::Data(base).names),
+        ttl_frames_(tree_internal::Data(base).ttl_frames),
         frame_count_(base.frame_count_),
         revision_(revision),
         commit_time_(commit_time),
@@ -140,6 +141,9 @@ class TreeWriter {
     h.begin = TrimmedBegin(h.buffer.get(), h.begin, size, n.info->history);
     h.end = size;
   }
+  // The frames with a TTL after this write: the base's set, changed only where a node this
+  // writer copied gained or lost one. O(copied nodes), plus O(set) when it changes.
+  std::shared_ptr<const std::vector<FrameId>> TtlFramesAfter() const;
   // A writable node (normalized when its chunk is first copied, before any change).
   FrameNode& MutableNode(FrameId id) { return nodes_.Mutable(id, Normalize); }
   NameIndex& MutableNames() {
@@ -184,6 +188,7 @@ class TreeWriter {
   PersistentTable<FrameNode>::Builder nodes_;
   std::shared_ptr<const NameIndex> names_;
   std::shared_ptr<NameIndex> owned_names_;
+  std::shared_ptr<const std::vector<FrameId>> ttl_frames_;  // the base's (SnapshotData)
   int32_t frame_count_;
   int64_t revision_;
   TimeNs commit_time_;
