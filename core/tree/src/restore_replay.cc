@@ -122,7 +122,6 @@ absl::StatusOr<std::unique_ptr<FrameTree>> FrameTree::Restore(
   TreeWriter writer(*base, tree->options_, &tree->free_ids_, revision, commit_time_ns, "", false);
   std::vector<std::size_t> parent;
   FRAMETREE_ASSIGN_OR_RETURN(std::vector<std::size_t> order, ParentsFirst(frames, parent));
-  writer.ReserveRestore(frames.size());
   // Each record's frame id once restored (its parent's is known before it, by the order).
   std::vector<FrameId> ids(frames.size(), kNoFrame);
   for (std::size_t i : order) {

@@ -66,6 +66,7 @@ class TreeWriter {
         free_ids_(free_ids),
         nodes_(tree_internal::Data(base).nodes),
         names_(tree_internal::Data(base).names),
+        ttl_frames_(tree_internal::Data(base).ttl_frames),
         frame_count_(base.frame_count_),
         revision_(revision),
         commit_time_(commit_time),
@@ -88,8 +89,6 @@ class TreeWriter {
   // whose parent is `parent` (kNoFrame: a root), as FrameTree::Restore has checked; returns
   // the frame's id.
   absl::StatusOr<FrameId> Restore(const FrameRecord& r, FrameId parent);
-  // Sizes the name index once for `frames` restored frames.
-  void ReserveRestore(std::size_t frames) { MutableNames().Reserve(frames); }
 
   // The fast path of a batch that only appends samples to existing dynamic frames (same
   // parent and kind, the same settings and authority, every stamp newer than the frame's
@@ -145,6 +144,9 @@ class TreeWriter {
     h.begin = TrimmedBegin(h.buffer.get(), h.begin, size, n.info->history);
     h.end = size;
   }
+  // The frames with a TTL after this write: the base's set, changed only where a node this
+  // writer copied gained or lost one. O(copied nodes), plus O(set) when it changes.
+  std::shared_ptr<const std::vector<FrameId>> TtlFramesAfter() const;
   // A writable node (normalized when its chunk is first copied, before any change).
   FrameNode& MutableNode(FrameId id) { return nodes_.Mutable(id, Normalize); }
   NameIndex& MutableNames() {
@@ -189,6 +191,7 @@ class TreeWriter {
   PersistentTable<FrameNode>::Builder nodes_;
   std::shared_ptr<const NameIndex> names_;
   std::shared_ptr<NameIndex> owned_names_;
+  std::shared_ptr<const std::vector<FrameId>> ttl_frames_;  // the base's (SnapshotData)
   int32_t frame_count_;
   int64_t revision_;
   TimeNs commit_time_;
