@@ -16,9 +16,11 @@ frametree_target_options(frametree_store)
 
 # The replicated store on etcd v3 (etcd_store.h): core + etcd's API subset + gRPC. The server
 # links it; frametree::store itself stays free of gRPC and protobuf.
-add_library(frametree_store_etcd STATIC etcd_spec.cc etcd_store.cc etcd_values.cc)
+add_library(frametree_store_etcd STATIC etcd_load.cc etcd_spec.cc etcd_staging.cc
+  etcd_store.cc etcd_values.cc)
 add_library(frametree::store_etcd ALIAS frametree_store_etcd)
 target_include_directories(frametree_store_etcd PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_store_etcd PUBLIC frametree::store frametree::etcd_proto
-  absl::cleanup absl::status absl::statusor absl::strings absl::synchronization absl::time)
+  absl::cleanup absl::status absl::statusor absl::strings absl::str_format absl::synchronization
+  absl::time)
 frametree_target_options(frametree_store_etcd)

@@ -20,6 +20,8 @@
 #include "etcd/rpc.grpc.pb.h"
 #include "frametree/core/status_macros.h"
 #include "store/etcd_grpc.h"
+#include "store/etcd_load.h"
+#include "store/etcd_staging.h"
 #include "store/etcd_values.h"
 #include "store/write_queue.h"
 
@@ -33,9 +35,12 @@ using etcd::WatchStream;
 
 class EtcdStore final : public ReplicatedStore {
  public:
-  explicit EtcdStore(EtcdOptions options) : options_(std::move(options)) {
-    guard_key_ = options_.prefix + "/guard";
-    frame_prefix_ = options_.prefix + "/f/";
+  explicit EtcdStore(EtcdOptions options)
+      : options_(std::move(options)),
+        keys_(options_.prefix),
+        guard_key_(keys_.guard),
+        frame_prefix_(keys_.frames),
+        staging_(options_, keys_, &endpoints_) {
     grpc::ChannelArguments args;
     args.SetMaxReceiveMessageSize(512 << 20);
     args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
@@ -50,7 +55,9 @@ class EtcdStore final : public ReplicatedStore {
     for (const std::string& e : options_.endpoints) {
       auto channel = grpc::CreateCustomChannel(e, grpc::InsecureChannelCredentials(), args);
       channels_.push_back(channel);
-      kv_.push_back(etcdserverpb::KV::NewStub(channel));
+      endpoints_.names.push_back(e);
+      endpoints_.kv.push_back(etcdserverpb::KV::NewStub(channel));
+      endpoints_.lease.push_back(etcdserverpb::Lease::NewStub(channel));
       watch_.push_back(etcdserverpb::Watch::NewStub(channel));
       maintenance_.push_back(etcdserverpb::Maintenance::NewStub(channel));
     }
@@ -61,13 +68,13 @@ class EtcdStore final : public ReplicatedStore {
 
   absl::Status Connect() {
     absl::Status last;
-    for (size_t i = 0; i < kv_.size(); ++i) {
+    for (size_t i = 0; i < endpoints_.kv.size(); ++i) {
       grpc::ClientContext ctx;
       ctx.set_deadline(absl::ToChronoTime(absl::Now() + options_.request_timeout));
       etcdserverpb::StatusResponse resp;
       grpc::Status s = maintenance_[i]->Status(&ctx, etcdserverpb::StatusRequest(), &resp);
       if (s.ok()) {
-        current_.store(i);
+        endpoints_.current.store(i);
         follower_current_.store(i);
         return absl::OkStatus();
       }
@@ -95,6 +102,7 @@ class EtcdStore final : public ReplicatedStore {
     on_applied_ = std::move(on_applied);
     follower_ = std::thread([this] { RunFollower(); });
     committer_ = std::thread([this] { RunCommitter(); });
+    housekeeper_ = std::thread([this] { RunHousekeeping(); });
     return absl::OkStatus();
   }
 
@@ -117,6 +125,7 @@ class EtcdStore final : public ReplicatedStore {
     queue_.Stop();
     if (committer_.joinable()) committer_.join();
     if (follower_.joinable()) follower_.join();
+    if (housekeeper_.joinable()) housekeeper_.join();
   }
 
   bool caught_up() const override {
@@ -129,16 +138,12 @@ class EtcdStore final : public ReplicatedStore {
   }
 
  private:
-  struct Loaded {
-    PersistedState state;
-    int64_t header_revision = 0;
-    int64_t guard_revision = 0;  // the guard's mod_revision (a fence's is not a tree revision)
-  };
+  using Loaded = etcd::Loaded;
 
   // The endpoint writes and loads use; the follower keeps its own (follower_current_), so a
   // silent endpoint stalls one of them at a time.
-  size_t Index() const { return current_.load() % kv_.size(); }
-  void Rotate() { current_.fetch_add(1); }
+  size_t Index() const { return endpoints_.Index(); }
+  void Rotate() { endpoints_.Rotate(); }
   void SetDeadline(grpc::ClientContext* ctx) const {
     ctx->set_deadline(absl::ToChronoTime(absl::Now() + options_.request_timeout));
   }
@@ -146,40 +151,19 @@ class EtcdStore final : public ReplicatedStore {
     ctx->set_deadline(absl::ToChronoTime(absl::Now() + options_.txn_timeout));
   }
 
-  // A consistent (linearizable) Range of the whole prefix at one revision, trying each
-  // endpoint.
+  // LoadPrefix (etcd_load.h), trying each endpoint.
   absl::StatusOr<Loaded> RangeAll() {
     absl::Status last = absl::UnavailableError("no endpoint");
-    for (size_t attempt = 0; attempt < 2 * kv_.size(); ++attempt) {
+    for (size_t attempt = 0; attempt < 2 * endpoints_.kv.size(); ++attempt) {
       const size_t i = Index();
-      grpc::ClientContext ctx;
-      SetDeadline(&ctx);
-      etcdserverpb::RangeRequest req;
-      req.set_key(options_.prefix + "/");
-      req.set_range_end(PrefixEnd(options_.prefix + "/"));
-      etcdserverpb::RangeResponse resp;
-      grpc::Status s = kv_[i]->Range(&ctx, req, &resp);
-      if (!s.ok()) {
-        last = FromGrpc(s, absl::StrCat("range at ", options_.endpoints[i]));
-        Rotate();
-        continue;
-      }
-      Loaded out;
-      out.header_revision = resp.header().revision();
-      for (const mvccpb::KeyValue& kv : resp.kvs()) {
-        if (kv.key() == guard_key_) {
-          FRAMETREE_ASSIGN_OR_RETURN(GuardValue g, DecodeGuardValue(kv.value()));
-          out.guard_revision = kv.mod_revision();
-          out.state.revision = g.fence ? g.fence_tree_revision : kv.mod_revision();
-          out.state.commit_time_ns = g.fence ? g.fence_commit_time_ns : g.event.commit_time_ns;
-        } else if (absl::StartsWith(kv.key(), frame_prefix_)) {
-          FRAMETREE_ASSIGN_OR_RETURN(
-              FrameRecord r, DecodeFrameValue(kv.key().substr(frame_prefix_.size()), kv.value()));
-          r.modified_revision = kv.mod_revision();
-          out.state.frames.push_back(std::move(r));
-        }
-      }
-      return out;
+      absl::StatusOr<Loaded> out =
+          etcd::LoadPrefix(endpoints_.kv[i].get(), keys_, options_,
+                           [&](const std::string& id, int64_t rev, std::vector<StagedRecord>* out) {
+                             return staging_.ReadRecords(i, id, rev, out);
+                           });
+      if (out.ok() || absl::IsDataLoss(out.status())) return out;
+      last = out.status();
+      Rotate();
     }
     return absl::UnavailableError(absl::StrCat("cannot load '", Describe(), "': ", last.message()));
   }
@@ -229,7 +213,7 @@ class EtcdStore final : public ReplicatedStore {
 
   // One watch stream until it ends: OUT_OF_RANGE when compaction overtook it.
   absl::Status WatchOnce() {
-    const size_t i = follower_current_.load() % kv_.size();
+    const size_t i = follower_current_.load() % endpoints_.kv.size();
     grpc::ClientContext ctx;
     ctx.AddMetadata("hasleader", "true");
     int64_t from;
@@ -272,7 +256,7 @@ class EtcdStore final : public ReplicatedStore {
         catch_up_to = *now;
       }
       for (const mvccpb::Event& e : resp.events()) {
-        if (absl::Status s = ApplyEvent(e); !s.ok()) {
+        if (absl::Status s = ApplyEvent(i, e); !s.ok()) {
           ctx.TryCancel();
           return s;
         }
@@ -292,12 +276,12 @@ class EtcdStore final : public ReplicatedStore {
     req.set_key(guard_key_);
     req.set_keys_only(true);
     etcdserverpb::RangeResponse resp;
-    grpc::Status s = kv_[i]->Range(&ctx, req, &resp);
+    grpc::Status s = endpoints_.kv[i]->Range(&ctx, req, &resp);
     if (!s.ok()) return FromGrpc(s, "range of the guard");
     return resp.kvs().empty() ? 0 : resp.kvs(0).mod_revision();
   }
 
-  absl::Status ApplyEvent(const mvccpb::Event& e) {
+  absl::Status ApplyEvent(size_t i, const mvccpb::Event& e) {
     const int64_t rev = e.kv().mod_revision();
     if (e.type() == mvccpb::Event::DELETE) {
       // Someone deleted the guard (the prefix was wiped): start over from what is there.
@@ -313,6 +297,16 @@ class EtcdStore final : public ReplicatedStore {
       }
     }
     FRAMETREE_ASSIGN_OR_RETURN(GuardValue g, DecodeGuardValue(e.kv().value()));
+    if (g.pointer) {
+      // A staged batch: its ops as they were at its revision (deleted by its fold later).
+      absl::Status s = staging_.ReadOps(i, g, rev, &g.event.batch.ops);
+      if (absl::IsDataLoss(s)) {
+        absl::MutexLock lock(&mu_);
+        watch_from_ = rev;
+        return absl::OutOfRangeError(s.message());  // reload rather than diverge
+      }
+      FRAMETREE_RETURN_IF_ERROR(s);
+    }
     bool applied = false;
     if (!g.fence) {
       g.event.revision = rev;
@@ -358,6 +352,16 @@ class EtcdStore final : public ReplicatedStore {
            guard_revision_ >= rev;
   }
 
+  // Folds what a replica that died left committed and deletes abandoned staged batches
+  // (etcd_staging.h): at start, then every stage_ttl.
+  void RunHousekeeping() {
+    while (true) {
+      staging_.Housekeep(absl::Now() + options_.txn_timeout).IgnoreError();
+      absl::MutexLock lock(&mu_);
+      if (mu_.AwaitWithTimeout(absl::Condition(&stopping_), options_.stage_ttl)) return;
+    }
+  }
+
   // ---- the committer ----------------------------------------------------------------------
 
   // One job at a time (each is its own etcd transaction); once stopping, what is still queued
@@ -380,13 +384,19 @@ class EtcdStore final : public ReplicatedStore {
     }
   }
 
-  // Stages the job on the applied tree, builds its Txn, and forgets the staged revision.
-  // Returns the Txn (nullopt: an expiry with nothing to expire) and the guard revision it
-  // compares against; `*refused` gets the detail of the tree's refusal.
-  absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> BuildTxn(const WriteJob& job,
-                                                                   const std::string& write_id,
-                                                                   int64_t* guard,
-                                                                   ErrorDetail* refused) {
+  // What a job commits: one Txn (a small batch), or a batch to stage (etcd_staging.h); neither
+  // for an expiry with nothing to expire.
+  struct Built {
+    std::optional<etcdserverpb::TxnRequest> txn;
+    std::shared_ptr<const ChangeEvent> event;  // set for a batch to stage
+    std::vector<StagedRecord> records;         // its changed frames after it
+  };
+
+  // Stages the job on the applied tree, builds what it commits, and forgets the staged
+  // revision. `*guard` gets the guard revision it is staged on, `*refused` the detail of the
+  // tree's refusal.
+  absl::StatusOr<Built> BuildTxn(const WriteJob& job, const std::string& write_id, int64_t* guard,
+                                 ErrorDetail* refused) {
     absl::MutexLock apply(&apply_mu_);
     {
       absl::MutexLock lock(&mu_);
@@ -397,47 +407,79 @@ class EtcdStore final : public ReplicatedStore {
         job.expiry ? tree_->StageExpiry(job.now_ns)
                    : StageWrite(*tree_, job.batch, job.check, max_frames_, refused);
     if (!event.ok()) return event.status();
-    if (*event == nullptr) return std::optional<etcdserverpb::TxnRequest>();
+    Built out;
+    if (*event == nullptr) return out;
     // The staged snapshot is read while the revision is still staged: discarding it undoes
     // the in-place sample appends that snapshot shares with the tree (the fast path), after
     // which it would show the frames' previous newest samples.
     std::shared_ptr<const Snapshot> after = tree_->staged_snapshot();
     absl::Cleanup discard = [this] { tree_->DiscardStaged(); };
-    etcdserverpb::TxnRequest txn;
-    etcdserverpb::Compare* cmp = txn.add_compare();
-    cmp->set_result(etcdserverpb::Compare::EQUAL);
-    cmp->set_target(etcdserverpb::Compare::MOD);
-    cmp->set_key(guard_key_);
-    cmp->set_mod_revision(*guard);
-    etcdserverpb::PutRequest* guard_put = txn.add_success()->mutable_request_put();
-    guard_put->set_key(guard_key_);
-    guard_put->set_value(EncodeBatchValue(**event, write_id));
     std::set<std::string> done;
     for (const FrameChange& change : (*event)->changes) {
       if (!done.insert(change.frame).second) continue;
       absl::StatusOr<FrameRecord> record = after->GetFrame(change.frame, /*with_samples=*/false);
-      if (!record.ok()) {
-        txn.add_success()->mutable_request_delete_range()->set_key(frame_prefix_ + change.frame);
-      } else {
-        etcdserverpb::PutRequest* put = txn.add_success()->mutable_request_put();
-        put->set_key(frame_prefix_ + change.frame);
-        put->set_value(EncodeFrameValue(*record, after->NewestSample(change.frame)));
+      out.records.push_back(StagedRecord{change.frame, std::nullopt});
+      if (record.ok()) {
+        out.records.back().value = EncodeFrameValue(*record, after->NewestSample(change.frame));
       }
     }
-    txn.add_failure()->mutable_request_range()->set_key(guard_key_);
-    if (txn.success_size() > options_.max_txn_ops) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "the batch changes ", txn.success_size() - 1,
-          " frames; the etcd store writes one key per changed frame plus one, and etcd allows ",
-          options_.max_txn_ops, " operations per transaction (--max-txn-ops): split the batch"));
+    // One key per changed frame plus the guard within --max-txn-ops, the whole within
+    // --max-request-bytes: one Txn. Else the batch is staged.
+    if (static_cast<int>(out.records.size()) + 1 <= options_.max_txn_ops) {
+      etcdserverpb::TxnRequest txn =
+          staging_.BatchTxn(*guard, EncodeBatchValue(**event, write_id), out.records);
+      if (static_cast<int64_t>(txn.ByteSizeLong()) + 512 <= options_.max_request_bytes) {
+        out.txn = std::move(txn);
+        out.records.clear();
+        return out;
+      }
     }
-    const int64_t bytes = static_cast<int64_t>(txn.ByteSizeLong());
-    if (bytes + 512 > options_.max_request_bytes) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "the batch needs an etcd transaction of ", bytes, " bytes; etcd accepts at most ",
-          options_.max_request_bytes, " bytes per request (--max-request-bytes): split the batch"));
+    out.event = *event;
+    return out;
+  }
+
+  // A batch too big for one Txn: staged, committed by its pointer, folded. The revision it
+  // committed at, or nullopt when it must be staged again (the guard moved, a marker had to be
+  // folded first, its lease ran out, or it provably did not commit).
+  absl::StatusOr<std::optional<int64_t>> CommitStaged(const WriteJob& job, const Built& built,
+                                                      const std::string& write_id, int64_t guard,
+                                                      absl::Time deadline, absl::Status* last) {
+    staging_.Housekeep(deadline).IgnoreError();  // a marker left by a dead replica, garbage
+    const std::string id = absl::StrCat(replica_id_, "-", write_seq_, "-", ++stage_seq_);
+    FRAMETREE_ASSIGN_OR_RETURN(etcd::StagedBatch staged,
+                               staging_.Stage(id, *built.event, built.records, deadline));
+    etcdserverpb::TxnRequest txn = staging_.CommitTxn(
+        staged, EncodePointerValue(*built.event, write_id, id, staged.op_chunks, staged.op_count),
+        guard);
+    grpc::ClientContext ctx;
+    SetTxnDeadline(&ctx);
+    etcdserverpb::TxnResponse resp;
+    grpc::Status s = endpoints_.kv[Index()]->Txn(&ctx, txn, &resp);
+    std::optional<int64_t> committed;
+    if (s.ok() && resp.succeeded()) {
+      committed = resp.header().revision();
+    } else if (s.ok()) {
+      staging_.Discard(staged, deadline);
+      const int64_t moved = staging_.AfterFailedTxn(resp, guard, deadline);
+      if (job.expiry) return std::optional<int64_t>(-1);
+      AwaitGuard(moved, std::min(deadline, absl::Now() + absl::Seconds(5)));
+      return std::optional<int64_t>();
+    } else if (!OutcomeUnknown(s)) {
+      staging_.Discard(staged, deadline);
+      return FromGrpc(s, "txn of a staged batch");
+    } else {
+      *last = FromGrpc(s, "txn of a staged batch");
+      Rotate();
+      FRAMETREE_ASSIGN_OR_RETURN(committed, Resolve(write_id, guard, deadline));
+      if (!committed) {
+        staging_.Discard(staged, deadline);
+        return std::optional<int64_t>();
+      }
     }
-    return std::optional<etcdserverpb::TxnRequest>(std::move(txn));
+    // Folded now so that the next write finds no marker; if etcd fails here, whoever writes
+    // next (or housekeeping) folds it.
+    staging_.Fold(id, *committed, deadline).IgnoreError();
+    return committed;
   }
 
   absl::StatusOr<std::shared_ptr<const ChangeEvent>> EventAt(int64_t rev) {
@@ -463,8 +505,7 @@ class EtcdStore final : public ReplicatedStore {
       }
       int64_t guard = 0;
       ErrorDetail refused;
-      absl::StatusOr<std::optional<etcdserverpb::TxnRequest>> txn =
-          BuildTxn(job, write_id, &guard, &refused);
+      absl::StatusOr<Built> txn = BuildTxn(job, write_id, &guard, &refused);
       if (!txn.ok()) {
         // The refusal that stands is answered with its detail.
         const auto refuse = [&] {
@@ -482,11 +523,23 @@ class EtcdStore final : public ReplicatedStore {
         }
         return refuse();
       }
-      if (!txn->has_value()) return std::shared_ptr<const ChangeEvent>();
+      if (txn->event != nullptr) {
+        absl::StatusOr<std::optional<int64_t>> rev =
+            CommitStaged(job, *txn, write_id, guard, deadline, &last);
+        if (!rev.ok()) return rev.status();
+        if (!rev->has_value()) continue;
+        if (**rev < 0) return std::shared_ptr<const ChangeEvent>();  // an expiry that lost
+        if (!AwaitGuard(**rev, deadline)) {
+          return absl::DeadlineExceededError(absl::StrCat(
+              "committed at revision ", **rev, " but this replica has not applied it yet"));
+        }
+        return EventAt(**rev);
+      }
+      if (!txn->txn.has_value()) return std::shared_ptr<const ChangeEvent>();
       grpc::ClientContext ctx;
       SetTxnDeadline(&ctx);
       etcdserverpb::TxnResponse resp;
-      grpc::Status s = kv_[Index()]->Txn(&ctx, **txn, &resp);
+      grpc::Status s = endpoints_.kv[Index()]->Txn(&ctx, *txn->txn, &resp);
       if (s.ok() && resp.succeeded()) {
         const int64_t rev = resp.header().revision();
         if (!AwaitGuard(rev, deadline)) {
@@ -496,12 +549,10 @@ class EtcdStore final : public ReplicatedStore {
         return EventAt(rev);
       }
       if (s.ok()) {
-        // The guard moved: another replica committed first. Catch up, then stage again (a
-        // compare-and-set then fails with ABORTED against the newer revision).
-        int64_t moved = guard + 1;
-        if (resp.responses_size() > 0 && resp.responses(0).response_range().kvs_size() > 0) {
-          moved = resp.responses(0).response_range().kvs(0).mod_revision();
-        }
+        // The guard moved (another replica committed first), or a staged batch had to be folded
+        // first. Catch up, then stage again (a compare-and-set then fails with ABORTED against
+        // the newer revision).
+        const int64_t moved = staging_.AfterFailedTxn(resp, guard, deadline);
         if (job.expiry) return std::shared_ptr<const ChangeEvent>();
         AwaitGuard(moved, std::min(deadline, absl::Now() + absl::Seconds(5)));
         continue;
@@ -567,7 +618,7 @@ class EtcdStore final : public ReplicatedStore {
       grpc::ClientContext ctx;
       SetTxnDeadline(&ctx);
       etcdserverpb::TxnResponse resp;
-      grpc::Status s = kv_[Index()]->Txn(&ctx, fence, &resp);
+      grpc::Status s = endpoints_.kv[Index()]->Txn(&ctx, fence, &resp);
       if (!s.ok()) {
         last = FromGrpc(s, "fence txn");
         Rotate();
@@ -588,20 +639,22 @@ class EtcdStore final : public ReplicatedStore {
   }
 
   const EtcdOptions options_;
-  std::string guard_key_;
-  std::string frame_prefix_;
+  const etcd::Keys keys_;
+  const std::string guard_key_;
+  const std::string frame_prefix_;
   std::string replica_id_;
   std::vector<std::shared_ptr<grpc::Channel>> channels_;
-  std::vector<std::unique_ptr<etcdserverpb::KV::Stub>> kv_;
+  etcd::Endpoints endpoints_;
   std::vector<std::unique_ptr<etcdserverpb::Watch::Stub>> watch_;
   std::vector<std::unique_ptr<etcdserverpb::Maintenance::Stub>> maintenance_;
-  std::atomic<size_t> current_{0};
+  etcd::Staging staging_;
   std::atomic<size_t> follower_current_{0};
 
   FrameTree* tree_ = nullptr;
   int max_frames_ = 1'000'000;
   std::function<void()> on_applied_;
   int64_t write_seq_ = 0;  // committer thread only
+  int64_t stage_seq_ = 0;  // committer thread only
 
   absl::Mutex apply_mu_;  // the follower's Replay/Reset vs the committer's Stage/Discard
 
@@ -618,6 +671,7 @@ class EtcdStore final : public ReplicatedStore {
                                         /*coalesce_expiries=*/true}};
   std::thread follower_;
   std::thread committer_;
+  std::thread housekeeper_;
 };
 
 }  // namespace

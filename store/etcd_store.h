@@ -10,6 +10,7 @@
 //                     expected_revision keeps its meaning.
 //   PREFIX/f/NAME     one frame's record (parent, kind, limits, TTL, authority, last arrival)
 //                     and its newest sample, for a replica that starts or reloads.
+//   PREFIX/st/, s/, c/ a batch too big for one Txn, staged and committed (etcd_staging.h).
 // The values' encodings: etcd_values.h.
 // Revisions are etcd's: increasing, not consecutive (other keys, fences and compactions take
 // numbers too).
@@ -25,9 +26,10 @@
 // id). A write is never applied twice.
 //
 // Limits (etcd 3.4 defaults): at most 128 operations per Txn (one per changed frame + the
-// guard) and 1.5 MiB per request; a larger batch fails with RESOURCE_EXHAUSTED naming the
-// limit. What a reloading replica gets: each dynamic frame's newest sample only (the older
-// history lives in the replicas that applied the revisions).
+// guard) and 1.5 MiB per request. A batch beyond them is staged under its own keys and made
+// visible by one guarded Txn (etcd_staging.h): as atomic, and guarded alike. A load reads in
+// pages of keys at one revision. What a reloading replica gets: each dynamic frame's newest
+// sample only (the older history lives in the replicas that applied the revisions).
 #ifndef FRAMETREE_STORE_ETCD_STORE_H_
 #define FRAMETREE_STORE_ETCD_STORE_H_
 
@@ -53,6 +55,12 @@ struct EtcdOptions {
   absl::Duration write_timeout = absl::Seconds(20);
   int max_txn_ops = 128;                // etcd's --max-txn-ops
   int64_t max_request_bytes = 1572864;  // etcd's --max-request-bytes (1.5 MiB)
+  // The lease of a batch being staged (etcd_staging.h): it must commit within it, and the
+  // chunks of a replica that died while staging are deleted once it ran out (housekeeping
+  // also runs this often).
+  absl::Duration stage_ttl = absl::Seconds(30);
+  // Frame keys per Range of a load (a page is ~250 bytes a key, far below gRPC's 4 MiB).
+  int64_t load_page_keys = 2000;
 };
 
 // "etcd://h:p,h:p/prefix" -> options; INVALID_ARGUMENT naming what is wrong.

@@ -12,6 +12,7 @@ namespace {
 
 constexpr uint8_t kGuardFormat = 1;
 constexpr uint8_t kFrameFormat = 2;  // = the record layout it holds
+constexpr uint8_t kChunkFormat = 1;  // staged chunks, commit markers, folded records
 
 void Str(ByteWriter& w, absl::string_view s) {
   w.I64(static_cast<int64_t>(s.size()));
@@ -149,19 +150,34 @@ bool ReadOp(Reader& r, FrameOp* op) {
   }
 }
 
-}  // namespace
-
-std::string EncodeBatchValue(const ChangeEvent& event, const std::string& write_id) {
-  ByteWriter w;
-  w.U8('B');
+void EventHeader(ByteWriter& w, uint8_t tag, const ChangeEvent& event,
+                 const std::string& write_id) {
+  w.U8(tag);
   w.U8(kGuardFormat);
   Str(w, write_id);
   w.I64(event.commit_time_ns);
   w.U8(static_cast<uint8_t>(event.source));
   Str(w, event.authority);
   Str(w, event.batch.authority);
+}
+
+}  // namespace
+
+std::string EncodeBatchValue(const ChangeEvent& event, const std::string& write_id) {
+  ByteWriter w;
+  EventHeader(w, 'B', event, write_id);
   w.I64(static_cast<int64_t>(event.batch.ops.size()));
   for (const FrameOp& op : event.batch.ops) WriteOp(w, op);
+  return w.Take();
+}
+
+std::string EncodePointerValue(const ChangeEvent& event, const std::string& write_id,
+                               const std::string& batch_id, int64_t op_chunks, int64_t op_count) {
+  ByteWriter w;
+  EventHeader(w, 'P', event, write_id);
+  Str(w, batch_id);
+  w.I64(op_chunks);
+  w.I64(op_count);
   return w.Take();
 }
 
@@ -181,7 +197,7 @@ absl::StatusOr<GuardValue> DecodeGuardValue(const std::string& bytes) {
   GuardValue g;
   const uint8_t tag = r.U8();
   const uint8_t version = r.U8();
-  if (!r.ok() || (tag != 'B' && tag != 'F') || version != kGuardFormat) {
+  if (!r.ok() || (tag != 'B' && tag != 'F' && tag != 'P') || version != kGuardFormat) {
     return absl::DataLossError(
         "etcd store: the guard key does not hold a frametree batch of format version 1 (another "
         "application's key, or a newer frametree?)");
@@ -196,6 +212,15 @@ absl::StatusOr<GuardValue> DecodeGuardValue(const std::string& bytes) {
     g.event.source = r.U8() == 0 ? EventSource::kBatch : EventSource::kExpiry;
     g.event.authority = r.Str();
     g.event.batch.authority = r.Str();
+  }
+  if (tag == 'P') {
+    g.pointer = true;
+    g.batch_id = r.Str();
+    g.op_chunks = r.I64();
+    g.op_count = r.I64();
+    if (g.op_chunks < 0 || g.op_count < 0)
+      return absl::DataLossError("etcd store: bad chunk count");
+  } else if (tag == 'B') {
     const int64_t n = r.I64();
     if (n < 0 || n > (int64_t{1} << 28)) return absl::DataLossError("etcd store: bad op count");
     for (int64_t i = 0; i < n && r.ok(); ++i) {
@@ -235,6 +260,123 @@ absl::StatusOr<FrameRecord> DecodeFrameValue(const std::string& name, const std:
                      "' is truncated or corrupt: ", record.status().message()));
   }
   return record;
+}
+
+std::string EncodeFoldedFrameValue(int64_t modified_revision, const std::string& record_value) {
+  ByteWriter w(record_value.size() + 10);
+  w.U8('W');
+  w.U8(kChunkFormat);
+  w.I64(modified_revision);
+  w.Bytes(record_value);
+  return w.Take();
+}
+
+absl::StatusOr<FrameRecord> DecodeFrameKeyValue(const std::string& name, const std::string& bytes,
+                                                int64_t key_mod_revision) {
+  if (bytes.size() < 10 || bytes[0] != 'W') {
+    absl::StatusOr<FrameRecord> r = DecodeFrameValue(name, bytes);
+    if (r.ok()) r->modified_revision = key_mod_revision;
+    return r;
+  }
+  ByteReader in(bytes);
+  uint8_t tag = 0, version = 0;
+  int64_t revision = 0;
+  if (!in.U8(&tag) || !in.U8(&version) || version != kChunkFormat || !in.I64(&revision)) {
+    return absl::DataLossError(
+        absl::StrCat("etcd store: the key of frame '", name, "' is not a frametree record"));
+  }
+  absl::StatusOr<FrameRecord> r = DecodeFrameValue(name, bytes.substr(10));
+  if (r.ok()) r->modified_revision = revision;
+  return r;
+}
+
+size_t EncodedOpSize(const FrameOp& op) {
+  ByteWriter w;
+  WriteOp(w, op);
+  return w.Take().size();
+}
+
+std::string EncodeOpChunk(const std::vector<FrameOp>& ops) {
+  ByteWriter w;
+  w.U8('O');
+  w.U8(kChunkFormat);
+  w.I64(static_cast<int64_t>(ops.size()));
+  for (const FrameOp& op : ops) WriteOp(w, op);
+  return w.Take();
+}
+
+absl::Status DecodeOpChunk(const std::string& bytes, std::vector<FrameOp>* out) {
+  Reader r(bytes);
+  if (r.U8() != 'O' || r.U8() != kChunkFormat || !r.ok()) {
+    return absl::DataLossError("etcd store: a staged op chunk of an unknown format");
+  }
+  const int64_t n = r.I64();
+  if (!r.ok() || n < 0 || n > (int64_t{1} << 28)) {
+    return absl::DataLossError("etcd store: bad op count in a staged chunk");
+  }
+  for (int64_t i = 0; i < n; ++i) {
+    FrameOp op;
+    if (!ReadOp(r, &op)) return absl::DataLossError("etcd store: a truncated staged op chunk");
+    out->push_back(std::move(op));
+  }
+  if (!r.done()) return absl::DataLossError("etcd store: bytes after a staged op chunk");
+  return absl::OkStatus();
+}
+
+std::string EncodeRecordChunk(const std::vector<StagedRecord>& records) {
+  ByteWriter w;
+  w.U8('C');
+  w.U8(kChunkFormat);
+  w.I64(static_cast<int64_t>(records.size()));
+  for (const StagedRecord& rec : records) {
+    Str(w, rec.name);
+    w.U8(rec.value.has_value() ? 1 : 0);
+    Str(w, rec.value.value_or(""));
+  }
+  return w.Take();
+}
+
+absl::Status DecodeRecordChunk(const std::string& bytes, std::vector<StagedRecord>* out) {
+  Reader r(bytes);
+  if (r.U8() != 'C' || r.U8() != kChunkFormat || !r.ok()) {
+    return absl::DataLossError("etcd store: a staged record chunk of an unknown format");
+  }
+  const int64_t n = r.I64();
+  if (!r.ok() || n < 0 || n > (int64_t{1} << 28)) {
+    return absl::DataLossError("etcd store: bad record count in a staged chunk");
+  }
+  for (int64_t i = 0; i < n && r.ok(); ++i) {
+    StagedRecord rec;
+    rec.name = r.Str();
+    const bool present = r.U8() != 0;
+    std::string value = r.Str();
+    if (present) rec.value = std::move(value);
+    out->push_back(std::move(rec));
+  }
+  if (!r.ok() || !r.done()) return absl::DataLossError("etcd store: a truncated record chunk");
+  return absl::OkStatus();
+}
+
+std::string EncodeCommitMarker(const CommitMarker& marker) {
+  ByteWriter w;
+  w.U8('M');
+  w.U8(kChunkFormat);
+  Str(w, marker.batch_id);
+  w.I64(marker.record_chunks);
+  return w.Take();
+}
+
+absl::StatusOr<CommitMarker> DecodeCommitMarker(const std::string& bytes) {
+  Reader r(bytes);
+  CommitMarker m;
+  const uint8_t tag = r.U8();
+  const uint8_t version = r.U8();
+  m.batch_id = r.Str();
+  m.record_chunks = r.I64();
+  if (!r.ok() || !r.done() || tag != 'M' || version != kChunkFormat || m.record_chunks < 0) {
+    return absl::DataLossError("etcd store: a commit marker of an unknown format");
+  }
+  return m;
 }
 
 }  // namespace frametree::store

@@ -25,3 +25,10 @@ target_compile_definitions(etcd_store_tests PRIVATE
 frametree_target_options(etcd_store_tests)
 add_test(NAME etcd.store COMMAND etcd_store_tests)
 set_tests_properties(etcd.store PROPERTIES LABELS etcd RUN_SERIAL TRUE TIMEOUT 120)
+
+# Batches beyond one etcd transaction, staged and folded (store/etcd_staging.h), and paged loads.
+add_executable(etcd_staging_tests etcd_staging_test.cc)
+target_link_libraries(etcd_staging_tests PRIVATE frametree::store_etcd GTest::gtest_main)
+frametree_target_options(etcd_staging_tests)
+add_test(NAME etcd.staging COMMAND etcd_staging_tests)
+set_tests_properties(etcd.staging PROPERTIES LABELS etcd RUN_SERIAL TRUE TIMEOUT 240)

@@ -1,6 +1,6 @@
 // The etcd store against a real etcd 3.4 member (started by the test on free loopback ports):
 // the spec and byte encodings, two replicas in one process sharing a prefix (writes through
-// both, compare-and-set across them, the guard key moved by someone else), the Txn limits, a
+// both, compare-and-set across them, the guard key moved by someone else), a
 // write whose Txn times out (resolved, never applied twice), and a replica whose watch is
 // overtaken by compaction (reloads).
 #include "store/etcd_store.h"
@@ -16,117 +16,19 @@
 #include "gtest/gtest.h"
 #include "store/etcd_values.h"
 #include "tests/store/etcd_process.h"
+#include "tests/store/etcd_replica.h"
 #include "tests/store/legacy_data.h"
 #include "tests/testing/tcp_proxy.h"
 
 namespace frametree::store {
 namespace {
 
+using frametree::testing::BatchOf;
+using frametree::testing::Contents;
 using frametree::testing::EtcdProcess;
-
-PutFrame StaticAt(std::string name, std::string parent, double x) {
-  PutFrame p;
-  p.name = std::move(name);
-  p.parent = std::move(parent);
-  p.kind = FrameKind::kStatic;
-  p.poses.push_back(PoseInput{std::nullopt, RigidTransform::FromTranslation(Vector3(x, 0, 0))});
-  return p;
-}
-
-WriteBatch BatchOf(std::vector<FrameOp> ops) {
-  WriteBatch b;
-  b.authority = "etcd-test";
-  b.ops = std::move(ops);
-  return b;
-}
-
-// One replica: a store on `prefix` and the tree it feeds, wired the way the server does it.
-struct Replica {
-  std::unique_ptr<ReplicatedStore> store;
-  std::unique_ptr<FrameTree> tree;
-
-  static std::unique_ptr<Replica> Open(EtcdOptions options) {
-    auto r = std::make_unique<Replica>();
-    auto store = OpenEtcdStore(options);
-    EXPECT_TRUE(store.ok()) << store.status();
-    if (!store.ok()) return nullptr;
-    r->store = *std::move(store);
-    auto state = r->store->Load();
-    EXPECT_TRUE(state.ok()) << state.status();
-    if (!state.ok()) return nullptr;
-    if (state->revision == 0) {
-      r->tree = std::make_unique<FrameTree>();
-    } else {
-      auto tree = FrameTree::Restore({}, state->revision, state->commit_time_ns, state->frames);
-      EXPECT_TRUE(tree.ok()) << tree.status();
-      if (!tree.ok()) return nullptr;
-      r->tree = *std::move(tree);
-    }
-    EXPECT_TRUE(r->store->Start(r->tree.get(), 1'000'000, nullptr).ok());
-    return r;
-  }
-  ~Replica() {
-    if (store) store->Stop();
-  }
-
-  absl::StatusOr<std::shared_ptr<const ChangeEvent>> Write(WriteBatch batch) {
-    std::promise<absl::StatusOr<std::shared_ptr<const ChangeEvent>>> p;
-    auto f = p.get_future();
-    store->Submit(
-        std::move(batch), [&p](auto r) { p.set_value(std::move(r)); }, nullptr);
-    return f.get();
-  }
-  bool AwaitRevision(int64_t rev, absl::Duration timeout = absl::Seconds(10)) {
-    const absl::Time deadline = absl::Now() + timeout;
-    while (tree->revision() < rev && absl::Now() < deadline) {
-      tree->AwaitRevisionAfter(rev - 1, deadline);
-    }
-    return tree->revision() >= rev;
-  }
-  bool AwaitCaughtUp(absl::Duration timeout = absl::Seconds(10)) {
-    const absl::Time deadline = absl::Now() + timeout;
-    while (!store->caught_up() && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(10));
-    return store->caught_up();
-  }
-};
-
-// Frames and newest poses, for comparing replicas.
-std::map<std::string, std::pair<std::string, double>> Contents(const FrameTree& tree) {
-  std::map<std::string, std::pair<std::string, double>> out;
-  auto snap = tree.snapshot();
-  auto frames = snap->ListFrames();
-  EXPECT_TRUE(frames.ok());
-  for (const FrameRecord& r : *frames) {
-    std::optional<Sample> s = snap->NewestSample(r.name);
-    out[r.name] = {r.parent, s ? s->X_PC.translation().x : -1};
-  }
-  return out;
-}
-
-class EtcdStoreTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() { etcd_ = new EtcdProcess(); }
-  static void TearDownTestSuite() {
-    delete etcd_;
-    etcd_ = nullptr;
-  }
-  void SetUp() override { ASSERT_TRUE(etcd_->ready()) << "etcd did not start"; }
-
-  EtcdOptions Options() {
-    EtcdOptions o;
-    o.endpoints = {etcd_->endpoint()};
-    o.prefix = absl::StrCat(
-        "/test-", ::testing::UnitTest::GetInstance()->current_test_info()->name(), "-", getpid());
-    return o;
-  }
-  std::unique_ptr<etcdserverpb::KV::Stub> Kv() {
-    return etcdserverpb::KV::NewStub(
-        grpc::CreateChannel(etcd_->endpoint(), grpc::InsecureChannelCredentials()));
-  }
-
-  static EtcdProcess* etcd_;
-};
-EtcdProcess* EtcdStoreTest::etcd_ = nullptr;
+using frametree::testing::EtcdStoreTest;
+using frametree::testing::Replica;
+using frametree::testing::StaticAt;
 
 TEST(EtcdSpec, ParsesEndpointsAndPrefix) {
   auto o = ParseEtcdSpec("etcd://127.0.0.1:2379,10.0.0.2:2380/robots/a");
@@ -416,42 +318,6 @@ TEST_F(EtcdStoreTest, KeysOfThePreviousReleaseLoadAndWritesGoOn) {
   EXPECT_EQ(Contents(*b->tree), Contents(*a->tree));
   EXPECT_EQ(b->tree->snapshot()->GetFrame("arm/cam")->parent, "idle");
   EXPECT_EQ(b->tree->snapshot()->GetFrame("arm")->ttl_ns, 5'000'000'000);
-}
-
-TEST_F(EtcdStoreTest, BatchesBeyondEtcdLimitsAreResourceExhaustedAndLeaveNothing) {
-  auto a = Replica::Open(Options());
-  ASSERT_TRUE(a);
-  ASSERT_TRUE(a->Write(BatchOf({StaticAt("world", "", 0)})).ok());
-  const int64_t before = a->tree->revision();
-  std::vector<FrameOp> many;
-  for (int i = 0; i < 200; ++i) many.push_back(StaticAt(absl::StrCat("f", i), "world", i));
-  auto e = a->Write(BatchOf(many));
-  EXPECT_EQ(e.status().code(), absl::StatusCode::kResourceExhausted);
-  EXPECT_NE(e.status().message().find("128 operations per transaction"), std::string::npos)
-      << e.status();
-  // 127 changed frames + the guard is exactly the limit.
-  many.resize(127);
-  EXPECT_TRUE(a->Write(BatchOf(many)).ok());
-
-  std::vector<FrameOp> big;
-  for (int f = 0; f < 30; ++f) {
-    PutFrame p;
-    p.name = absl::StrCat("d", f);
-    p.parent = "world";
-    p.kind = FrameKind::kDynamic;
-    for (int i = 0; i < 1000; ++i) {
-      p.poses.push_back(PoseInput{1'000'000'000 + i, RigidTransform::Identity()});
-    }
-    big.push_back(std::move(p));
-  }
-  const int64_t mid = a->tree->revision();
-  auto b = a->Write(BatchOf(big));
-  EXPECT_EQ(b.status().code(), absl::StatusCode::kResourceExhausted);
-  EXPECT_NE(b.status().message().find("1572864 bytes per request"), std::string::npos)
-      << b.status();
-  EXPECT_GT(mid, before);
-  EXPECT_EQ(a->tree->revision(), mid);
-  EXPECT_FALSE(a->tree->snapshot()->Contains("d0"));
 }
 
 TEST_F(EtcdStoreTest, TimedOutWritesAreResolvedNeverAppliedTwice) {
