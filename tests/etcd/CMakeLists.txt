@@ -27,3 +27,11 @@ add_test(NAME etcd.ttl COMMAND ${FRAMETREE_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/
 set_tests_properties(etcd.ttl PROPERTIES
   ENVIRONMENT "FRAMETREE_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONDONTWRITEBYTECODE=1"
   LABELS etcd RUN_SERIAL TRUE SKIP_RETURN_CODE 77 TIMEOUT 120)
+# A 10,000-frame batch (staged, store/etcd_staging.h) with a replica or the etcd leader killed
+# mid-commit, on a 3-member etcd with its default limits.
+add_test(NAME etcd.big_batch COMMAND ${FRAMETREE_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/testing/unittest_main.py
+  etcd_big_batch_test
+  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+set_tests_properties(etcd.big_batch PROPERTIES
+  ENVIRONMENT "FRAMETREE_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONDONTWRITEBYTECODE=1"
+  LABELS etcd RUN_SERIAL TRUE SKIP_RETURN_CODE 77 TIMEOUT 240)
