@@ -2,11 +2,14 @@
 
 #include <algorithm>
 #include <set>
+#include <thread>
 #include <utility>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/synchronization/mutex.h"
+#include "frametree/core/status_macros.h"
 #include "store/etcd_grpc.h"
 
 namespace frametree::store::etcd {
@@ -28,6 +31,25 @@ etcdserverpb::Compare* Require(etcdserverpb::TxnRequest* txn, const std::string&
   cmp->set_key(key);
   cmp->set_version(version);
   return cmp;
+}
+
+// Runs fn(0..n-1) on up to 8 threads; the first error.
+absl::Status ForEach(size_t n, const std::function<absl::Status(size_t)>& fn) {
+  std::atomic<size_t> next{0};
+  absl::Mutex mu;
+  absl::Status first;
+  const auto work = [&] {
+    for (size_t k; (k = next.fetch_add(1)) < n;) {
+      absl::Status s = fn(k);
+      absl::MutexLock lock(&mu);
+      if (!s.ok() && first.ok()) first = std::move(s);
+    }
+  };
+  std::vector<std::thread> threads;
+  for (size_t t = 1; t < std::min<size_t>(n, 8); ++t) threads.emplace_back(work);
+  work();
+  for (std::thread& t : threads) t.join();
+  return first;
 }
 
 }  // namespace
@@ -107,16 +129,16 @@ absl::StatusOr<StagedBatch> Staging::Stage(const std::string& id, const ChangeEv
   if (absl::Status ps = put(keys_.staging + id, "", out.lease); !ps.ok()) return ps;
   const std::string chunks = keys_.Chunks(id);
   const int64_t budget = chunk_bytes();
+  std::vector<std::pair<std::string, std::string>> puts;  // key, value
 
   std::vector<FrameOp> ops;
   int64_t bytes = 0;
-  const auto flush_ops = [&]() -> absl::Status {
-    if (ops.empty()) return absl::OkStatus();
-    absl::Status ps = put(ChunkKey(chunks, 'o', out.op_chunks), EncodeOpChunk(ops), 0);
+  const auto flush_ops = [&] {
+    if (ops.empty()) return;
+    puts.emplace_back(ChunkKey(chunks, 'o', out.op_chunks), EncodeOpChunk(ops));
     ++out.op_chunks;
     ops.clear();
     bytes = 0;
-    return ps;
   };
   for (const FrameOp& op : event.batch.ops) {
     const int64_t size = static_cast<int64_t>(EncodedOpSize(op));
@@ -128,35 +150,36 @@ absl::StatusOr<StagedBatch> Staging::Stage(const std::string& id, const ChangeEv
                        " bytes (half of etcd's --max-request-bytes, ", options_.max_request_bytes,
                        "): give the frame fewer poses per operation"));
     }
-    if (bytes + size > budget) {
-      if (absl::Status ps = flush_ops(); !ps.ok()) return ps;
-    }
+    if (bytes + size > budget) flush_ops();
     ops.push_back(op);
     bytes += size;
     ++out.op_count;
   }
-  if (absl::Status ps = flush_ops(); !ps.ok()) return ps;
+  flush_ops();
 
   std::vector<StagedRecord> slice;
   bytes = 0;
-  const auto flush_records = [&]() -> absl::Status {
-    if (slice.empty()) return absl::OkStatus();
-    absl::Status ps = put(ChunkKey(chunks, 'r', out.record_chunks), EncodeRecordChunk(slice), 0);
+  const auto flush_records = [&] {
+    if (slice.empty()) return;
+    puts.emplace_back(ChunkKey(chunks, 'r', out.record_chunks), EncodeRecordChunk(slice));
     ++out.record_chunks;
     slice.clear();
     bytes = 0;
-    return ps;
   };
   for (const StagedRecord& rec : records) {
-    // Records are small (a newest sample each); a fold Txn holds at most max_txn_ops - 1.
-    const int64_t size = static_cast<int64_t>(rec.name.size() + rec.value.value_or("").size() + 64);
-    if (bytes + size > budget || static_cast<int>(slice.size()) + 1 >= options_.max_txn_ops) {
-      if (absl::Status ps = flush_records(); !ps.ok()) return ps;
-    }
+    // A record is small (a newest sample), bounded by the frame's limits.
+    const int64_t size = static_cast<int64_t>(rec.name.size() + rec.value.value_or("").size() + 32);
+    if (bytes + size > budget) flush_records();
     slice.push_back(rec);
     bytes += size;
   }
-  if (absl::Status ps = flush_records(); !ps.ok()) return ps;
+  flush_records();
+  // The chunks in parallel: etcd commits concurrent requests with one disk sync.
+  if (absl::Status ps =
+          ForEach(puts.size(), [&](size_t k) { return put(puts[k].first, puts[k].second, 0); });
+      !ps.ok()) {
+    return ps;
+  }
   return out;
 }
 
@@ -286,48 +309,46 @@ absl::Status Staging::Fold(const std::string& id, int64_t revision, absl::Time d
   std::vector<StagedRecord> records;
   if (absl::Status s = ReadRecords(endpoints_->Index(), id, 0, &records); !s.ok()) return s;
   const std::string marker = keys_.committed + id;
-  const auto commit = [&](etcdserverpb::TxnRequest& txn, bool* done) -> absl::Status {
+  std::atomic<bool> done{false};  // the marker is gone: folded by someone else
+  const auto commit = [&](const etcdserverpb::TxnRequest& txn) -> absl::Status {
     etcdserverpb::TxnResponse resp;
     grpc::Status s = Retry(deadline, [&](size_t i, grpc::ClientContext* ctx) {
       return endpoints_->kv[i]->Txn(ctx, txn, &resp);
     });
     if (!s.ok()) return FromGrpc(s, absl::StrCat("fold of staged batch ", id));
-    *done = !resp.succeeded();  // the marker is gone: folded by someone else
+    if (!resp.succeeded()) done = true;
     return absl::OkStatus();
   };
-  etcdserverpb::TxnRequest txn;
+  std::vector<etcdserverpb::TxnRequest> txns(1);
   int64_t bytes = 0;
-  bool done = false;
-  for (size_t k = 0; k <= records.size() && !done; ++k) {
-    const bool last = k == records.size();
-    if (!last) {
-      const StagedRecord& rec = records[k];
-      std::string value = rec.value ? EncodeFoldedFrameValue(revision, *rec.value) : std::string();
-      bytes += static_cast<int64_t>(rec.name.size() + value.size() + 64);
-      if (rec.value) {
-        etcdserverpb::PutRequest* put = txn.add_success()->mutable_request_put();
-        put->set_key(keys_.frames + rec.name);
-        put->set_value(std::move(value));
-      } else {
-        txn.add_success()->mutable_request_delete_range()->set_key(keys_.frames + rec.name);
-      }
-    }
-    const bool full = txn.success_size() + 1 >= options_.max_txn_ops || bytes >= chunk_bytes();
-    if ((last || full) && txn.success_size() > 0) {
-      Require(&txn, marker, etcdserverpb::Compare::GREATER, 0);
-      if (absl::Status s = commit(txn, &done); !s.ok()) return s;
-      txn.Clear();
+  for (const StagedRecord& rec : records) {
+    if (txns.back().success_size() + 1 >= options_.max_txn_ops || bytes >= chunk_bytes()) {
+      txns.emplace_back();
       bytes = 0;
     }
+    etcdserverpb::TxnRequest& txn = txns.back();
+    if (rec.value) {
+      etcdserverpb::PutRequest* put = txn.add_success()->mutable_request_put();
+      put->set_key(keys_.frames + rec.name);
+      put->set_value(EncodeFoldedFrameValue(revision, *rec.value));
+      bytes += static_cast<int64_t>(put->key().size() + put->value().size() + 32);
+    } else {
+      txn.add_success()->mutable_request_delete_range()->set_key(keys_.frames + rec.name);
+    }
   }
+  for (etcdserverpb::TxnRequest& txn : txns)
+    Require(&txn, marker, etcdserverpb::Compare::GREATER, 0);
+  // Distinct keys in each: in parallel (one disk sync for many).
+  FRAMETREE_RETURN_IF_ERROR(ForEach(txns.size(), [&](size_t k) { return commit(txns[k]); }));
   if (done) return absl::OkStatus();
-  Require(&txn, marker, etcdserverpb::Compare::GREATER, 0);
-  txn.add_success()->mutable_request_delete_range()->set_key(marker);
-  etcdserverpb::DeleteRangeRequest* chunks = txn.add_success()->mutable_request_delete_range();
+  etcdserverpb::TxnRequest last;
+  Require(&last, marker, etcdserverpb::Compare::GREATER, 0);
+  last.add_success()->mutable_request_delete_range()->set_key(marker);
+  etcdserverpb::DeleteRangeRequest* chunks = last.add_success()->mutable_request_delete_range();
   chunks->set_key(keys_.Chunks(id));
   chunks->set_range_end(PrefixEnd(keys_.Chunks(id)));
-  txn.add_success()->mutable_request_delete_range()->set_key(keys_.staging + id);
-  return commit(txn, &done);
+  last.add_success()->mutable_request_delete_range()->set_key(keys_.staging + id);
+  return commit(last);
 }
 
 absl::Status Staging::Housekeep(absl::Time deadline) {

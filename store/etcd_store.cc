@@ -378,6 +378,12 @@ class EtcdStore final : public ReplicatedStore {
         absl::StatusOr<std::shared_ptr<const ChangeEvent>> result =
             stopping ? absl::UnavailableError("server shutting down") : Commit(job);
         if (job.done) job.done(std::move(result));
+        if (unfolded_.has_value()) {
+          // If etcd fails here, whoever writes next (or housekeeping) folds it.
+          staging_.Fold(unfolded_->first, unfolded_->second, absl::Now() + options_.write_timeout)
+              .IgnoreError();
+          unfolded_.reset();
+        }
       }
       queue_.Answered(static_cast<int64_t>(jobs.size()));
       jobs.clear();
@@ -476,9 +482,8 @@ class EtcdStore final : public ReplicatedStore {
         return std::optional<int64_t>();
       }
     }
-    // Folded now so that the next write finds no marker; if etcd fails here, whoever writes
-    // next (or housekeeping) folds it.
-    staging_.Fold(id, *committed, deadline).IgnoreError();
+    // Folded once the write is answered (RunCommitter), before the next one.
+    unfolded_ = std::make_pair(id, *committed);
     return committed;
   }
 
@@ -655,6 +660,8 @@ class EtcdStore final : public ReplicatedStore {
   std::function<void()> on_applied_;
   int64_t write_seq_ = 0;  // committer thread only
   int64_t stage_seq_ = 0;  // committer thread only
+  // A staged batch committed by this replica, to fold (committer thread only).
+  std::optional<std::pair<std::string, int64_t>> unfolded_;
 
   absl::Mutex apply_mu_;  // the follower's Replay/Reset vs the committer's Stage/Discard
 

@@ -59,8 +59,8 @@ struct EtcdOptions {
   // chunks of a replica that died while staging are deleted once it ran out (housekeeping
   // also runs this often).
   absl::Duration stage_ttl = absl::Seconds(30);
-  // Frame keys per Range of a load (a page is ~250 bytes a key, far below gRPC's 4 MiB).
-  int64_t load_page_keys = 2000;
+  // Frame keys per Range of a load (~250 bytes a key: ~1.2 MB a page, below gRPC's 4 MiB).
+  int64_t load_page_keys = 5000;
 };
 
 // "etcd://h:p,h:p/prefix" -> options; INVALID_ARGUMENT naming what is wrong.

@@ -114,6 +114,53 @@ class EtcdStagingTest : public frametree::testing::EtcdStoreTest {
   }
 };
 
+TEST(EtcdStagingEncoding, PointerChunksMarkerAndFoldedValuesRoundTrip) {
+  HandBatch b = PutsOf(0, 3, 1);
+  b.event.batch.ops.push_back(DeleteFrame{"gone", true});
+  b.records.push_back(StagedRecord{"gone", std::nullopt});
+  auto g = DecodeGuardValue(EncodePointerValue(b.event, "w:1", "id-1", 2, 4));
+  ASSERT_TRUE(g.ok()) << g.status();
+  EXPECT_TRUE(g->pointer);
+  EXPECT_FALSE(g->fence);
+  EXPECT_EQ(g->write_id, "w:1");
+  EXPECT_EQ(g->batch_id, "id-1");
+  EXPECT_EQ(g->op_chunks, 2);
+  EXPECT_EQ(g->op_count, 4);
+  EXPECT_EQ(g->event.commit_time_ns, 1'000);
+  EXPECT_TRUE(g->event.batch.ops.empty());
+
+  std::vector<FrameOp> ops;
+  ASSERT_TRUE(DecodeOpChunk(EncodeOpChunk(b.event.batch.ops), &ops).ok());
+  ASSERT_EQ(ops.size(), 4u);
+  EXPECT_EQ(std::get<PutFrame>(ops[2]).name, FrameName(2));
+  EXPECT_TRUE(std::get<DeleteFrame>(ops[3]).recursive);
+  std::vector<StagedRecord> records;
+  ASSERT_TRUE(DecodeRecordChunk(EncodeRecordChunk(b.records), &records).ok());
+  ASSERT_EQ(records.size(), 4u);
+  EXPECT_EQ(records[1].value, b.records[1].value);
+  EXPECT_FALSE(records[3].value.has_value());
+  auto m = DecodeCommitMarker(EncodeCommitMarker(CommitMarker{"id-1", 7}));
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->batch_id, "id-1");
+  EXPECT_EQ(m->record_chunks, 7);
+
+  // A folded frame value keeps the batch's revision; a plain one takes the key's.
+  auto folded =
+      DecodeFrameKeyValue(FrameName(1), EncodeFoldedFrameValue(42, *b.records[1].value), 99);
+  ASSERT_TRUE(folded.ok()) << folded.status();
+  EXPECT_EQ(folded->modified_revision, 42);
+  EXPECT_EQ(folded->parent, "world");
+  auto plain = DecodeFrameKeyValue(FrameName(1), *b.records[1].value, 99);
+  ASSERT_TRUE(plain.ok());
+  EXPECT_EQ(plain->modified_revision, 99);
+
+  std::string cut = EncodeRecordChunk(b.records);
+  cut.resize(cut.size() - 2);
+  EXPECT_EQ(DecodeRecordChunk(cut, &records).code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(DecodeOpChunk("O", &ops).code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(DecodeCommitMarker("M").status().code(), absl::StatusCode::kDataLoss);
+}
+
 TEST_F(EtcdStagingTest, TenThousandFramesCommitAsOneRevisionOnEveryReplica) {
   EtcdOptions o = Options();
   auto a = Replica::Open(o);
@@ -135,7 +182,8 @@ TEST_F(EtcdStagingTest, TenThousandFramesCommitAsOneRevisionOnEveryReplica) {
   EXPECT_FALSE((*before)->Contains(FrameName(0)));
   EXPECT_FALSE((*before)->Contains(FrameName(9'999)));
   EXPECT_EQ(Contents(*a->tree), Contents(*b->tree));
-  // Folded and cleaned up once the write returned: only frame keys are left.
+  // Folded and cleaned up right after the write returned: only frame keys are left.
+  ASSERT_TRUE(AwaitCount(o.prefix + "/c/", 0, absl::Seconds(20)));
   EXPECT_EQ(StagingKeys(o), 0);
   EXPECT_EQ(Count(o.prefix + "/f/"), 10'001);
   // A replica loading the folded keys gets the same tree, each frame at the batch's revision.
@@ -157,6 +205,7 @@ TEST_F(EtcdStagingTest, TenThousandFramesCommitAsOneRevisionOnEveryReplica) {
   EXPECT_EQ(Contents(*a->tree).at(FrameName(300)).second, 1'000'300);
   EXPECT_EQ(Contents(*a->tree), Contents(*b->tree));
   EXPECT_EQ(Contents(*c->tree), Contents(*b->tree));
+  ASSERT_TRUE(AwaitCount(o.prefix + "/c/", 0, absl::Seconds(20)));
   auto d = Replica::Open(o);
   ASSERT_TRUE(d);
   EXPECT_EQ(Contents(*d->tree), Contents(*b->tree));
@@ -222,7 +271,7 @@ TEST_F(EtcdStagingTest, ChunksOfAReplicaThatDiedWhileStagingAreInvisibleThenDele
   auto staged =
       dead.staging.Stage("dead-1", batch.event, batch.records, absl::Now() + absl::Seconds(10));
   ASSERT_TRUE(staged.ok()) << staged.status();
-  ASSERT_GT(staged->op_chunks + staged->record_chunks, 2);
+  ASSERT_GE(staged->op_chunks + staged->record_chunks, 2);
   EXPECT_EQ(Count(o.prefix + "/s/"), staged->op_chunks + staged->record_chunks);
   // While its lease lives, housekeeping leaves the chunks alone (the stager may still commit).
   ASSERT_TRUE(dead.staging.Housekeep(absl::Now() + absl::Seconds(5)).ok());
@@ -299,8 +348,9 @@ TEST_F(EtcdStagingTest, AReplicaStartsOnTwentyThousandFramesLoadedInPages) {
   ASSERT_TRUE(a->Write(BatchOf(Frames(0, 10'000, 0))).ok());
   auto last = a->Write(BatchOf(Frames(10'000, 10'000, 0)));
   ASSERT_TRUE(last.ok()) << last.status();
+  ASSERT_TRUE(AwaitCount(o.prefix + "/c/", 0, absl::Seconds(20)));
   EXPECT_EQ(Count(o.prefix + "/f/"), 20'001);
-  auto b = Replica::Open(o);  // 11 pages of 2,000 keys
+  auto b = Replica::Open(o);  // 5 pages of 5,000 frame keys
   ASSERT_TRUE(b);
   EXPECT_EQ(b->tree->revision(), (*last)->revision);
   EXPECT_EQ(b->tree->snapshot()->frame_count(), 20'001);
