@@ -14,6 +14,7 @@
 #include "store/etcd_store.h"
 #include "store/etcd_values.h"
 #include "tests/store/etcd_replica.h"
+#include "tests/testing/tcp_proxy.h"
 
 namespace frametree::store {
 namespace {
@@ -339,7 +340,35 @@ TEST_F(EtcdStagingTest, AnOperationTooBigForAnyRequestIsRefusedAndLeavesNothing)
   EXPECT_EQ(StagingKeys(o), 0);
 }
 
-// Item of #27: a replica starts on a big tree. 2e4 frames here (CI); 1e5 is measured by hand.
+// A replica cut off while a batch is staged, committed and folded replays it afterwards from
+// the chunks as they were at its revision (since deleted), as one revision, without a reload.
+TEST_F(EtcdStagingTest, AReplicaCutOffDuringTheFoldReplaysTheBatchFromItsRevision) {
+  frametree::testing::TcpProxy proxy(etcd_->client_port());
+  EtcdOptions o = Options();
+  EtcdOptions via_proxy = o;
+  via_proxy.endpoints = {absl::StrCat("127.0.0.1:", proxy.port())};
+  auto writer = Replica::Open(o);
+  auto slow = Replica::Open(via_proxy);
+  ASSERT_TRUE(writer && slow);
+  auto first = writer->Write(BatchOf({StaticAt("world", "", 0)}));
+  ASSERT_TRUE(first.ok());
+  ASSERT_TRUE(slow->AwaitRevision((*first)->revision));
+  proxy.SetBackend(frametree::testing::FreeLoopbackPort());
+  proxy.DropAll();
+  auto e = writer->Write(BatchOf(Frames(0, 1'000, 0)));
+  ASSERT_TRUE(e.ok()) << e.status();
+  ASSERT_TRUE(AwaitCount(o.prefix + "/s/", 0, absl::Seconds(20)));  // folded, chunks deleted
+  proxy.SetBackend(etcd_->client_port());
+  ASSERT_TRUE(slow->AwaitRevision((*e)->revision, absl::Seconds(20)));
+  EXPECT_EQ(slow->store->reloads(), 0);
+  auto at = slow->tree->SnapshotAt((*e)->revision);
+  ASSERT_TRUE(at.ok()) << at.status();
+  ASSERT_NE((*at)->event(), nullptr);
+  EXPECT_EQ((*at)->event()->changes.size(), 1'000u);
+  EXPECT_EQ(Contents(*slow->tree), Contents(*writer->tree));
+}
+
+// A replica starts on a big tree: 2e4 frames here (CI); 1e5 is measured by hand.
 TEST_F(EtcdStagingTest, AReplicaStartsOnTwentyThousandFramesLoadedInPages) {
   EtcdOptions o = Options();
   auto a = Replica::Open(o);
