@@ -89,8 +89,9 @@ absl::StatusOr<int64_t> RangePaged(etcdserverpb::KV::Stub* kv, const std::string
 
 grpc::Status Staging::Retry(absl::Time deadline,
                             const std::function<grpc::Status(size_t, grpc::ClientContext*)>& call) {
-  grpc::Status s(grpc::StatusCode::DEADLINE_EXCEEDED, "no attempt before the write deadline");
-  while (absl::Now() < deadline) {
+  grpc::Status s(grpc::StatusCode::DEADLINE_EXCEEDED,
+                 "no attempt: past the deadline, or the store is stopping");
+  while (absl::Now() < deadline && !cancelled_) {
     grpc::ClientContext ctx;
     ctx.set_deadline(absl::ToChronoTime(std::min(deadline, absl::Now() + options_.txn_timeout)));
     s = call(endpoints_->Index(), &ctx);

@@ -103,6 +103,9 @@ class Staging {
   // Folds every committed batch and deletes garbage.
   absl::Status Housekeep(absl::Time deadline);
 
+  // Makes every call give up at once (the store is stopping).
+  void Cancel() { cancelled_ = true; }
+
   // The ops of a staged batch (its guard value `g`), read at `revision` through endpoint `i`.
   absl::Status ReadOps(size_t i, const GuardValue& g, int64_t revision, std::vector<FrameOp>* out);
   // The record chunks of batch `id`, read at `revision` through endpoint `i`.
@@ -129,6 +132,7 @@ class Staging {
   const EtcdOptions& options_;
   const Keys& keys_;
   Endpoints* const endpoints_;
+  std::atomic<bool> cancelled_{false};
 };
 
 }  // namespace frametree::store::etcd

@@ -122,6 +122,7 @@ class EtcdStore final : public ReplicatedStore {
       stopping_ = true;
       if (watch_ctx_ != nullptr) watch_ctx_->TryCancel();
     }
+    staging_.Cancel();
     queue_.Stop();
     if (committer_.joinable()) committer_.join();
     if (follower_.joinable()) follower_.join();

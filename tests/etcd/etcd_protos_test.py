@@ -87,8 +87,8 @@ class EtcdProtosTest(unittest.TestCase):
         self.assertGreater(len(messages), 20)
         self.assertIn(".etcdserverpb.TxnRequest", messages)
         self.assertIn(".mvccpb.KeyValue", messages)
-        self.assertEqual({".etcdserverpb.KV", ".etcdserverpb.Watch", ".etcdserverpb.Maintenance",
-                          ".etcdserverpb.Cluster"}, set(services))
+        self.assertEqual({".etcdserverpb.KV", ".etcdserverpb.Watch", ".etcdserverpb.Lease",
+                          ".etcdserverpb.Maintenance", ".etcdserverpb.Cluster"}, set(services))
 
     def test_messages_match_etcd(self):
         ours, real = self.ours[0], self.real[0]
