@@ -225,17 +225,36 @@ absl::StatusOr<FrameList> Client::ListFrames(const std::string& root, int64_t at
   v1::ListFramesRequest request;
   request.set_root(root);
   request.set_at_revision(at_revision);
-  v1::ListFramesResponse response;
-  FRAMETREE_RETURN_IF_ERROR(Call(call, /*retry=*/true, [&](grpc::ClientContext& context) {
-    return stub_->ListFrames(&context, request, &response);
-  }));
+  request.set_page_size(kListPageSize);
   FrameList out;
-  out.revision = response.revision();
-  for (const v1::Frame& frame : response.frames()) {
-    FRAMETREE_ASSIGN_OR_RETURN(FrameInfo info, client::FromProto(frame));
-    out.frames.push_back(std::move(info));
+  // A listing whose token expired between pages (the server let it go and no longer retains
+  // its revision) starts again, once: at the newest revision, the listing is consistent again.
+  for (int attempt = 0;; ++attempt) {
+    request.clear_page_token();
+    out.frames.clear();
+    absl::Status status;
+    do {
+      v1::ListFramesResponse response;
+      status = Call(call, /*retry=*/true, [&](grpc::ClientContext& context) {
+        return stub_->ListFrames(&context, request, &response);
+      });
+      if (!status.ok()) break;
+      if (request.page_token().empty()) {
+        out.revision = response.revision();
+        out.frames.reserve(static_cast<size_t>(std::max<int64_t>(response.total_size(), 0)));
+      }
+      for (const v1::Frame& frame : response.frames()) {
+        FRAMETREE_ASSIGN_OR_RETURN(FrameInfo info, client::FromProto(frame));
+        out.frames.push_back(std::move(info));
+      }
+      request.set_page_token(response.next_page_token());
+    } while (!request.page_token().empty());
+    if (status.ok()) return out;
+    const std::optional<v1::ErrorDetail> detail = GetErrorDetail(status);
+    const bool expired = status.code() == absl::StatusCode::kInvalidArgument && detail &&
+                         detail->field() == "page_token" && !request.page_token().empty();
+    if (!expired || attempt > 0 || at_revision != 0) return status;
   }
-  return out;
 }
 
 absl::StatusOr<FrameAt> Client::GetFrame(const std::string& name, int64_t at_revision,

@@ -232,7 +232,8 @@ struct TreeChange {
 };
 
 // One committed revision, or (snapshot = true) the whole tree at `revision`, every frame as
-// kCreated: the first event of a watch started at 0, or after a resync (see WatchOptions).
+// kCreated, parents first: the first event of a watch started at 0, or after a resync (see
+// WatchOptions). The server sends a big snapshot in parts; the watch delivers them as one.
 struct TreeEvent {
   int64_t revision = 0;
   TimeNs commit_time_ns = 0;
@@ -307,6 +308,9 @@ class Watch {
 
 class Client {
  public:
+  // The page size ListFrames asks for (the server's largest).
+  static constexpr int kListPageSize = 10'000;
+
   // Creates a client of the server at "host:port" or "unix:/path". Connecting is lazy: this
   // fails only for an empty address; the first call reports an unreachable server.
   static absl::StatusOr<std::unique_ptr<Client>> Connect(const std::string& address,
@@ -334,6 +338,8 @@ class Client {
 
   // --- reads (retried on UNAVAILABLE, and on CANCELLED: the server drops calls that arrive
   // while it shuts down); at_revision 0 = the newest
+  // ListFrames reads every page of the listing (kListPageSize frames a call, each page with
+  // the call's timeout; a deadline covers them all): all the frames, of one revision.
   absl::StatusOr<FrameList> ListFrames(const std::string& root = "", int64_t at_revision = 0,
                                        const CallOptions& call = {});
   absl::StatusOr<FrameAt> GetFrame(const std::string& name, int64_t at_revision = 0,

@@ -2,7 +2,9 @@
 // UNAVAILABLE and resumes without gap or duplicate (client/client.h, Client::WatchTree).
 #include <algorithm>
 #include <atomic>
+#include <iterator>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <utility>
@@ -138,6 +140,16 @@ absl::Status RunWatchLoop(const LoopState& st, const WatchOptions& options, absl
   }
 }
 
+// The callback asked to stop: ends the call.
+template <typename Reader>
+StreamOutcome Stopped(grpc::ClientContext& context, Reader& reader) {
+  context.TryCancel();
+  reader.Finish().ok();
+  StreamOutcome out;
+  out.kind = StreamOutcome::kStopped;
+  return out;
+}
+
 // Classifies the end of a stream attempt.
 StreamOutcome Ended(const grpc::Status& status, bool progressed) {
   StreamOutcome out;
@@ -175,6 +187,12 @@ std::unique_ptr<Watch> Client::WatchTree(const WatchTreeOptions& options,
     // Resume point: every revision > resume_after is still to be delivered. 0 with
     // want_snapshot: a snapshot first.
     bool want_snapshot = options.start_after_revision == 0;
+    // Hands one event to the callback; false if it asked to stop.
+    auto deliver = [&](const TreeEvent& event) {
+      want_snapshot = false;
+      st->last_revision = event.revision;
+      return on_event(event);
+    };
     StreamFn stream = [&](grpc::ClientContext& context) {
       v1::WatchTreeRequest request;
       request.set_root(options.root);
@@ -184,6 +202,10 @@ std::unique_ptr<Watch> Client::WatchTree(const WatchTreeOptions& options,
           stub_->WatchTree(&context, request);
       v1::WatchTreeEvent received;
       bool progressed = false;
+      // A snapshot comes in parts (events of one revision, the last with snapshot_complete):
+      // they are gathered here and delivered as one event; a stream that breaks before the
+      // last part starts the snapshot again.
+      std::optional<TreeEvent> snapshot;
       while (reader->Read(&received)) {
         // Drop anything already delivered (a server resending after a resume).
         if (!(received.snapshot() && want_snapshot) &&
@@ -191,6 +213,12 @@ std::unique_ptr<Watch> Client::WatchTree(const WatchTreeOptions& options,
           continue;
         }
         absl::StatusOr<TreeEvent> event = FromProto(received);
+        if (event.ok() && received.snapshot() && snapshot &&
+            event->revision != snapshot->revision) {
+          event = absl::InternalError(absl::StrCat("WatchTree: a snapshot part of revision ",
+                                                   event->revision, " followed parts of revision ",
+                                                   snapshot->revision));
+        }
         if (!event.ok()) {
           context.TryCancel();
           reader->Finish().ok();
@@ -199,16 +227,25 @@ std::unique_ptr<Watch> Client::WatchTree(const WatchTreeOptions& options,
           out.status = event.status();
           return out;
         }
-        want_snapshot = false;
-        st->last_revision = event->revision;
-        progressed = true;
-        if (!on_event(*event)) {
-          context.TryCancel();
-          reader->Finish().ok();
-          StreamOutcome out;
-          out.kind = StreamOutcome::kStopped;
-          return out;
+        if (received.snapshot()) {
+          if (!snapshot) {
+            snapshot = *std::move(event);
+          } else {
+            std::move(event->changes.begin(), event->changes.end(),
+                      std::back_inserter(snapshot->changes));
+          }
+          // A server older than snapshot_complete sends its snapshot as one event and ends it
+          // by the next change.
+          if (!received.snapshot_complete()) continue;
+          event = *std::move(snapshot);
+          snapshot.reset();
+        } else if (snapshot) {
+          progressed = true;
+          if (!deliver(*snapshot)) return Stopped(context, *reader);
+          snapshot.reset();
         }
+        progressed = true;
+        if (!deliver(*event)) return Stopped(context, *reader);
       }
       const grpc::Status status = reader->Finish();
       StreamOutcome out = Ended(status, progressed);

@@ -19,9 +19,11 @@ add_library(frametree_server_lib STATIC
   handlers_watch.cc
   handlers_write.cc
   list_frames.cc
+  listing.cc
   log.cc
   memory_trim.cc
   overflow.cc
+  page_token.cc
   protobuf_log.cc
   request_auth.cc
   request_parse_errors.cc

@@ -2,6 +2,7 @@
 // snapshot (ReadAt), and GetStats.
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -27,7 +28,12 @@ grpc::ServerUnaryReactor* FrameTreeService::ReadAt(grpc::CallbackServerContext* 
   auto run = [this, revision, read = std::move(read)]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(revision);
     if (!snapshot.ok()) return snapshot.status();
-    return read(**snapshot);
+    // A read that keeps the snapshot (a listing) takes the pointer.
+    if constexpr (std::is_invocable_v<Read, std::shared_ptr<const Snapshot>>) {
+      return read(*std::move(snapshot));
+    } else {
+      return read(**snapshot);
+    }
   };
   // A replica asked for a revision another replica committed, which may still be on its way.
   if (waiters_ == nullptr || revision <= tree_->revision()) {
@@ -75,9 +81,34 @@ grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerConte
   if (absl::Status s = CheckListFrames(*request); !s.ok()) {
     return Finish(context, Method::kListFrames, s);
   }
-  return ReadAt(context, Method::kListFrames, request->at_revision(),
-                [request, response, caller = *std::move(caller)](const Snapshot& snapshot) {
-                  return ListReadableFrames(snapshot, caller, *request, response);
+  if (request->page_token().empty()) {
+    return ReadAt(context, Method::kListFrames, request->at_revision(),
+                  [this, request, response,
+                   caller = *std::move(caller)](std::shared_ptr<const Snapshot> snapshot) {
+                    return ListFirstPage(*listings_, Now(), std::move(snapshot), caller, *request,
+                                         response);
+                  });
+  }
+  absl::StatusOr<PageToken> token = ReadPageToken(*caller, *request);
+  if (!token.ok()) return Finish(context, Method::kListFrames, token.status());
+  if (std::shared_ptr<const Listing> listing =
+          listings_->Find(token->revision, request->root(), Now())) {
+    return Finish(context, Method::kListFrames,
+                  ListNextPage(*listing, *token, *caller, *request, response));
+  }
+  // The listing was let go (idle, or pushed out by others): made again from its revision, if
+  // that is still retained (a replica may not have applied it yet: ReadAt waits for it).
+  if (token->revision <= tree_->revision() && !tree_->SnapshotAt(token->revision).ok()) {
+    return Finish(context, Method::kListFrames, ExpiredPageToken(*token, *tree_));
+  }
+  return ReadAt(context, Method::kListFrames, token->revision,
+                [this, request, response, token = *token,
+                 caller = *std::move(caller)](std::shared_ptr<const Snapshot> snapshot) {
+                  absl::StatusOr<std::shared_ptr<const Listing>> listing =
+                      MakeListing(std::move(snapshot), request->root());
+                  if (!listing.ok()) return FrameError(listing.status(), request->root(), "root");
+                  listings_->Put(*listing, Now());
+                  return ListNextPage(**listing, token, caller, *request, response);
                 });
 }
 

@@ -8,6 +8,7 @@
 #include "absl/time/clock.h"
 #include "frametree/core/status_macros.h"
 #include "server/errors.h"
+#include "server/listing.h"
 #include "server/log.h"
 #include "server/request_auth.h"
 #include "server/watch_hub.h"
@@ -42,6 +43,7 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
       tree_(std::move(tree)),
       hub_(std::make_unique<WatchHub>(options.max_watchers, options.watch_fanout_threads)),
       shared_lookups_(std::make_unique<SharedLookups>()),
+      listings_(std::make_unique<ListingCache>()),
       waiters_(store_->replicated() == nullptr
                    ? nullptr
                    : std::make_unique<RevisionWaiters>([this] { return tree_->revision(); })),
@@ -133,8 +135,12 @@ absl::StatusOr<std::shared_ptr<const Snapshot>> FrameTreeService::SnapshotFor(
 }
 
 void FrameTreeService::SweepExpired() {
-  writes_->SubmitExpiry(tree_->options().clock ? tree_->options().clock()
-                                               : absl::ToUnixNanos(absl::Now()));
+  writes_->SubmitExpiry(absl::ToUnixNanos(Now()));
+  listings_->DropIdle(Now());  // an idle server lets go of the snapshots its listings pinned
+}
+
+absl::Time FrameTreeService::Now() const {
+  return tree_->options().clock ? absl::FromUnixNanos(tree_->options().clock()) : absl::Now();
 }
 
 }  // namespace frametree::server

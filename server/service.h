@@ -3,8 +3,9 @@
 // calls the one function that does the work and finishes: reads in handlers_read.cc, writes in
 // handlers_write.cc, watches in handlers_watch.cc (their streams in server/watchers.h).
 // Writes are serialised through one write path; watches pull committed events from the core's
-// change feed, so a slow stream holds no buffer of its own: one that falls behind the retained
-// revisions is ended with RESOURCE_EXHAUSTED.
+// change feed (and a snapshot a part at a time from a listing streams share), so a slow stream
+// holds no buffer of its own: one that falls behind the retained revisions is ended with
+// RESOURCE_EXHAUSTED.
 #ifndef FRAMETREE_SERVER_SERVICE_H_
 #define FRAMETREE_SERVER_SERVICE_H_
 
@@ -56,6 +57,7 @@ struct ServiceOptions {
   absl::Duration replica_read_wait = absl::Seconds(2);
 };
 
+class ListingCache;
 class SharedLookups;
 class WatchHub;
 
@@ -117,6 +119,11 @@ class FrameTreeService final
                                      const v1::GetStatsRequest* request,
                                      v1::GetStatsResponse* response) override;
 
+  // The service's clock (the tree's, when it has one): the listings' idle time.
+  absl::Time Now() const;
+  // The listings read by ListFrames pages and WatchTree snapshots (server/listing.h).
+  ListingCache* listings() { return listings_.get(); }
+
   // Counts a finished call of `method` (errors when !ok).
   void Count(Method method, bool ok);
 
@@ -157,6 +164,7 @@ class FrameTreeService final
   std::unique_ptr<FrameTree> tree_;
   std::unique_ptr<WatchHub> hub_;
   std::unique_ptr<SharedLookups> shared_lookups_;  // of the WatchTransform streams
+  std::unique_ptr<ListingCache> listings_;         // of ListFrames pages and WatchTree snapshots
   std::unique_ptr<RevisionWaiters> waiters_;       // replicated stores only
   std::atomic<bool> shutting_down_{false};         // BeginShutdown ran
   std::unique_ptr<WritePath> writes_;

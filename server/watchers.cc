@@ -13,7 +13,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "frametree/core/status_macros.h"
+#include "google/protobuf/io/coded_stream.h"
 #include "server/errors.h"
+#include "server/listing.h"
 #include "server/request_auth.h"
 #include "server/run_lookup.h"
 #include "wire/frame_record.h"
@@ -84,6 +86,11 @@ std::shared_ptr<const SharedLookups::Entry> SharedLookups::Get(const Snapshot& s
 
 namespace {
 
+// A snapshot event's frames, and its fields but the changes (revision, commit_time, the two
+// flags) with room to spare.
+constexpr int kSnapshotEventFrames = 1'000;
+constexpr size_t kSnapshotEventOverhead = 64;
+
 // The common state machine of a server-streaming watch: one write at a time, Finish exactly
 // once (deferred while a write is in flight), unregistered and deleted in OnDone.
 template <typename Event>
@@ -142,6 +149,7 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   }
 
  protected:
+  FrameTreeService* service() const { return service_; }
   // With `start` OK (the request was valid), registers with the hub and sends what there is;
   // otherwise, or when the hub refuses, finishes with that error. Call last in a constructor.
   void RegisterOrFinish(const absl::Status& start) {
@@ -245,21 +253,18 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
       return InvalidField("start_after_revision", "", "must be >= 0 (0 = the current tree first)");
     }
     if (request.start_after_revision() == 0) {
-      // The current tree as one snapshot event, then every change after it.
+      // The current tree as snapshot events (Next sends them a part at a time from the
+      // listing), then every change after it.
       std::shared_ptr<const Snapshot> snapshot = tree_->snapshot();
-      FRAMETREE_ASSIGN_OR_RETURN(std::vector<FrameRecord> frames,
-                                 snapshot->ListFrames(root_, true));
-      wire::SortParentsFirst(frames);
-      first_.set_revision(snapshot->revision());
-      *first_.mutable_commit_time() = wire::ToTimestamp(snapshot->commit_time_ns());
-      first_.set_snapshot(true);
-      for (const FrameRecord& frame : frames) {
-        if (!caller_.MayRead(frame.name)) continue;
-        v1::FrameChange* change = first_.add_changes();
-        change->set_kind(v1::FrameChange::KIND_CREATED);
-        wire::ToProto(frame, change->mutable_frame());
+      ListingCache& listings = *service()->listings();
+      snapshot_ = listings.Find(snapshot->revision(), root_, service()->Now());
+      if (snapshot_ == nullptr) {
+        FRAMETREE_ASSIGN_OR_RETURN(snapshot_, MakeListing(snapshot, root_));
+        // Streams started at once on the same revision (a restart's reconnections) share it.
+        if (snapshot_->order.size() > kSnapshotEventFrames) {
+          listings.Put(snapshot_, service()->Now());
+        }
       }
-      has_first_ = true;
       last_sent_ = snapshot->revision();
       return absl::OkStatus();
     }
@@ -277,10 +282,8 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
   }
 
   void Next() override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (has_first_) {
-      has_first_ = false;
-      Write(first_);
-      first_.Clear();
+    if (snapshot_ != nullptr) {
+      WriteSnapshotPart();
       return;
     }
     while (true) {
@@ -304,6 +307,41 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
         }
       }
     }
+  }
+
+  // The next snapshot event: at most kSnapshotEventFrames frames and kMaxPageBytes, the last
+  // one with snapshot_complete (then the listing is let go). A stream so slow that the changes
+  // after the snapshot are no longer retained ends here, not after sending the rest.
+  void WriteSnapshotPart() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (!tree_->ChangesSince(last_sent_).ok()) {
+      snapshot_.reset();
+      FinishLocked(FellBehind());
+      return;
+    }
+    const Snapshot& snapshot = *snapshot_->snapshot;
+    v1::WatchTreeEvent out;
+    out.set_revision(snapshot.revision());
+    *out.mutable_commit_time() = wire::ToTimestamp(snapshot.commit_time_ns());
+    out.set_snapshot(true);
+    size_t bytes = kSnapshotEventOverhead;
+    snapshot_next_ = WalkListing(
+        *snapshot_, caller_, snapshot_next_, kSnapshotEventFrames, [&](const FrameRecord& frame) {
+          v1::FrameChange change;
+          change.set_kind(v1::FrameChange::KIND_CREATED);
+          wire::ToProto(frame, change.mutable_frame());
+          const size_t size = change.ByteSizeLong();
+          const size_t field =
+              1 + google::protobuf::io::CodedOutputStream::VarintSize64(size) + size;
+          if (out.changes_size() > 0 && bytes + field > kMaxPageBytes) return false;
+          bytes += field;
+          *out.add_changes() = std::move(change);
+          return true;
+        });
+    if (snapshot_next_ >= snapshot_->order.size()) {
+      out.set_snapshot_complete(true);
+      snapshot_.reset();
+    }
+    Write(std::move(out));
   }
 
   // The event as sent to this watcher (only frames under root_); false if the snapshots it
@@ -355,8 +393,9 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
 
   Caller caller_ ABSL_GUARDED_BY(mu_);
   int64_t last_sent_ ABSL_GUARDED_BY(mu_) = 0;
-  bool has_first_ ABSL_GUARDED_BY(mu_) = false;
-  v1::WatchTreeEvent first_ ABSL_GUARDED_BY(mu_);
+  // While the snapshot is being sent: its listing and where its next event starts.
+  std::shared_ptr<const Listing> snapshot_ ABSL_GUARDED_BY(mu_);
+  size_t snapshot_next_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 // Writes pre-serialized WatchTransformEvents (SharedLookups::Entry::bytes): the method is

@@ -1,6 +1,6 @@
 # The client library against a real in-process server over TCP (and a TCP proxy that cuts
 # connections or switches servers): typed calls, errors, retries, deadlines, watch resumption.
-add_executable(client_tests client_test.cc)
+add_executable(client_tests client_test.cc client_paging_test.cc)
 target_link_libraries(client_tests PRIVATE frametree::client frametree::server GTest::gtest_main)
 frametree_target_options(client_tests)
 gtest_discover_tests(client_tests TEST_PREFIX "client." DISCOVERY_TIMEOUT 60

@@ -4,6 +4,7 @@ add_executable(service_tests
   error_detail_test.cc
   revision_waiters_test.cc
   health_service_test.cc
+  list_frames_paging_test.cc
   frametree_service_test.cc frametree_service_watch_test.cc
   prefix_access_test.cc
   presence_test.cc
@@ -11,6 +12,7 @@ add_executable(service_tests
   write_path_error_detail_test.cc
   write_path_test.cc
   time_travel_test.cc
+  watch_snapshot_test.cc
   watch_transform_test.cc
   watch_tree_events_test.cc
   wire_transform_test.cc)

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "server/auth.h"
@@ -179,6 +180,56 @@ TEST_F(PrefixAccessTest, ListFramesOutsideThePrefixDoesNotTellExistence) {
   EXPECT_EQ(missing.frames_size(), 0);
   // Inside the prefix a missing root is NOT_FOUND as before.
   EXPECT_EQ(list("robot1/nothing", &missing).error_code(), StatusCode::NOT_FOUND);
+}
+
+// Pages count the frames the caller may read: a credential limited to robot1/ pages through
+// its own frames only, and total_size counts those. A WatchTree snapshot alike; a token is the
+// caller's own (another credential's is another listing's).
+TEST_F(PrefixAccessTest, PagesHoldOnlyReadableFrames) {
+  v1::PutFramesRequest put;
+  for (int i = 0; i < 30; ++i) {
+    *put.add_operations() = Static(absl::StrCat("hidden/h", i), "world", Translation(i, 0, 0));
+    *put.add_operations() = Static(absl::StrCat("robot1/r", i), "world", Translation(i, 1, 0));
+  }
+  {
+    grpc::ClientContext context;
+    Authorize(context, "tok-admin");
+    v1::PutFramesResponse response;
+    ASSERT_GRPC_OK(tcp_->PutFrames(&context, put, &response));
+  }
+  v1::ListFramesRequest request;
+  request.set_page_size(7);
+  std::vector<std::string> names;
+  v1::ListFramesResponse page;
+  std::string admin_token;
+  do {
+    grpc::ClientContext context;
+    Authorize(context, "tok-r1");
+    ASSERT_GRPC_OK(tcp_->ListFrames(&context, request, &page));
+    EXPECT_EQ(page.total_size(), 33);  // robot1/base, robot1/arm, robot1/cam and 30 more
+    EXPECT_TRUE(page.frames_size() == 7 || page.next_page_token().empty()) << page.frames_size();
+    for (const v1::Frame& frame : page.frames()) {
+      EXPECT_EQ(frame.name().rfind("robot1/", 0), 0u) << frame.name();
+      names.push_back(frame.name());
+    }
+    request.set_page_token(page.next_page_token());
+  } while (!page.next_page_token().empty());
+  EXPECT_EQ(names.size(), 33u);
+  // The admin's listing has its own token, which robot1 cannot use.
+  {
+    grpc::ClientContext context;
+    Authorize(context, "tok-admin");
+    v1::ListFramesRequest admin;
+    admin.set_page_size(7);
+    ASSERT_GRPC_OK(tcp_->ListFrames(&context, admin, &page));
+    EXPECT_EQ(page.total_size(), 65);
+    request.set_page_token(page.next_page_token());
+  }
+  grpc::ClientContext context;
+  Authorize(context, "tok-r1");
+  const grpc::Status other = tcp_->ListFrames(&context, request, &page);
+  EXPECT_GRPC_ERROR(other, StatusCode::INVALID_ARGUMENT, "belongs to another listing");
+  EXPECT_EQ(DetailOf(other).field(), "page_token");
 }
 
 // A refused delete never names a frame the caller may not read.
