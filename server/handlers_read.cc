@@ -97,19 +97,31 @@ grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerConte
                   ListNextPage(*listing, *token, *caller, *request, response));
   }
   // The listing was let go (idle, or pushed out by others): made again from its revision, if
-  // that is still retained (a replica may not have applied it yet: ReadAt waits for it).
-  if (token->revision <= tree_->revision() && !tree_->SnapshotAt(token->revision).ok()) {
+  // that is still retained.
+  auto next_page = [this, request, response, token = *token,
+                    caller = *std::move(caller)](std::shared_ptr<const Snapshot> snapshot) {
+    absl::StatusOr<std::shared_ptr<const Listing>> listing =
+        MakeListing(std::move(snapshot), request->root());
+    if (!listing.ok()) return FrameError(listing.status(), request->root(), "root");
+    listings_->Put(*listing, Now());
+    return ListNextPage(**listing, token, caller, *request, response);
+  };
+  if (token->revision > tree_->revision()) {
+    // A replica may not have applied it yet (ReadAt waits for it); elsewhere no listing of
+    // this server read it.
+    if (waiters_ != nullptr) {
+      return ReadAt(context, Method::kListFrames, token->revision, std::move(next_page));
+    }
+    return Finish(context, Method::kListFrames,
+                  InvalidField("page_token", "", "is not a page token of this server"));
+  }
+  // One lookup of the snapshot: a revision dropped since is an expired token, never an
+  // at_revision error.
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(token->revision);
+  if (!snapshot.ok()) {
     return Finish(context, Method::kListFrames, ExpiredPageToken(*token, *tree_));
   }
-  return ReadAt(context, Method::kListFrames, token->revision,
-                [this, request, response, token = *token,
-                 caller = *std::move(caller)](std::shared_ptr<const Snapshot> snapshot) {
-                  absl::StatusOr<std::shared_ptr<const Listing>> listing =
-                      MakeListing(std::move(snapshot), request->root());
-                  if (!listing.ok()) return FrameError(listing.status(), request->root(), "root");
-                  listings_->Put(*listing, Now());
-                  return ListNextPage(**listing, token, caller, *request, response);
-                });
+  return Finish(context, Method::kListFrames, next_page(*std::move(snapshot)));
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext* context,

@@ -2,8 +2,11 @@
 
 #include <map>
 #include <optional>
+#include <string>
 #include <utility>
+#include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "frametree/core/status_macros.h"
 #include "store/etcd_grpc.h"
 #include "store/etcd_values.h"
@@ -28,16 +31,31 @@ absl::StatusOr<Loaded> LoadPrefix(etcdserverpb::KV::Stub* kv, const Keys& keys,
   // At most one marker exists (a staged batch commits only once the last one is folded).
   std::map<std::string, std::optional<std::string>> staged;  // frame -> record value
   int64_t staged_revision = 0;
-  std::vector<std::pair<std::string, int64_t>> markers;
-  read = RangePaged(kv, keys.committed, PrefixEnd(keys.committed), at, 100, true,
-                    options.request_timeout, [&](const mvccpb::KeyValue& k) {
-                      markers.emplace_back(k.key().substr(keys.committed.size()), k.mod_revision());
+  struct Marker {
+    std::string id;
+    int64_t revision;
+    int64_t record_chunks;
+  };
+  std::vector<Marker> markers;
+  read = RangePaged(kv, keys.committed, PrefixEnd(keys.committed), at, 100, false,
+                    options.request_timeout, [&](const mvccpb::KeyValue& k) -> absl::Status {
+                      FRAMETREE_ASSIGN_OR_RETURN(CommitMarker m, DecodeCommitMarker(k.value()));
+                      markers.push_back(Marker{k.key().substr(keys.committed.size()),
+                                               k.mod_revision(), m.record_chunks});
                       return absl::OkStatus();
                     });
   if (!read.ok()) return read.status();
-  for (const auto& [id, revision] : markers) {
+  for (const auto& [id, revision, record_chunks] : markers) {
     std::vector<StagedRecord> records;
-    FRAMETREE_RETURN_IF_ERROR(read_records(id, at, &records));
+    int64_t chunks = 0;
+    FRAMETREE_RETURN_IF_ERROR(read_records(id, at, &records, &chunks));
+    // Every record chunk the marker names, no fewer and no more: a load never silently
+    // misses part of a committed batch.
+    if (chunks != record_chunks) {
+      return absl::DataLossError(absl::StrCat("etcd store: committed batch ", id, " has ", chunks,
+                                              " record chunks at revision ", at,
+                                              ", its commit marker names ", record_chunks));
+    }
     for (StagedRecord& r : records) staged[r.name] = std::move(r.value);
     staged_revision = revision;
   }

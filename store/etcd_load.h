@@ -22,9 +22,10 @@ struct Loaded {
   int64_t guard_revision = 0;   // the guard's mod_revision (a fence's is not a tree revision)
 };
 
-// Staging::ReadRecords on the endpoint the load reads from.
+// Staging::ReadRecords on the endpoint the load reads from (the records, and how many chunks
+// held them).
 using ReadRecords = std::function<absl::Status(const std::string& id, int64_t revision,
-                                               std::vector<StagedRecord>*)>;
+                                               std::vector<StagedRecord>*, int64_t* chunks)>;
 
 // The frames come in name order, each with its modified revision.
 absl::StatusOr<Loaded> LoadPrefix(etcdserverpb::KV::Stub* kv, const Keys& keys,

@@ -278,12 +278,17 @@ void Staging::Discard(const StagedBatch& staged, absl::Time deadline) {
 }
 
 absl::Status Staging::ReadRecords(size_t i, const std::string& id, int64_t revision,
-                                  std::vector<StagedRecord>* out) {
+                                  std::vector<StagedRecord>* out, int64_t* chunks) {
   const std::string from = keys_.Chunks(id) + "r/";
+  int64_t read_chunks = 0;
   // Chunks are up to chunk_bytes() each: two per page keeps a reply near --max-request-bytes.
-  absl::StatusOr<int64_t> read = RangePaged(
-      endpoints_->kv[i].get(), from, PrefixEnd(from), revision, 2, false, options_.request_timeout,
-      [&](const mvccpb::KeyValue& kv) { return DecodeRecordChunk(kv.value(), out); });
+  absl::StatusOr<int64_t> read =
+      RangePaged(endpoints_->kv[i].get(), from, PrefixEnd(from), revision, 2, false,
+                 options_.request_timeout, [&](const mvccpb::KeyValue& kv) {
+                   ++read_chunks;
+                   return DecodeRecordChunk(kv.value(), out);
+                 });
+  if (chunks != nullptr) *chunks = read_chunks;
   return read.status();
 }
 

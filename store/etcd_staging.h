@@ -108,9 +108,10 @@ class Staging {
 
   // The ops of a staged batch (its guard value `g`), read at `revision` through endpoint `i`.
   absl::Status ReadOps(size_t i, const GuardValue& g, int64_t revision, std::vector<FrameOp>* out);
-  // The record chunks of batch `id`, read at `revision` through endpoint `i`.
+  // The record chunks of batch `id`, read at `revision` through endpoint `i`; `chunks` (if
+  // not null) gets how many there were.
   absl::Status ReadRecords(size_t i, const std::string& id, int64_t revision,
-                           std::vector<StagedRecord>* out);
+                           std::vector<StagedRecord>* out, int64_t* chunks = nullptr);
 
   // A batch's one Txn (when it fits): the guard compare, no commit marker, the guard's new
   // value and every changed frame's key.

@@ -157,11 +157,11 @@ class EtcdStore final : public ReplicatedStore {
     absl::Status last = absl::UnavailableError("no endpoint");
     for (size_t attempt = 0; attempt < 2 * endpoints_.kv.size(); ++attempt) {
       const size_t i = Index();
-      absl::StatusOr<Loaded> out =
-          etcd::LoadPrefix(endpoints_.kv[i].get(), keys_, options_,
-                           [&](const std::string& id, int64_t rev, std::vector<StagedRecord>* out) {
-                             return staging_.ReadRecords(i, id, rev, out);
-                           });
+      absl::StatusOr<Loaded> out = etcd::LoadPrefix(
+          endpoints_.kv[i].get(), keys_, options_,
+          [&](const std::string& id, int64_t rev, std::vector<StagedRecord>* out, int64_t* chunks) {
+            return staging_.ReadRecords(i, id, rev, out, chunks);
+          });
       if (out.ok() || absl::IsDataLoss(out.status())) return out;
       last = out.status();
       Rotate();

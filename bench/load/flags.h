@@ -36,5 +36,6 @@ ABSL_DECLARE_FLAG(int, scale_writes);
 ABSL_DECLARE_FLAG(int, scale_lookups);
 ABSL_DECLARE_FLAG(absl::Duration, scale_settle);
 ABSL_DECLARE_FLAG(absl::Duration, scale_timeout);
+ABSL_DECLARE_FLAG(std::string, scale_grpcio_list);
 
 #endif  // FRAMETREE_BENCH_LOAD_FLAGS_H_

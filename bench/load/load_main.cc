@@ -93,6 +93,10 @@ ABSL_FLAG(int, scale_lookups, 2000, "scale: leaf-to-world Lookups timed after lo
 ABSL_FLAG(absl::Duration, scale_settle, absl::Seconds(2),
           "scale: how long after the load and after SERVING the server's memory is read (its "
           "trimmer returns freed heap once a second).");
+ABSL_FLAG(std::string, scale_grpcio_list, "",
+          "scale: a Python script (bench/load/grpcio_list.py) run with /usr/bin/python3 after the "
+          "restart to list the tree through a stock grpcio channel with default limits; empty: "
+          "skipped.");
 ABSL_FLAG(absl::Duration, scale_timeout, absl::Seconds(300),
           "scale: the bound of each phase (start, load, stop, restart, list, watch); a phase "
           "that overruns ends that size's runs with an error.");

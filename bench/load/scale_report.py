@@ -87,6 +87,14 @@ def checks(rows):
         out.append(check(f"largest ListFrames reply and WatchTree event at "
                          f"{size_name(r['frames'])} <= 4 MiB (stock clients' receive limit)",
                          largest / MIB, DEFAULT_RECEIVE_LIMIT / MIB, unit=" MiB"))
+    for r in ok:
+        listed = med(r, "grpcio_list_frames")
+        out.append({"check": f"a stock grpcio client (default limits) lists all "
+                             f"{size_name(r['frames'])} frames",
+                    "value": med(r, "grpcio_list_s"), "limit": None, "unit": " s",
+                    "note": "" if listed is None else
+                    f"{listed:.0f} frames in {med(r, 'grpcio_list_pages'):.0f} pages",
+                    "met": None if listed is None else listed == r["frames"]})
     for r in rows:
         for e in r.get("errors", []):
             out.append({"check": f"run at {size_name(r['frames'])} completed", "value": None,
@@ -118,17 +126,18 @@ def tables(rows):
     a = ["| N frames | load | load rate | RSS after load | RSS after restart | load / restart RSS "
          "| restart to SERVING | stop (SIGTERM) | store on disk |",
          "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    b = ["| N frames | ListFrames (pages) | largest page | Client::ListFrames | WatchTree first "
+    b = ["| N frames | ListFrames (pages) | largest page | Client::ListFrames | grpcio, default "
+         "limits | WatchTree first "
          "event / whole snapshot (events) | largest event | write p50 / p99 after load "
          "| write p50 / p99 after restart | lookup p50 / p99 |",
-         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in sorted(rows, key=lambda r: r["frames"]):
         m, n = r.get("median") or {}, r["frames"]
         name = size_name(n)
         if not m:
             why = "; ".join(r.get("errors", [])) or "not run"
             a.append(f"| {name} | failed: {why} |" + " |" * 7)
-            b.append(f"| {name} | failed |" + " |" * 7)
+            b.append(f"| {name} | failed |" + " |" * 8)
             continue
         g = m.get
         per = lambda k: f"{g(k) / n:,.0f} B/frame" if g(k) else "-"  # noqa: E731
@@ -142,6 +151,7 @@ def tables(rows):
         lat = lambda k: f"{fmt_ms(g(k + '_p50_us'))} / {fmt_ms(g(k + '_p99_us'))} ms"  # noqa: E731
         b.append(f"| {name} | {fmt_s(g('list_s'))} ({g('list_pages', 0):.0f}) "
                  f"| {fmt_mb(g('list_largest_reply_bytes'))} MB | {fmt_s(g('client_list_s'))} "
+                 f"| {fmt_s(g('grpcio_list_s'))} "
                  f"| {fmt_s(g('watch_first_event_s'))} / {fmt_s(g('watch_snapshot_s'))} "
                  f"({g('watch_snapshot_events', 0):.0f}) "
                  f"| {fmt_mb(g('watch_largest_event_bytes'))} MB | {lat('write_after_load')} "

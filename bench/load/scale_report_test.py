@@ -21,7 +21,8 @@ def row(n, restart_s, list_s, load_rss, restart_rss, write_p99=500.0, lookup_p99
     median = {"load_s": n / 4e4, "load_frames_per_s": 4e4, "restart_s": restart_s,
               "list_s": list_s, "load_rss_bytes": load_rss, "restart_rss_bytes": restart_rss,
               "list_largest_reply_bytes": reply, "watch_largest_event_bytes": reply,
-              "list_pages": 1, "watch_snapshot_events": 1}
+              "list_pages": 1, "watch_snapshot_events": 1,
+              "grpcio_list_s": n / 2e4, "grpcio_list_frames": n, "grpcio_list_pages": n / 1000}
     for phase in ("after_load", "after_restart"):
         median[f"write_{phase}_p50_us"] = 200.0
         median[f"write_{phase}_p99_us"] = write_p99
@@ -43,8 +44,8 @@ def by_name(results):
 class ScaleChecks(unittest.TestCase):
     def test_a_linear_run_passes_every_check(self):
         results = scale_report.checks(passing())
-        # restart, list, 4 latencies, RSS, 1e6 restart, 3 reply sizes.
-        self.assertEqual(len(results), 11)
+        # restart, list, 4 latencies, RSS, 1e6 restart, 3 reply sizes, 3 grpcio listings.
+        self.assertEqual(len(results), 14)
         self.assertTrue(all(c["met"] is True for c in results),
                         [scale_report.check_line(c) for c in results])
 
@@ -111,6 +112,16 @@ class ScaleChecks(unittest.TestCase):
         self.assertIn("| 1e6 | failed: DEADLINE_EXCEEDED: restart |", md)
         self.assertIn("FAIL run at 1e6 completed", md)
 
+    def test_a_grpcio_listing_short_of_the_tree_fails_and_a_missing_one_is_not_measured(self):
+        rows = passing()
+        rows[2]["median"]["grpcio_list_frames"] = 10 ** 6 - 1000
+        self.assert_only_failure(rows, "stock grpcio client (default limits) lists all 1e6")
+        del rows[2]["median"]["grpcio_list_frames"]
+        results = scale_report.checks(rows)
+        self.assertIsNone(by_name(results)[
+            "a stock grpcio client (default limits) lists all 1e6 frames"])
+        self.assertFalse(any(c["met"] is False for c in results))
+
     def test_one_size_is_not_enough_for_growth(self):
         results = scale_report.checks(passing()[:1])
         self.assertIsNone(by_name(results)["growth criteria"])
@@ -135,7 +146,7 @@ class ScaleChecks(unittest.TestCase):
                     sys.stdout = stdout
             with open(out_md) as f:
                 md = f.read()
-            self.assertEqual(md.count("- PASS "), 11)
+            self.assertEqual(md.count("- PASS "), 14)
             self.assertIn("| 1e6 | 25 s | 40,000 frames/s | 900.0 MB (900 B/frame", md)
 
 

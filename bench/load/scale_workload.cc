@@ -234,6 +234,31 @@ void WatchSnapshot(Run& run, ft::FrameTree::Stub* stub, const ScaleTree& tree,
   run.figures["watch_largest_event_bytes"] = largest;
 }
 
+// The same listing through a stock Python grpcio client with its default 4 MiB receive limit
+// (--scale_grpcio_list, a script that prints one JSON line).
+void GrpcioList(Run& run, int port, const ScaleTree& tree, absl::Duration timeout) {
+  const std::string script = absl::GetFlag(FLAGS_scale_grpcio_list);
+  const std::string command =
+      absl::StrCat("/usr/bin/python3 '", script, "' --address=127.0.0.1:", port,
+                   " --frames=", tree.frames(), " --timeout=", absl::ToDoubleSeconds(timeout));
+  FILE* out = popen(command.c_str(), "r");
+  if (out == nullptr) return run.Fail(absl::InternalError("cannot start " + command));
+  std::string text;
+  char buffer[4096];
+  while (std::fgets(buffer, sizeof buffer, out) != nullptr) text += buffer;
+  const int rc = pclose(out);
+  json line = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (rc != 0 || !line.is_object() || !line.contains("frames")) {
+    return run.Fail(absl::InternalError(absl::StrCat(
+        "grpcio listing failed (exit ", rc, "): ",
+        line.is_object() && line.contains("error") ? line["error"].get<std::string>() : text)));
+  }
+  run.figures["grpcio_list_s"] = line["seconds"];
+  run.figures["grpcio_list_frames"] = line["frames"];
+  run.figures["grpcio_list_pages"] = line["pages"];
+  run.figures["grpcio_largest_reply_bytes"] = line["largest_reply_bytes"];
+}
+
 int64_t FileBytes(const std::string& path) {
   struct stat st;
   return stat(path.c_str(), &st) == 0 ? static_cast<int64_t>(st.st_size) : 0;
@@ -307,6 +332,10 @@ Run RunOnce(const ScaleTree& tree, const std::string& server_binary, const std::
   const std::pair<const char*, std::function<void()>> reads[] = {
       {"ListFrames", [&] { List(run, stub.get(), tree, timeout); }},
       {"Client::ListFrames", [&] { ClientList(run, channel, tree, timeout); }},
+      {"grpcio ListFrames (default limits)",
+       [&] {
+         if (!absl::GetFlag(FLAGS_scale_grpcio_list).empty()) GrpcioList(run, port, tree, timeout);
+       }},
       {"WatchTree snapshot", [&] { WatchSnapshot(run, stub.get(), tree, timeout); }},
       {"writes and lookups after the restart",
        [&] { Probe(run, stub.get(), tree, "after_restart"); }},

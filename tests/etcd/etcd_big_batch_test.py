@@ -18,7 +18,7 @@ import grpc
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "interop"))
 sys.path.insert(0, os.path.join(HERE, "..", "e2e"))
-from ft_proto import pb  # noqa: E402
+from ft_proto import list_all, pb  # noqa: E402
 from etcd_cluster import ETCDCTL, EtcdCluster  # noqa: E402
 from etcd_failover_test import FAILOVER_CODES, Replica, upsert, wait_for  # noqa: E402
 
@@ -48,16 +48,9 @@ class KeyWatch:
 
 def table(stub):
     """{name: (parent, modified_revision, x)} of every frame, every page from one revision."""
-    out, token, revision = {}, "", 0
-    while True:
-        lf = stub.ListFrames(pb.ListFramesRequest(at_revision=revision, page_token=token),
-                             timeout=30)
-        revision = lf.revision
-        for f in lf.frames:
-            out[f.name] = (f.parent, f.modified_revision, round(f.pose.translation.x, 9))
-        token = lf.next_page_token
-        if not token:
-            return revision, out
+    lf = list_all(stub, 30)
+    return lf.revision, {f.name: (f.parent, f.modified_revision, round(f.pose.translation.x, 9))
+                         for f in lf.frames}
 
 
 class BigBatchTest(unittest.TestCase):

@@ -20,7 +20,7 @@ import grpc
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "interop"))
 sys.path.insert(0, os.path.join(HERE, "..", "e2e"))
-from ft_proto import pb, pb_grpc  # noqa: E402
+from ft_proto import list_all, pb, pb_grpc  # noqa: E402
 import ft_e2e  # noqa: E402
 from ft_e2e import ServerProcess  # noqa: E402
 from etcd_cluster import EtcdCluster, free_port  # noqa: E402
@@ -166,7 +166,7 @@ class FailoverTest(unittest.TestCase):
                     while not stop.is_set():
                         r = replicas[i % 2]
                         try:
-                            lf = r.stub.ListFrames(pb.ListFramesRequest(), timeout=5)
+                            lf = list_all(r.stub, 5)
                         except grpc.RpcError:
                             time.sleep(0.05)
                             continue
@@ -229,8 +229,8 @@ class FailoverTest(unittest.TestCase):
                     rb = b.stub.GetStats(pb.GetStatsRequest(), timeout=5).revision
                     return ra == rb and ra >= top
                 wait_for(same, 30, "both replicas at the same revision")
-                la = a.stub.ListFrames(pb.ListFramesRequest(), timeout=10)
-                lb = b.stub.ListFrames(pb.ListFramesRequest(), timeout=10)
+                la = list_all(a.stub, 10)
+                lb = list_all(b.stub, 10)
                 self.assertEqual(la.revision, lb.revision)
 
                 def table(lf):

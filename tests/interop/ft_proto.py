@@ -68,3 +68,19 @@ def pose(q_xyzw, t_xyz):
     return pb.TransformInput(rotation_translation=pb.RotationTranslation(
         rotation=pb.Quaternion(w=w, x=x, y=y, z=z),
         translation=pb.Vector3(x=t_xyz[0], y=t_xyz[1], z=t_xyz[2])))
+
+
+def list_all(stub, timeout, **request):
+    """Every page of one ListFrames listing (`request`: root, at_revision), merged into one
+    ListFramesResponse: the listing's revision and total_size, every frame in order."""
+    whole = pb.ListFramesResponse()
+    token = ""
+    while True:
+        page = stub.ListFrames(pb.ListFramesRequest(page_token=token, **request), timeout=timeout)
+        if token and page.revision != whole.revision:
+            raise AssertionError(f"a page read revision {page.revision}, the first {whole.revision}")
+        whole.revision, whole.total_size = page.revision, page.total_size
+        whole.frames.extend(page.frames)
+        token = page.next_page_token
+        if not token:
+            return whole

@@ -130,9 +130,11 @@ TEST_F(WatchTransformTest, AngleDeadbandComparesWithTheLastValueSent) {
   // translation outside the distance band with no rotation change ends the test either way.
   EXPECT_EQ(PutBase(Yaw(0.15)), 4);  // 0.03 rad from the sent value: inside
   EXPECT_EQ(PutBase(Yaw(-0.2)), 5);  // 0.32 rad: outside
-  const int64_t moved = PutBase(Pose(std::cos(-0.1), 0, 0, std::sin(-0.1), 1, 0, 0));
+  // (Read before the next write: a stream still sending revision 5 when 6 arrives would send
+  // the newer value instead, as it should.)
   ASSERT_TRUE(reader->Read(&event));
   EXPECT_EQ(event.value().revision(), 5);
+  const int64_t moved = PutBase(Pose(std::cos(-0.1), 0, 0, std::sin(-0.1), 1, 0, 0));
   ASSERT_TRUE(reader->Read(&event));
   EXPECT_EQ(event.value().revision(), moved);
   End(&context, reader.get());

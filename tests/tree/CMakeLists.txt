@@ -12,6 +12,7 @@ add_executable(frametree_tree_test
   lookup_test.cc
   pair_watch_test.cc
   persistent_table_test.cc
+  ttl_set_test.cc
   path_product_test.cc
   restore_replay_test.cc
   retained_bytes_test.cc

@@ -19,12 +19,12 @@ void TreeWriter::Expire(TimeNs now, std::vector<FrameOp>* ops) {
   std::vector<FrameId> expired;
   if (ttl_frames_ == nullptr) return;
   // Only the frames with a TTL (the base's set), in id order as a scan of all would find them.
-  for (FrameId i : *ttl_frames_) {
+  ttl_frames_->ForEach([&](FrameId i) {
     const FrameNode& n = nodes_.Get(i);
-    if (!n.alive || n.kind != FrameKind::kDynamic || !n.info->ttl_ns.has_value()) continue;
+    if (!n.alive || n.kind != FrameKind::kDynamic || !n.info->ttl_ns.has_value()) return;
     const TimeNs arrival = ArrivalAt(n, ResolveHistory(n, std::numeric_limits<int64_t>::max()));
     if (SaturatingSub(now, arrival) >= *n.info->ttl_ns) expired.push_back(i);
-  }
+  });
   for (FrameId id : expired) {
     if (!nodes_.Get(id).alive) continue;  // already gone with an expired ancestor
     ops->push_back(DeleteFrame{nodes_.Get(id).info->name, true});

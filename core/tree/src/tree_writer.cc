@@ -164,8 +164,9 @@ std::shared_ptr<Snapshot> TreeWriter::Finish(std::shared_ptr<const ChangeEvent> 
   snap->revision_ = revision_;
   snap->commit_time_ns_ = commit_time_;
   snap->frame_count_ = frame_count_;
-  tree_internal::Data(*snap).ttl_frames = TtlFramesAfter();
-  snap->replaced_bytes = nodes_.ReplacedBytes(tree_internal::ReplacedNodeBytes);
+  std::size_t ttl_replaced = 0;
+  tree_internal::Data(*snap).ttl_frames = TtlFramesAfter(&ttl_replaced);
+  snap->replaced_bytes = nodes_.ReplacedBytes(tree_internal::ReplacedNodeBytes) + ttl_replaced;
   if (owned_names_) snap->replaced_bytes += names_->ReplacedBytes(*owned_names_);
   tree_internal::Data(*snap).nodes = std::move(nodes_).Build();
   tree_internal::Data(*snap).names =
@@ -183,7 +184,8 @@ bool HasTtl(const FrameNode& n) {
 }
 }  // namespace
 
-std::shared_ptr<const std::vector<FrameId>> TreeWriter::TtlFramesAfter() const {
+std::shared_ptr<const tree_internal::TtlSet> TreeWriter::TtlFramesAfter(
+    std::size_t* replaced_bytes) const {
   std::vector<FrameId> gained, lost;
   nodes_.ForEachOwnedWithBase([&](FrameId id, const FrameNode* old, const FrameNode& now) {
     const bool had = old != nullptr && HasTtl(*old);
@@ -191,22 +193,10 @@ std::shared_ptr<const std::vector<FrameId>> TreeWriter::TtlFramesAfter() const {
     if (had && !has) lost.push_back(id);
     if (has && !had) gained.push_back(id);
   });
-  if (gained.empty() && lost.empty()) return ttl_frames_;
-  // (Both ascending: chunks are visited in the order they were copied, so sort.)
+  // (Chunks are visited in the order they were copied: sort.)
   std::sort(gained.begin(), gained.end());
   std::sort(lost.begin(), lost.end());
-  auto next = std::make_shared<std::vector<FrameId>>();
-  const std::vector<FrameId> none;
-  const std::vector<FrameId>& base = ttl_frames_ ? *ttl_frames_ : none;
-  next->reserve(base.size() + gained.size() - std::min(lost.size(), base.size()));
-  std::set_difference(base.begin(), base.end(), lost.begin(), lost.end(),
-                      std::back_inserter(*next));
-  const std::size_t middle = next->size();
-  next->insert(next->end(), gained.begin(), gained.end());
-  std::inplace_merge(next->begin(), next->begin() + static_cast<std::ptrdiff_t>(middle),
-                     next->end());
-  if (next->empty()) return nullptr;
-  return next;
+  return tree_internal::TtlSet::With(ttl_frames_, gained, lost, replaced_bytes);
 }
 
 void TreeWriter::Record(const std::string& frame, FrameId id, ChangeKind kind,

@@ -12,6 +12,7 @@
 #include "internal/frame_node.h"
 #include "internal/name_index.h"
 #include "internal/persistent_table.h"
+#include "internal/ttl_set.h"
 
 namespace frametree {
 namespace tree_internal {
@@ -23,9 +24,9 @@ struct SnapshotData final : Snapshot {
 
   NodeTable nodes;
   std::shared_ptr<const NameIndex> names;
-  // The frames with a TTL (alive, dynamic, ttl_ns set), ascending, for the expiry sweep;
-  // nullptr for none. Shared until a write changes which frames have one.
-  std::shared_ptr<const std::vector<FrameId>> ttl_frames;
+  // The frames with a TTL (alive, dynamic, ttl_ns set), for the expiry sweep; nullptr for
+  // none. Shared until a write changes which frames have one (then in part: ttl_set.h).
+  std::shared_ptr<const TtlSet> ttl_frames;
   // For the byte bound of retention (retained_bytes.h): what this revision's write replaced
   // of the revision before (set by the writer), its event's bytes, and the sum of both over
   // every revision up to this one since the tree was made or restored (set by Publish).

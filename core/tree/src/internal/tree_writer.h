@@ -146,7 +146,8 @@ class TreeWriter {
   }
   // The frames with a TTL after this write: the base's set, changed only where a node this
   // writer copied gained or lost one. O(copied nodes), plus O(set) when it changes.
-  std::shared_ptr<const std::vector<FrameId>> TtlFramesAfter() const;
+  // `replaced_bytes` grows by what of the base's set the result no longer shares.
+  std::shared_ptr<const tree_internal::TtlSet> TtlFramesAfter(std::size_t* replaced_bytes) const;
   // A writable node (normalized when its chunk is first copied, before any change).
   FrameNode& MutableNode(FrameId id) { return nodes_.Mutable(id, Normalize); }
   NameIndex& MutableNames() {
@@ -191,7 +192,7 @@ class TreeWriter {
   PersistentTable<FrameNode>::Builder nodes_;
   std::shared_ptr<const NameIndex> names_;
   std::shared_ptr<NameIndex> owned_names_;
-  std::shared_ptr<const std::vector<FrameId>> ttl_frames_;  // the base's (SnapshotData)
+  std::shared_ptr<const tree_internal::TtlSet> ttl_frames_;  // the base's (SnapshotData)
   int32_t frame_count_;
   int64_t revision_;
   TimeNs commit_time_;
