@@ -15,6 +15,7 @@
 #include "client/client.h"
 #include "frametree/core/status_macros.h"
 #include "wire/error_detail.h"
+#include "wire/metadata.h"
 #include "wire/time.h"
 
 namespace frametree {
@@ -234,9 +235,12 @@ std::unique_ptr<Watch> Client::WatchTree(const WatchTreeOptions& options,
             std::move(event->changes.begin(), event->changes.end(),
                       std::back_inserter(snapshot->changes));
           }
-          // A server older than snapshot_complete sends its snapshot as one event and ends it
-          // by the next change.
-          if (!received.snapshot_complete()) continue;
+          // A server older than snapshot_complete says nothing of parts in its initial
+          // metadata and sends its snapshot as one event.
+          if (!received.snapshot_complete() &&
+              context.GetServerInitialMetadata().count(wire::kSnapshotPartsMetadata) > 0) {
+            continue;
+          }
           event = *std::move(snapshot);
           snapshot.reset();
         } else if (snapshot) {

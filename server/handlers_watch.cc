@@ -5,11 +5,13 @@
 #include "server/errors.h"
 #include "server/service.h"
 #include "server/watchers.h"
+#include "wire/metadata.h"
 
 namespace frametree::server {
 
 grpc::ServerWriteReactor<v1::WatchTreeEvent>* FrameTreeService::WatchTree(
     grpc::CallbackServerContext* context, const v1::WatchTreeRequest* request) {
+  context->AddInitialMetadata(wire::kSnapshotPartsMetadata, "1");
   return StartTreeWatch(this, tree_.get(), hub_.get(), *context, *request,
                         Authorize(*context, Method::kWatchTree));
 }

@@ -4,7 +4,9 @@
 // broken one. The last against a scripted WatchTree server, which breaks the stream on cue.
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -13,6 +15,7 @@
 #include "client/client.h"
 #include "gtest/gtest.h"
 #include "server/server.h"
+#include "wire/metadata.h"
 
 namespace frametree {
 namespace {
@@ -131,14 +134,17 @@ TEST(ClientPagingTest, WatchTreeAssemblesAChunkedSnapshot) {
 }
 
 // A WatchTree server that sends, per call, the events the test scripted for it; a call past
-// the script waits until the client cancels.
+// the script, or one scripted to hold, waits until the client cancels. `parts`: it says in its
+// initial metadata that it sends snapshots in parts, as this release's server does.
 class ScriptedWatchService final : public v1::FrameTree::Service {
  public:
   struct Call {
     std::vector<v1::WatchTreeEvent> events;
-    grpc::Status end;  // after the events
+    grpc::Status end;   // after the events
+    bool hold = false;  // after the events, wait until the client cancels
   };
-  explicit ScriptedWatchService(std::vector<Call> calls) : calls_(std::move(calls)) {}
+  explicit ScriptedWatchService(std::vector<Call> calls, bool parts = true)
+      : calls_(std::move(calls)), parts_(parts) {}
 
   grpc::Status WatchTree(grpc::ServerContext* context, const v1::WatchTreeRequest* request,
                          grpc::ServerWriter<v1::WatchTreeEvent>* writer) override {
@@ -148,11 +154,17 @@ class ScriptedWatchService final : public v1::FrameTree::Service {
       index = requests_.size();
       requests_.push_back(*request);
     }
+    if (parts_) context->AddInitialMetadata(wire::kSnapshotPartsMetadata, "1");
     if (index >= calls_.size()) {
+      writer->SendInitialMetadata();
       while (!context->IsCancelled()) absl::SleepFor(absl::Milliseconds(5));
       return grpc::Status::CANCELLED;
     }
     for (const v1::WatchTreeEvent& event : calls_[index].events) writer->Write(event);
+    if (calls_[index].hold) {
+      while (!context->IsCancelled()) absl::SleepFor(absl::Milliseconds(5));
+      return grpc::Status::CANCELLED;
+    }
     return calls_[index].end;
   }
   std::vector<v1::WatchTreeRequest> requests() {
@@ -162,6 +174,7 @@ class ScriptedWatchService final : public v1::FrameTree::Service {
 
  private:
   const std::vector<Call> calls_;
+  const bool parts_;
   absl::Mutex mu_;
   std::vector<v1::WatchTreeRequest> requests_ ABSL_GUARDED_BY(mu_);
 };
@@ -250,19 +263,58 @@ TEST(ClientPagingTest, WatchTreeRestartsASnapshotBrokenMidway) {
   EXPECT_EQ(requests[2].start_after_revision(), 8);  // then resumed after what was delivered
 }
 
-// A server that sends its snapshot as one event without snapshot_complete (before the field
-// existed): the snapshot is delivered once the next change arrives.
-TEST(ClientPagingTest, WatchTreeTakesASnapshotWithoutTheMarker) {
-  ScriptedWatchService service({
-      {{SnapshotPart(3, {"world", "a"}, false), Change(4, "a")},
-       grpc::Status(grpc::StatusCode::UNAVAILABLE, "cut")},
-  });
-  const std::vector<TreeEvent> events = WatchScripted(service, 2, 1);
+// A server of the release before parts (no metadata, a snapshot as one event without
+// snapshot_complete): the snapshot is delivered as it comes, though nothing follows it (an
+// idle tree), and the changes after it as before.
+TEST(ClientPagingTest, WatchTreeTakesTheWholeSnapshotOfAnOlderServer) {
+  {
+    ScriptedWatchService idle({{{SnapshotPart(3, {"world", "a"}, false)},
+                                grpc::Status::OK,
+                                /*hold=*/true}},
+                              /*parts=*/false);
+    const std::vector<TreeEvent> events = WatchScripted(idle, 1, 1);
+    ASSERT_EQ(events.size(), 1u);
+    EXPECT_TRUE(events[0].snapshot);
+    EXPECT_EQ(events[0].revision, 3);
+    EXPECT_EQ(events[0].changes.size(), 2u);
+  }
+  ScriptedWatchService busy({{{SnapshotPart(3, {"world", "a"}, false), Change(4, "a")},
+                              grpc::Status(grpc::StatusCode::UNAVAILABLE, "cut")}},
+                            /*parts=*/false);
+  const std::vector<TreeEvent> events = WatchScripted(busy, 2, 1);
   ASSERT_EQ(events.size(), 2u);
-  EXPECT_TRUE(events[0].snapshot);
   EXPECT_EQ(events[0].revision, 3);
   EXPECT_EQ(events[0].changes.size(), 2u);
   EXPECT_EQ(events[1].revision, 4);
+}
+
+// This release's server, sending parts: a part without snapshot_complete is held back, however
+// long the stream is quiet after it.
+TEST(ClientPagingTest, WatchTreeHoldsAnUnfinishedSnapshotOfAServerThatSendsParts) {
+  ScriptedWatchService service({{{SnapshotPart(3, {"world"}, false)},
+                                 grpc::Status::OK,
+                                 /*hold=*/true}});
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  auto client = Client::Connect(absl::StrCat("127.0.0.1:", port), ClientOptions());
+  ASSERT_TRUE(client.ok());
+  std::atomic<int> delivered{0};
+  auto watch = (*client)->WatchTree(WatchTreeOptions(), [&](const TreeEvent&) {
+    ++delivered;
+    return true;
+  });
+  const absl::Time deadline = absl::Now() + absl::Seconds(20);
+  while (service.requests().empty() && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(5));
+  }
+  absl::SleepFor(absl::Milliseconds(300));  // the part has long arrived
+  EXPECT_EQ(delivered.load(), 0);
+  watch->Cancel();
+  EXPECT_EQ(watch->Wait().code(), absl::StatusCode::kCancelled);
+  server->Shutdown();
 }
 
 }  // namespace

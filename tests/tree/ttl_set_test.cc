@@ -49,7 +49,9 @@ TEST(TtlSet, RandomChangesMatchAPlainSetAndLeaveOlderSetsAlone) {
     }
     ASSERT_EQ(Ids(next), std::vector<FrameId>(model.begin(), model.end())) << "step " << step;
     EXPECT_EQ(next == nullptr, model.empty());
-    if (next) EXPECT_EQ(next->size(), model.size());
+    if (next) {
+      EXPECT_EQ(next->size(), model.size());
+    }
     older.emplace_back(set, Ids(set));
     set = next;
   }

@@ -1,0 +1,13 @@
+// Metadata keys of the frametree.v1 API that both ends read (a header-only list).
+#ifndef FRAMETREE_WIRE_METADATA_H_
+#define FRAMETREE_WIRE_METADATA_H_
+
+namespace frametree::wire {
+
+// Initial metadata of a WatchTree stream, value "1": this server sends a snapshot as parts, the
+// last with snapshot_complete. Without it (an older server) a snapshot is one event, whole.
+inline constexpr char kSnapshotPartsMetadata[] = "frametree-snapshot-parts";
+
+}  // namespace frametree::wire
+
+#endif  // FRAMETREE_WIRE_METADATA_H_
