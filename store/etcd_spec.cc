@@ -1,10 +1,12 @@
 #include <cstdint>
+#include <memory>
 #include <string>
 
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "frametree/core/status_macros.h"
 #include "store/etcd_store.h"
 
 namespace frametree::store {
@@ -43,6 +45,17 @@ absl::StatusOr<EtcdOptions> ParseEtcdSpec(const std::string& spec) {
         "--store: '", spec, "' names no etcd endpoint (e.g. etcd://127.0.0.1:2379/frametree)"));
   }
   return options;
+}
+
+// A store spec of any kind: etcd:// for a replica, else a local store (OpenStore).
+absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec) {
+  if (!absl::StartsWith(spec, "etcd://")) {
+    FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<LocalStore> local, OpenStore(spec));
+    return std::make_unique<Store>(std::move(local));
+  }
+  FRAMETREE_ASSIGN_OR_RETURN(EtcdOptions options, ParseEtcdSpec(spec));
+  FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<ReplicatedStore> store, OpenEtcdStore(options));
+  return std::make_unique<Store>(std::move(store));
 }
 
 }  // namespace frametree::store

@@ -13,7 +13,6 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/cleanup/cleanup.h"
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/synchronization/mutex.h"
@@ -688,16 +687,6 @@ absl::StatusOr<std::unique_ptr<ReplicatedStore>> OpenEtcdStore(const EtcdOptions
   auto store = std::make_unique<EtcdStore>(options);
   FRAMETREE_RETURN_IF_ERROR(store->Connect());
   return std::unique_ptr<ReplicatedStore>(std::move(store));
-}
-
-absl::StatusOr<std::unique_ptr<Store>> OpenAnyStore(const std::string& spec) {
-  if (!absl::StartsWith(spec, "etcd://")) {
-    FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<LocalStore> local, OpenStore(spec));
-    return std::make_unique<Store>(std::move(local));
-  }
-  FRAMETREE_ASSIGN_OR_RETURN(EtcdOptions options, ParseEtcdSpec(spec));
-  FRAMETREE_ASSIGN_OR_RETURN(std::unique_ptr<ReplicatedStore> store, OpenEtcdStore(options));
-  return std::make_unique<Store>(std::move(store));
 }
 
 }  // namespace frametree::store
