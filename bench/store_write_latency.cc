@@ -4,7 +4,7 @@
 // p50, p99 and max in milliseconds. No gRPC: the tree stages each batch and the store makes
 // it durable, as the server's committer does.
 //
-//   store_write_latency PATH [BULK=200000] [WRITES=400]
+//   store_write_latency PATH [BULK=200000] [WRITES=400] [FOLD_STEP_FRAMES=the default]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -60,14 +60,17 @@ double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: store_write_latency PATH [BULK=200000] [WRITES=400]\n");
+    std::fprintf(stderr,
+                 "usage: store_write_latency PATH [BULK=200000] [WRITES=400] [FOLD_STEP_FRAMES]\n");
     return 2;
   }
   const std::string path = argv[1];
   const int bulk = argc > 2 ? std::atoi(argv[2]) : 200000;
   const int writes = argc > 3 ? std::atoi(argv[3]) : 400;
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
-  auto store = frametree::store::SqliteStore::Open(path);
+  frametree::store::SqliteStoreOptions store_options;
+  if (argc > 4) store_options.fold_step_frames = static_cast<size_t>(std::atoi(argv[4]));
+  auto store = frametree::store::SqliteStore::Open(path, store_options);
   if (!store.ok()) {
     std::fprintf(stderr, "%s\n", std::string(store.status().message()).c_str());
     return 1;
@@ -111,6 +114,11 @@ int main(int argc, char** argv) {
       "bulk %d frames: %.0f ms; %d one-frame writes: p50 %.2f ms, p99 %.2f ms, max %.2f ms, "
       "%d over 10 ms\n",
       bulk, load_ms, writes, at(0.50), at(0.99), sorted.back(), slow);
+  if (std::getenv("STORE_WRITE_LATENCY_SLOW") != nullptr) {
+    for (size_t w = 0; w < ms.size(); ++w) {
+      if (ms[w] > 1.0) std::printf("  write %zu: %.2f ms\n", w, ms[w]);
+    }
+  }
   store->reset();
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
   return 0;

@@ -5,7 +5,7 @@ find_package(ZLIB REQUIRED)
 # Durability: the store interfaces, the in-memory store, the embedded SQLite store and the write
 # queue both the server and the replicated store commit through. Knows core types, not gRPC.
 add_library(frametree_store STATIC frame_record_codec.cc sqlite_log_images.cc sqlite_open.cc
-  sqlite_store.cc store.cc write_job.cc write_queue.cc)
+  sqlite_checkpointer.cc sqlite_store.cc store.cc write_job.cc write_queue.cc)
 add_library(frametree::store ALIAS frametree_store)
 target_include_directories(frametree_store PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_store PUBLIC frametree::tree SQLite::SQLite3 absl::flat_hash_set

@@ -239,6 +239,11 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string
   FRAMETREE_RETURN_IF_ERROR(store->Exec("PRAGMA secure_delete = FAST"));
   if (migrate_from != 0) FRAMETREE_RETURN_IF_ERROR(store->Migrate(migrate_from));
   FRAMETREE_RETURN_IF_ERROR(store->Prepare());
+  if (options.background_checkpoint_pages > 0) {
+    FRAMETREE_ASSIGN_OR_RETURN(
+        store->checkpointer_,
+        SqliteCheckpointer::Attach(path, db, options.background_checkpoint_pages));
+  }
   return store;
 }
 

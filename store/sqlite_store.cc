@@ -72,6 +72,7 @@ absl::Status SqliteStore::Close() {
   }
   last_appended_.reset();
   stmts_.reset();
+  checkpointer_.reset();  // first: the last connection to close checkpoints the WAL away
   sqlite3_close(db_);
   db_ = nullptr;
   return status;

@@ -49,6 +49,7 @@
 
 #include "absl/container/btree_set.h"
 #include "absl/status/statusor.h"
+#include "store/sqlite_checkpointer.h"
 #include "store/store.h"
 
 struct sqlite3;
@@ -71,6 +72,10 @@ struct SqliteStoreOptions {
   // write after a bulk load does a bounded step, not the whole load's frames; the group that
   // can write all that is left completes the fold.
   size_t fold_step_frames = 256;
+  // The WAL is copied into the database file (a checkpoint) by a thread and connection of the
+  // store's own once it holds this many pages (sqlite_checkpointer.h), not inside the commit
+  // that takes it there; 0: SQLite's auto-checkpoint inside that commit.
+  int background_checkpoint_pages = 1000;
   // Fold on close (if this connection appended), so that the next start replays nothing.
   // Tests turn it off to close like a crash between groups.
   bool fold_on_close = true;
@@ -100,6 +105,8 @@ class SqliteStore final : public LocalStore {
   absl::StatusOr<PersistedState> Load() override;
   absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>> revisions) override;
   bool durable() const override { return true; }
+  // Checkpoints the store's own thread has run (background_checkpoint_pages), for tests.
+  int background_checkpoints() const { return checkpointer_ ? checkpointer_->checkpoints() : 0; }
   std::string Describe() const override {
     return "sqlite:" + path_ + (read_only_ ? " (read-only storage: writes refused)" : "");
   }
@@ -143,6 +150,7 @@ class SqliteStore final : public LocalStore {
   std::shared_ptr<const Snapshot> last_appended_;
   struct Statements;
   std::unique_ptr<Statements> stmts_;
+  std::unique_ptr<SqliteCheckpointer> checkpointer_;  // null: read-only, or turned off
 };
 
 }  // namespace frametree::store

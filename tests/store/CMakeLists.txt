@@ -1,5 +1,5 @@
 add_executable(store_tests sqlite_store_test.cc sqlite_model_test.cc sqlite_log_test.cc
-  sqlite_fold_test.cc legacy_sqlite_test.cc frame_record_codec_test.cc
+  sqlite_fold_test.cc sqlite_checkpointer_test.cc legacy_sqlite_test.cc frame_record_codec_test.cc
   write_queue_test.cc)
 # ZLIB: the tests re-seal edited log rows with their checksum.
 find_package(ZLIB REQUIRED)

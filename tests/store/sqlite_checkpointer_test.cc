@@ -1,0 +1,99 @@
+// The SQLite store's checkpoints off the write path (store/sqlite_checkpointer.h): once the WAL
+// passes background_checkpoint_pages the store's own thread checkpoints it; the WAL stays
+// bounded however many groups are written; a close leaves no WAL and every write reloads; with
+// the option at 0 no thread checkpoints (SQLite's auto-checkpoint does, inside the commits).
+#include <sys/stat.h>
+
+#include <memory>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "gtest/gtest.h"
+#include "store/sqlite_store.h"
+#include "tests/store/sqlite_test_util.h"
+
+namespace frametree::store {
+namespace {
+
+int64_t FileSize(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0 ? static_cast<int64_t>(st.st_size) : -1;
+}
+
+// `groups` groups of 20 new static frames each.
+void WriteGroups(FrameTree& tree, SqliteStore& store, int first, int groups) {
+  for (int g = first; g < first + groups; ++g) {
+    WriteBatch batch;
+    for (int i = 0; i < 20; ++i) {
+      batch.ops.push_back(Put(absl::StrCat("g", g, "_", i), "world", FrameKind::kStatic,
+                              {PoseInput{{}, RigidTransform::Identity()}}));
+    }
+    CommitTo(tree, store, std::move(batch));
+  }
+}
+
+TEST(SqliteCheckpointer, TheStoresThreadCheckpointsAndTheWalStaysBounded) {
+  const std::string path = TempPath("checkpointer.db");
+  RemoveStore(path);
+  SqliteStoreOptions options;
+  options.background_checkpoint_pages = 20;
+  auto opened = SqliteStore::Open(path, options);
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  std::unique_ptr<SqliteStore> store = *std::move(opened);
+  FrameTree tree;
+  CommitTo(tree, *store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  EXPECT_EQ(store->background_checkpoints(), 0);
+  WriteGroups(tree, *store, 0, 60);
+  const absl::Time deadline = absl::Now() + absl::Seconds(10);
+  while (store->background_checkpoints() == 0 && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(5));
+  }
+  EXPECT_GT(store->background_checkpoints(), 0);
+  // Many more groups: the WAL (4 KiB pages) never grows far past 8 x 20 pages, the inline
+  // bound, however the thread keeps up.
+  int64_t largest_wal = 0;
+  for (int round = 0; round < 20; ++round) {
+    WriteGroups(tree, *store, 60 + 30 * round, 30);
+    largest_wal = std::max(largest_wal, FileSize(path + "-wal"));
+  }
+  EXPECT_GT(largest_wal, 0);
+  EXPECT_LT(largest_wal, (8 * 20 + 64) * 4096 + 32) << "the WAL grew unbounded";
+  ASSERT_TRUE(store->Close().ok());
+  EXPECT_EQ(FileSize(path + "-wal"), -1) << "a clean close leaves no WAL";
+  auto reopened = SqliteStore::Open(path, options);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  auto state = (*reopened)->Load();
+  ASSERT_TRUE(state.ok()) << state.status();
+  ExpectSameState(*state, *tree.snapshot(), "after reopen");
+  EXPECT_EQ(state->frames.size(), 1u + 20u * (60 + 30 * 20));
+  reopened->reset();
+  RemoveStore(path);
+}
+
+TEST(SqliteCheckpointer, ZeroLeavesCheckpointsToSqlite) {
+  const std::string path = TempPath("checkpointer-off.db");
+  RemoveStore(path);
+  SqliteStoreOptions options;
+  options.background_checkpoint_pages = 0;
+  auto opened = SqliteStore::Open(path, options);
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  std::unique_ptr<SqliteStore> store = *std::move(opened);
+  FrameTree tree;
+  CommitTo(tree, *store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  WriteGroups(tree, *store, 0, 300);
+  EXPECT_EQ(store->background_checkpoints(), 0);
+  // SQLite's auto-checkpoint (1,000 pages) bounds it instead.
+  EXPECT_LT(FileSize(path + "-wal"), (1000 + 200) * 4096 + 32);
+  ASSERT_TRUE(store->Close().ok());
+  auto reopened = SqliteStore::Open(path, options);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  auto state = (*reopened)->Load();
+  ASSERT_TRUE(state.ok()) << state.status();
+  ExpectSameState(*state, *tree.snapshot(), "after reopen");
+  reopened->reset();
+  RemoveStore(path);
+}
+
+}  // namespace
+}  // namespace frametree::store
