@@ -2,7 +2,7 @@
 """A new etcd replica's start on a big tree (BENCHMARKS.md, "Scale"): a throwaway etcd 3.4 with
 its default limits, replica A loads N frames (world, N/100 groups, their leaves) in PutFrames
 batches of 10,000 (each staged: beyond one etcd transaction), then replica B starts on the
-prefix; timed from B's exec until it answers a read, then B lists the whole tree through a
+prefix; timed from B's exec until it answers a read (it listens once it has loaded), then B lists the whole tree through a
 stock grpcio channel (default limits). Prints one JSON line per repeat.
 
   FRAMETREE_BUILD_DIR=build-bench /usr/bin/python3 bench/etcd/replica_start.py --frames=1e5
@@ -66,7 +66,9 @@ def run(n, members):
             load_s = time.monotonic() - t0
             pb_port = free_port()
             t0 = time.monotonic()
-            with ServerProcess(spec, listen=f"127.0.0.1:{pb_port}", wait=False):
+            # (ServerProcess returns once the server logs that it listens, which it does once
+            # the store is loaded; a channel opened before would time gRPC's reconnect backoff.)
+            with ServerProcess(spec, listen=f"127.0.0.1:{pb_port}"):
                 b = pb_grpc.FrameTreeStub(grpc.insecure_channel(f"127.0.0.1:{pb_port}"))
                 first = wait_answering(b, 300)
                 start_s = time.monotonic() - t0
