@@ -59,8 +59,11 @@ struct EtcdOptions {
   // chunks of a replica that died while staging are deleted once it ran out (housekeeping
   // also runs this often).
   absl::Duration stage_ttl = absl::Seconds(30);
-  // Frame keys per Range of a load (~250 bytes a key: ~1.2 MB a page, below gRPC's 4 MiB).
-  int64_t load_page_keys = 5000;
+  // Frame keys per Range of a load (~250 bytes a key: ~12 MB a page; the store's channel takes
+  // up to 512 MiB, etcd sends any size). Large, because etcd 3.4 counts every key from a page's
+  // start to the prefix's end to answer it: pages of P keys cost N^2 / 2P key visits in all
+  // (at 1e6 frames, 1e7 with 50,000 a page; 1e8, some 10 s, with 5,000).
+  int64_t load_page_keys = 50000;
 };
 
 // "etcd://h:p,h:p/prefix" -> options; INVALID_ARGUMENT naming what is wrong.

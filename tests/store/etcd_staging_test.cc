@@ -379,7 +379,9 @@ TEST_F(EtcdStagingTest, AReplicaStartsOnTwentyThousandFramesLoadedInPages) {
   ASSERT_TRUE(last.ok()) << last.status();
   ASSERT_TRUE(AwaitCount(o.prefix + "/c/", 0, absl::Seconds(20)));
   EXPECT_EQ(Count(o.prefix + "/f/"), 20'001);
-  auto b = Replica::Open(o);  // 5 pages of 5,000 frame keys
+  EtcdOptions paged = o;
+  paged.load_page_keys = 5'000;  // 5 pages (the default takes it in one)
+  auto b = Replica::Open(paged);
   ASSERT_TRUE(b);
   EXPECT_EQ(b->tree->revision(), (*last)->revision);
   EXPECT_EQ(b->tree->snapshot()->frame_count(), 20'001);
