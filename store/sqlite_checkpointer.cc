@@ -19,6 +19,16 @@ absl::StatusOr<std::unique_ptr<SqliteCheckpointer>> SqliteCheckpointer::Attach(
     return absl::UnavailableError(
         absl::StrCat("cannot open store '", path, "' for checkpoints: ", message));
   }
+  // A connection checkpoints only once it has opened the WAL, which its first read does; it
+  // syncs what it copies as the writer does.
+  if (int rc = sqlite3_exec(own, "PRAGMA synchronous = FULL; SELECT count(*) FROM sqlite_schema",
+                            nullptr, nullptr, nullptr);
+      rc != SQLITE_OK) {
+    std::string message = sqlite3_errmsg(own);
+    sqlite3_close(own);
+    return absl::UnavailableError(
+        absl::StrCat("cannot read store '", path, "' for checkpoints: ", message));
+  }
   return std::unique_ptr<SqliteCheckpointer>(new SqliteCheckpointer(writer, own, pages));
 }
 
@@ -69,9 +79,11 @@ void SqliteCheckpointer::Run() {
     }
     // PASSIVE: copies what no reader still needs, without waiting for the writer. A failure
     // (SQLITE_BUSY with another checkpoint) leaves the WAL for the next wake-up.
-    sqlite3_wal_checkpoint_v2(own_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+    int log = 0, copied = 0;
+    const int rc =
+        sqlite3_wal_checkpoint_v2(own_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &log, &copied);
     absl::MutexLock lock(&mu_);
-    ++checkpoints_;
+    if (rc == SQLITE_OK && copied > 0) ++checkpoints_;
   }
 }
 

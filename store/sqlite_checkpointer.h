@@ -1,5 +1,5 @@
 // Checkpoints a SQLite database in WAL mode from a connection and a thread of its own, so that
-// the writer's commits never copy the WAL into the database file themselves. (SQLite's own
+// the writer's commits do not copy the WAL into the database file themselves. (SQLite's own
 // auto-checkpoint runs inside the commit that takes the WAL past 1,000 pages: it copies about
 // 4 MB and syncs the database file, several milliseconds on that one write.) The writer's
 // connection reports its WAL's size after each commit (Attach); past `pages` the checkpointer
@@ -29,7 +29,7 @@ class SqliteCheckpointer {
   // Restores the writer's auto-checkpoint, stops the thread and closes its connection.
   ~SqliteCheckpointer();
 
-  // Checkpoints run so far (for tests).
+  // Checkpoints so far that copied pages into the database (for tests).
   int checkpoints() const;
 
  private:

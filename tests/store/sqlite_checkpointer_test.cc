@@ -50,15 +50,15 @@ TEST(SqliteCheckpointer, TheStoresThreadCheckpointsAndTheWalStaysBounded) {
     absl::SleepFor(absl::Milliseconds(5));
   }
   EXPECT_GT(store->background_checkpoints(), 0);
-  // Many more groups: the WAL (4 KiB pages) never grows far past 8 x 20 pages, the inline
-  // bound, however the thread keeps up.
+  // Many more groups: the WAL (frames of a 24-byte header and a 4 KiB page) never grows far
+  // past 8 x 20 pages, the inline bound, however the thread keeps up.
   int64_t largest_wal = 0;
   for (int round = 0; round < 20; ++round) {
     WriteGroups(tree, *store, 60 + 30 * round, 30);
     largest_wal = std::max(largest_wal, FileSize(path + "-wal"));
   }
   EXPECT_GT(largest_wal, 0);
-  EXPECT_LT(largest_wal, (8 * 20 + 64) * 4096 + 32) << "the WAL grew unbounded";
+  EXPECT_LT(largest_wal, (8 * 20 + 64) * (4096 + 24) + 32) << "the WAL grew unbounded";
   ASSERT_TRUE(store->Close().ok());
   EXPECT_EQ(FileSize(path + "-wal"), -1) << "a clean close leaves no WAL";
   auto reopened = SqliteStore::Open(path, options);
@@ -84,7 +84,7 @@ TEST(SqliteCheckpointer, ZeroLeavesCheckpointsToSqlite) {
   WriteGroups(tree, *store, 0, 300);
   EXPECT_EQ(store->background_checkpoints(), 0);
   // SQLite's auto-checkpoint (1,000 pages) bounds it instead.
-  EXPECT_LT(FileSize(path + "-wal"), (1000 + 200) * 4096 + 32);
+  EXPECT_LT(FileSize(path + "-wal"), (1000 + 200) * (4096 + 24) + 32);
   ASSERT_TRUE(store->Close().ok());
   auto reopened = SqliteStore::Open(path, options);
   ASSERT_TRUE(reopened.ok()) << reopened.status();

@@ -59,8 +59,9 @@ TEST(TtlSet, RandomChangesMatchAPlainSetAndLeaveOlderSetsAlone) {
 }
 
 TEST(TtlSet, OneChangeInABigSetReplacesOneShardAndTheShardList) {
-  // 100,000 TTL frames, then one more: what the second set no longer shares of the first is
-  // one shard (4,096 ids) and the list of 25 shards, not 100,000 ids.
+  // 100,000 TTL frames (the even ids below 200,000), then one more: what the second set no
+  // longer shares of the first is one shard (2,048 of its ids) and the list of 49 shards, not
+  // 100,000 ids.
   std::vector<FrameId> all;
   for (FrameId id = 0; id < 100000; ++id) all.push_back(2 * id);
   std::size_t replaced = 0;
