@@ -23,11 +23,15 @@
 namespace frametree::server {
 
 template <typename Read>
-grpc::ServerUnaryReactor* FrameTreeService::ReadAt(grpc::CallbackServerContext* context,
-                                                   Method method, int64_t revision, Read read) {
-  auto run = [this, revision, read = std::move(read)]() -> absl::Status {
+grpc::ServerUnaryReactor* FrameTreeService::ReadAt(
+    grpc::CallbackServerContext* context, Method method, int64_t revision, Read read,
+    std::function<absl::Status(const absl::Status&)> snapshot_error) {
+  auto run = [this, revision, read = std::move(read),
+              snapshot_error = std::move(snapshot_error)]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(revision);
-    if (!snapshot.ok()) return snapshot.status();
+    if (!snapshot.ok()) {
+      return snapshot_error ? snapshot_error(snapshot.status()) : snapshot.status();
+    }
     // A read that keeps the snapshot (a listing) takes the pointer.
     if constexpr (std::is_invocable_v<Read, std::shared_ptr<const Snapshot>>) {
       return read(*std::move(snapshot));
@@ -110,7 +114,21 @@ grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerConte
     // A replica may not have applied it yet (ReadAt waits for it); elsewhere no listing of
     // this server read it.
     if (waiters_ != nullptr) {
-      return ReadAt(context, Method::kListFrames, token->revision, std::move(next_page));
+      return ReadAt(
+          context, Method::kListFrames, token->revision, std::move(next_page),
+          [this, token = *token](const absl::Status& missing) {
+            if (token.revision <= tree_->revision()) {
+              return ExpiredPageToken(token, *tree_);  // applied, and gone since
+            }
+            v1::ErrorDetail detail;
+            detail.set_field("page_token");
+            detail.set_revision(tree_->revision());
+            return WithDetail(
+                absl::Status(missing.code(),
+                             absl::StrCat("page_token: the listing's revision ", token.revision,
+                                          " is not applied on this replica yet")),
+                detail);
+          });
     }
     return Finish(context, Method::kListFrames,
                   InvalidField("page_token", "", "is not a page token of this server"));

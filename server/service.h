@@ -149,9 +149,12 @@ class FrameTreeService final
   // `revision` and finishes the call with its status. On a replica asked for a revision it has
   // not applied yet, the read is parked (no thread waits) until the revision arrives or
   // replica_read_wait passes.
+  // `snapshot_error`, if set, turns the error of a revision that is not there (not retained,
+  // or not applied on a replica when its wait ends) into the one the method documents.
   template <typename Read>
-  grpc::ServerUnaryReactor* ReadAt(grpc::CallbackServerContext* context, Method method,
-                                   int64_t revision, Read read);
+  grpc::ServerUnaryReactor* ReadAt(
+      grpc::CallbackServerContext* context, Method method, int64_t revision, Read read,
+      std::function<absl::Status(const absl::Status&)> snapshot_error = nullptr);
   // A parked read's status, once its revision arrived, its wait ran out or shutdown began.
   absl::Status RunParkedRead(int64_t revision, absl::Time deadline,
                              absl::FunctionRef<absl::Status()> run) const;

@@ -4,6 +4,7 @@
 #include <grpcpp/grpcpp.h>
 #include <stdlib.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 
 #include <algorithm>
 #include <cstdint>
@@ -238,16 +239,24 @@ void WatchSnapshot(Run& run, ft::FrameTree::Stub* stub, const ScaleTree& tree,
 // (--scale_grpcio_list, a script that prints one JSON line).
 void GrpcioList(Run& run, int port, const ScaleTree& tree, absl::Duration timeout) {
   const std::string script = absl::GetFlag(FLAGS_scale_grpcio_list);
-  const std::string command =
-      absl::StrCat("/usr/bin/python3 '", script, "' --address=127.0.0.1:", port,
-                   " --frames=", tree.frames(), " --timeout=", absl::ToDoubleSeconds(timeout));
+  if (script.find('\'') != std::string::npos) {
+    return run.Fail(absl::InvalidArgumentError("--scale_grpcio_list: a path without quotes"));
+  }
+  // (stderr too: a failure's traceback is the error's text.)
+  const std::string command = absl::StrCat(
+      "/usr/bin/python3 '", script, "' --address=127.0.0.1:", port, " --frames=", tree.frames(),
+      " --timeout=", absl::ToDoubleSeconds(timeout), " 2>&1");
   FILE* out = popen(command.c_str(), "r");
   if (out == nullptr) return run.Fail(absl::InternalError("cannot start " + command));
   std::string text;
   char buffer[4096];
   while (std::fgets(buffer, sizeof buffer, out) != nullptr) text += buffer;
-  const int rc = pclose(out);
-  json line = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  const int status = pclose(out);
+  const int rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  // The result is the last line.
+  const size_t last = text.find_last_of('\n', text.empty() ? 0 : text.size() - 2);
+  json line = json::parse(last == std::string::npos ? text : text.substr(last + 1), nullptr,
+                          /*allow_exceptions=*/false);
   if (rc != 0 || !line.is_object() || !line.contains("frames")) {
     return run.Fail(absl::InternalError(absl::StrCat(
         "grpcio listing failed (exit ", rc, "): ",

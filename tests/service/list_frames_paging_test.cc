@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "server/page_token.h"
 #include "service_test_util.h"
 
 namespace frametree::testing {
@@ -247,6 +248,23 @@ TEST_F(ListFramesPagingTest, MalformedTokensAreInvalidArgument) {
     v1::ListFramesResponse response;
     ExpectTokenError(List(request, &response), "is not a page token");
   }
+}
+
+// A well-formed token of this listing naming a revision the server never reached (made by
+// hand, or kept across a restart of a memory store) is not one of this server's, and never an
+// at_revision error: the request gave no at_revision.
+TEST_F(ListFramesPagingTest, ATokenOfARevisionNotReachedIsInvalidArgument) {
+  const int64_t revision = PutTree(25, 99);
+  v1::ListFramesResponse first;
+  ASSERT_GRPC_OK(List({}, &first));
+  absl::StatusOr<server::PageToken> token = server::DecodePageToken(first.next_page_token());
+  ASSERT_TRUE(token.ok()) << token.status();
+  ASSERT_EQ(token->revision, revision);
+  token->revision = revision + 100;
+  v1::ListFramesRequest request;
+  request.set_page_token(server::EncodePageToken(*token));
+  v1::ListFramesResponse response;
+  ExpectTokenError(List(request, &response), "is not a page token of this server");
 }
 
 TEST_F(ListFramesPagingTest, AnotherListingsTokenIsInvalidArgument) {

@@ -10,6 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "service_test_util.h"
+#include "wire/metadata.h"
 
 namespace frametree::testing {
 namespace {
@@ -106,6 +107,10 @@ TEST_F(WatchSnapshotTest, SnapshotComesInBoundedEventsThenTheChanges) {
   EXPECT_FALSE(events[1].snapshot_complete());
   EXPECT_TRUE(events[2].snapshot_complete());
   EXPECT_EQ(Frames(events).size(), 2'501u);
+  // The stream says so up front, for clients that also talk to servers sending one event.
+  const auto parts = context.GetServerInitialMetadata().find(wire::kSnapshotPartsMetadata);
+  ASSERT_NE(parts, context.GetServerInitialMetadata().end());
+  EXPECT_EQ(std::string(parts->second.data(), parts->second.size()), "1");
 
   ASSERT_EQ(Put(Static("g3/l3", "g3", Translation(0, 0, 7))), revision + 1);
   v1::WatchTreeEvent change;
