@@ -2,6 +2,7 @@
 // snapshot (ReadAt), and GetStats.
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -22,12 +23,21 @@
 namespace frametree::server {
 
 template <typename Read>
-grpc::ServerUnaryReactor* FrameTreeService::ReadAt(grpc::CallbackServerContext* context,
-                                                   Method method, int64_t revision, Read read) {
-  auto run = [this, revision, read = std::move(read)]() -> absl::Status {
+grpc::ServerUnaryReactor* FrameTreeService::ReadAt(
+    grpc::CallbackServerContext* context, Method method, int64_t revision, Read read,
+    std::function<absl::Status(const absl::Status&)> snapshot_error) {
+  auto run = [this, revision, read = std::move(read),
+              snapshot_error = std::move(snapshot_error)]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(revision);
-    if (!snapshot.ok()) return snapshot.status();
-    return read(**snapshot);
+    if (!snapshot.ok()) {
+      return snapshot_error ? snapshot_error(snapshot.status()) : snapshot.status();
+    }
+    // A read that keeps the snapshot (a listing) takes the pointer.
+    if constexpr (std::is_invocable_v<Read, std::shared_ptr<const Snapshot>>) {
+      return read(*std::move(snapshot));
+    } else {
+      return read(**snapshot);
+    }
   };
   // A replica asked for a revision another replica committed, which may still be on its way.
   if (waiters_ == nullptr || revision <= tree_->revision()) {
@@ -75,10 +85,61 @@ grpc::ServerUnaryReactor* FrameTreeService::ListFrames(grpc::CallbackServerConte
   if (absl::Status s = CheckListFrames(*request); !s.ok()) {
     return Finish(context, Method::kListFrames, s);
   }
-  return ReadAt(context, Method::kListFrames, request->at_revision(),
-                [request, response, caller = *std::move(caller)](const Snapshot& snapshot) {
-                  return ListReadableFrames(snapshot, caller, *request, response);
-                });
+  if (request->page_token().empty()) {
+    return ReadAt(context, Method::kListFrames, request->at_revision(),
+                  [this, request, response,
+                   caller = *std::move(caller)](std::shared_ptr<const Snapshot> snapshot) {
+                    return ListFirstPage(*listings_, Now(), std::move(snapshot), caller, *request,
+                                         response);
+                  });
+  }
+  absl::StatusOr<PageToken> token = ReadPageToken(*caller, *request);
+  if (!token.ok()) return Finish(context, Method::kListFrames, token.status());
+  if (std::shared_ptr<const Listing> listing =
+          listings_->Find(token->revision, request->root(), Now())) {
+    return Finish(context, Method::kListFrames,
+                  ListNextPage(*listing, *token, *caller, *request, response));
+  }
+  // The listing was let go (idle, or pushed out by others): made again from its revision, if
+  // that is still retained.
+  auto next_page = [this, request, response, token = *token,
+                    caller = *std::move(caller)](std::shared_ptr<const Snapshot> snapshot) {
+    absl::StatusOr<std::shared_ptr<const Listing>> listing =
+        MakeListing(std::move(snapshot), request->root());
+    if (!listing.ok()) return FrameError(listing.status(), request->root(), "root");
+    listings_->Put(*listing, Now());
+    return ListNextPage(**listing, token, caller, *request, response);
+  };
+  if (token->revision > tree_->revision()) {
+    // A replica may not have applied it yet (ReadAt waits for it); elsewhere no listing of
+    // this server read it.
+    if (waiters_ != nullptr) {
+      return ReadAt(
+          context, Method::kListFrames, token->revision, std::move(next_page),
+          [this, token = *token](const absl::Status& missing) {
+            if (token.revision <= tree_->revision()) {
+              return ExpiredPageToken(token, *tree_);  // applied, and gone since
+            }
+            v1::ErrorDetail detail;
+            detail.set_field("page_token");
+            detail.set_revision(tree_->revision());
+            return WithDetail(
+                absl::Status(missing.code(),
+                             absl::StrCat("page_token: the listing's revision ", token.revision,
+                                          " is not applied on this replica yet")),
+                detail);
+          });
+    }
+    return Finish(context, Method::kListFrames,
+                  InvalidField("page_token", "", "is not a page token of this server"));
+  }
+  // One lookup of the snapshot: a revision dropped since is an expired token, never an
+  // at_revision error.
+  absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = SnapshotFor(token->revision);
+  if (!snapshot.ok()) {
+    return Finish(context, Method::kListFrames, ExpiredPageToken(*token, *tree_));
+  }
+  return Finish(context, Method::kListFrames, next_page(*std::move(snapshot)));
 }
 
 grpc::ServerUnaryReactor* FrameTreeService::GetFrame(grpc::CallbackServerContext* context,

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <iterator>
 #include <memory>
 #include <string>
 #include <utility>
@@ -13,6 +14,7 @@
 #include "frametree/core/frame_tree.h"
 #include "frametree/core/status_macros.h"
 #include "internal/history.h"
+#include "internal/retained_bytes.h"
 
 namespace frametree {
 
@@ -82,19 +84,8 @@ absl::Status TreeWriter::Refuse(absl::StatusCode code, const FieldName& field,
 }
 
 // Restore: creates a frame from a record (parents first).
-absl::Status TreeWriter::Restore(const FrameRecord& r) {
+absl::StatusOr<FrameId> TreeWriter::Restore(const FrameRecord& r, FrameId parent) {
   FRAMETREE_RETURN_IF_ERROR(ValidateFrameName(r.name, "frames[].name"));
-  if (Find(r.name) != kNoFrame) {
-    return absl::InvalidArgumentError(absl::StrCat("frame '", r.name, "' appears twice"));
-  }
-  FrameId parent = kNoFrame;
-  if (!r.parent.empty()) {
-    parent = Find(r.parent);
-    if (parent == kNoFrame) {
-      return absl::NotFoundError(
-          absl::StrCat("parent '", r.parent, "' of frame '", r.name, "' does not exist"));
-    }
-  }
   auto info = std::make_shared<FrameInfo>();
   info->name = r.name;
   info->authority = r.authority;
@@ -126,7 +117,7 @@ absl::Status TreeWriter::Restore(const FrameRecord& r) {
     }
     n.history = HistoryView{std::move(buf), 0, static_cast<uint32_t>(r.samples.size())};
   }
-  return absl::OkStatus();
+  return id;
 }
 
 std::vector<FrameChange> TreeWriter::TakeChanges() {
@@ -173,6 +164,10 @@ std::shared_ptr<Snapshot> TreeWriter::Finish(std::shared_ptr<const ChangeEvent> 
   snap->revision_ = revision_;
   snap->commit_time_ns_ = commit_time_;
   snap->frame_count_ = frame_count_;
+  std::size_t ttl_replaced = 0;
+  tree_internal::Data(*snap).ttl_frames = TtlFramesAfter(&ttl_replaced);
+  snap->replaced_bytes = nodes_.ReplacedBytes(tree_internal::ReplacedNodeBytes) + ttl_replaced;
+  if (owned_names_) snap->replaced_bytes += names_->ReplacedBytes(*owned_names_);
   tree_internal::Data(*snap).nodes = std::move(nodes_).Build();
   tree_internal::Data(*snap).names =
       owned_names_ ? std::shared_ptr<const NameIndex>(std::move(owned_names_)) : std::move(names_);
@@ -181,6 +176,27 @@ std::shared_ptr<Snapshot> TreeWriter::Finish(std::shared_ptr<const ChangeEvent> 
   free_ids_->resize(free_ids_->size() - taken_ids_);
   free_ids_->insert(free_ids_->end(), freed_ids_.begin(), freed_ids_.end());
   return snap;
+}
+
+namespace {
+bool HasTtl(const FrameNode& n) {
+  return n.alive && n.kind == FrameKind::kDynamic && n.info->ttl_ns.has_value();
+}
+}  // namespace
+
+std::shared_ptr<const tree_internal::TtlSet> TreeWriter::TtlFramesAfter(
+    std::size_t* replaced_bytes) const {
+  std::vector<FrameId> gained, lost;
+  nodes_.ForEachOwnedWithBase([&](FrameId id, const FrameNode* old, const FrameNode& now) {
+    const bool had = old != nullptr && HasTtl(*old);
+    const bool has = HasTtl(now);
+    if (had && !has) lost.push_back(id);
+    if (has && !had) gained.push_back(id);
+  });
+  // (Chunks are visited in the order they were copied: sort.)
+  std::sort(gained.begin(), gained.end());
+  std::sort(lost.begin(), lost.end());
+  return tree_internal::TtlSet::With(ttl_frames_, gained, lost, replaced_bytes);
 }
 
 void TreeWriter::Record(const std::string& frame, FrameId id, ChangeKind kind,

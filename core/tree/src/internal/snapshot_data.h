@@ -3,12 +3,16 @@
 #ifndef FRAMETREE_TREE_INTERNAL_SNAPSHOT_DATA_H_
 #define FRAMETREE_TREE_INTERNAL_SNAPSHOT_DATA_H_
 
+#include <cstddef>
+#include <cstdint>
 #include <memory>
+#include <vector>
 
 #include "frametree/core/frame_tree.h"
 #include "internal/frame_node.h"
 #include "internal/name_index.h"
 #include "internal/persistent_table.h"
+#include "internal/ttl_set.h"
 
 namespace frametree {
 namespace tree_internal {
@@ -20,6 +24,15 @@ struct SnapshotData final : Snapshot {
 
   NodeTable nodes;
   std::shared_ptr<const NameIndex> names;
+  // The frames with a TTL (alive, dynamic, ttl_ns set), for the expiry sweep; nullptr for
+  // none. Shared until a write changes which frames have one (then in part: ttl_set.h).
+  std::shared_ptr<const TtlSet> ttl_frames;
+  // For the byte bound of retention (retained_bytes.h): what this revision's write replaced
+  // of the revision before (set by the writer), its event's bytes, and the sum of both over
+  // every revision up to this one since the tree was made or restored (set by Publish).
+  std::size_t replaced_bytes = 0;
+  std::size_t event_bytes = 0;
+  uint64_t cumulative_bytes = 0;
 };
 
 inline SnapshotData& Data(Snapshot& s) { return static_cast<SnapshotData&>(s); }

@@ -15,6 +15,7 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/container/inlined_vector.h"
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "frametree/core/error_detail.h"
@@ -65,6 +66,7 @@ class TreeWriter {
         free_ids_(free_ids),
         nodes_(tree_internal::Data(base).nodes),
         names_(tree_internal::Data(base).names),
+        ttl_frames_(tree_internal::Data(base).ttl_frames),
         frame_count_(base.frame_count_),
         revision_(revision),
         commit_time_(commit_time),
@@ -83,8 +85,10 @@ class TreeWriter {
   // Deletes the frames whose TTL elapsed at `now`; appends the DeleteFrames to `ops`
   // (expiry.cc).
   void Expire(TimeNs now, std::vector<FrameOp>* ops);
-  // Restore: creates a frame from a record (parents first).
-  absl::Status Restore(const FrameRecord& r);
+  // Restore: creates a frame from a record (parents first) whose name is not in the tree and
+  // whose parent is `parent` (kNoFrame: a root), as FrameTree::Restore has checked; returns
+  // the frame's id.
+  absl::StatusOr<FrameId> Restore(const FrameRecord& r, FrameId parent);
 
   // The fast path of a batch that only appends samples to existing dynamic frames (same
   // parent and kind, the same settings and authority, every stamp newer than the frame's
@@ -140,6 +144,10 @@ class TreeWriter {
     h.begin = TrimmedBegin(h.buffer.get(), h.begin, size, n.info->history);
     h.end = size;
   }
+  // The frames with a TTL after this write: the base's set, changed only where a node this
+  // writer copied gained or lost one. O(copied nodes), plus O(set) when it changes.
+  // `replaced_bytes` grows by what of the base's set the result no longer shares.
+  std::shared_ptr<const tree_internal::TtlSet> TtlFramesAfter(std::size_t* replaced_bytes) const;
   // A writable node (normalized when its chunk is first copied, before any change).
   FrameNode& MutableNode(FrameId id) { return nodes_.Mutable(id, Normalize); }
   NameIndex& MutableNames() {
@@ -184,6 +192,7 @@ class TreeWriter {
   PersistentTable<FrameNode>::Builder nodes_;
   std::shared_ptr<const NameIndex> names_;
   std::shared_ptr<NameIndex> owned_names_;
+  std::shared_ptr<const tree_internal::TtlSet> ttl_frames_;  // the base's (SnapshotData)
   int32_t frame_count_;
   int64_t revision_;
   TimeNs commit_time_;
