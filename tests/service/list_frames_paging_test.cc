@@ -17,49 +17,8 @@ namespace {
 
 using grpc::StatusCode;
 
-#define ASSERT_GRPC_OK(status_expr)                                        \
-  do {                                                                     \
-    const ::grpc::Status s_ = (status_expr);                               \
-    ASSERT_TRUE(s_.ok()) << s_.error_code() << ": " << s_.error_message(); \
-  } while (false)
-
-class ListFramesPagingTest : public ServiceFixture {
+class ListFramesPagingTest : public TcpServiceFixture {
  protected:
-  void SetUp() override { Start(server::ServerOptions{}); }
-  void Start(server::ServerOptions options) {
-    StartServer(options);
-    tcp_ = v1::FrameTree::NewStub(grpc::CreateChannel(absl::StrCat("127.0.0.1:", server_->port()),
-                                                      grpc::InsecureChannelCredentials()));
-  }
-
-  using ServiceFixture::Put;
-  int64_t Put(const v1::FrameOperation& op) {
-    v1::PutFramesRequest request;
-    *request.add_operations() = op;
-    return Put(request);
-  }
-
-  // world, then `groups` frames "g<i>" under it, each with `leaves` leaves "g<i>/<pad>l<j>"
-  // (`pad`: a long name). Returns the last revision.
-  int64_t PutTree(int groups, int leaves, const std::string& pad = "") {
-    v1::PutFramesRequest request;
-    *request.add_operations() = Root("world");
-    int64_t revision = 0;
-    for (int g = 0; g < groups; ++g) {
-      *request.add_operations() = Static(absl::StrCat("g", g), "world", Translation(g, 0, 0));
-      for (int l = 0; l < leaves; ++l) {
-        *request.add_operations() = Static(absl::StrCat("g", g, "/", pad, "l", l),
-                                           absl::StrCat("g", g), Translation(0, l, 0));
-      }
-      if (request.operations_size() > 9'000) {
-        revision = Put(request);
-        request.Clear();
-      }
-    }
-    if (request.operations_size() > 0) revision = Put(request);
-    return revision;
-  }
-
   grpc::Status List(const v1::ListFramesRequest& request, v1::ListFramesResponse* response) {
     grpc::ClientContext context;
     return tcp_->ListFrames(&context, request, response);
@@ -98,8 +57,6 @@ class ListFramesPagingTest : public ServiceFixture {
     EXPECT_NE(status.error_message().find("page_token"), std::string::npos);
     EXPECT_EQ(DetailOf(status).field(), "page_token");
   }
-
-  std::unique_ptr<v1::FrameTree::Stub> tcp_;
 };
 
 // 25 groups of 99 leaves: 2,501 frames in pages of the default 1,000, each of the first
@@ -292,7 +249,7 @@ TEST_F(ListFramesPagingTest, AnotherListingsTokenIsInvalidArgument) {
 TEST_F(ListFramesPagingTest, ListingsLetGoAreMadeAgainOrExpire) {
   server::ServerOptions options;
   options.tree.retained_revisions = 4;
-  Start(options);
+  StartTcp(options);
   const int64_t revision = PutTree(40, 99);  // 4,001 frames
   v1::ListFramesResponse first;
   ASSERT_GRPC_OK(List({}, &first));
@@ -328,7 +285,7 @@ TEST_F(ListFramesPagingTest, ListingsLetGoAreMadeAgainOrExpire) {
 TEST_F(ListFramesPagingTest, AListingBeingPagedOutlivesItsRevision) {
   server::ServerOptions options;
   options.tree.retained_revisions = 2;
-  Start(options);
+  StartTcp(options);
   const int64_t revision = PutTree(30, 99);  // 3,001 frames
   v1::ListFramesResponse first;
   ASSERT_GRPC_OK(List({}, &first));

@@ -19,12 +19,6 @@ namespace {
 
 using grpc::StatusCode;
 
-#define ASSERT_GRPC_OK(status_expr)                                        \
-  do {                                                                     \
-    const ::grpc::Status s_ = (status_expr);                               \
-    ASSERT_TRUE(s_.ok()) << s_.error_code() << ": " << s_.error_message(); \
-  } while (false)
-
 class PrefixAccessTest : public ServiceFixture {
  protected:
   void SetUp() override {

@@ -9,6 +9,7 @@
 #include <memory>
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "frametree/v1/frametree.grpc.pb.h"
 #include "google/rpc/status.pb.h"
 #include "gtest/gtest.h"
@@ -113,6 +114,47 @@ inline v1::ErrorDetail DetailOf(const grpc::Status& status) {
   return detail;
 }
 
+// A ServiceFixture that also reaches its server over TCP with gRPC's default channel options
+// (4 MiB a message, as every stock client has), and builds big trees.
+class TcpServiceFixture : public ServiceFixture {
+ protected:
+  void SetUp() override { StartTcp(server::ServerOptions{}); }
+  void StartTcp(server::ServerOptions options) {
+    StartServer(options);
+    tcp_ = v1::FrameTree::NewStub(grpc::CreateChannel(absl::StrCat("127.0.0.1:", server_->port()),
+                                                      grpc::InsecureChannelCredentials()));
+  }
+
+  using ServiceFixture::Put;
+  int64_t Put(const v1::FrameOperation& op) {
+    v1::PutFramesRequest request;
+    *request.add_operations() = op;
+    return Put(request);
+  }
+  // world, then `groups` frames "g<i>" under it, each with `leaves` leaves "g<i>/<pad>l<j>"
+  // (`pad`: long names), in batches of about 9,000 operations. Returns the last revision.
+  int64_t PutTree(int groups, int leaves, const std::string& pad = "") {
+    v1::PutFramesRequest request;
+    *request.add_operations() = Root("world");
+    int64_t revision = 0;
+    for (int g = 0; g < groups; ++g) {
+      *request.add_operations() = Static(absl::StrCat("g", g), "world", Translation(g, 0, 0));
+      for (int l = 0; l < leaves; ++l) {
+        *request.add_operations() = Static(absl::StrCat("g", g, "/", pad, "l", l),
+                                           absl::StrCat("g", g), Translation(0, l, 0));
+      }
+      if (request.operations_size() > 9'000) {
+        revision = Put(request);
+        request.Clear();
+      }
+    }
+    if (request.operations_size() > 0) revision = Put(request);
+    return revision;
+  }
+
+  std::unique_ptr<v1::FrameTree::Stub> tcp_;
+};
+
 }  // namespace frametree::testing
 
 // Checks a grpc::Status's code and that its message contains `substring`.
@@ -128,6 +170,13 @@ inline v1::ErrorDetail DetailOf(const grpc::Status& status) {
   do {                                                                        \
     const ::grpc::Status frametree_s_ = (status_expr);                        \
     EXPECT_TRUE(frametree_s_.ok())                                            \
+        << frametree_s_.error_code() << ": " << frametree_s_.error_message(); \
+  } while (false)
+
+#define ASSERT_GRPC_OK(status_expr)                                           \
+  do {                                                                        \
+    const ::grpc::Status frametree_s_ = (status_expr);                        \
+    ASSERT_TRUE(frametree_s_.ok())                                            \
         << frametree_s_.error_code() << ": " << frametree_s_.error_message(); \
   } while (false)
 

@@ -17,35 +17,8 @@ namespace {
 
 using grpc::StatusCode;
 
-class WatchSnapshotTest : public ServiceFixture {
+class WatchSnapshotTest : public TcpServiceFixture {
  protected:
-  void SetUp() override {
-    StartServer(server::ServerOptions{});
-    tcp_ = v1::FrameTree::NewStub(grpc::CreateChannel(absl::StrCat("127.0.0.1:", server_->port()),
-                                                      grpc::InsecureChannelCredentials()));
-  }
-
-  using ServiceFixture::Put;
-  int64_t Put(const v1::FrameOperation& op) {
-    v1::PutFramesRequest request;
-    *request.add_operations() = op;
-    return Put(request);
-  }
-
-  // world, `groups` frames "g<i>" under it with `leaves` leaves "g<i>/l<j>" each.
-  int64_t PutTree(int groups, int leaves) {
-    v1::PutFramesRequest request;
-    *request.add_operations() = Root("world");
-    for (int g = 0; g < groups; ++g) {
-      *request.add_operations() = Static(absl::StrCat("g", g), "world", Translation(g, 0, 0));
-      for (int l = 0; l < leaves; ++l) {
-        *request.add_operations() =
-            Static(absl::StrCat("g", g, "/l", l), absl::StrCat("g", g), Translation(0, l, 0));
-      }
-    }
-    return Put(request);
-  }
-
   // Reads the snapshot's events (until snapshot_complete), checking what every one of them
   // must hold; returns them.
   static std::vector<v1::WatchTreeEvent> ReadSnapshot(
@@ -89,8 +62,6 @@ class WatchSnapshotTest : public ServiceFixture {
     }
     EXPECT_EQ(reader.Finish().error_code(), StatusCode::CANCELLED);
   }
-
-  std::unique_ptr<v1::FrameTree::Stub> tcp_;
 };
 
 TEST_F(WatchSnapshotTest, SnapshotComesInBoundedEventsThenTheChanges) {
