@@ -186,17 +186,8 @@ absl::StatusOr<StagedBatch> Staging::Stage(const std::string& id, const ChangeEv
 
 etcdserverpb::TxnRequest Staging::CommitTxn(const StagedBatch& staged,
                                             const std::string& guard_value, int64_t guard) const {
-  etcdserverpb::TxnRequest txn;
-  etcdserverpb::Compare* cmp = txn.add_compare();
-  cmp->set_result(etcdserverpb::Compare::EQUAL);
-  cmp->set_target(etcdserverpb::Compare::MOD);
-  cmp->set_key(keys_.guard);
-  cmp->set_mod_revision(guard);
-  RequireNoMarker(&txn);
+  etcdserverpb::TxnRequest txn = GuardedTxn(guard, guard_value);
   Require(&txn, keys_.staging + staged.id, etcdserverpb::Compare::GREATER, 0);
-  etcdserverpb::PutRequest* guard_put = txn.add_success()->mutable_request_put();
-  guard_put->set_key(keys_.guard);
-  guard_put->set_value(guard_value);
   etcdserverpb::PutRequest* marker = txn.add_success()->mutable_request_put();
   marker->set_key(keys_.committed + staged.id);
   marker->set_value(EncodeCommitMarker(CommitMarker{staged.id, staged.record_chunks}));
@@ -208,16 +199,7 @@ etcdserverpb::TxnRequest Staging::CommitTxn(const StagedBatch& staged,
 
 etcdserverpb::TxnRequest Staging::BatchTxn(int64_t guard, const std::string& guard_value,
                                            const std::vector<StagedRecord>& records) const {
-  etcdserverpb::TxnRequest txn;
-  etcdserverpb::Compare* cmp = txn.add_compare();
-  cmp->set_result(etcdserverpb::Compare::EQUAL);
-  cmp->set_target(etcdserverpb::Compare::MOD);
-  cmp->set_key(keys_.guard);
-  cmp->set_mod_revision(guard);
-  RequireNoMarker(&txn);
-  etcdserverpb::PutRequest* guard_put = txn.add_success()->mutable_request_put();
-  guard_put->set_key(keys_.guard);
-  guard_put->set_value(guard_value);
+  etcdserverpb::TxnRequest txn = GuardedTxn(guard, guard_value);
   for (const StagedRecord& r : records) {
     if (!r.value) {
       txn.add_success()->mutable_request_delete_range()->set_key(keys_.frames + r.name);
@@ -243,17 +225,27 @@ int64_t Staging::AfterFailedTxn(const etcdserverpb::TxnResponse& resp, int64_t g
   return guard + 1;
 }
 
-void Staging::RequireNoMarker(etcdserverpb::TxnRequest* txn) const {
-  Require(txn, keys_.committed, etcdserverpb::Compare::EQUAL, 0)
+etcdserverpb::TxnRequest Staging::GuardedTxn(int64_t guard, const std::string& guard_value) const {
+  etcdserverpb::TxnRequest txn;
+  etcdserverpb::Compare* cmp = txn.add_compare();
+  cmp->set_result(etcdserverpb::Compare::EQUAL);
+  cmp->set_target(etcdserverpb::Compare::MOD);
+  cmp->set_key(keys_.guard);
+  cmp->set_mod_revision(guard);
+  Require(&txn, keys_.committed, etcdserverpb::Compare::EQUAL, 0)
       ->set_range_end(PrefixEnd(keys_.committed));
-  etcdserverpb::RangeRequest* guard = txn->add_failure()->mutable_request_range();
-  guard->set_key(keys_.guard);
-  guard->set_keys_only(true);
-  etcdserverpb::RangeRequest* marker = txn->add_failure()->mutable_request_range();
+  etcdserverpb::RangeRequest* read_guard = txn.add_failure()->mutable_request_range();
+  read_guard->set_key(keys_.guard);
+  read_guard->set_keys_only(true);
+  etcdserverpb::RangeRequest* marker = txn.add_failure()->mutable_request_range();
   marker->set_key(keys_.committed);
   marker->set_range_end(PrefixEnd(keys_.committed));
   marker->set_limit(1);
   marker->set_keys_only(true);
+  etcdserverpb::PutRequest* put = txn.add_success()->mutable_request_put();
+  put->set_key(keys_.guard);
+  put->set_value(guard_value);
+  return txn;
 }
 
 void Staging::Discard(const StagedBatch& staged, absl::Time deadline) {

@@ -117,9 +117,10 @@ class Staging {
   // value and every changed frame's key.
   etcdserverpb::TxnRequest BatchTxn(int64_t guard, const std::string& guard_value,
                                     const std::vector<StagedRecord>& records) const;
-  // For every commit: no commit marker may exist (compare); the failure branch reads the guard
-  // (response 0) and the first marker (1).
-  void RequireNoMarker(etcdserverpb::TxnRequest* txn) const;
+  // What every commit Txn starts with: the guard at revision `guard` and no commit marker
+  // (compares), the guard's new value (the first success op); the failure branch reads the
+  // guard (response 0) and the first marker (1).
+  etcdserverpb::TxnRequest GuardedTxn(int64_t guard, const std::string& guard_value) const;
   // After a failed commit Txn: folds the batch whose marker blocked it, if any; returns the guard
   // revision the Txn found (or `guard` + 1).
   int64_t AfterFailedTxn(const etcdserverpb::TxnResponse& resp, int64_t guard, absl::Time deadline);

@@ -21,7 +21,7 @@ void TreeWriter::Expire(TimeNs now, std::vector<FrameOp>* ops) {
   // Only the frames with a TTL (the base's set), in id order as a scan of all would find them.
   ttl_frames_->ForEach([&](FrameId i) {
     const FrameNode& n = nodes_.Get(i);
-    if (!n.alive || n.kind != FrameKind::kDynamic || !n.info->ttl_ns.has_value()) return;
+    if (!n.has_ttl()) return;
     const TimeNs arrival = ArrivalAt(n, ResolveHistory(n, std::numeric_limits<int64_t>::max()));
     if (SaturatingSub(now, arrival) >= *n.info->ttl_ns) expired.push_back(i);
   });

@@ -178,18 +178,12 @@ std::shared_ptr<Snapshot> TreeWriter::Finish(std::shared_ptr<const ChangeEvent> 
   return snap;
 }
 
-namespace {
-bool HasTtl(const FrameNode& n) {
-  return n.alive && n.kind == FrameKind::kDynamic && n.info->ttl_ns.has_value();
-}
-}  // namespace
-
 std::shared_ptr<const tree_internal::TtlSet> TreeWriter::TtlFramesAfter(
     std::size_t* replaced_bytes) const {
   std::vector<FrameId> gained, lost;
   nodes_.ForEachOwnedWithBase([&](FrameId id, const FrameNode* old, const FrameNode& now) {
-    const bool had = old != nullptr && HasTtl(*old);
-    const bool has = HasTtl(now);
+    const bool had = old != nullptr && old->has_ttl();
+    const bool has = now.has_ttl();
     if (had && !has) lost.push_back(id);
     if (has && !had) gained.push_back(id);
   });

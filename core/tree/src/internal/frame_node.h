@@ -50,6 +50,8 @@ struct FrameNode {
     static_pose = SampleBuffer::Create(1, 0);
     static_pose->Append(0, X_PC, 0, 0);
   }
+  // Whether the expiry sweep looks at it: alive, dynamic, with a TTL (ttl_set.h holds these).
+  bool has_ttl() const { return alive && kind == FrameKind::kDynamic && info->ttl_ns.has_value(); }
 };
 
 }  // namespace tree_internal
