@@ -33,16 +33,38 @@ void WriteGroups(FrameTree& tree, SqliteStore& store, int first, int groups) {
   }
 }
 
+// A new store at `path` (removed first) with only "world" committed, through `tree`.
+std::unique_ptr<SqliteStore> OpenWithWorld(const std::string& path,
+                                           const SqliteStoreOptions& options, FrameTree& tree) {
+  RemoveStore(path);
+  auto opened = SqliteStore::Open(path, options);
+  EXPECT_TRUE(opened.ok()) << opened.status();
+  if (!opened.ok()) return nullptr;
+  CommitTo(tree, **opened, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  return *std::move(opened);
+}
+
+// Opens the closed store at `path` again: it loads as `tree` stands; `frames` gets how many
+// frames it loaded. Removes the store.
+void ExpectReloadsAs(const std::string& path, const SqliteStoreOptions& options,
+                     const FrameTree& tree, size_t* frames = nullptr) {
+  auto reopened = SqliteStore::Open(path, options);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  auto state = (*reopened)->Load();
+  ASSERT_TRUE(state.ok()) << state.status();
+  ExpectSameState(*state, *tree.snapshot(), "after reopen");
+  if (frames != nullptr) *frames = state->frames.size();
+  reopened->reset();
+  RemoveStore(path);
+}
+
 TEST(SqliteCheckpointer, TheStoresThreadCheckpointsAndTheWalStaysBounded) {
   const std::string path = TempPath("checkpointer.db");
-  RemoveStore(path);
   SqliteStoreOptions options;
   options.background_checkpoint_pages = 20;
-  auto opened = SqliteStore::Open(path, options);
-  ASSERT_TRUE(opened.ok()) << opened.status();
-  std::unique_ptr<SqliteStore> store = *std::move(opened);
   FrameTree tree;
-  CommitTo(tree, *store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  std::unique_ptr<SqliteStore> store = OpenWithWorld(path, options, tree);
+  ASSERT_NE(store, nullptr);
   EXPECT_EQ(store->background_checkpoints(), 0);
   WriteGroups(tree, *store, 0, 60);
   const absl::Time deadline = absl::Now() + absl::Seconds(10);
@@ -61,38 +83,24 @@ TEST(SqliteCheckpointer, TheStoresThreadCheckpointsAndTheWalStaysBounded) {
   EXPECT_LT(largest_wal, (8 * 20 + 64) * (4096 + 24) + 32) << "the WAL grew unbounded";
   ASSERT_TRUE(store->Close().ok());
   EXPECT_EQ(FileSize(path + "-wal"), -1) << "a clean close leaves no WAL";
-  auto reopened = SqliteStore::Open(path, options);
-  ASSERT_TRUE(reopened.ok()) << reopened.status();
-  auto state = (*reopened)->Load();
-  ASSERT_TRUE(state.ok()) << state.status();
-  ExpectSameState(*state, *tree.snapshot(), "after reopen");
-  EXPECT_EQ(state->frames.size(), 1u + 20u * (60 + 30 * 20));
-  reopened->reset();
-  RemoveStore(path);
+  size_t frames = 0;
+  ExpectReloadsAs(path, options, tree, &frames);
+  EXPECT_EQ(frames, 1u + 20u * (60 + 30 * 20));
 }
 
 TEST(SqliteCheckpointer, ZeroLeavesCheckpointsToSqlite) {
   const std::string path = TempPath("checkpointer-off.db");
-  RemoveStore(path);
   SqliteStoreOptions options;
   options.background_checkpoint_pages = 0;
-  auto opened = SqliteStore::Open(path, options);
-  ASSERT_TRUE(opened.ok()) << opened.status();
-  std::unique_ptr<SqliteStore> store = *std::move(opened);
   FrameTree tree;
-  CommitTo(tree, *store, Batch(Put("world", "", FrameKind::kStatic, {PoseInput{}})));
+  std::unique_ptr<SqliteStore> store = OpenWithWorld(path, options, tree);
+  ASSERT_NE(store, nullptr);
   WriteGroups(tree, *store, 0, 300);
   EXPECT_EQ(store->background_checkpoints(), 0);
   // SQLite's auto-checkpoint (1,000 pages) bounds it instead.
   EXPECT_LT(FileSize(path + "-wal"), (1000 + 200) * (4096 + 24) + 32);
   ASSERT_TRUE(store->Close().ok());
-  auto reopened = SqliteStore::Open(path, options);
-  ASSERT_TRUE(reopened.ok()) << reopened.status();
-  auto state = (*reopened)->Load();
-  ASSERT_TRUE(state.ok()) << state.status();
-  ExpectSameState(*state, *tree.snapshot(), "after reopen");
-  reopened->reset();
-  RemoveStore(path);
+  ExpectReloadsAs(path, options, tree);
 }
 
 }  // namespace
