@@ -3,7 +3,8 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 
 # The client library users link: channels, typed calls returning core types, watches.
-add_library(frametree_client STATIC call_context.cc channel.cc client.cc watch.cc)
+add_library(frametree_client STATIC
+  call_context.cc channel.cc client.cc mirror.cc mirror_follower.cc watch.cc)
 add_library(frametree::client ALIAS frametree_client)
 target_include_directories(frametree_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_client PUBLIC

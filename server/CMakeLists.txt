@@ -22,14 +22,13 @@ add_library(frametree_server_lib STATIC
   listing.cc
   log.cc
   memory_trim.cc
-  overflow.cc
+  mirror_feed.cc
   page_token.cc
   protobuf_log.cc
   request_auth.cc
   request_parse_errors.cc
   run_apply.cc
   run_compose.cc
-  run_lookup.cc
   run_lookup_batch.cc
   server.cc
   service.cc

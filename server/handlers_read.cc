@@ -13,7 +13,7 @@
 #include "server/request_auth.h"
 #include "server/run_apply.h"
 #include "server/run_compose.h"
-#include "server/run_lookup.h"
+#include "wire/run_lookup.h"
 #include "server/run_lookup_batch.h"
 #include "server/service.h"
 #include "server/stats.h"
@@ -229,6 +229,7 @@ grpc::ServerUnaryReactor* FrameTreeService::GetStats(grpc::CallbackServerContext
   // This call counts itself, so a client sees at least one GetStats call.
   Count(Method::kGetStats, true);
   FillStats(*tree_, hub_->count(), start_time_, counters_, response);
+  response->set_incarnation(incarnation_);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(grpc::Status::OK);
   return reactor;

@@ -12,6 +12,7 @@ namespace frametree::server {
 grpc::ServerWriteReactor<v1::WatchTreeEvent>* FrameTreeService::WatchTree(
     grpc::CallbackServerContext* context, const v1::WatchTreeRequest* request) {
   context->AddInitialMetadata(wire::kSnapshotPartsMetadata, "1");
+  context->AddInitialMetadata(wire::kIncarnationMetadata, incarnation_);
   return StartTreeWatch(this, tree_.get(), hub_.get(), *context, *request,
                         Authorize(*context, Method::kWatchTree));
 }

@@ -9,7 +9,7 @@
 #include "frametree/core/status_macros.h"
 #include "server/compose_term.h"
 #include "server/errors.h"
-#include "server/overflow.h"
+#include "wire/overflow.h"
 #include "server/request_auth.h"
 #include "wire/packed.h"
 #include "wire/transform.h"

@@ -3,7 +3,7 @@
 #include "absl/strings/str_cat.h"
 #include "server/compose_term.h"
 #include "server/errors.h"
-#include "server/overflow.h"
+#include "wire/overflow.h"
 #include "server/request_auth.h"
 #include "wire/transform.h"
 

@@ -3,7 +3,7 @@
 #include "absl/strings/str_cat.h"
 #include "server/errors.h"
 #include "server/request_auth.h"
-#include "server/run_lookup.h"
+#include "wire/run_lookup.h"
 #include "wire/lookup.h"
 
 namespace frametree::server {

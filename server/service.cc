@@ -33,14 +33,16 @@ absl::StatusOr<std::unique_ptr<FrameTreeService>> FrameTreeService::Create(
     tree = *std::move(restored);
   }
   return std::unique_ptr<FrameTreeService>(
-      new FrameTreeService(options, std::move(tree), std::move(store)));
+      new FrameTreeService(options, std::move(tree), std::move(store),
+                           state.incarnation.empty() ? store::NewIncarnation() : state.incarnation));
 }
 
 FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<FrameTree> tree,
-                                   std::unique_ptr<store::Store> store)
+                                   std::unique_ptr<store::Store> store, std::string incarnation)
     : options_(options),
       store_(std::move(store)),
       tree_(std::move(tree)),
+      incarnation_(std::move(incarnation)),
       hub_(std::make_unique<WatchHub>(options.max_watchers, options.watch_fanout_threads)),
       shared_lookups_(std::make_unique<SharedLookups>()),
       listings_(std::make_unique<ListingCache>()),

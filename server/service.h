@@ -85,6 +85,8 @@ class FrameTreeService final
   const store::Store& store() const { return *store_; }
 
   FrameTree& tree() { return *tree_; }
+  // The store's incarnation (GetStatsResponse.incarnation).
+  const std::string& incarnation() const { return incarnation_; }
 
   grpc::ServerUnaryReactor* PutFrames(grpc::CallbackServerContext* context,
                                       const v1::PutFramesRequest* request,
@@ -159,12 +161,13 @@ class FrameTreeService final
   absl::Status RunParkedRead(int64_t revision, absl::Time deadline,
                              absl::FunctionRef<absl::Status()> run) const;
   FrameTreeService(ServiceOptions options, std::unique_ptr<FrameTree> tree,
-                   std::unique_ptr<store::Store> store);
+                   std::unique_ptr<store::Store> store, std::string incarnation);
   void SweepExpired();
 
   ServiceOptions options_;
   std::unique_ptr<store::Store> store_;
   std::unique_ptr<FrameTree> tree_;
+  const std::string incarnation_;
   std::unique_ptr<WatchHub> hub_;
   std::unique_ptr<SharedLookups> shared_lookups_;  // of the WatchTransform streams
   std::unique_ptr<ListingCache> listings_;         // of ListFrames pages and WatchTree snapshots

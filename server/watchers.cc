@@ -16,8 +16,9 @@
 #include "google/protobuf/io/coded_stream.h"
 #include "server/errors.h"
 #include "server/listing.h"
+#include "server/mirror_feed.h"
 #include "server/request_auth.h"
-#include "server/run_lookup.h"
+#include "wire/run_lookup.h"
 #include "wire/frame_record.h"
 #include "wire/lookup.h"
 #include "wire/time.h"
@@ -90,6 +91,12 @@ namespace {
 // flags) with room to spare.
 constexpr int kSnapshotEventFrames = 1'000;
 constexpr size_t kSnapshotEventOverhead = 64;
+// The shortest keepalive interval a mirror stream may ask for.
+constexpr TimeNs kMinKeepaliveNs = 10'000'000;
+
+size_t FieldBytes(size_t size) {
+  return 1 + google::protobuf::io::CodedOutputStream::VarintSize64(size) + size;
+}
 
 // The common state machine of a server-streaming watch: one write at a time, Finish exactly
 // once (deferred while a write is in flight), unregistered and deleted in OnDone.
@@ -194,6 +201,8 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
     }
   }
 
+  bool writing() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return writing_; }
+
   absl::Mutex mu_;
   bool done_ ABSL_GUARDED_BY(mu_) = false;
 
@@ -217,18 +226,6 @@ class StreamingWatcher : public grpc::ServerWriteReactor<Event>, public Watcher 
   std::shared_ptr<const void> event_owner_ ABSL_GUARDED_BY(mu_);  // of a WriteShared event
 };
 
-// Is `name` in the subtree of `root` in `snapshot`?
-bool InSubtree(const Snapshot& snapshot, absl::string_view name, absl::string_view root) {
-  std::string current(name);
-  for (int guard = 0; guard < 1 << 20; ++guard) {
-    if (current == root) return true;
-    absl::StatusOr<FrameRecord> record = snapshot.GetFrame(current, false);
-    if (!record.ok() || record->parent.empty()) return false;
-    current = record->parent;
-  }
-  return false;
-}
-
 class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
  public:
   TreeWatcher(FrameTreeService* service, FrameTree* tree, WatchHub* hub,
@@ -236,7 +233,8 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
               const absl::StatusOr<Caller>& caller)
       : StreamingWatcher(service, hub, Method::kWatchTree, context),
         tree_(tree),
-        root_(request.root()) {
+        root_(request.root()),
+        mirror_(request.mirror()) {
     if (caller.ok()) {
       absl::MutexLock lock(&mu_);
       caller_ = *caller;
@@ -251,6 +249,15 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
     if (!root_.empty()) FRAMETREE_RETURN_IF_ERROR(CheckFrameName(root_, "root"));
     if (request.start_after_revision() < 0) {
       return InvalidField("start_after_revision", "", "must be >= 0 (0 = the current tree first)");
+    }
+    if (request.has_keepalive_interval()) {
+      if (!mirror_) return InvalidField("keepalive_interval", "", "applies to mirror streams only");
+      FRAMETREE_ASSIGN_OR_RETURN(TimeNs interval,
+                                 wire::FromProto(request.keepalive_interval(), "keepalive_interval"));
+      if (interval < kMinKeepaliveNs) {
+        return InvalidField("keepalive_interval", "", "must be at least 10 ms");
+      }
+      keepalive_ = absl::Nanoseconds(interval);
     }
     if (request.start_after_revision() == 0) {
       // The current tree as snapshot events (Next sends them a part at a time from the
@@ -282,6 +289,7 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
   }
 
   void Next() override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    ArmKeepalive();
     if (snapshot_ != nullptr) {
       WriteSnapshotPart();
       return;
@@ -293,20 +301,79 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
         FinishLocked(FellBehind());
         return;
       }
-      if (events->empty()) return;
+      if (events->empty()) {
+        if (mirror_ && (progress_pending_ || keepalive_due_)) WriteProgress();
+        return;
+      }
       for (const std::shared_ptr<const ChangeEvent>& event : *events) {
         last_sent_ = event->revision;
         v1::WatchTreeEvent out;
-        if (!Convert(*event, &out)) {
+        if (!(mirror_ ? ConvertForMirror(*event, &out) : Convert(*event, &out))) {
           FinishLocked(FellBehind());
           return;
         }
         if ((root_.empty() && !caller_.authenticated()) || out.changes_size() > 0) {
-          Write(out);
+          WriteEvent(std::move(out));
           return;
         }
+        progress_pending_ = mirror_;  // a revision the view did not see: tell a mirror
       }
     }
+  }
+
+  // Mirror streams: every event says the server's newest revision; a write resets the
+  // keepalive clock.
+  void WriteEvent(v1::WatchTreeEvent out) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (mirror_) out.set_server_revision(tree_->revision());
+    progress_pending_ = false;
+    keepalive_due_ = false;
+    last_write_ = absl::Now();
+    Write(std::move(out));
+  }
+
+  // "Nothing in the view changed up to last_sent_".
+  void WriteProgress() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    v1::WatchTreeEvent out;
+    out.set_revision(last_sent_);
+    out.set_progress(true);
+    if (absl::StatusOr<std::shared_ptr<const Snapshot>> at = tree_->SnapshotAt(last_sent_);
+        at.ok()) {
+      *out.mutable_commit_time() = wire::ToTimestamp((*at)->commit_time_ns());
+    }
+    WriteEvent(std::move(out));
+  }
+
+  // Mirror streams: a timer every keepalive_ that asks for a progress event when nothing was
+  // written for that long.
+  void ArmKeepalive() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (!mirror_ || alarm_pending_ || done_) return;
+    alarm_pending_ = true;
+    alarm_.Set(absl::ToChronoTime(absl::Now() + keepalive_), [this](bool) {
+      bool remove = false;
+      {
+        absl::MutexLock lock(&mu_);
+        alarm_pending_ = false;
+        remove = on_done_called_;
+        if (!remove && !done_) {
+          if (absl::Now() - last_write_ >= keepalive_ - absl::Milliseconds(1)) {
+            keepalive_due_ = true;
+          }
+          if (!writing()) {
+            Next();  // arms the timer again
+          } else {
+            ArmKeepalive();
+          }
+        }
+      }
+      if (remove) delete this;  // OnDone ran while the timer was pending
+    });
+  }
+
+  bool ReadyToDelete() override {
+    absl::MutexLock lock(&mu_);
+    on_done_called_ = true;
+    if (alarm_pending_) alarm_.Cancel();  // its callback deletes this reactor
+    return !alarm_pending_;
   }
 
   // The next snapshot event: at most kSnapshotEventFrames frames and kMaxPageBytes, the last
@@ -324,14 +391,25 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
     *out.mutable_commit_time() = wire::ToTimestamp(snapshot.commit_time_ns());
     out.set_snapshot(true);
     size_t bytes = kSnapshotEventOverhead;
+    const StreamView view{root_, caller_};
     snapshot_next_ = WalkListing(
         *snapshot_, caller_, snapshot_next_, kSnapshotEventFrames, [&](const FrameRecord& frame) {
+          if (mirror_) {
+            // Whole histories, a frame's in several parts when it does not fit one.
+            const int had = out.changes_size();
+            snapshot_sample_ = AppendFullChange(frame, snapshot_sample_,
+                                                v1::FrameChange::KIND_CREATED, view,
+                                                kMaxPageBytes - std::min(bytes, kMaxPageBytes),
+                                                &out);
+            if (out.changes_size() > had) bytes += FieldBytes(out.changes(had).ByteSizeLong());
+            if (snapshot_sample_ < frame.samples.size()) return false;
+            snapshot_sample_ = 0;
+            return true;
+          }
           v1::FrameChange change;
           change.set_kind(v1::FrameChange::KIND_CREATED);
           wire::ToProto(frame, change.mutable_frame());
-          const size_t size = change.ByteSizeLong();
-          const size_t field =
-              1 + google::protobuf::io::CodedOutputStream::VarintSize64(size) + size;
+          const size_t field = FieldBytes(change.ByteSizeLong());
           if (out.changes_size() > 0 && bytes + field > kMaxPageBytes) return false;
           bytes += field;
           *out.add_changes() = std::move(change);
@@ -341,7 +419,16 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
       out.set_snapshot_complete(true);
       snapshot_.reset();
     }
-    Write(std::move(out));
+    WriteEvent(std::move(out));
+  }
+
+  bool ConvertForMirror(const ChangeEvent& event, v1::WatchTreeEvent* out)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    absl::StatusOr<std::shared_ptr<const Snapshot>> after = tree_->SnapshotAt(event.revision);
+    if (!after.ok()) return false;
+    absl::StatusOr<std::shared_ptr<const Snapshot>> before = tree_->SnapshotAt(event.revision - 1);
+    return MirrorEvent(event, before.ok() ? before->get() : nullptr, **after,
+                       StreamView{root_, caller_}, out);
   }
 
   // The event as sent to this watcher (only frames under root_); false if the snapshots it
@@ -393,9 +480,20 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
 
   Caller caller_ ABSL_GUARDED_BY(mu_);
   int64_t last_sent_ ABSL_GUARDED_BY(mu_) = 0;
-  // While the snapshot is being sent: its listing and where its next event starts.
+  // While the snapshot is being sent: its listing and where its next event starts (a mirror
+  // stream: also the first sample of that frame's history not sent yet).
   std::shared_ptr<const Listing> snapshot_ ABSL_GUARDED_BY(mu_);
   size_t snapshot_next_ ABSL_GUARDED_BY(mu_) = 0;
+  size_t snapshot_sample_ ABSL_GUARDED_BY(mu_) = 0;
+  // Mirror streams (WatchTreeRequest.mirror).
+  const bool mirror_;
+  absl::Duration keepalive_ = absl::Seconds(1);
+  bool progress_pending_ ABSL_GUARDED_BY(mu_) = false;  // revisions skipped since the last write
+  bool keepalive_due_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Time last_write_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  bool alarm_pending_ ABSL_GUARDED_BY(mu_) = false;
+  bool on_done_called_ ABSL_GUARDED_BY(mu_) = false;
+  grpc::Alarm alarm_;
 };
 
 // Writes pre-serialized WatchTransformEvents (SharedLookups::Entry::bytes): the method is

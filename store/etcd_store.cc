@@ -88,6 +88,8 @@ class EtcdStore final : public ReplicatedStore {
     absl::MutexLock lock(&mu_);
     guard_revision_ = loaded.guard_revision;
     watch_from_ = loaded.header_revision + 1;
+    // Every replica of the prefix shares its history (and etcd's revisions number it).
+    loaded.state.incarnation = absl::StrCat("etcd:", options_.prefix);
     return std::move(loaded.state);
   }
 

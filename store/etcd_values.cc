@@ -59,7 +59,7 @@ class Reader {
   RigidTransform Pose() {
     double d[8] = {};
     for (double& v : d) ok_ = ok_ && in_.F64(&v);
-    absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
+    absl::StatusOr<RigidTransform> X = RigidTransform::FromStoredDualQuaternion(
         DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
     if (!ok_ || !X.ok()) {
       ok_ = false;

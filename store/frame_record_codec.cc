@@ -23,7 +23,7 @@ absl::Status DecodeSample(ByteReader& in, absl::string_view of, FrameRecord* r) 
   for (double& x : d) {
     if (!in.F64(&x)) return Truncated(of, in);
   }
-  absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
+  absl::StatusOr<RigidTransform> X = RigidTransform::FromStoredDualQuaternion(
       DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
   if (!X.ok()) {
     return absl::DataLossError(

@@ -4,12 +4,14 @@
 #include <limits>
 #include <map>
 #include <optional>
+#include <string>
 #include <utility>
 #include <vector>
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "frametree/core/status_macros.h"
 #include "store/frame_record_codec.h"
 #include "store/sqlite_log_images.h"
@@ -199,7 +201,7 @@ absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
       }
       d[i] = sqlite3_column_double(q, kPose + i);
     }
-    absl::StatusOr<RigidTransform> X = RigidTransform::FromDualQuaternion(
+    absl::StatusOr<RigidTransform> X = RigidTransform::FromStoredDualQuaternion(
         DualQuaternion(Quaternion(d[0], d[1], d[2], d[3]), Quaternion(d[4], d[5], d[6], d[7])));
     if (!X.ok()) {
       return malformed(absl::StrCat("its pose is not a rigid transform: ", X.status().message()));
@@ -211,6 +213,21 @@ absl::StatusOr<FrameRecord> SqliteStore::ReadFrameRow(sqlite3_stmt* q) const {
   return r;
 }
 
+std::string SqliteStore::Incarnation() {
+  // Made once, with the file's first load: an integer row of `meta` (older files gain it).
+  const std::string fresh = NewIncarnation();
+  const int64_t value = static_cast<int64_t>(std::stoull(fresh, nullptr, 16));
+  Stmt insert;
+  if (insert.Prepare(db_, "INSERT OR IGNORE INTO meta VALUES ('incarnation', ?1)") == SQLITE_OK) {
+    (void)insert.Int(1, value).Run();
+  }
+  absl::StatusOr<int64_t> stored =
+      QueryInt(db_, "SELECT value FROM meta WHERE key = 'incarnation'");
+  // Unreadable or read-only: a history nobody can resume, as with a memory store.
+  if (!stored.ok()) return fresh;
+  return absl::StrFormat("%016x", static_cast<uint64_t>(*stored));
+}
+
 absl::StatusOr<PersistedState> SqliteStore::Load() {
   if (db_ == nullptr)
     return absl::FailedPreconditionError(absl::StrCat("store '", path_, "' is closed"));
@@ -219,6 +236,7 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'revision'"));
   FRAMETREE_ASSIGN_OR_RETURN(state.commit_time_ns,
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'commit_time_ns'"));
+  state.incarnation = Incarnation();
   // One pass over the table in key order (a WITHOUT ROWID table's order: no sort), into one
   // vector; the log's images then replace, add or remove frames in it (ReadLog).
   std::vector<FrameRecord> frames;

@@ -112,6 +112,8 @@ class SqliteStore final : public LocalStore {
   }
 
  private:
+  // The file's incarnation (PersistedState::incarnation), made on its first load.
+  std::string Incarnation();
   SqliteStore(std::string path, sqlite3* db);
   static absl::Status CreateNew(const std::string& path);
   absl::Status Migrate(int64_t from_version);

@@ -29,7 +29,13 @@ struct PersistedState {
   int64_t revision = 0;
   TimeNs commit_time_ns = 0;
   std::vector<FrameRecord> frames;
+  // Identifies the history these revisions belong to (GetStatsResponse.incarnation): kept by a
+  // durable store across restarts, new for every memory store.
+  std::string incarnation;
 };
+
+// A new random incarnation id: 16 hex digits.
+std::string NewIncarnation();
 
 class LocalStore {
  public:
@@ -53,7 +59,11 @@ class LocalStore {
 // Keeps nothing: the tree lives and dies with the process.
 class MemoryStore final : public LocalStore {
  public:
-  absl::StatusOr<PersistedState> Load() override { return PersistedState{}; }
+  absl::StatusOr<PersistedState> Load() override {
+    PersistedState state;
+    state.incarnation = NewIncarnation();
+    return state;
+  }
   absl::Status Append(absl::Span<const std::shared_ptr<const Snapshot>>) override {
     return absl::OkStatus();
   }

@@ -8,7 +8,9 @@ add_library(frametree_wire STATIC
   frame_record.cc
   grpc_status.cc
   lookup.cc
+  overflow.cc
   packed.cc
+  run_lookup.cc
   time.cc
   transform.cc
   write_batch.cc)

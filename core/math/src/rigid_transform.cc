@@ -6,6 +6,7 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "frametree/core/dq_kernels.h"
+#include "frametree/core/status_macros.h"
 
 namespace frametree {
 namespace {
@@ -53,6 +54,11 @@ absl::StatusOr<RigidTransform> RigidTransform::FromDualQuaternion(const DualQuat
         absl::StrCat("r.d = ", rd, " is not 0: not a rigid transform"));
   }
   return RigidTransform(q).Normalized();
+}
+
+absl::StatusOr<RigidTransform> RigidTransform::FromStoredDualQuaternion(const DualQuaternion& q) {
+  FRAMETREE_RETURN_IF_ERROR(FromDualQuaternion(q).status());
+  return RigidTransform(q);
 }
 
 absl::StatusOr<RigidTransform> RigidTransform::FromMatrix34(const Matrix34& m) {

@@ -92,6 +92,9 @@ class RigidTransform {
   // 1 ± kUnitNormTolerance (including r = 0), or |r·d| > kOrthogonalityTolerance·(1 + |d|).
   // Within those tolerances it is re-normalised exactly (see Normalized()).
   static absl::StatusOr<RigidTransform> FromDualQuaternion(const DualQuaternion& q);
+  // The same checks, but the components are kept as given (no re-normalisation): for a value
+  // the tree stored (unit already), so that a copy of the tree computes the same bits.
+  static absl::StatusOr<RigidTransform> FromStoredDualQuaternion(const DualQuaternion& q);
   // From [R | t] (row-major). InvalidArgument unless finite, R orthonormal to
   // kOrthonormalityTolerance with det R > 0 (and, for 4x4, last row [0 0 0 1]).
   static absl::StatusOr<RigidTransform> FromMatrix34(const Matrix34& m);

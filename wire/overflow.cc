@@ -1,11 +1,11 @@
-#include "server/overflow.h"
+#include "wire/overflow.h"
 
 #include <string>
 
 #include "absl/strings/str_cat.h"
-#include "server/errors.h"
+#include "wire/error_detail.h"
 
-namespace frametree::server {
+namespace frametree::wire {
 
 absl::Status LookupOverflow(const Snapshot& snapshot, const LookupSpec& spec) {
   v1::ErrorDetail detail;
@@ -48,4 +48,4 @@ absl::Status ResultOverflow(absl::string_view field, absl::string_view what) {
       detail);
 }
 
-}  // namespace frametree::server
+}  // namespace frametree::wire

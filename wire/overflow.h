@@ -1,8 +1,8 @@
 // Results that do not fit a double. Every input is finite, but a product of finite transforms
 // need not be (two translations of 1.7e308 m add up to infinity): such a result is never sent
 // as NaN or Inf; it is OUT_OF_RANGE, naming where the product overflowed.
-#ifndef FRAMETREE_SERVER_OVERFLOW_H_
-#define FRAMETREE_SERVER_OVERFLOW_H_
+#ifndef FRAMETREE_WIRE_OVERFLOW_H_
+#define FRAMETREE_WIRE_OVERFLOW_H_
 
 #include <cmath>
 
@@ -10,9 +10,9 @@
 #include "absl/strings/string_view.h"
 #include "frametree/core/frame_tree.h"
 #include "frametree/core/rigid_transform.h"
-#include "server/run_lookup.h"
+#include "wire/run_lookup.h"
 
-namespace frametree::server {
+namespace frametree::wire {
 
 // Both forms a reply carries: the dual part holds t/2, so a dual quaternion can be finite while
 // its translation t is not. Every lookup checks this, so t = 2 d r† is computed only when d is
@@ -37,6 +37,6 @@ absl::Status LookupOverflow(const Snapshot& snapshot, const LookupSpec& spec);
 // OUT_OF_RANGE for a computed value (`what`) of request field `field` that is not finite.
 absl::Status ResultOverflow(absl::string_view field, absl::string_view what);
 
-}  // namespace frametree::server
+}  // namespace frametree::wire
 
-#endif  // FRAMETREE_SERVER_OVERFLOW_H_
+#endif  // FRAMETREE_WIRE_OVERFLOW_H_

@@ -1,14 +1,14 @@
-#include "server/run_lookup.h"
+#include "wire/run_lookup.h"
 
 #include <string>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "server/errors.h"
-#include "server/overflow.h"
+#include "wire/error_detail.h"
+#include "wire/overflow.h"
 #include "wire/time.h"
 
-namespace frametree::server {
+namespace frametree::wire {
 
 absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpec& spec) {
   ErrorDetail core_detail;
@@ -59,4 +59,4 @@ absl::StatusOr<LookupResult> RunLookup(const Snapshot& snapshot, const LookupSpe
   return WithDetail(result.status(), detail);
 }
 
-}  // namespace frametree::server
+}  // namespace frametree::wire

@@ -1,0 +1,474 @@
+// The follower of a Mirror: the mirror stream (WatchTreeRequest.mirror) read on its own thread,
+// its snapshot built into a FrameTree aside and swapped in whole, every later event replayed
+// into that tree as one revision (FrameTree::Replay), so that the copy equals the server's view
+// at every revision. See FrameChange.full in the proto for what each change carries.
+#include <algorithm>
+#include <utility>
+
+#include "absl/container/flat_hash_set.h"
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "client/call_context.h"
+#include "client/mirror_view.h"
+#include "frametree/core/status_macros.h"
+#include "wire/frame_record.h"
+#include "wire/grpc_status.h"
+#include "wire/metadata.h"
+#include "wire/time.h"
+#include "wire/transform.h"
+
+namespace frametree {
+namespace {
+
+bool Gone(const v1::FrameChange& change) {
+  return change.kind() == v1::FrameChange::KIND_DELETED ||
+         change.kind() == v1::FrameChange::KIND_EXPIRED;
+}
+
+absl::StatusOr<Sample> SampleOf(const v1::StoredSample& stored) {
+  FRAMETREE_ASSIGN_OR_RETURN(
+      RigidTransform X,
+      RigidTransform::FromStoredDualQuaternion(DualQuaternion(
+          wire::FromProto(stored.pose().real()), wire::FromProto(stored.pose().dual()))));
+  return Sample{stored.stamp_ns(), X};
+}
+
+// The mirror's limits of a frame whose server limits are `server`.
+HistoryLimits Capped(const HistoryLimits& server, const std::optional<HistoryLimits>& cap) {
+  if (!cap) return server;
+  return HistoryLimits{std::min(server.window_ns, cap->window_ns),
+                       std::min(server.max_samples, cap->max_samples)};
+}
+
+// Drops what `limits` does not keep of a history (oldest first).
+void Trim(std::vector<Sample>& samples, const HistoryLimits& limits) {
+  if (samples.empty()) return;
+  const TimeNs oldest = samples.back().stamp_ns - limits.window_ns;
+  auto keep = std::lower_bound(samples.begin(), samples.end(), oldest,
+                               [](const Sample& s, TimeNs t) { return s.stamp_ns < t; });
+  samples.erase(samples.begin(), keep);
+  if (samples.size() > static_cast<size_t>(limits.max_samples)) {
+    samples.erase(samples.begin(), samples.end() - limits.max_samples);
+  }
+}
+
+PutFrame Put(std::string name, std::string parent, FrameKind kind) {
+  PutFrame put;
+  put.name = std::move(name);
+  put.parent = std::move(parent);
+  put.kind = kind;
+  return put;
+}
+
+absl::Status Protocol(absl::string_view what) {
+  return absl::InternalError(absl::StrCat("mirror stream: ", what));
+}
+
+}  // namespace
+
+Mirror::Follower::Follower(Mirror* mirror, Client& client) : mirror_(mirror), client_(client) {
+  thread_ = std::thread([this] { Run(); });
+}
+
+Mirror::Follower::~Follower() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    stopping_ = true;
+    if (context_ != nullptr) context_->TryCancel();
+  }
+  wake_.notify_all();
+  thread_.join();
+}
+
+void Mirror::Follower::Fill(MirrorStatus* status) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  status->state = state_;
+  status->server_revision = server_revision_;
+  status->commit_time_ns = commit_time_ns_;
+  status->resyncs = resyncs_;
+  status->reconnects = reconnects_;
+  status->incarnation = incarnation_;
+  status->last_error = last_error_;
+}
+
+absl::Status Mirror::Follower::last_error() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return last_error_;
+}
+
+void Mirror::Follower::SetState(MirrorStatus::State state) {
+  std::lock_guard<std::mutex> lock(mu_);
+  state_ = state;
+}
+
+bool Mirror::Follower::Sleep(absl::Duration d) {
+  std::unique_lock<std::mutex> lock(mu_);
+  wake_.wait_for(lock, absl::ToChronoNanoseconds(d), [this] { return stopping_; });
+  return !stopping_;
+}
+
+void Mirror::Follower::MarkFresh() {
+  mirror_->fresh_at_ns_.store(absl::ToUnixNanos(absl::Now()), std::memory_order_release);
+}
+
+void Mirror::Follower::Run() {
+  absl::Duration backoff = mirror_->options_.initial_backoff;
+  while (true) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (stopping_) return;
+    }
+    const bool fresh = tree_ == nullptr || resync_;
+    const int64_t applied_before = applied_;
+    absl::Status ended = RunStream(fresh);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (stopping_) return;
+      last_error_ = ended;
+      ++reconnects_;
+      state_ = tree_ == nullptr ? MirrorStatus::State::kConnecting
+               : resync_        ? MirrorStatus::State::kResyncing
+                                : MirrorStatus::State::kDisconnected;
+    }
+    // A stream that made progress reconnects at once; one that failed waits, longer each time.
+    if (applied_ != applied_before || (fresh && tree_ != nullptr && !resync_)) {
+      backoff = mirror_->options_.initial_backoff;
+      if (resync_) continue;
+    }
+    if (!Sleep(client::Jittered(backoff, client_.options().retry.jitter))) return;
+    backoff = std::min(backoff * 2, mirror_->options_.max_backoff);
+  }
+}
+
+absl::Status Mirror::Follower::RunStream(bool fresh) {
+  grpc::ClientContext context;
+  client::Prepare(context, absl::InfiniteFuture(), client_.options().token);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (stopping_) return absl::CancelledError("mirror stopped");
+    context_ = &context;
+  }
+  struct Unregister {
+    Follower* f;
+    ~Unregister() {
+      std::lock_guard<std::mutex> lock(f->mu_);
+      f->context_ = nullptr;
+    }
+  } unregister{this};
+
+  const MirrorOptions& options = mirror_->options_;
+  v1::WatchTreeRequest request;
+  request.set_mirror(true);
+  request.set_root(options.root);
+  request.set_start_after_revision(fresh ? 0 : applied_);
+  *request.mutable_keepalive_interval() =
+      wire::ToDuration(absl::ToInt64Nanoseconds(options.keepalive));
+  std::unique_ptr<grpc::ClientReader<v1::WatchTreeEvent>> reader =
+      client_.stub().WatchTree(&context, request);
+  reader->WaitForInitialMetadata();
+  const auto& metadata = context.GetServerInitialMetadata();
+  // Absent when the call failed (Read then fails too), or from a server without incarnations.
+  if (auto it = metadata.find(wire::kIncarnationMetadata); it != metadata.end()) {
+    const std::string incarnation(it->second.data(), it->second.size());
+    std::string had;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      had = incarnation_;
+    }
+    if (!fresh && incarnation != had) {
+      // Another tree (a memory store restarted, another store): revisions do not carry over.
+      resync_ = true;
+      context.TryCancel();
+      (void)reader->Finish();
+      return absl::AbortedError(absl::StrCat("the server's incarnation changed from '", had,
+                                             "' to '", incarnation, "': resyncing"));
+    }
+    std::lock_guard<std::mutex> lock(mu_);
+    incarnation_ = incarnation;
+    state_ = fresh ? (tree_ == nullptr ? MirrorStatus::State::kConnecting
+                                       : MirrorStatus::State::kResyncing)
+                   : MirrorStatus::State::kLive;
+  }
+
+  building_.clear();
+  building_continues_ = false;
+  if (fresh) roots_.clear();  // the snapshot's parts say them again
+  bool synced = !fresh;
+  absl::Status broke;
+  v1::WatchTreeEvent event;
+  while (reader->Read(&event)) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      server_revision_ = std::max({server_revision_, event.server_revision(), event.revision()});
+    }
+    if (event.snapshot()) {
+      if (synced) {
+        broke = Protocol("a snapshot after the stream's start");
+      } else if (absl::Status s = AddSnapshotPart(event); !s.ok()) {
+        broke = s;
+      } else if (event.snapshot_complete()) {
+        broke = SwapIn(event);
+        synced = broke.ok();
+      }
+    } else if (!synced) {
+      broke = Protocol("an event before the snapshot completed");
+    } else if (event.progress()) {
+      if (event.revision() > applied_) {
+        applied_ = event.revision();
+        PublishView(wire::FromTimestamp(event.commit_time()));
+      }
+      MarkFresh();
+    } else {
+      broke = ApplyEvent(event);
+      if (broke.ok()) MarkFresh();
+    }
+    if (!broke.ok()) {
+      resync_ = true;  // the copy can no longer follow: take a fresh one
+      context.TryCancel();
+      break;
+    }
+  }
+  const grpc::Status finished = reader->Finish();
+  if (!broke.ok()) return broke;
+  absl::Status status = wire::FromGrpcStatus(finished);
+  // Not resumable: the revisions after ours are gone (compacted, or another history).
+  if (absl::IsOutOfRange(status) || absl::IsResourceExhausted(status)) resync_ = true;
+  if (status.ok()) status = absl::UnavailableError("the server ended the stream");
+  return status;
+}
+
+absl::StatusOr<FrameRecord> Mirror::Follower::RecordOf(const v1::FrameChange& change) const {
+  const v1::Frame& frame = change.frame();
+  FrameRecord r;
+  r.name = frame.name();
+  r.parent = change.view_root() ? "" : frame.parent();
+  r.kind = wire::FrameKindFromProto(frame.kind());
+  r.samples.reserve(change.history_size());
+  for (const v1::StoredSample& stored : change.history()) {
+    FRAMETREE_ASSIGN_OR_RETURN(Sample s, SampleOf(stored));
+    r.samples.push_back(s);
+  }
+  if (r.kind == FrameKind::kDynamic) {
+    if (frame.has_time_to_live()) {
+      FRAMETREE_ASSIGN_OR_RETURN(TimeNs ttl, wire::FromProto(frame.time_to_live(), "ttl"));
+      r.ttl_ns = ttl;
+    }
+    HistoryLimits server;
+    if (frame.has_history_window()) {
+      FRAMETREE_ASSIGN_OR_RETURN(server.window_ns,
+                                 wire::FromProto(frame.history_window(), "history_window"));
+    }
+    if (frame.max_samples() > 0) server.max_samples = frame.max_samples();
+    r.history = Capped(server, mirror_->options_.max_history);
+  }
+  r.authority = frame.authority();
+  r.modified_revision = frame.modified_revision();
+  if (change.has_last_arrival()) r.last_arrival_ns = wire::FromTimestamp(change.last_arrival());
+  r.depth = frame.depth();
+  r.child_count = frame.child_count();
+  return r;
+}
+
+absl::Status Mirror::Follower::AddSnapshotPart(const v1::WatchTreeEvent& event) {
+  for (const v1::FrameChange& change : event.changes()) {
+    if (!change.full()) return Protocol("a snapshot frame without its history");
+    FRAMETREE_ASSIGN_OR_RETURN(FrameRecord record, RecordOf(change));
+    if (building_continues_ && !building_.empty() && building_.back().name == record.name) {
+      std::vector<Sample>& history = building_.back().samples;
+      history.insert(history.end(), record.samples.begin(), record.samples.end());
+    } else if (building_continues_) {
+      return Protocol(absl::StrCat("the history of '", building_.back().name, "' broke off"));
+    } else {
+      building_.push_back(std::move(record));
+    }
+    building_continues_ = change.history_continues();
+    if (change.view_root()) {
+      roots_[change.frame().name()] = {change.frame().parent(), change.frame().depth()};
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
+  if (building_continues_) return Protocol("the snapshot ended inside a frame's history");
+  if (mirror_->options_.max_history) {
+    for (FrameRecord& r : building_) {
+      if (r.kind == FrameKind::kDynamic) Trim(r.samples, r.history);
+    }
+  }
+  FrameTreeOptions tree_options;
+  tree_options.retained_revisions = std::max(1, mirror_->options_.retained_revisions);
+  absl::StatusOr<std::unique_ptr<FrameTree>> tree = FrameTree::Restore(
+      tree_options, event.revision(), wire::FromTimestamp(event.commit_time()), building_);
+  building_.clear();
+  if (!tree.ok()) return Protocol(absl::StrCat("the snapshot is not a tree: ", tree.status().message()));
+  const bool resynced = tree_ != nullptr;
+  tree_ = std::shared_ptr<FrameTree>(std::move(*tree));
+  applied_ = event.revision();
+  resync_ = false;
+  // roots_ was rebuilt from this snapshot's parts (cleared when the stream started afresh).
+  published_roots_.reset();
+  PublishView(wire::FromTimestamp(event.commit_time()));
+  MarkFresh();
+  std::lock_guard<std::mutex> lock(mu_);
+  if (resynced) ++resyncs_;
+  state_ = MirrorStatus::State::kLive;
+  last_error_ = absl::OkStatus();
+  return absl::OkStatus();
+}
+
+void Mirror::Follower::PublishView(TimeNs commit_time_ns) {
+  auto view = std::make_shared<View>();
+  view->tree = tree_;
+  view->snapshot = tree_->snapshot();
+  view->revision = std::max(applied_, view->snapshot->revision());
+  if (published_roots_ == nullptr) published_roots_ = std::make_shared<const ViewRoots>(roots_);
+  view->view_roots = published_roots_;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    commit_time_ns_ = commit_time_ns;
+  }
+  mirror_->Publish(std::move(view));
+}
+
+absl::Status Mirror::Follower::ApplyEvent(const v1::WatchTreeEvent& event) {
+  const std::optional<HistoryLimits>& cap = mirror_->options_.max_history;
+  std::shared_ptr<const Snapshot> current = tree_->snapshot();
+  const Snapshot& cur = *current;
+  WriteBatch batch;
+  batch.authority = event.authority();
+  std::vector<const v1::FrameChange*> gone, full, delta;
+  for (const v1::FrameChange& change : event.changes()) {
+    (Gone(change) ? gone : change.full() ? full : delta).push_back(&change);
+  }
+  const auto parent_of = [&cur](const std::string& name) -> std::optional<std::string> {
+    absl::StatusOr<FrameRecord> r = cur.GetFrame(name, false);
+    if (!r.ok()) return std::nullopt;
+    return r->parent;
+  };
+  // 1. Frames that move detach first (to a root of the copy): no step below makes a cycle.
+  absl::flat_hash_set<std::string> detached;
+  for (const v1::FrameChange* change : full) {
+    const std::string& name = change->frame().name();
+    const std::string parent = change->view_root() ? "" : change->frame().parent();
+    absl::StatusOr<FrameRecord> existing = cur.GetFrame(name, false);
+    if (!existing.ok() || existing->parent.empty() || existing->parent == parent) continue;
+    batch.ops.push_back(Put(name, "", existing->kind));
+    detached.insert(name);
+  }
+  // 2. Frames that went, with what is still below them in the copy.
+  absl::flat_hash_set<std::string> going;
+  for (const v1::FrameChange* change : gone) going.insert(change->frame().name());
+  for (const v1::FrameChange* change : gone) {
+    const std::string& name = change->frame().name();
+    if (!cur.Contains(name)) continue;
+    bool covered = false;  // deleted with an ancestor that goes too
+    std::optional<std::string> up = parent_of(name);
+    for (int guard = 0; up && !up->empty() && guard < (1 << 20); ++guard) {
+      if (detached.contains(*up)) break;
+      if (going.contains(*up)) {
+        covered = true;
+        break;
+      }
+      up = parent_of(*up);
+    }
+    if (!covered) batch.ops.push_back(DeleteFrame{.name = name, .recursive = true});
+    roots_.erase(name);
+    published_roots_.reset();
+  }
+  // 3. Frames sent whole, parents before children.
+  absl::flat_hash_map<std::string, const v1::FrameChange*> pending;
+  for (const v1::FrameChange* change : full) pending[change->frame().name()] = change;
+  std::vector<const v1::FrameChange*> ordered;
+  absl::flat_hash_set<std::string> placed;
+  for (const v1::FrameChange* change : full) {
+    std::vector<const v1::FrameChange*> chain;  // this frame and its unplaced pending ancestors
+    for (const v1::FrameChange* c = change; c != nullptr && !placed.contains(c->frame().name());) {
+      chain.push_back(c);
+      placed.insert(c->frame().name());
+      auto it = c->view_root() ? pending.end() : pending.find(c->frame().parent());
+      c = it == pending.end() ? nullptr : it->second;
+    }
+    ordered.insert(ordered.end(), chain.rbegin(), chain.rend());
+  }
+  for (const v1::FrameChange* change : ordered) {
+    FRAMETREE_ASSIGN_OR_RETURN(FrameRecord r, RecordOf(*change));
+    if (r.kind == FrameKind::kDynamic) Trim(r.samples, r.history);
+    absl::StatusOr<FrameRecord> existing = cur.GetFrame(r.name, false);
+    const bool same_place = existing.ok() && !detached.contains(r.name) &&
+                            existing->parent == r.parent && existing->kind == r.kind;
+    if (same_place && r.kind == FrameKind::kDynamic) {
+      // A history replaced whole (its limits changed): clear it by a change of kind.
+      PutFrame clear = Put(r.name, r.parent, FrameKind::kStatic);
+      clear.poses.push_back(PoseInput{});
+      batch.ops.push_back(std::move(clear));
+    }
+    PutFrame put = Put(r.name, r.parent, r.kind);
+    for (const Sample& s : r.samples) put.poses.push_back(PoseInput{s.stamp_ns, s.X_PC});
+    if (r.kind == FrameKind::kDynamic) {
+      put.ttl_ns = r.ttl_ns.value_or(0);
+      put.history = r.history;
+    }
+    batch.ops.push_back(std::move(put));
+    if (change->view_root()) {
+      roots_[r.name] = {change->frame().parent(), change->frame().depth()};
+      published_roots_.reset();
+    } else if (roots_.erase(r.name) > 0) {
+      published_roots_.reset();
+    }
+  }
+  // 4. Dynamic frames updated in place: the samples written.
+  for (const v1::FrameChange* change : delta) {
+    FRAMETREE_ASSIGN_OR_RETURN(FrameRecord r, RecordOf(*change));
+    absl::StatusOr<FrameRecord> existing = cur.GetFrame(r.name, false);
+    if (!existing.ok() || existing->kind != FrameKind::kDynamic) {
+      return Protocol(absl::StrCat("an update of '", r.name, "', which the copy does not hold"));
+    }
+    PutFrame put = Put(r.name, existing->parent, FrameKind::kDynamic);
+    std::vector<Sample> written;
+    for (const v1::StoredSample& stored : change->written()) {
+      FRAMETREE_ASSIGN_OR_RETURN(Sample s, SampleOf(stored));
+      written.push_back(s);
+    }
+    if (cap && !written.empty()) {
+      // Samples older than the mirror's own window would be refused: they are not kept anyway.
+      std::optional<Sample> newest = cur.NewestSample(r.name);
+      const TimeNs top = std::max(newest ? newest->stamp_ns : written.back().stamp_ns,
+                                  written.back().stamp_ns);
+      std::erase_if(written, [&](const Sample& s) { return s.stamp_ns < top - r.history.window_ns; });
+    }
+    for (const Sample& s : written) put.poses.push_back(PoseInput{s.stamp_ns, s.X_PC});
+    put.ttl_ns = r.ttl_ns.value_or(0);
+    put.history = r.history;
+    batch.ops.push_back(std::move(put));
+  }
+
+  if (!batch.ops.empty()) {
+    ChangeEvent replay;
+    replay.revision = event.revision();
+    replay.commit_time_ns = wire::FromTimestamp(event.commit_time());
+    replay.authority = event.authority();
+    replay.batch = std::move(batch);
+    if (absl::Status s = tree_->Replay(replay, /*allow_gap=*/true); !s.ok()) {
+      return Protocol(absl::StrCat("revision ", event.revision(), " does not apply: ", s.message()));
+    }
+    // What the server says each frame holds now, checked where it is cheap.
+    std::shared_ptr<const Snapshot> after = tree_->snapshot();
+    for (const std::vector<const v1::FrameChange*>* changes : {&full, &delta}) {
+      for (const v1::FrameChange* change : *changes) {
+        const v1::Frame& frame = change->frame();
+        if (frame.kind() != v1::FRAME_KIND_DYNAMIC || !frame.has_newest_stamp()) continue;
+        std::optional<Sample> newest = after->NewestSample(frame.name());
+        if (!newest || newest->stamp_ns != wire::FromTimestamp(frame.newest_stamp())) {
+          return Protocol(absl::StrCat("revision ", event.revision(), " left '", frame.name(),
+                                       "' with another newest sample than the server's"));
+        }
+      }
+    }
+  }
+  applied_ = std::max(applied_, event.revision());
+  PublishView(wire::FromTimestamp(event.commit_time()));
+  return absl::OkStatus();
+}
+
+}  // namespace frametree

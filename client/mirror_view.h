@@ -1,0 +1,94 @@
+// The parts of a Mirror its two files share (not installed): one published revision of the
+// copy (Mirror::View) and the follower thread that keeps the copy current.
+#ifndef FRAMETREE_CLIENT_MIRROR_VIEW_H_
+#define FRAMETREE_CLIENT_MIRROR_VIEW_H_
+
+#include <grpcpp/grpcpp.h>
+
+#include <condition_variable>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "client/mirror.h"
+#include "frametree/core/frame_tree.h"
+#include "frametree/v1/frametree.pb.h"
+
+namespace frametree {
+
+// The frames whose parent is outside the view (held as roots of the copy): their parent and
+// depth in the server's tree, as of their last change.
+using ViewRoots = absl::flat_hash_map<std::string, std::pair<std::string, int32_t>>;
+
+struct Mirror::View {
+  uint64_t epoch = 0;
+  std::shared_ptr<FrameTree> tree;
+  std::shared_ptr<const Snapshot> snapshot;  // the tree's newest
+  // The revision reads answer at: >= snapshot->revision(); the revisions in between changed
+  // nothing in the view (progress events).
+  int64_t revision = 0;
+  std::shared_ptr<const ViewRoots> view_roots;
+};
+
+// Follows the server on its own thread: one WatchTree stream in mirror mode at a time; the first
+// (and every resync) builds a tree aside from the snapshot and publishes it whole, every later
+// event is replayed into that tree as one revision.
+class Mirror::Follower {
+ public:
+  Follower(Mirror* mirror, Client& client);
+  ~Follower();  // stops and joins
+  // Fills the status fields the follower owns.
+  void Fill(MirrorStatus* status) const;
+  absl::Status last_error() const;
+
+ private:
+  void Run();
+  // One stream, until it ends; `fresh`: from a snapshot. Returns why it ended.
+  absl::Status RunStream(bool fresh);
+  // Adds a snapshot part's frames to building_.
+  absl::Status AddSnapshotPart(const v1::WatchTreeEvent& event);
+  // The tree of building_ at the snapshot's revision, published whole.
+  absl::Status SwapIn(const v1::WatchTreeEvent& event);
+  // One revision replayed into tree_.
+  absl::Status ApplyEvent(const v1::WatchTreeEvent& event);
+  absl::StatusOr<FrameRecord> RecordOf(const v1::FrameChange& change) const;
+  void PublishView(TimeNs commit_time_ns);
+  void MarkFresh();
+  bool Sleep(absl::Duration d);  // false once stopping
+  void SetState(MirrorStatus::State state);
+
+  Mirror* const mirror_;
+  Client& client_;
+
+  mutable std::mutex mu_;
+  std::condition_variable wake_;
+  bool stopping_ = false;                        // mu_
+  grpc::ClientContext* context_ = nullptr;       // mu_: the open stream's, to cancel it
+  MirrorStatus::State state_ = MirrorStatus::State::kConnecting;  // mu_
+  int64_t server_revision_ = 0;                  // mu_
+  TimeNs commit_time_ns_ = 0;                    // mu_
+  int64_t resyncs_ = 0;                          // mu_
+  int64_t reconnects_ = 0;                       // mu_
+  std::string incarnation_;                      // mu_ (written by the thread)
+  absl::Status last_error_;                      // mu_
+
+  // The follower thread's own.
+  std::shared_ptr<FrameTree> tree_;
+  int64_t applied_ = 0;
+  bool resync_ = false;
+  ViewRoots roots_;
+  std::shared_ptr<const ViewRoots> published_roots_;
+  std::vector<FrameRecord> building_;
+  bool building_continues_ = false;  // building_.back()'s history goes on in the next change
+  std::thread thread_;
+};
+
+}  // namespace frametree
+
+#endif  // FRAMETREE_CLIENT_MIRROR_VIEW_H_

@@ -1,0 +1,196 @@
+#include "server/mirror_feed.h"
+
+#include <algorithm>
+#include <limits>
+#include <optional>
+#include <variant>
+#include <vector>
+
+#include "absl/container/flat_hash_set.h"
+#include "google/protobuf/io/coded_stream.h"
+#include "wire/frame_record.h"
+#include "wire/time.h"
+#include "wire/transform.h"
+
+namespace frametree::server {
+
+bool InSubtree(const Snapshot& snapshot, absl::string_view name, absl::string_view root) {
+  std::string current(name);
+  for (int guard = 0; guard < 1 << 20; ++guard) {
+    if (current == root) return true;
+    absl::StatusOr<FrameRecord> record = snapshot.GetFrame(current, false);
+    if (!record.ok() || record->parent.empty()) return false;
+    current = record->parent;
+  }
+  return false;
+}
+
+namespace {
+
+// The bytes a length-delimited field of `size` bytes takes in its message.
+size_t FieldBytes(size_t size) {
+  return 1 + google::protobuf::io::CodedOutputStream::VarintSize64(size) + size;
+}
+
+void ToStored(const Sample& sample, v1::StoredSample* out) {
+  out->set_stamp_ns(sample.stamp_ns);
+  const DualQuaternion& q = sample.X_PC.dual_quaternion();
+  wire::ToProto(q.real(), out->mutable_pose()->mutable_real());
+  wire::ToProto(q.dual(), out->mutable_pose()->mutable_dual());
+}
+
+v1::FrameChange::Kind KindOf(ChangeKind kind) {
+  switch (kind) {
+    case ChangeKind::kCreated:
+      return v1::FrameChange::KIND_CREATED;
+    case ChangeKind::kUpdated:
+      return v1::FrameChange::KIND_UPDATED;
+    case ChangeKind::kReparented:
+      return v1::FrameChange::KIND_REPARENTED;
+    case ChangeKind::kRetyped:
+      return v1::FrameChange::KIND_RETYPED;
+    case ChangeKind::kDeleted:
+      return v1::FrameChange::KIND_DELETED;
+    case ChangeKind::kExpired:
+      return v1::FrameChange::KIND_EXPIRED;
+  }
+  return v1::FrameChange::KIND_UNSPECIFIED;
+}
+
+// The stamps `event` wrote samples of dynamic frame `name` at, ascending, without repeats.
+std::vector<TimeNs> WrittenStamps(const ChangeEvent& event, const std::string& name) {
+  std::vector<TimeNs> stamps;
+  for (const FrameOp& op : event.batch.ops) {
+    if (const auto* put = std::get_if<PutFrame>(&op); put != nullptr && put->name == name) {
+      for (const PoseInput& pose : put->poses) {
+        stamps.push_back(pose.stamp_ns.value_or(event.commit_time_ns));
+      }
+    } else if (const auto* move = std::get_if<MoveFrame>(&op);
+               move != nullptr && move->name == name) {
+      stamps.push_back(move->stamp_ns.value_or(event.commit_time_ns));
+    }
+  }
+  std::sort(stamps.begin(), stamps.end());
+  stamps.erase(std::unique(stamps.begin(), stamps.end()), stamps.end());
+  return stamps;
+}
+
+bool SameLimits(const HistoryLimits& a, const HistoryLimits& b) {
+  return a.window_ns == b.window_ns && a.max_samples == b.max_samples;
+}
+
+}  // namespace
+
+size_t AppendFullChange(const FrameRecord& frame, size_t from, v1::FrameChange::Kind kind,
+                        const StreamView& view, size_t budget, v1::WatchTreeEvent* out) {
+  v1::FrameChange change;
+  change.set_kind(kind);
+  wire::ToProto(frame, change.mutable_frame());
+  change.set_full(true);
+  change.set_view_root(view.IsViewRoot(frame));
+  if (frame.last_arrival_ns != 0) {
+    *change.mutable_last_arrival() = wire::ToTimestamp(frame.last_arrival_ns);
+  }
+  const bool first = out->changes_size() == 0;
+  size_t used = FieldBytes(change.ByteSizeLong()) + 10;  // + the length's growth
+  if (used > budget && !first) return from;
+  size_t i = from;
+  for (; i < frame.samples.size(); ++i) {
+    v1::StoredSample sample;
+    ToStored(frame.samples[i], &sample);
+    const size_t add = FieldBytes(sample.ByteSizeLong());
+    if (used + add > budget && !(first && i == from)) break;
+    used += add;
+    *change.add_history() = std::move(sample);
+  }
+  if (i < frame.samples.size()) change.set_history_continues(true);
+  if (i == from && from > 0 && !first) return from;  // a continuation with nothing in it
+  *out->add_changes() = std::move(change);
+  return i;
+}
+
+bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapshot& after,
+                 const StreamView& view, v1::WatchTreeEvent* out) {
+  out->set_revision(event.revision);
+  *out->mutable_commit_time() = wire::ToTimestamp(event.commit_time_ns);
+  out->set_authority(event.authority);
+  constexpr size_t kWhole = std::numeric_limits<size_t>::max() / 2;
+  const bool subtree = !view.root.empty();
+  // Frames already in `out`: a frame that entered a subtree view brings its descendants.
+  absl::flat_hash_set<std::string> sent;
+  for (const FrameChange& change : event.changes) {
+    const std::string& name = change.frame;
+    if (!view.caller.MayRead(name)) continue;
+    if (change.kind == ChangeKind::kDeleted || change.kind == ChangeKind::kExpired) {
+      if (subtree) {
+        if (before == nullptr) return false;
+        if (!InSubtree(*before, name, view.root)) continue;
+      }
+      v1::FrameChange* gone = out->add_changes();
+      gone->set_kind(KindOf(change.kind));
+      gone->mutable_frame()->set_name(name);
+      gone->mutable_frame()->set_parent(change.parent);
+      continue;
+    }
+    absl::StatusOr<FrameRecord> now = after.GetFrame(name, true);
+    if (!now.ok()) continue;  // not in the event's own snapshot: cannot happen
+    std::optional<FrameRecord> old;
+    if (before != nullptr) {
+      if (absl::StatusOr<FrameRecord> r = before->GetFrame(name, false); r.ok()) {
+        old = *std::move(r);
+      }
+    } else if (subtree) {
+      return false;  // whether it was in the view before is unknown
+    }
+    const bool in_after = !subtree || InSubtree(after, name, view.root);
+    const bool in_before = old.has_value() && (!subtree || InSubtree(*before, name, view.root));
+    if (!in_after) {
+      if (in_before) {
+        v1::FrameChange* left = out->add_changes();
+        left->set_kind(v1::FrameChange::KIND_DELETED);
+        left->mutable_frame()->set_name(name);
+        left->mutable_frame()->set_parent(now->parent);
+        left->set_left_view(true);
+      }
+      continue;
+    }
+    if (sent.contains(name)) continue;
+    const bool full = change.kind != ChangeKind::kUpdated || now->kind == FrameKind::kStatic ||
+                      !in_before || old->kind != now->kind || old->parent != now->parent ||
+                      !SameLimits(old->history, now->history);
+    if (full) {
+      AppendFullChange(*now, 0, KindOf(change.kind), view, kWhole, out);
+      sent.insert(name);
+      if (subtree && !in_before) {
+        // It entered the view (re-parented into the subtree) with its descendants.
+        absl::StatusOr<std::vector<FrameRecord>> below = after.ListFrames(name, true);
+        if (below.ok()) {
+          wire::SortParentsFirst(*below);
+          for (const FrameRecord& frame : *below) {
+            if (frame.name == name || sent.contains(frame.name) ||
+                !view.caller.MayRead(frame.name)) {
+              continue;
+            }
+            AppendFullChange(frame, 0, v1::FrameChange::KIND_CREATED, view, kWhole, out);
+            sent.insert(frame.name);
+          }
+        }
+      }
+      continue;
+    }
+    // Updated in place: the samples written, as stored.
+    v1::FrameChange* delta = out->add_changes();
+    delta->set_kind(v1::FrameChange::KIND_UPDATED);
+    wire::ToProto(*now, delta->mutable_frame());
+    delta->set_view_root(view.IsViewRoot(*now));
+    const std::vector<Sample>& history = now->samples;
+    for (TimeNs stamp : WrittenStamps(event, name)) {
+      auto it = std::lower_bound(history.begin(), history.end(), stamp,
+                                 [](const Sample& s, TimeNs t) { return s.stamp_ns < t; });
+      if (it != history.end() && it->stamp_ns == stamp) ToStored(*it, delta->add_written());
+    }
+  }
+  return true;
+}
+
+}  // namespace frametree::server
