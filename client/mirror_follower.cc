@@ -201,6 +201,9 @@ absl::Status Mirror::Follower::RunStream(bool fresh) {
       std::lock_guard<std::mutex> lock(mu_);
       server_revision_ = std::max({server_revision_, event.server_revision(), event.revision()});
     }
+    // A healthy stream that follows: the copy is current up to what it now applies (marked
+    // before it is published, so that a reader woken by it is not told it is stale).
+    if (synced) MarkFresh();
     if (event.snapshot()) {
       if (synced) {
         broke = Protocol("a snapshot after the stream's start");
@@ -217,10 +220,8 @@ absl::Status Mirror::Follower::RunStream(bool fresh) {
         applied_ = event.revision();
         PublishView(wire::FromTimestamp(event.commit_time()));
       }
-      MarkFresh();
     } else {
       broke = ApplyEvent(event);
-      if (broke.ok()) MarkFresh();
     }
     if (!broke.ok()) {
       resync_ = true;  // the copy can no longer follow: take a fresh one
@@ -308,12 +309,14 @@ absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
   resync_ = false;
   // roots_ was rebuilt from this snapshot's parts (cleared when the stream started afresh).
   published_roots_.reset();
-  PublishView(wire::FromTimestamp(event.commit_time()));
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (resynced) ++resyncs_;
+    state_ = MirrorStatus::State::kLive;
+    last_error_ = absl::OkStatus();
+  }
   MarkFresh();
-  std::lock_guard<std::mutex> lock(mu_);
-  if (resynced) ++resyncs_;
-  state_ = MirrorStatus::State::kLive;
-  last_error_ = absl::OkStatus();
+  PublishView(wire::FromTimestamp(event.commit_time()));
   return absl::OkStatus();
 }
 

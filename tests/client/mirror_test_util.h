@@ -4,6 +4,7 @@
 #ifndef FRAMETREE_TESTS_CLIENT_MIRROR_TEST_UTIL_H_
 #define FRAMETREE_TESTS_CLIENT_MIRROR_TEST_UTIL_H_
 
+#include <algorithm>
 #include <memory>
 #include <string>
 #include <vector>
@@ -55,8 +56,11 @@ inline void ExpectSameBits(const RigidTransform& a, const RigidTransform& b,
 }
 
 // The mirror's copy at `revision` holds exactly the server's frames (of `root`'s subtree).
+// `brought`: frames that entered a subtree view below a re-parented frame, whose authority and
+// modified_revision the copy records as of that re-parenting (README, "Mirrors").
 inline void ExpectSameTree(const Snapshot& server, const Snapshot& mirror, int64_t revision,
-                           const std::string& root = "") {
+                           const std::string& root = "",
+                           const std::vector<std::string>& brought = {}) {
   absl::StatusOr<std::vector<FrameRecord>> want = server.ListFrames(root, true);
   absl::StatusOr<std::vector<FrameRecord>> got = mirror.ListFrames(root, true);
   ASSERT_TRUE(want.ok()) << want.status();
@@ -74,8 +78,10 @@ inline void ExpectSameTree(const Snapshot& server, const Snapshot& mirror, int64
     EXPECT_EQ(g.ttl_ns, w.ttl_ns) << at;
     EXPECT_EQ(g.history.window_ns, w.history.window_ns) << at;
     EXPECT_EQ(g.history.max_samples, w.history.max_samples) << at;
-    EXPECT_EQ(g.authority, w.authority) << at;
-    EXPECT_EQ(g.modified_revision, w.modified_revision) << at;
+    if (std::find(brought.begin(), brought.end(), w.name) == brought.end()) {
+      EXPECT_EQ(g.authority, w.authority) << at;
+      EXPECT_EQ(g.modified_revision, w.modified_revision) << at;
+    }
     EXPECT_EQ(g.child_count, w.child_count) << at;
     ASSERT_EQ(g.samples.size(), w.samples.size()) << at;
     for (size_t k = 0; k < w.samples.size(); ++k) {
