@@ -27,8 +27,10 @@ if(FRAMETREE_TF2_INCLUDE_DIR AND FRAMETREE_GEOMETRY_MSGS_INCLUDE_DIR AND FRAMETR
   target_link_libraries(tree_bench_tf2 PRIVATE
     ${FRAMETREE_TF2_LIBRARY} ${FRAMETREE_ROSTIME_LIBRARY} ${FRAMETREE_CONSOLE_BRIDGE_LIBRARY})
   frametree_target_options(tree_bench_tf2)
-  add_executable(tree_bench tree_bench.cc)
-  target_link_libraries(tree_bench PRIVATE frametree::tree benchmark::benchmark tree_bench_tf2)
+  add_executable(tree_bench tree_bench.cc tree_bench_mirror.cc)
+  # tree_bench_mirror.cc: a Mirror of an in-process server beside the two.
+  target_link_libraries(tree_bench PRIVATE
+    frametree::tree frametree::client frametree::server benchmark::benchmark tree_bench_tf2)
   frametree_target_options(tree_bench)
   # The --memory mode and the fixtures it shares with the benchmarks.
   target_sources(tree_bench PRIVATE tree_bench_memory.cc)

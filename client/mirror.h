@@ -21,6 +21,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -55,6 +56,9 @@ struct MirrorOptions {
   // Reconnection after the stream breaks: exponential from initial to max (no attempt limit).
   absl::Duration initial_backoff = absl::Milliseconds(100);
   absl::Duration max_backoff = absl::Seconds(2);
+  // Called on the mirror's thread right after each revision it publishes (the first copy
+  // included), with that revision. Keep it short: the next event waits for it.
+  std::function<void(int64_t revision)> on_revision;
 };
 
 struct MirrorStatus {
@@ -77,6 +81,10 @@ struct MirrorStatus {
   int64_t reconnects = 0;  // streams that broke and were reopened
   std::string incarnation;  // the server's (GetStatsResponse.incarnation)
   absl::Status last_error;  // why the last stream ended (OK if none did)
+  // From Start() to the first copy in place (zero before).
+  absl::Duration first_sync = absl::ZeroDuration();
+  // The largest message the stream has delivered (a snapshot part or an event), bytes.
+  int64_t largest_message_bytes = 0;
 };
 
 const char* MirrorStateName(MirrorStatus::State state);

@@ -89,6 +89,8 @@ void Mirror::Follower::Fill(MirrorStatus* status) const {
   status->reconnects = reconnects_;
   status->incarnation = incarnation_;
   status->last_error = last_error_;
+  status->first_sync = first_sync_;
+  status->largest_message_bytes = largest_message_bytes_;
 }
 
 absl::Status Mirror::Follower::last_error() const {
@@ -200,6 +202,8 @@ absl::Status Mirror::Follower::RunStream(bool fresh) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       server_revision_ = std::max({server_revision_, event.server_revision(), event.revision()});
+      largest_message_bytes_ =
+          std::max(largest_message_bytes_, static_cast<int64_t>(event.ByteSizeLong()));
     }
     // A healthy stream that follows: the copy is current up to what it now applies (marked
     // before it is published, so that a reader woken by it is not told it is stale).
@@ -312,6 +316,7 @@ absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (resynced) ++resyncs_;
+    if (!resynced) first_sync_ = absl::Now() - started_;
     state_ = MirrorStatus::State::kLive;
     last_error_ = absl::OkStatus();
   }
@@ -331,7 +336,9 @@ void Mirror::Follower::PublishView(TimeNs commit_time_ns) {
     std::lock_guard<std::mutex> lock(mu_);
     commit_time_ns_ = commit_time_ns;
   }
+  const int64_t revision = view->revision;
   mirror_->Publish(std::move(view));
+  if (mirror_->options_.on_revision) mirror_->options_.on_revision(revision);
 }
 
 absl::Status Mirror::Follower::ApplyEvent(const v1::WatchTreeEvent& event) {

@@ -16,6 +16,8 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "client/mirror.h"
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.pb.h"
@@ -76,6 +78,9 @@ class Mirror::Follower {
   int64_t resyncs_ = 0;                          // mu_
   int64_t reconnects_ = 0;                       // mu_
   std::string incarnation_;                      // mu_ (written by the thread)
+  const absl::Time started_ = absl::Now();
+  absl::Duration first_sync_ = absl::ZeroDuration();  // mu_
+  int64_t largest_message_bytes_ = 0;            // mu_
   absl::Status last_error_;                      // mu_
 
   // The follower thread's own.

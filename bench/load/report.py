@@ -159,6 +159,17 @@ def tree_targets(t, rows, memory, judged=None):
         pair(f"latest lookup <= 0.2x tf2 time, depth {depth}", "lookups/s",
              rf"^BM_Latest_LeafToRoot_FrameTree/{depth}$", rf"^BM_Latest_LeafToRoot_Tf2/{depth}$",
              0.2, "max", time_ratio)
+    # A Mirror (client/mirror.h) of an in-process server, looked up in this process.
+    pair("mirror latest lookup <= 1.3x in-process FrameTree time, depth 16", "lookups/s",
+         r"^BM_Latest_LeafToRoot_Mirror/16$", r"^BM_Latest_LeafToRoot_FrameTree/16$",
+         1.3, "max", time_ratio)
+    pair("mirror latest lookup <= 0.25x tf2 BufferCore time, depth 16", "lookups/s",
+         r"^BM_Latest_LeafToRoot_Mirror/16$", r"^BM_Latest_LeafToRoot_Tf2/16$",
+         0.25, "max", time_ratio)
+    pair("mirror lookups/s >= 100x unary Lookup (one in flight, same server), depth 16",
+         "lookups/s", r"^BM_Latest_LeafToRoot_Mirror/16$",
+         r"^BM_Latest_LeafToRoot_UnaryLookup/16(/real_time)?$", 100, "min",
+         lambda ours, base: ours / base)
     pair("interpolated ScLERP lookup <= 1.0x tf2 slerp+lerp time, depth 16", "lookups/s",
          r"^BM_Interp_LeafToRoot_FrameTree<.*ScLerp>/16$", r"^BM_Interp_LeafToRoot_Tf2/16$",
          1.0, "max", time_ratio)

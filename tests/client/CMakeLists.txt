@@ -8,8 +8,13 @@ gtest_discover_tests(client_tests TEST_PREFIX "client." DISCOVERY_TIMEOUT 60
 
 # frametree::Mirror against a real in-process server: equal answers at every revision, resume,
 # resync, subtrees, prefixes, staleness, concurrent readers.
-add_executable(mirror_tests mirror_test.cc mirror_follow_test.cc)
+add_executable(mirror_reader mirror_reader_main.cc)
+target_link_libraries(mirror_reader PRIVATE frametree::client)
+frametree_target_options(mirror_reader)
+add_executable(mirror_tests mirror_test.cc mirror_follow_test.cc mirror_concurrency_test.cc)
 target_link_libraries(mirror_tests PRIVATE frametree::client frametree::server GTest::gtest_main)
+target_compile_definitions(mirror_tests PRIVATE MIRROR_READER_PATH="$<TARGET_FILE:mirror_reader>")
+add_dependencies(mirror_tests mirror_reader)
 frametree_target_options(mirror_tests)
 gtest_discover_tests(mirror_tests TEST_PREFIX "mirror." DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 180)
