@@ -193,4 +193,40 @@ bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapsho
   return true;
 }
 
+std::shared_ptr<const v1::WatchTreeEvent> MakeMirrorEvent(const FrameTree& tree,
+                                                          const ChangeEvent& event,
+                                                          const StreamView& view) {
+  absl::StatusOr<std::shared_ptr<const Snapshot>> after = tree.SnapshotAt(event.revision);
+  if (!after.ok()) return nullptr;
+  absl::StatusOr<std::shared_ptr<const Snapshot>> before = tree.SnapshotAt(event.revision - 1);
+  auto out = std::make_shared<v1::WatchTreeEvent>();
+  if (!MirrorEvent(event, before.ok() ? before->get() : nullptr, **after, view, out.get())) {
+    return nullptr;
+  }
+  out->set_server_revision(tree.revision());
+  return out;
+}
+
+std::shared_ptr<const v1::WatchTreeEvent> SharedMirrorEvents::Get(const FrameTree& tree,
+                                                                  const ChangeEvent& event,
+                                                                  const std::string& root) {
+  {
+    absl::MutexLock lock(&mu_);
+    if (revision_ == event.revision) {
+      auto it = by_root_.find(root);
+      if (it != by_root_.end()) return it->second;
+    }
+  }
+  std::shared_ptr<const v1::WatchTreeEvent> made =
+      MakeMirrorEvent(tree, event, StreamView{root, Caller()});
+  if (made == nullptr) return nullptr;
+  absl::MutexLock lock(&mu_);
+  if (event.revision > revision_) {
+    revision_ = event.revision;
+    by_root_.clear();
+  }
+  if (event.revision == revision_) return by_root_.emplace(root, made).first->second;
+  return made;  // an older revision (a stream behind the others): not kept
+}
+
 }  // namespace frametree::server

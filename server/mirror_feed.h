@@ -6,7 +6,12 @@
 #define FRAMETREE_SERVER_MIRROR_FEED_H_
 
 #include <cstddef>
+#include <map>
+#include <memory>
 #include <string>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 
 #include "absl/strings/string_view.h"
 #include "frametree/core/frame_tree.h"
@@ -45,6 +50,29 @@ size_t AppendFullChange(const FrameRecord& frame, size_t from, v1::FrameChange::
 // in a subtree view went, or changed in place) and it is missing: the stream has fallen behind.
 bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapshot& after,
                  const StreamView& view, v1::WatchTreeEvent* out);
+
+// The mirror events of the newest revision, made once for every stream of the same subtree
+// whose caller is not limited by credentials (a hundred mirrors of one tree convert each
+// revision once, not a hundred times). Streams of authenticated callers convert their own: a
+// credentials reload must change what they see at once.
+class SharedMirrorEvents {
+ public:
+  // The event of `event.revision` for (root, an unauthenticated caller), made by the first
+  // stream that asks; nullptr when MirrorEvent fails (the stream fell behind).
+  std::shared_ptr<const v1::WatchTreeEvent> Get(const FrameTree& tree, const ChangeEvent& event,
+                                                const std::string& root);
+
+ private:
+  absl::Mutex mu_;
+  int64_t revision_ ABSL_GUARDED_BY(mu_) = -1;
+  std::map<std::string, std::shared_ptr<const v1::WatchTreeEvent>> by_root_ ABSL_GUARDED_BY(mu_);
+};
+
+// The mirror event of `event` for `view`, from the tree's retained snapshots (nullptr when they
+// are no longer there, or MirrorEvent fails).
+std::shared_ptr<const v1::WatchTreeEvent> MakeMirrorEvent(const FrameTree& tree,
+                                                          const ChangeEvent& event,
+                                                          const StreamView& view);
 
 }  // namespace frametree::server
 

@@ -10,6 +10,7 @@
 #include "server/errors.h"
 #include "server/listing.h"
 #include "server/log.h"
+#include "server/mirror_feed.h"
 #include "server/request_auth.h"
 #include "server/watch_hub.h"
 #include "server/watchers.h"
@@ -46,6 +47,7 @@ FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<Frame
       hub_(std::make_unique<WatchHub>(options.max_watchers, options.watch_fanout_threads)),
       shared_lookups_(std::make_unique<SharedLookups>()),
       listings_(std::make_unique<ListingCache>()),
+      mirror_events_(std::make_unique<SharedMirrorEvents>()),
       waiters_(store_->replicated() == nullptr
                    ? nullptr
                    : std::make_unique<RevisionWaiters>([this] { return tree_->revision(); })),

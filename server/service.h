@@ -59,6 +59,7 @@ struct ServiceOptions {
 
 class ListingCache;
 class SharedLookups;
+class SharedMirrorEvents;
 class WatchHub;
 
 // WatchTransform is registered raw (its events are serialized once per commit and written as
@@ -125,6 +126,8 @@ class FrameTreeService final
   absl::Time Now() const;
   // The listings read by ListFrames pages and WatchTree snapshots (server/listing.h).
   ListingCache* listings() { return listings_.get(); }
+  // The mirror events the WatchTree streams of unauthenticated callers share.
+  SharedMirrorEvents* mirror_events() { return mirror_events_.get(); }
 
   // Counts a finished call of `method` (errors when !ok).
   void Count(Method method, bool ok);
@@ -171,6 +174,7 @@ class FrameTreeService final
   std::unique_ptr<WatchHub> hub_;
   std::unique_ptr<SharedLookups> shared_lookups_;  // of the WatchTransform streams
   std::unique_ptr<ListingCache> listings_;         // of ListFrames pages and WatchTree snapshots
+  std::unique_ptr<SharedMirrorEvents> mirror_events_;
   std::unique_ptr<RevisionWaiters> waiters_;       // replicated stores only
   std::atomic<bool> shutting_down_{false};         // BeginShutdown ran
   std::unique_ptr<WritePath> writes_;

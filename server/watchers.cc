@@ -276,6 +276,8 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
       return absl::OkStatus();
     }
     last_sent_ = request.start_after_revision();
+    // A mirror resuming hears at once that its stream is up (a progress event, if no change).
+    progress_pending_ = mirror_;
     absl::StatusOr<std::vector<std::shared_ptr<const ChangeEvent>>> events =
         tree_->ChangesSince(last_sent_);
     if (!events.ok()) return WithDetail(events.status(), RevisionDetail());
@@ -307,8 +309,28 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
       }
       for (const std::shared_ptr<const ChangeEvent>& event : *events) {
         last_sent_ = event->revision;
+        if (mirror_) {
+          std::shared_ptr<const v1::WatchTreeEvent> shared =
+              caller_.authenticated()
+                  ? MakeMirrorEvent(*tree_, *event, StreamView{root_, caller_})
+                  : service()->mirror_events()->Get(*tree_, *event, root_);
+          if (shared == nullptr) {
+            FinishLocked(FellBehind());
+            return;
+          }
+          if (shared->changes_size() > 0) {
+            progress_pending_ = false;
+            keepalive_due_ = false;
+            last_write_ = absl::Now();
+            const v1::WatchTreeEvent* written = shared.get();
+            WriteShared(written, std::move(shared));
+            return;
+          }
+          progress_pending_ = true;  // a revision the view did not see: tell the mirror
+          continue;
+        }
         v1::WatchTreeEvent out;
-        if (!(mirror_ ? ConvertForMirror(*event, &out) : Convert(*event, &out))) {
+        if (!Convert(*event, &out)) {
           FinishLocked(FellBehind());
           return;
         }
@@ -316,7 +338,6 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
           WriteEvent(std::move(out));
           return;
         }
-        progress_pending_ = mirror_;  // a revision the view did not see: tell a mirror
       }
     }
   }
@@ -420,15 +441,6 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
       snapshot_.reset();
     }
     WriteEvent(std::move(out));
-  }
-
-  bool ConvertForMirror(const ChangeEvent& event, v1::WatchTreeEvent* out)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    absl::StatusOr<std::shared_ptr<const Snapshot>> after = tree_->SnapshotAt(event.revision);
-    if (!after.ok()) return false;
-    absl::StatusOr<std::shared_ptr<const Snapshot>> before = tree_->SnapshotAt(event.revision - 1);
-    return MirrorEvent(event, before.ok() ? before->get() : nullptr, **after,
-                       StreamView{root_, caller_}, out);
   }
 
   // The event as sent to this watcher (only frames under root_); false if the snapshots it

@@ -40,7 +40,7 @@ ABSL_FLAG(std::string, durable_target, "",
           "workloads run against --target and this one, side by side.");
 ABSL_FLAG(std::string, echo, "", "Use this running echo server instead of starting one.");
 ABSL_FLAG(std::string, out, "", "Write the JSON results here (default: stdout).");
-ABSL_FLAG(std::string, workloads, "lookup,batch,apply,put,watch,mixed,durable,tls",
+ABSL_FLAG(std::string, workloads, "lookup,batch,apply,put,watch,mirror,mixed,durable,tls",
           "Comma-separated workloads to run; 'scale' (not in the default list) runs alone.");
 ABSL_FLAG(absl::Duration, duration, absl::Seconds(2), "Measured time of each run.");
 ABSL_FLAG(absl::Duration, warmup, absl::Milliseconds(300), "Unmeasured time before each run.");
@@ -202,7 +202,8 @@ int RunClient() {
   const std::pair<const char*, json (*)(Env&)> all[] = {
       {"lookup", &LookupWorkload},         {"batch", &BatchWorkload},
       {"apply", &ApplyWorkload},           {"put", &PutWorkload},
-      {"watch", &WatchWorkload},           {"mixed", &MixedWorkload},
+      {"watch", &WatchWorkload},           {"mirror", &MirrorWorkload},
+      {"mixed", &MixedWorkload},
       {"durable", &DurableWorkload},       {"tls", &TlsWorkload},
       {"lookup_pair", &LookupPairWorkload}};
   if (workloads.count("scale") != 0) {

@@ -274,6 +274,18 @@ def load_targets(t, load, durable_note):
               + (f"; the median of {w['repeats']} repeats: "
                  + ", ".join(fmt(x) for x in w["service_commit_to_delivery_p99_each_repeat"]) + " us"
                  if w.get("service_commit_to_delivery_p99_each_repeat") else ""))
+    m = load.get("mirror")
+    if m:
+        s, e = m["service"], m["echo"]
+        t.add(area, f"Mirror propagation, {s['streams']} mirrors on {m['connections']} connections "
+              f"at {s['commits_per_s']:.0f} commits/s: p99 <= 1.1x echo fan-out",
+              f"send-to-visible p99 {fmt(s['p99_us'])} us (p50 {fmt(s['p50_us'])}); delivered "
+              f"{s['delivered_fraction']:.3f} of {s['commits']} commits x {s['streams']}",
+              f"echo fan-out p99 {fmt(e['p99_us'])} us (p50 {fmt(e['p50_us'])})",
+              m["ratio"], 1.1, "max",
+              f"the median of {m['repeats']} repeats; each: "
+              + ", ".join(fmt(x) for x in m["service_p99_each_repeat"]) + " us vs "
+              + ", ".join(fmt(x) for x in m["echo_p99_each_repeat"]) + " us")
     p = load.get("put")
     if p:
         s, e = p["service"], p["echo"]

@@ -14,6 +14,8 @@
 #include <utility>
 #include <vector>
 
+#include "absl/time/clock.h"
+
 #include "bench/load/calls.h"
 #include "bench/load/chain.h"
 #include "bench/load/clock.h"
@@ -21,6 +23,8 @@
 #include "bench/load/loops.h"
 #include "bench/load/repeats.h"
 #include "bench/load/workloads.h"
+#include "client/client.h"
+#include "client/mirror.h"
 
 namespace frametree::load {
 namespace {
@@ -225,6 +229,116 @@ json WatchWorkload(Env& env) {
           {"repeats", services.size()},
           {"service_commit_to_delivery_p99_each_repeat",
            EachRun(services, "commit_to_delivery_p99_us")},
+          {"echo_p99_each_repeat", EachRun(echoes, "p99_us")},
+          {"connections", connections},
+          {"baseline", "Echo.Publish fanned out to as many Echo.Subscribe streams"},
+          {"ratio_field", "p99_us"},
+          {"ratio", Ratio(service, echo, "p99_us")}};
+}
+
+json MirrorWorkload(Env& env) {
+  const int mirrors = absl::GetFlag(FLAGS_watch_streams);
+  const double rate = absl::GetFlag(FLAGS_watch_rate);
+  const int connections = std::max(1, absl::GetFlag(FLAGS_watch_connections));
+  std::vector<std::unique_ptr<Client>> clients;
+  std::vector<std::shared_ptr<grpc::Channel>> echo_channels;
+  std::vector<std::unique_ptr<fb::Echo::Stub>> echo_stubs;
+  for (int c = 0; c < connections; ++c) {
+    clients.push_back(Client::FromChannel(Connect(env.target, 200 + c)));
+    echo_channels.push_back(Connect(env.echo, 200 + c));
+    echo_stubs.push_back(fb::Echo::NewStub(echo_channels.back()));
+  }
+  // Commit -> visible in each mirror (its on_revision, right after the revision is published
+  // for its readers), beside Echo.Publish fanned out to as many Subscribe streams.
+  auto run_service = [&] {
+    std::vector<std::vector<std::pair<int64_t, int64_t>>> seen(mirrors);
+    for (auto& s : seen) s.reserve(4096);
+    std::vector<std::unique_ptr<Mirror>> copies;
+    for (int i = 0; i < mirrors; ++i) {
+      MirrorOptions options;
+      options.on_revision = [&seen, i](int64_t revision) {
+        seen[i].push_back({revision, NowNs()});
+      };
+      copies.push_back(Mirror::Start(*clients[i % connections], options));
+    }
+    int64_t synced = 0;
+    for (auto& m : copies) {
+      synced += m->WaitUntilSynced(absl::Now() + absl::Seconds(30)).ok() ? 1 : 0;
+    }
+    const Window w = NextWindow();
+    std::map<int64_t, int64_t> sent;  // revision -> send time
+    int64_t publish_errors = 0;
+    const double period_ns = 1e9 / rate;
+    const int64_t t0 = NowNs();
+    for (int64_t i = 0;; ++i) {
+      const int64_t due = t0 + static_cast<int64_t>(static_cast<double>(i) * period_ns);
+      if (due >= w.end) break;
+      SleepUntilNs(due);
+      const int64_t send = NowNs();
+      ft::PutFramesRequest put;
+      AddSampleUpsert(&put, Link(kChainDepth / 2), Link(kChainDepth / 2 - 1),
+                      0.5 * (kChainDepth / 2) + 1e-4 * static_cast<double>(i + 1));
+      grpc::ClientContext context;
+      ft::PutFramesResponse response;
+      if (!env.service->PutFrames(&context, put, &response).ok()) {
+        ++publish_errors;
+        continue;
+      }
+      if (send >= w.begin) sent[response.revision()] = send;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    copies.clear();  // joins their threads: `seen` is complete
+    std::vector<int64_t> send_to_visible;
+    for (const auto& s : seen) {
+      for (const auto& [revision, at] : s) {
+        auto it = sent.find(revision);
+        if (it != sent.end()) send_to_visible.push_back(at - it->second);
+      }
+    }
+    json j;
+    j["streams"] = mirrors;
+    j["synced"] = synced;
+    j["commits"] = sent.size();
+    j["commits_per_s"] = rate;
+    j["publish_errors"] = publish_errors;
+    const double expected = static_cast<double>(sent.size()) * mirrors;
+    j["delivered_fraction"] =
+        expected > 0 ? static_cast<double>(send_to_visible.size()) / expected : 0.0;
+    j["p50_us"] = Percentile(send_to_visible, 0.5) * 1e-3;
+    j["p90_us"] = Percentile(send_to_visible, 0.9) * 1e-3;
+    j["p99_us"] = Percentile(send_to_visible, 0.99) * 1e-3;
+    return j;
+  };
+  const fb::Empty empty;
+  auto run_echo = [&] {
+    return RunFanOut<fb::Tick>(
+        mirrors, rate,
+        [&](StreamReader<fb::Tick>* r, int i) {
+          echo_stubs[i % connections]->async()->Subscribe(&r->context, &empty, r);
+          r->Begin();
+        },
+        &TickKey,
+        [&](int64_t i, int64_t* key, int64_t*) {
+          fb::Tick tick;
+          tick.set_sequence(i + 1);
+          grpc::ClientContext context;
+          fb::Empty response;
+          if (!env.echo_stub->Publish(&context, tick, &response).ok()) return false;
+          *key = i + 1;
+          return true;
+        });
+  };
+  const auto [services, echoes] = Alternately(run_service, run_echo, /*alternate=*/true);
+  for (size_t i = 0; i < services.size(); ++i) {
+    std::fprintf(stderr, "mirror x%d: p99 %.0f us vs echo %.0f us\n", mirrors,
+                 services[i]["p99_us"].get<double>(), echoes[i]["p99_us"].get<double>());
+  }
+  const json service = MedianRun(services, "p99_us");
+  const json echo = MedianRun(echoes, "p99_us");
+  return {{"service", service},
+          {"echo", echo},
+          {"repeats", services.size()},
+          {"service_p99_each_repeat", EachRun(services, "p99_us")},
           {"echo_p99_each_repeat", EachRun(echoes, "p99_us")},
           {"connections", connections},
           {"baseline", "Echo.Publish fanned out to as many Echo.Subscribe streams"},

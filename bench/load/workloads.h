@@ -36,6 +36,9 @@ json PutWorkload(Env& env);
 json TlsWorkload(Env& env);
 // WatchTransform fan-out beside Echo.Publish to as many Subscribe streams (watch_workload.cc).
 json WatchWorkload(Env& env);
+// Commit -> visible in --watch_streams frametree::Mirror copies on --watch_connections
+// connections, beside the same Echo fan-out (watch_workload.cc).
+json MirrorWorkload(Env& env);
 // Client processes reading and writing at once (mixed_workload.cc).
 json MixedWorkload(Env& env);
 // The role --role=mixed_child: one client process of MixedWorkload; returns the exit code.
