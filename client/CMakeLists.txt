@@ -25,6 +25,7 @@ add_executable(frametree
   cli_load.cc
   cli_lookup.cc
   cli_main.cc
+  cli_mirror.cc
   cli_put.cc
   cli_stats.cc
   cli_tree.cc
@@ -50,3 +51,9 @@ add_executable(frametree-example examples/lookup_example.cc)
 target_link_libraries(frametree-example PRIVATE frametree::client)
 frametree_target_options(frametree-example)
 frametree_binary(frametree-example)
+
+# The README's mirror example: a copy of the tree in the process, read-your-write, a lookup.
+add_executable(frametree-mirror-example examples/mirror_example.cc)
+target_link_libraries(frametree-mirror-example PRIVATE frametree::client)
+frametree_target_options(frametree-mirror-example)
+frametree_binary(frametree-mirror-example)

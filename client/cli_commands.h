@@ -21,6 +21,7 @@ int Apply(const Args& args);
 int Stats(const Args& args);
 int Health(const Args& args);
 int Watch(const Args& args);
+int Mirror(const Args& args);
 
 }  // namespace frametree::cli
 

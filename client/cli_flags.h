@@ -39,5 +39,8 @@ ABSL_DECLARE_FLAG(int64_t, count);
 ABSL_DECLARE_FLAG(absl::Duration, duration);
 ABSL_DECLARE_FLAG(int64_t, from_revision);
 ABSL_DECLARE_FLAG(std::string, root);
+ABSL_DECLARE_FLAG(absl::Duration, interval);
+ABSL_DECLARE_FLAG(absl::Duration, staleness_bound);
+ABSL_DECLARE_FLAG(int32_t, retained_revisions);
 
 #endif  // FRAMETREE_CLIENT_CLI_FLAGS_H_

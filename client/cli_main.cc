@@ -80,11 +80,20 @@ ABSL_FLAG(bool, matrix, false, "lookup/compose: print the 4x4 matrix too.");
 ABSL_FLAG(bool, path, false, "lookup: print the frames on the path.");
 ABSL_FLAG(std::string, csv, "", "apply: read points (x,y,z per line) from this file; - = stdin.");
 // watch.
-ABSL_FLAG(int64_t, count, 0, "watch: stop after this many events (0 = no limit).");
+ABSL_FLAG(int64_t, count, 0,
+          "watch: stop after this many events; mirror: after this many status lines (0 = no "
+          "limit).");
 ABSL_FLAG(absl::Duration, duration, absl::InfiniteDuration(), "watch: stop after this long.");
 ABSL_FLAG(int64_t, from_revision, 0,
           "watch (tree): deliver the revisions after this one (0 = the current tree first).");
-ABSL_FLAG(std::string, root, "", "watch (tree): only this subtree.");
+ABSL_FLAG(std::string, root, "", "watch (tree), mirror: only this subtree.");
+// mirror.
+ABSL_FLAG(absl::Duration, interval, absl::Seconds(1), "mirror: time between two status lines.");
+ABSL_FLAG(absl::Duration, staleness_bound, absl::ZeroDuration(),
+          "mirror: the mirror counts as stale (its reads would fail UNAVAILABLE) once nothing "
+          "was heard from the server for longer than this (0 = no bound).");
+ABSL_FLAG(int32_t, retained_revisions, 64,
+          "mirror: how many revisions the mirror keeps readable with at_revision.");
 
 namespace frametree::cli {
 namespace {
@@ -125,6 +134,11 @@ const std::map<std::string, Command>& Commands() {
        {"watch [TARGET SOURCE]  one line per tree change, or per change of X_TARGET_SOURCE "
         "[--count=N] [--duration=D]",
         Watch}},
+      {"mirror",
+       {"mirror [ROOT]      a copy of the tree (or of ROOT's subtree) in this process, kept "
+        "current: one status line per --interval [--count=N] [--staleness_bound=D] "
+        "[--retained_revisions=N]",
+        Mirror}},
       {"health", {"health [SERVICE]   exit 0 if the server is SERVING (grpc.health.v1)", Health}},
       {"stats", {"stats              the server's counters", Stats}},
   };

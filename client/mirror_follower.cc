@@ -184,6 +184,9 @@ absl::Status Mirror::Follower::RunStream(bool fresh) {
                                              "' to '", incarnation, "': resyncing"));
     }
     std::lock_guard<std::mutex> lock(mu_);
+    // Another history's revisions say nothing of this one's: the newest revision heard of is
+    // this server's from now on (a restarted memory store counts again from 0).
+    if (incarnation != incarnation_) server_revision_ = 0;
     incarnation_ = incarnation;
     state_ = fresh ? (tree_ == nullptr ? MirrorStatus::State::kConnecting
                                        : MirrorStatus::State::kResyncing)
