@@ -103,9 +103,8 @@ absl::Status Mirror::WaitForRevision(int64_t revision, absl::Time deadline) cons
     return view_ != nullptr && view_->revision >= revision;
   });
   if (reached) return absl::OkStatus();
-  return absl::DeadlineExceededError(absl::StrCat("the mirror is at revision ",
-                                                  view_ ? view_->revision : 0,
-                                                  ", not yet at ", revision));
+  return absl::DeadlineExceededError(absl::StrCat(
+      "the mirror is at revision ", view_ ? view_->revision : 0, ", not yet at ", revision));
 }
 
 int64_t Mirror::revision() const { return revision_.load(std::memory_order_acquire); }
@@ -146,8 +145,8 @@ absl::StatusOr<const Mirror::View*> Mirror::Current() const {
     cache.epoch = view_ ? view_->epoch : 0;
   }
   if (cache.view == nullptr) {
-    return absl::UnavailableError(absl::StrCat(
-        "the mirror has no copy of the tree yet (", MirrorStateName(status().state), ")"));
+    return absl::UnavailableError(absl::StrCat("the mirror has no copy of the tree yet (",
+                                               MirrorStateName(status().state), ")"));
   }
   if (options_.staleness_bound > absl::ZeroDuration()) {
     const absl::Duration age =
@@ -178,10 +177,10 @@ absl::StatusOr<std::pair<std::shared_ptr<const Snapshot>, int64_t>> Mirror::Snap
     return wire::WithDetail(absl::InvalidArgumentError("at_revision: must be >= 0"), detail);
   }
   if (at_revision > view.revision) {
-    return wire::WithDetail(
-        absl::OutOfRangeError(absl::StrCat("revision ", at_revision, " is not in the mirror yet (it has ",
-                                           view.revision, "; WaitForRevision waits for it)")),
-        detail);
+    return wire::WithDetail(absl::OutOfRangeError(absl::StrCat(
+                                "revision ", at_revision, " is not in the mirror yet (it has ",
+                                view.revision, "; WaitForRevision waits for it)")),
+                            detail);
   }
   absl::StatusOr<std::shared_ptr<const Snapshot>> at = view.tree->SnapshotAt(at_revision);
   if (!at.ok()) {
@@ -195,8 +194,7 @@ absl::StatusOr<std::pair<std::shared_ptr<const Snapshot>, int64_t>> Mirror::Snap
   return std::make_pair(*std::move(at), at_revision);
 }
 
-absl::Status Mirror::Explain(const View& view, const absl::Status& status,
-                             int64_t revision) const {
+absl::Status Mirror::Explain(const View& view, const absl::Status& status, int64_t revision) const {
   std::optional<v1::ErrorDetail> detail = wire::PayloadDetail(status);
   absl::Status out = status;
   if (detail) {
@@ -207,12 +205,14 @@ absl::Status Mirror::Explain(const View& view, const absl::Status& status,
   if (absl::IsNotFound(status) && !options_.root.empty()) {
     note = absl::StrCat(" (this mirror holds only the subtree of '", options_.root, "')");
   } else if (absl::IsFailedPrecondition(status) && !view.view_roots->empty()) {
-    note = " (the path may leave this mirror's view: it holds the frames its credential may "
-           "read" + std::string(options_.root.empty() ? "" : " in its subtree") + ")";
+    note =
+        " (the path may leave this mirror's view: it holds the frames its credential may "
+        "read" +
+        std::string(options_.root.empty() ? "" : " in its subtree") + ")";
   } else if (absl::IsOutOfRange(status) && options_.max_history) {
     note = absl::StrCat(" (this mirror keeps at most ", options_.max_history->max_samples,
-                        " samples and ", absl::FormatDuration(absl::Nanoseconds(
-                                             options_.max_history->window_ns)),
+                        " samples and ",
+                        absl::FormatDuration(absl::Nanoseconds(options_.max_history->window_ns)),
                         " of history per frame, MirrorOptions::max_history; the server may "
                         "have older samples)");
   }
@@ -338,7 +338,8 @@ absl::StatusOr<ApplyResult> Mirror::Apply(const ComposeTerm& X_AB_term,
       TransformPackedPoints(X_AB, packed, absl::MakeSpan(mapped));
     }
     for (size_t i = 0; i < mapped.size(); ++i) {
-      if (!std::isfinite(mapped[i])) return wire::ResultOverflow(absl::StrCat(name, "[", i, "]"), what);
+      if (!std::isfinite(mapped[i]))
+        return wire::ResultOverflow(absl::StrCat(name, "[", i, "]"), what);
     }
     result->reserve(in->size());
     for (size_t i = 0; i + 2 < mapped.size(); i += 3) {

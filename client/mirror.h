@@ -63,9 +63,9 @@ struct MirrorOptions {
 
 struct MirrorStatus {
   enum class State : uint8_t {
-    kConnecting = 0,  // no tree yet: waiting for the server or its first snapshot
-    kLive = 1,        // following the server's revisions
-    kResyncing = 2,   // building a fresh copy aside (answers come from the old one meanwhile)
+    kConnecting = 0,    // no tree yet: waiting for the server or its first snapshot
+    kLive = 1,          // following the server's revisions
+    kResyncing = 2,     // building a fresh copy aside (answers come from the old one meanwhile)
     kDisconnected = 3,  // the stream broke; reconnecting with backoff, resuming where it was
   };
   State state = State::kConnecting;
@@ -77,10 +77,10 @@ struct MirrorStatus {
   TimeNs commit_time_ns = 0;  // of the newest revision applied
   int32_t frames = 0;
   std::size_t approximate_bytes = 0;  // the tree's heap bytes (Snapshot::ApproximateBytes)
-  int64_t resyncs = 0;     // fresh copies taken after the first
-  int64_t reconnects = 0;  // streams that broke and were reopened
-  std::string incarnation;  // the server's (GetStatsResponse.incarnation)
-  absl::Status last_error;  // why the last stream ended (OK if none did)
+  int64_t resyncs = 0;                // fresh copies taken after the first
+  int64_t reconnects = 0;             // streams that broke and were reopened
+  std::string incarnation;            // the server's (GetStatsResponse.incarnation)
+  absl::Status last_error;            // why the last stream ended (OK if none did)
   // From Start() to the first copy in place (zero before).
   absl::Duration first_sync = absl::ZeroDuration();
   // The largest message the stream has delivered (a snapshot part or an event), bytes.
@@ -158,8 +158,8 @@ class Mirror {
 
   mutable std::mutex mu_;
   mutable std::condition_variable published_;
-  std::shared_ptr<const View> view_;   // guarded by mu_; null before the first sync
-  std::atomic<uint64_t> epoch_{0};     // changes with every view published
+  std::shared_ptr<const View> view_;  // guarded by mu_; null before the first sync
+  std::atomic<uint64_t> epoch_{0};    // changes with every view published
   std::atomic<int64_t> revision_{0};
   // When the view was last confirmed current (ns since the epoch), for the staleness bound.
   std::atomic<int64_t> fresh_at_ns_{0};

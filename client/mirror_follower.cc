@@ -309,7 +309,8 @@ absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
   absl::StatusOr<std::unique_ptr<FrameTree>> tree = FrameTree::Restore(
       tree_options, event.revision(), wire::FromTimestamp(event.commit_time()), building_);
   building_.clear();
-  if (!tree.ok()) return Protocol(absl::StrCat("the snapshot is not a tree: ", tree.status().message()));
+  if (!tree.ok())
+    return Protocol(absl::StrCat("the snapshot is not a tree: ", tree.status().message()));
   const bool resynced = tree_ != nullptr;
   tree_ = std::shared_ptr<FrameTree>(std::move(*tree));
   applied_ = event.revision();
@@ -446,9 +447,10 @@ absl::Status Mirror::Follower::ApplyEvent(const v1::WatchTreeEvent& event) {
     if (cap && !written.empty()) {
       // Samples older than the mirror's own window would be refused: they are not kept anyway.
       std::optional<Sample> newest = cur.NewestSample(r.name);
-      const TimeNs top = std::max(newest ? newest->stamp_ns : written.back().stamp_ns,
-                                  written.back().stamp_ns);
-      std::erase_if(written, [&](const Sample& s) { return s.stamp_ns < top - r.history.window_ns; });
+      const TimeNs top =
+          std::max(newest ? newest->stamp_ns : written.back().stamp_ns, written.back().stamp_ns);
+      std::erase_if(written,
+                    [&](const Sample& s) { return s.stamp_ns < top - r.history.window_ns; });
     }
     for (const Sample& s : written) put.poses.push_back(PoseInput{s.stamp_ns, s.X_PC});
     put.ttl_ns = r.ttl_ns.value_or(0);
@@ -463,7 +465,8 @@ absl::Status Mirror::Follower::ApplyEvent(const v1::WatchTreeEvent& event) {
     replay.authority = event.authority();
     replay.batch = std::move(batch);
     if (absl::Status s = tree_->Replay(replay, /*allow_gap=*/true); !s.ok()) {
-      return Protocol(absl::StrCat("revision ", event.revision(), " does not apply: ", s.message()));
+      return Protocol(
+          absl::StrCat("revision ", event.revision(), " does not apply: ", s.message()));
     }
     // What the server says each frame holds now, checked where it is cheap.
     std::shared_ptr<const Snapshot> after = tree_->snapshot();

@@ -70,18 +70,18 @@ class Mirror::Follower {
 
   mutable std::mutex mu_;
   std::condition_variable wake_;
-  bool stopping_ = false;                        // mu_
-  grpc::ClientContext* context_ = nullptr;       // mu_: the open stream's, to cancel it
+  bool stopping_ = false;                   // mu_
+  grpc::ClientContext* context_ = nullptr;  // mu_: the open stream's, to cancel it
   MirrorStatus::State state_ = MirrorStatus::State::kConnecting;  // mu_
-  int64_t server_revision_ = 0;                  // mu_
-  TimeNs commit_time_ns_ = 0;                    // mu_
-  int64_t resyncs_ = 0;                          // mu_
-  int64_t reconnects_ = 0;                       // mu_
-  std::string incarnation_;                      // mu_ (written by the thread)
+  int64_t server_revision_ = 0;                                   // mu_
+  TimeNs commit_time_ns_ = 0;                                     // mu_
+  int64_t resyncs_ = 0;                                           // mu_
+  int64_t reconnects_ = 0;                                        // mu_
+  std::string incarnation_;                                       // mu_ (written by the thread)
   const absl::Time started_ = absl::Now();
   absl::Duration first_sync_ = absl::ZeroDuration();  // mu_
-  int64_t largest_message_bytes_ = 0;            // mu_
-  absl::Status last_error_;                      // mu_
+  int64_t largest_message_bytes_ = 0;                 // mu_
+  absl::Status last_error_;                           // mu_
 
   // The follower thread's own.
   std::shared_ptr<FrameTree> tree_;

@@ -3,8 +3,8 @@
 #include "absl/strings/str_cat.h"
 #include "frametree/core/status_macros.h"
 #include "server/errors.h"
-#include "wire/run_lookup.h"
 #include "wire/lookup.h"
+#include "wire/run_lookup.h"
 #include "wire/transform.h"
 
 namespace frametree::server {

@@ -13,12 +13,12 @@
 #include "server/request_auth.h"
 #include "server/run_apply.h"
 #include "server/run_compose.h"
-#include "wire/run_lookup.h"
 #include "server/run_lookup_batch.h"
 #include "server/service.h"
 #include "server/stats.h"
 #include "server/watch_hub.h"
 #include "wire/lookup.h"
+#include "wire/run_lookup.h"
 
 namespace frametree::server {
 

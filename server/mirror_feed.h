@@ -11,9 +11,8 @@
 #include <string>
 
 #include "absl/base/thread_annotations.h"
-#include "absl/synchronization/mutex.h"
-
 #include "absl/strings/string_view.h"
+#include "absl/synchronization/mutex.h"
 #include "frametree/core/frame_tree.h"
 #include "frametree/v1/frametree.pb.h"
 #include "server/auth.h"

@@ -9,8 +9,8 @@
 #include "frametree/core/status_macros.h"
 #include "server/compose_term.h"
 #include "server/errors.h"
-#include "wire/overflow.h"
 #include "server/request_auth.h"
+#include "wire/overflow.h"
 #include "wire/packed.h"
 #include "wire/transform.h"
 

@@ -3,8 +3,8 @@
 #include "absl/strings/str_cat.h"
 #include "server/compose_term.h"
 #include "server/errors.h"
-#include "wire/overflow.h"
 #include "server/request_auth.h"
+#include "wire/overflow.h"
 #include "wire/transform.h"
 
 namespace frametree::server {

@@ -3,8 +3,8 @@
 #include "absl/strings/str_cat.h"
 #include "server/errors.h"
 #include "server/request_auth.h"
-#include "wire/run_lookup.h"
 #include "wire/lookup.h"
+#include "wire/run_lookup.h"
 
 namespace frametree::server {
 

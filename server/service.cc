@@ -33,9 +33,9 @@ absl::StatusOr<std::unique_ptr<FrameTreeService>> FrameTreeService::Create(
     }
     tree = *std::move(restored);
   }
-  return std::unique_ptr<FrameTreeService>(
-      new FrameTreeService(options, std::move(tree), std::move(store),
-                           state.incarnation.empty() ? store::NewIncarnation() : state.incarnation));
+  return std::unique_ptr<FrameTreeService>(new FrameTreeService(
+      options, std::move(tree), std::move(store),
+      state.incarnation.empty() ? store::NewIncarnation() : state.incarnation));
 }
 
 FrameTreeService::FrameTreeService(ServiceOptions options, std::unique_ptr<FrameTree> tree,

@@ -175,8 +175,8 @@ class FrameTreeService final
   std::unique_ptr<SharedLookups> shared_lookups_;  // of the WatchTransform streams
   std::unique_ptr<ListingCache> listings_;         // of ListFrames pages and WatchTree snapshots
   std::unique_ptr<SharedMirrorEvents> mirror_events_;
-  std::unique_ptr<RevisionWaiters> waiters_;       // replicated stores only
-  std::atomic<bool> shutting_down_{false};         // BeginShutdown ran
+  std::unique_ptr<RevisionWaiters> waiters_;  // replicated stores only
+  std::atomic<bool> shutting_down_{false};    // BeginShutdown ran
   std::unique_ptr<WritePath> writes_;
   absl::Time start_time_;
   MethodCounters counters_;

@@ -18,9 +18,9 @@
 #include "server/listing.h"
 #include "server/mirror_feed.h"
 #include "server/request_auth.h"
-#include "wire/run_lookup.h"
 #include "wire/frame_record.h"
 #include "wire/lookup.h"
+#include "wire/run_lookup.h"
 #include "wire/time.h"
 
 namespace frametree::server {
@@ -252,8 +252,8 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
     }
     if (request.has_keepalive_interval()) {
       if (!mirror_) return InvalidField("keepalive_interval", "", "applies to mirror streams only");
-      FRAMETREE_ASSIGN_OR_RETURN(TimeNs interval,
-                                 wire::FromProto(request.keepalive_interval(), "keepalive_interval"));
+      FRAMETREE_ASSIGN_OR_RETURN(
+          TimeNs interval, wire::FromProto(request.keepalive_interval(), "keepalive_interval"));
       if (interval < kMinKeepaliveNs) {
         return InvalidField("keepalive_interval", "", "must be at least 10 ms");
       }
@@ -311,9 +311,8 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
         last_sent_ = event->revision;
         if (mirror_) {
           std::shared_ptr<const v1::WatchTreeEvent> shared =
-              caller_.authenticated()
-                  ? MakeMirrorEvent(*tree_, *event, StreamView{root_, caller_})
-                  : service()->mirror_events()->Get(*tree_, *event, root_);
+              caller_.authenticated() ? MakeMirrorEvent(*tree_, *event, StreamView{root_, caller_})
+                                      : service()->mirror_events()->Get(*tree_, *event, root_);
           if (shared == nullptr) {
             FinishLocked(FellBehind());
             return;
@@ -418,10 +417,9 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
           if (mirror_) {
             // Whole histories, a frame's in several parts when it does not fit one.
             const int had = out.changes_size();
-            snapshot_sample_ = AppendFullChange(frame, snapshot_sample_,
-                                                v1::FrameChange::KIND_CREATED, view,
-                                                kMaxPageBytes - std::min(bytes, kMaxPageBytes),
-                                                &out);
+            snapshot_sample_ =
+                AppendFullChange(frame, snapshot_sample_, v1::FrameChange::KIND_CREATED, view,
+                                 kMaxPageBytes - std::min(bytes, kMaxPageBytes), &out);
             if (out.changes_size() > had) bytes += FieldBytes(out.changes(had).ByteSizeLong());
             if (snapshot_sample_ < frame.samples.size()) return false;
             snapshot_sample_ = 0;

@@ -236,7 +236,6 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'revision'"));
   FRAMETREE_ASSIGN_OR_RETURN(state.commit_time_ns,
                              QueryInt(db_, "SELECT value FROM meta WHERE key = 'commit_time_ns'"));
-  state.incarnation = Incarnation();
   // One pass over the table in key order (a WITHOUT ROWID table's order: no sort), into one
   // vector; the log's images then replace, add or remove frames in it (ReadLog).
   std::vector<FrameRecord> frames;
@@ -256,6 +255,8 @@ absl::StatusOr<PersistedState> SqliteStore::Load() {
   FRAMETREE_RETURN_IF_ERROR(
       ReadLog(state.revision, &frames, &state.revision, &state.commit_time_ns));
   state.frames = std::move(frames);
+  // Only once the file was read whole: a file that does not load is left as it was.
+  state.incarnation = Incarnation();
   return state;
 }
 

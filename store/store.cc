@@ -5,14 +5,13 @@
 #include <utility>
 
 #include "absl/strings/str_format.h"
-
 #include "store/replicated_store.h"
 
 namespace frametree::store {
 
 std::string NewIncarnation() {
   std::random_device device;
-  const uint64_t id = (uint64_t{device()} << 32) ^ uint64_t{device()};
+  const uint64_t id = (uint64_t{device()} << 32) ^ uint64_t { device() };
   return absl::StrFormat("%016x", id);
 }
 

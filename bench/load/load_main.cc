@@ -200,12 +200,11 @@ int RunClient() {
     workloads.insert(std::string(w));
   }
   const std::pair<const char*, json (*)(Env&)> all[] = {
-      {"lookup", &LookupWorkload},         {"batch", &BatchWorkload},
-      {"apply", &ApplyWorkload},           {"put", &PutWorkload},
-      {"watch", &WatchWorkload},           {"mirror", &MirrorWorkload},
-      {"mixed", &MixedWorkload},
-      {"durable", &DurableWorkload},       {"tls", &TlsWorkload},
-      {"lookup_pair", &LookupPairWorkload}};
+      {"lookup", &LookupWorkload}, {"batch", &BatchWorkload},
+      {"apply", &ApplyWorkload},   {"put", &PutWorkload},
+      {"watch", &WatchWorkload},   {"mirror", &MirrorWorkload},
+      {"mixed", &MixedWorkload},   {"durable", &DurableWorkload},
+      {"tls", &TlsWorkload},       {"lookup_pair", &LookupPairWorkload}};
   if (workloads.count("scale") != 0) {
     std::fprintf(stderr, "frametree-load: run the scale workload alone (--workloads=scale)\n");
     return 2;

@@ -15,7 +15,6 @@
 #include <vector>
 
 #include "absl/time/clock.h"
-
 #include "bench/load/calls.h"
 #include "bench/load/chain.h"
 #include "bench/load/clock.h"

@@ -34,9 +34,12 @@ constexpr int kFrames = 10;
 WriteBatch AllAt(double x) {
   WriteBatch batch;
   for (int i = 0; i < kFrames; ++i) {
-    batch.ops.push_back(PutFrame{absl::StrCat("b", i), "world", FrameKind::kStatic,
+    batch.ops.push_back(PutFrame{absl::StrCat("b", i),
+                                 "world",
+                                 FrameKind::kStatic,
                                  {PoseInput{{}, RigidTransform::FromTranslation({x, i, 0})}},
-                                 {}, {}});
+                                 {},
+                                 {}});
   }
   return batch;
 }
@@ -57,10 +60,9 @@ TEST(MirrorConcurrencyTest, ReadersInThreadsAndInAnotherProcessNeverSeeHalfABatc
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
                                    0644);
-  std::array<char*, 5> args = {const_cast<char*>(MIRROR_READER_PATH),
-                               const_cast<char*>(address.c_str()),
-                               const_cast<char*>(frames.c_str()), const_cast<char*>("2500"),
-                               nullptr};
+  std::array<char*, 5> args = {
+      const_cast<char*>(MIRROR_READER_PATH), const_cast<char*>(address.c_str()),
+      const_cast<char*>(frames.c_str()), const_cast<char*>("2500"), nullptr};
   pid_t reader_pid = 0;
   ASSERT_EQ(posix_spawn(&reader_pid, MIRROR_READER_PATH, &actions, nullptr, args.data(), environ),
             0);
@@ -72,7 +74,8 @@ TEST(MirrorConcurrencyTest, ReadersInThreadsAndInAnotherProcessNeverSeeHalfABatc
   std::set<int64_t> revisions;
   std::vector<std::thread> readers;
   std::vector<LookupQuery> queries;
-  for (int i = 0; i < kFrames; ++i) queries.push_back(LookupQuery::Of("world", absl::StrCat("b", i)));
+  for (int i = 0; i < kFrames; ++i)
+    queries.push_back(LookupQuery::Of("world", absl::StrCat("b", i)));
   for (int t = 0; t < 4; ++t) {
     readers.emplace_back([&, t] {
       std::set<int64_t> seen;

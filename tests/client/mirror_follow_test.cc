@@ -52,9 +52,13 @@ void ExpectMirrorEqualsServer(server::Server& server, const Mirror& mirror,
 TEST(MirrorFollowTest, ASubtreeHoldsOnlyItsFramesAsTheyEnterAndLeave) {
   auto server = StartMirrorServer();
   auto client = ConnectTo(server->port());
-  for (const auto& [name, parent] : std::vector<std::pair<std::string, std::string>>{
-           {"world", ""}, {"robot", "world"}, {"arm", "robot"}, {"tool", "arm"},
-           {"other", "world"}, {"x", "other"}}) {
+  for (const auto& [name, parent] :
+       std::vector<std::pair<std::string, std::string>>{{"world", ""},
+                                                        {"robot", "world"},
+                                                        {"arm", "robot"},
+                                                        {"tool", "arm"},
+                                                        {"other", "world"},
+                                                        {"x", "other"}}) {
     ASSERT_OK(client->PutStatic(name, parent, Yaw(0.1, 1, 0, 0)).status());
   }
   MirrorOptions options = Quick();
@@ -126,9 +130,12 @@ TEST(MirrorFollowTest, ACredentialLimitedToPrefixesGetsOnlyItsFrames) {
   ClientOptions writer_options;
   writer_options.token = "writer-token";
   auto writer = ConnectTo(server->port(), writer_options);
-  for (const auto& [name, parent] : std::vector<std::pair<std::string, std::string>>{
-           {"world", ""}, {"robot1/base", "world"}, {"robot1/arm", "robot1/base"},
-           {"robot2/base", "world"}, {"robot2/arm", "robot2/base"}}) {
+  for (const auto& [name, parent] :
+       std::vector<std::pair<std::string, std::string>>{{"world", ""},
+                                                        {"robot1/base", "world"},
+                                                        {"robot1/arm", "robot1/base"},
+                                                        {"robot2/base", "world"},
+                                                        {"robot2/arm", "robot2/base"}}) {
     ASSERT_OK(writer->PutStatic(name, parent, Yaw(0.5, 1, 2, 3)).status());
   }
   ClientOptions reader_options;
@@ -304,8 +311,8 @@ TEST(MirrorFollowTest, AFileStoreRestartedIsTheSameTreeAndIsResumed) {
   EXPECT_EQ(status.resyncs, 0);
   EXPECT_GE(status.reconnects, 1);
   // The history from before the restart and after it, interpolated as the server does.
-  ExpectSameLookup(*client, *mirror,
-                   LookupQuery::Of("world", "arm", LookupTime::At(1'500'000'000)), 0);
+  ExpectSameLookup(*client, *mirror, LookupQuery::Of("world", "arm", LookupTime::At(1'500'000'000)),
+                   0);
   second.reset();
   std::remove(path.c_str());
   std::remove((path + "-wal").c_str());

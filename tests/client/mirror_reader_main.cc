@@ -42,8 +42,7 @@ int main(int argc, char** argv) {
     ++checks;
     revisions.insert(batch->revision);
     for (const auto& result : batch->results) {
-      if (!result.ok() || result->X_TS.translation().x !=
-                              batch->results[0]->X_TS.translation().x) {
+      if (!result.ok() || result->X_TS.translation().x != batch->results[0]->X_TS.translation().x) {
         ++violations;
         break;
       }

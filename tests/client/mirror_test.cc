@@ -5,8 +5,8 @@
 
 #include <numbers>
 #include <random>
-#include <variant>
 #include <string>
+#include <variant>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -148,7 +148,8 @@ TEST(MirrorTest, AnswersAsTheServerAndReadsItsOwnWrites) {
   // A revision the mirror has not got, and one it no longer keeps.
   EXPECT_EQ(mirror->Lookup(LookupQuery::Of("world", "tool"), w->revision + 5).status().code(),
             absl::StatusCode::kOutOfRange);
-  absl::Status waited = mirror->WaitForRevision(w->revision + 5, absl::Now() + absl::Milliseconds(50));
+  absl::Status waited =
+      mirror->WaitForRevision(w->revision + 5, absl::Now() + absl::Milliseconds(50));
   EXPECT_EQ(waited.code(), absl::StatusCode::kDeadlineExceeded);
   EXPECT_NE(waited.message().find(absl::StrCat("not yet at ", w->revision + 5)), std::string::npos);
 
@@ -191,7 +192,9 @@ TEST(MirrorTest, EqualsTheServerAtEveryRevisionOfRandomBatches) {
   auto real = [&](double lo, double hi) {
     return std::uniform_real_distribution<double>(lo, hi)(rng);
   };
-  auto name = [&] { return uniform(8) == 0 ? std::string("world") : absl::StrCat("f", uniform(14)); };
+  auto name = [&] {
+    return uniform(8) == 0 ? std::string("world") : absl::StrCat("f", uniform(14));
+  };
   auto pose = [&] { return Yaw(real(-3, 3), real(-2, 2), real(-2, 2), real(-2, 2)); };
   const TimeNs t0 = absl::ToUnixNanos(absl::Now());
   int64_t checked = server->service().tree().revision();
@@ -209,21 +212,28 @@ TEST(MirrorTest, EqualsTheServerAtEveryRevisionOfRandomBatches) {
       const std::string frame = absl::StrCat("f", uniform(14));
       switch (uniform(9)) {
         case 0: {  // static pose (creates, updates, retypes, re-parents)
-          batch.ops.push_back(PutFrame{frame, name(), FrameKind::kStatic, {PoseInput{{}, pose()}}, {}, {}});
+          batch.ops.push_back(
+              PutFrame{frame, name(), FrameKind::kStatic, {PoseInput{{}, pose()}}, {}, {}});
           break;
         }
         case 1:
         case 2:
         case 3: {  // samples: new, late, corrections of an existing stamp
-          absl::StatusOr<FrameRecord> now = server->service().tree().snapshot()->GetFrame(frame, false);
-          PutFrame put{frame, now.ok() && uniform(6) != 0 ? now->parent : name(),
-                       FrameKind::kDynamic, {}, {}, {}};
+          absl::StatusOr<FrameRecord> now =
+              server->service().tree().snapshot()->GetFrame(frame, false);
+          PutFrame put{frame,
+                       now.ok() && uniform(6) != 0 ? now->parent : name(),
+                       FrameKind::kDynamic,
+                       {},
+                       {},
+                       {}};
           const int n = 1 + uniform(3);
           for (int s = 0; s < n; ++s) {
             put.poses.push_back(PoseInput{t0 + (round - uniform(6)) * 10 * kMs, pose()});
           }
           if (uniform(5) == 0) put.ttl_ns = uniform(2) == 0 ? 40 * kMs : 0;
-          if (uniform(6) == 0) put.history = HistoryLimits{(20 + uniform(60)) * 10 * kMs, 2 + uniform(8)};
+          if (uniform(6) == 0)
+            put.history = HistoryLimits{(20 + uniform(60)) * 10 * kMs, 2 + uniform(8)};
           batch.ops.push_back(std::move(put));
           break;
         }
@@ -242,7 +252,8 @@ TEST(MirrorTest, EqualsTheServerAtEveryRevisionOfRandomBatches) {
           break;
         }
         case 7: {  // re-parent, keeping the kind
-          absl::StatusOr<FrameRecord> now = server->service().tree().snapshot()->GetFrame(frame, false);
+          absl::StatusOr<FrameRecord> now =
+              server->service().tree().snapshot()->GetFrame(frame, false);
           if (!now.ok()) break;
           PutFrame put{frame, name(), now->kind, {}, {}, {}};
           if (now->kind == FrameKind::kStatic) put.poses.push_back(PoseInput{{}, pose()});
@@ -250,7 +261,8 @@ TEST(MirrorTest, EqualsTheServerAtEveryRevisionOfRandomBatches) {
           break;
         }
         default: {  // limits only: trims the history in place
-          absl::StatusOr<FrameRecord> now = server->service().tree().snapshot()->GetFrame(frame, false);
+          absl::StatusOr<FrameRecord> now =
+              server->service().tree().snapshot()->GetFrame(frame, false);
           if (!now.ok() || now->kind != FrameKind::kDynamic) break;
           PutFrame put{frame, now->parent, FrameKind::kDynamic, {}, {}, {}};
           put.history = HistoryLimits{(5 + uniform(40)) * 10 * kMs, 1 + uniform(6)};

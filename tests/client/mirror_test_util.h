@@ -97,9 +97,9 @@ inline void ExpectSameLookup(Client& client, const Mirror& mirror, const LookupQ
                              int64_t revision) {
   absl::StatusOr<LookupResult> want = client.Lookup(query, revision);
   absl::StatusOr<LookupResult> got = mirror.Lookup(query, revision);
-  const std::string what = absl::StrCat("X_", query.target, "_", query.source, " at revision ",
-                                        revision, " (time mode ",
-                                        static_cast<int>(query.time.mode), ")");
+  const std::string what =
+      absl::StrCat("X_", query.target, "_", query.source, " at revision ", revision, " (time mode ",
+                   static_cast<int>(query.time.mode), ")");
   ASSERT_EQ(got.ok(), want.ok()) << what << ": server " << want.status() << ", mirror "
                                  << got.status();
   if (!want.ok()) {

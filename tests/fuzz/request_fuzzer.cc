@@ -14,9 +14,9 @@
 #include "frametree/v1/frametree.pb.h"
 #include "google/rpc/status.pb.h"
 #include "server/errors.h"
-#include "wire/run_lookup.h"
 #include "server/write_errors.h"
 #include "wire/lookup.h"
+#include "wire/run_lookup.h"
 #include "wire/write_batch.h"
 
 namespace {
