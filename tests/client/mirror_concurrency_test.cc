@@ -34,12 +34,13 @@ constexpr int kFrames = 10;
 WriteBatch AllAt(double x) {
   WriteBatch batch;
   for (int i = 0; i < kFrames; ++i) {
-    batch.ops.push_back(PutFrame{absl::StrCat("b", i),
-                                 "world",
-                                 FrameKind::kStatic,
-                                 {PoseInput{{}, RigidTransform::FromTranslation({x, i, 0})}},
-                                 {},
-                                 {}});
+    batch.ops.push_back(
+        PutFrame{absl::StrCat("b", i),
+                 "world",
+                 FrameKind::kStatic,
+                 {PoseInput{{}, RigidTransform::FromTranslation({x, static_cast<double>(i), 0})}},
+                 {},
+                 {}});
   }
   return batch;
 }

@@ -313,5 +313,109 @@ TEST(MirrorTest, EqualsTheServerAtEveryRevisionOfRandomBatches) {
   EXPECT_GT(server->service().tree().revision(), committed + 1);
 }
 
+// A mirror that keeps less history than the server: the newest samples answer as the server
+// does, an older time is OUT_OF_RANGE and says the mirror dropped it.
+TEST(MirrorTest, AMirrorKeepingLessHistorySaysSoInItsErrors) {
+  auto server = StartMirrorServer(Options());
+  auto client = ConnectTo(server->port());
+  ASSERT_OK(client->PutStatic("world", "", RigidTransform::Identity()).status());
+  for (int k = 0; k < 20; ++k) {
+    ASSERT_OK(client->PutSample("arm", "world", Yaw(0.05 * k, k, 0, 0), 1'000 * kMs + k * 10 * kMs)
+                  .status());
+  }
+  MirrorOptions options;
+  options.max_history = HistoryLimits{kDefaultHistoryWindowNs, 5};
+  std::unique_ptr<Mirror> mirror = Mirror::Start(*client, options);
+  ASSERT_OK(mirror->WaitUntilSynced(absl::Now() + absl::Seconds(10)));
+  for (int k = 20; k < 30; ++k) {  // appended after the first copy: trimmed the same way
+    ASSERT_OK(client->PutSample("arm", "world", Yaw(0.05 * k, k, 0, 0), 1'000 * kMs + k * 10 * kMs)
+                  .status());
+  }
+  ASSERT_OK(mirror->WaitForRevision(server->service().tree().revision(),
+                                    absl::Now() + absl::Seconds(10)));
+  absl::StatusOr<FrameAt> arm = mirror->GetFrame("arm");
+  ASSERT_OK(arm.status());
+  EXPECT_EQ(arm->frame.sample_count, 5);
+  EXPECT_EQ(arm->frame.oldest_stamp_ns, 1'000 * kMs + 25 * 10 * kMs);
+  ExpectSameLookup(*client, *mirror, LookupQuery::Of("world", "arm"), 0);
+  ExpectSameLookup(*client, *mirror,
+                   LookupQuery::Of("world", "arm", LookupTime::At(1'000 * kMs + 275 * kMs)), 0);
+  absl::StatusOr<LookupResult> old =
+      mirror->Lookup("world", "arm", LookupTime::At(1'000 * kMs + 55 * kMs));
+  EXPECT_EQ(old.status().code(), absl::StatusCode::kOutOfRange);
+  EXPECT_NE(old.status().message().find("MirrorOptions::max_history"), std::string::npos)
+      << old.status();
+  // The server has it.
+  ASSERT_OK(client->Lookup("world", "arm", LookupTime::At(1'000 * kMs + 55 * kMs)).status());
+}
+
+// A first sync larger than any one message: 300 frames and one history of 40,000 samples
+// (about 3.6 MiB alone) arrive in parts of at most 2 MiB, the long history across parts, and
+// the copy is the server's, sample for sample.
+TEST(MirrorTest, ABigFirstSyncComesInBoundedPartsAndIsSwappedInWhole) {
+  auto server = StartMirrorServer(Options());
+  auto client = ConnectTo(server->port());
+  ASSERT_OK(client->PutStatic("world", "", RigidTransform::Identity()).status());
+  constexpr int kLong = 40'000;
+  for (int part = 0; part < 4; ++part) {
+    PutFrame put{"long", "world", FrameKind::kDynamic, {}, {}, HistoryLimits{INT64_MAX / 2, kLong}};
+    for (int k = 0; k < kLong / 4; ++k) {
+      const int i = part * (kLong / 4) + k;
+      put.poses.push_back(PoseInput{1'000 * kMs + i * kMs, Yaw(1e-4 * i, i * 1e-3, 0, 0)});
+    }
+    WriteBatch batch;
+    batch.ops.push_back(std::move(put));
+    ASSERT_OK(client->PutFrames(batch).status());
+  }
+  WriteBatch many;
+  for (int i = 0; i < 300; ++i) {
+    PutFrame put{absl::StrCat("d", i), "world", FrameKind::kDynamic, {}, {}, {}};
+    for (int k = 0; k < 100; ++k)
+      put.poses.push_back(PoseInput{1'000 * kMs + k * kMs, Yaw(k, i, 0, 0)});
+    many.ops.push_back(std::move(put));
+  }
+  ASSERT_OK(client->PutFrames(many).status());
+  const int64_t revision = server->service().tree().revision();
+
+  // The stream as a mirror receives it: every part bounded, the long history continued.
+  grpc::ClientContext context;
+  v1::WatchTreeRequest request;
+  request.set_mirror(true);
+  auto stream = client->stub().WatchTree(&context, request);
+  v1::WatchTreeEvent event;
+  size_t largest = 0, parts = 0, long_pieces = 0;
+  int64_t long_samples = 0;
+  while (stream->Read(&event)) {
+    ASSERT_TRUE(event.snapshot());
+    largest = std::max(largest, event.ByteSizeLong());
+    ++parts;
+    for (const v1::FrameChange& change : event.changes()) {
+      EXPECT_TRUE(change.full());
+      if (change.frame().name() == "long") {
+        ++long_pieces;
+        long_samples += change.history_size();
+      }
+    }
+    if (event.snapshot_complete()) break;
+  }
+  context.TryCancel();
+  (void)stream->Finish();
+  EXPECT_LE(largest, size_t{2} << 20);
+  EXPECT_GE(parts, 3u);
+  EXPECT_GE(long_pieces, 2u);
+  EXPECT_EQ(long_samples, kLong);
+
+  std::unique_ptr<Mirror> mirror = Mirror::Start(*client);
+  ASSERT_OK(mirror->WaitForRevision(revision, absl::Now() + absl::Seconds(30)));
+  absl::StatusOr<std::shared_ptr<const Snapshot>> copy = mirror->snapshot();
+  ASSERT_OK(copy.status());
+  ExpectSameTree(*server->service().tree().snapshot(), **copy, revision);
+  MirrorStatus status = mirror->status();
+  EXPECT_LE(status.largest_message_bytes, int64_t{2} << 20);
+  EXPECT_GT(status.first_sync, absl::ZeroDuration());
+  ExpectSameLookup(*client, *mirror,
+                   LookupQuery::Of("world", "long", LookupTime::At(1'000 * kMs + 12'345'678)), 0);
+}
+
 }  // namespace
 }  // namespace frametree
