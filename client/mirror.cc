@@ -21,12 +21,10 @@
 namespace frametree {
 namespace {
 
-// A transform as a Client reads it from a reply: canonical sign, re-normalised.
-RigidTransform AsSent(const RigidTransform& X) {
-  absl::StatusOr<RigidTransform> read =
-      RigidTransform::FromDualQuaternion(X.Canonicalized().dual_quaternion());
-  return read.ok() ? *read : X;
-}
+// A transform as a Client reads it from a reply: canonical sign, re-normalised (what
+// RigidTransform::FromDualQuaternion does to the reply's components, whose checks a finite
+// result of the tree passes).
+RigidTransform AsSent(const RigidTransform& X) { return X.Canonicalized().Normalized(); }
 
 // An inline transform as the server reads what a Client sends.
 absl::StatusOr<RigidTransform> AsReceived(const RigidTransform& X, const std::string& field) {
@@ -251,6 +249,13 @@ absl::StatusOr<LookupResult> Mirror::LookupIn(const View& view, const Snapshot& 
 absl::StatusOr<LookupResult> Mirror::Lookup(const std::string& target, const std::string& source,
                                             const LookupTime& time) const {
   FRAMETREE_ASSIGN_OR_RETURN(const View* view, Current());
+  // The fast path without building a query (the hot loop of a control process).
+  absl::StatusOr<LookupResult> result = view->snapshot->Lookup(target, source, time);
+  if (result.ok() && wire::IsFinite(result->X_TS)) {
+    result->X_TS = AsSent(result->X_TS);
+    result->revision = view->revision;
+    return result;
+  }
   return LookupIn(*view, *view->snapshot, view->revision, LookupQuery::Of(target, source, time),
                   "");
 }
