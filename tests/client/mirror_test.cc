@@ -349,6 +349,35 @@ TEST(MirrorTest, AMirrorKeepingLessHistorySaysSoInItsErrors) {
   ASSERT_OK(client->Lookup("world", "arm", LookupTime::At(1'000 * kMs + 55 * kMs)).status());
 }
 
+// A history replaced whole in place (its limits changed) on a frame with a time-to-live and a
+// child: followed without a resync, TTL and child kept.
+TEST(MirrorTest, LimitsChangedInPlaceAreFollowedWithoutAResync) {
+  auto server = StartMirrorServer(Options());
+  auto client = ConnectTo(server->port());
+  ASSERT_OK(client->PutStatic("world", "", RigidTransform::Identity()).status());
+  PutFrame arm{"arm", "world", FrameKind::kDynamic, {}, TimeNs{3'600'000'000'000}, {}};
+  for (int k = 0; k < 8; ++k)
+    arm.poses.push_back(PoseInput{1'000 * kMs + k * kMs, Yaw(k, k, 0, 0)});
+  WriteBatch first;
+  first.ops.push_back(arm);
+  ASSERT_OK(client->PutFrames(first).status());
+  ASSERT_OK(client->PutStatic("tool", "arm", Yaw(0.1, 0, 0, 1)).status());
+  std::unique_ptr<Mirror> mirror = Mirror::Start(*client);
+  ASSERT_OK(mirror->WaitUntilSynced(absl::Now() + absl::Seconds(10)));
+  WriteBatch limits;
+  limits.ops.push_back(PutFrame{
+      "arm", "world", FrameKind::kDynamic, {}, {}, HistoryLimits{kDefaultHistoryWindowNs, 3}});
+  absl::StatusOr<WriteResult> w = client->PutFrames(limits);
+  ASSERT_OK(w.status());
+  ASSERT_OK(mirror->WaitForRevision(w->revision, absl::Now() + absl::Seconds(10)));
+  ExpectSameTree(*server->service().tree().snapshot(), **mirror->snapshot(), w->revision);
+  EXPECT_EQ(mirror->GetFrame("arm")->frame.sample_count, 3);
+  EXPECT_EQ(mirror->GetFrame("arm")->frame.ttl_ns, TimeNs{3'600'000'000'000});
+  ExpectSameLookup(*client, *mirror, LookupQuery::Of("world", "tool"), 0);
+  EXPECT_EQ(mirror->status().resyncs, 0);
+  EXPECT_TRUE(mirror->status().last_error.ok()) << mirror->status().last_error;
+}
+
 // A first sync larger than any one message: 300 frames and one history of 40,000 samples
 // (about 3.6 MiB alone) arrive in parts of at most 2 MiB, the long history across parts, and
 // the copy is the server's, sample for sample.
