@@ -150,6 +150,7 @@ int Mirror(const std::vector<std::string>& args) {
                 {"revision", s.revision},
                 {"server_revision", s.server_revision},
                 {"behind", s.behind},
+                {"behind_s", absl::ToDoubleSeconds(s.behind_for)},
                 {"age_s", known_age ? json(absl::ToDoubleSeconds(s.age)) : json()},
                 {"frames", s.frames},
                 {"bytes", s.approximate_bytes},
@@ -165,7 +166,10 @@ int Mirror(const std::vector<std::string>& args) {
       PrintJson(j);
     } else {
       std::string line = absl::StrCat(
-          "revision ", s.revision, "  server ", s.server_revision, "  behind ", s.behind, "  age ",
+          "revision ", s.revision, "  server ", s.server_revision, "  behind ", s.behind,
+          s.behind > 0 ? absl::StrFormat(" (%.2fs)", absl::ToDoubleSeconds(s.behind_for))
+                       : std::string(),
+          "  age ",
           known_age ? absl::StrFormat("%.2fs", absl::ToDoubleSeconds(s.age)) : std::string("-"),
           "  frames ", s.frames, "  memory ", Bytes(s.approximate_bytes), "  state ",
           MirrorStateName(s.state), stale ? " (stale)" : "", "  resyncs ", s.resyncs,

@@ -72,6 +72,9 @@ struct MirrorStatus {
   int64_t revision = 0;         // the revision reads answer at (0 before the first sync)
   int64_t server_revision = 0;  // the server's newest revision the mirror has heard of
   int64_t behind = 0;           // server_revision - revision
+  // How long the mirror has been behind (since it heard of a revision it has not applied yet);
+  // zero when it is not.
+  absl::Duration behind_for = absl::ZeroDuration();
   // Since the mirror was last confirmed current (an event or keepalive on a healthy stream).
   absl::Duration age = absl::InfiniteDuration();
   TimeNs commit_time_ns = 0;  // of the newest revision applied

@@ -90,6 +90,7 @@ void Mirror::Follower::Fill(MirrorStatus* status) const {
   status->incarnation = incarnation_;
   status->last_error = last_error_;
   status->first_sync = first_sync_;
+  if (behind_since_ != absl::InfinitePast()) status->behind_for = absl::Now() - behind_since_;
   status->largest_message_bytes = largest_message_bytes_;
 }
 
@@ -205,6 +206,9 @@ absl::Status Mirror::Follower::RunStream(bool fresh) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       server_revision_ = std::max({server_revision_, event.server_revision(), event.revision()});
+      if (server_revision_ > applied_published_ && behind_since_ == absl::InfinitePast()) {
+        behind_since_ = absl::Now();
+      }
       largest_message_bytes_ =
           std::max(largest_message_bytes_, static_cast<int64_t>(event.ByteSizeLong()));
     }
@@ -279,7 +283,11 @@ absl::StatusOr<FrameRecord> Mirror::Follower::RecordOf(const v1::FrameChange& ch
 
 absl::Status Mirror::Follower::AddSnapshotPart(const v1::WatchTreeEvent& event) {
   for (const v1::FrameChange& change : event.changes()) {
-    if (!change.full()) return Protocol("a snapshot frame without its history");
+    if (!change.full()) {
+      return absl::FailedPreconditionError(
+          "the server sent a snapshot without sample histories: it does not support mirror "
+          "streams (WatchTreeRequest.mirror; an older release)");
+    }
     FRAMETREE_ASSIGN_OR_RETURN(FrameRecord record, RecordOf(change));
     if (building_continues_ && !building_.empty() && building_.back().name == record.name) {
       std::vector<Sample>& history = building_.back().samples;
@@ -339,6 +347,8 @@ void Mirror::Follower::PublishView(TimeNs commit_time_ns) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     commit_time_ns_ = commit_time_ns;
+    applied_published_ = view->revision;
+    if (applied_published_ >= server_revision_) behind_since_ = absl::InfinitePast();
   }
   const int64_t revision = view->revision;
   mirror_->Publish(std::move(view));

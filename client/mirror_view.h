@@ -81,7 +81,10 @@ class Mirror::Follower {
   const absl::Time started_ = absl::Now();
   absl::Duration first_sync_ = absl::ZeroDuration();  // mu_
   int64_t largest_message_bytes_ = 0;                 // mu_
-  absl::Status last_error_;                           // mu_
+  // Since when server_revision_ has been ahead of what was applied (InfinitePast: it is not).
+  absl::Time behind_since_ = absl::InfinitePast();  // mu_
+  int64_t applied_published_ = 0;                   // mu_: the revision last published
+  absl::Status last_error_;                         // mu_
 
   // The follower thread's own.
   std::shared_ptr<FrameTree> tree_;
