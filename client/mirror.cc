@@ -70,7 +70,10 @@ std::unique_ptr<Mirror> Mirror::Start(Client& client, MirrorOptions options) {
   return mirror;
 }
 
-Mirror::~Mirror() { follower_.reset(); }
+Mirror::~Mirror() {
+  follower_->Stop();  // first: its thread (an on_revision callback) may still call status()
+  follower_.reset();
+}
 
 void Mirror::Publish(std::shared_ptr<const View> view) {
   {
@@ -167,6 +170,10 @@ absl::StatusOr<std::pair<std::shared_ptr<const Snapshot>, int64_t>> Mirror::Snap
     const View& view, int64_t at_revision) const {
   if (at_revision == 0 || at_revision == view.revision) {
     return std::make_pair(view.snapshot, view.revision);
+  }
+  if (at_revision >= view.snapshot->revision() && at_revision < view.revision) {
+    // Revisions after the copy's newest that changed nothing in its view (progress events).
+    return std::make_pair(view.snapshot, at_revision);
   }
   v1::ErrorDetail detail;
   detail.set_revision(view.revision);

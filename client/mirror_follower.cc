@@ -6,11 +6,13 @@
 #include <utility>
 
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "client/call_context.h"
 #include "client/mirror_view.h"
 #include "frametree/core/status_macros.h"
+#include "wire/error_detail.h"
 #include "wire/frame_record.h"
 #include "wire/grpc_status.h"
 #include "wire/metadata.h"
@@ -70,14 +72,16 @@ Mirror::Follower::Follower(Mirror* mirror, Client& client) : mirror_(mirror), cl
   thread_ = std::thread([this] { Run(); });
 }
 
-Mirror::Follower::~Follower() {
+Mirror::Follower::~Follower() { Stop(); }
+
+void Mirror::Follower::Stop() {
   {
     std::lock_guard<std::mutex> lock(mu_);
     stopping_ = true;
     if (context_ != nullptr) context_->TryCancel();
   }
   wake_.notify_all();
-  thread_.join();
+  if (thread_.joinable()) thread_.join();
 }
 
 void Mirror::Follower::Fill(MirrorStatus* status) const {
@@ -243,10 +247,22 @@ absl::Status Mirror::Follower::RunStream(bool fresh) {
   const grpc::Status finished = reader->Finish();
   if (!broke.ok()) return broke;
   absl::Status status = wire::FromGrpcStatus(finished);
-  // Not resumable: the revisions after ours are gone (compacted, or another history).
-  if (absl::IsOutOfRange(status) || absl::IsResourceExhausted(status)) resync_ = true;
+  if (!fresh) resync_ = NeedsFreshCopy(status);
   if (status.ok()) status = absl::UnavailableError("the server ended the stream");
   return status;
+}
+
+bool Mirror::Follower::NeedsFreshCopy(const absl::Status& status) const {
+  const std::optional<v1::ErrorDetail> detail = wire::PayloadDetail(status);
+  if (absl::IsOutOfRange(status)) {
+    // A server behind this mirror (a replica that has not applied our revision yet) will
+    // catch up: resume later. Otherwise our revision is no longer retained.
+    return !(detail && detail->revision() > 0 && detail->revision() < applied_);
+  }
+  // The stream fell behind the retained revisions (not: too many watch streams, which a
+  // later attempt may pass), or the credentials were reloaded (another view).
+  if (absl::IsResourceExhausted(status)) return absl::StrContains(status.message(), "fell behind");
+  return absl::IsAborted(status);
 }
 
 absl::StatusOr<FrameRecord> Mirror::Follower::RecordOf(const v1::FrameChange& change) const {
@@ -320,6 +336,17 @@ absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
   if (!tree.ok())
     return Protocol(absl::StrCat("the snapshot is not a tree: ", tree.status().message()));
   const bool resynced = tree_ != nullptr;
+  std::string incarnation;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    incarnation = incarnation_;
+  }
+  if (resynced && event.revision() < applied_ && incarnation == applied_incarnation_) {
+    // A server behind the copy (another replica): never go back in revisions on one history.
+    return absl::UnavailableError(absl::StrCat("the server is at revision ", event.revision(),
+                                               ", behind this mirror's ", applied_));
+  }
+  applied_incarnation_ = incarnation;
   tree_ = std::shared_ptr<FrameTree>(std::move(*tree));
   applied_ = event.revision();
   resync_ = false;
@@ -478,16 +505,25 @@ absl::Status Mirror::Follower::ApplyEvent(const v1::WatchTreeEvent& event) {
       return Protocol(
           absl::StrCat("revision ", event.revision(), " does not apply: ", s.message()));
     }
-    // What the server says each frame holds now, checked where it is cheap.
+    // What the server says each frame's history holds now: its newest stamp, and, when the
+    // mirror keeps every sample, its oldest stamp and count too.
     std::shared_ptr<const Snapshot> after = tree_->snapshot();
     for (const std::vector<const v1::FrameChange*>* changes : {&full, &delta}) {
       for (const v1::FrameChange* change : *changes) {
         const v1::Frame& frame = change->frame();
-        if (frame.kind() != v1::FRAME_KIND_DYNAMIC || !frame.has_newest_stamp()) continue;
-        std::optional<Sample> newest = after->NewestSample(frame.name());
-        if (!newest || newest->stamp_ns != wire::FromTimestamp(frame.newest_stamp())) {
-          return Protocol(absl::StrCat("revision ", event.revision(), " left '", frame.name(),
-                                       "' with another newest sample than the server's"));
+        if (frame.kind() != v1::FRAME_KIND_DYNAMIC) continue;
+        const std::optional<Snapshot::HistoryExtent> extent = after->Extent(frame.name());
+        const bool same =
+            extent.has_value() &&
+            (frame.sample_count() == 0
+                 ? extent->count == 0
+                 : extent->newest_ns == wire::FromTimestamp(frame.newest_stamp()) &&
+                       (cap.has_value() ||
+                        (extent->count == frame.sample_count() &&
+                         extent->oldest_ns == wire::FromTimestamp(frame.oldest_stamp()))));
+        if (!same) {
+          return Protocol(absl::StrCat("revision ", event.revision(), " left the history of '",
+                                       frame.name(), "' other than the server's"));
         }
       }
     }

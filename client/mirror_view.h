@@ -44,7 +44,9 @@ struct Mirror::View {
 class Mirror::Follower {
  public:
   Follower(Mirror* mirror, Client& client);
-  ~Follower();  // stops and joins
+  ~Follower();  // Stop()
+  // Stops the stream and joins the thread (the Mirror calls it before it goes).
+  void Stop();
   // Fills the status fields the follower owns.
   void Fill(MirrorStatus* status) const;
   absl::Status last_error() const;
@@ -60,6 +62,8 @@ class Mirror::Follower {
   // One revision replayed into tree_.
   absl::Status ApplyEvent(const v1::WatchTreeEvent& event);
   absl::StatusOr<FrameRecord> RecordOf(const v1::FrameChange& change) const;
+  // Whether the error that ended a resumed stream means the copy must start afresh.
+  bool NeedsFreshCopy(const absl::Status& status) const;
   void PublishView(TimeNs commit_time_ns);
   void MarkFresh();
   bool Sleep(absl::Duration d);  // false once stopping
@@ -89,6 +93,7 @@ class Mirror::Follower {
   // The follower thread's own.
   std::shared_ptr<FrameTree> tree_;
   int64_t applied_ = 0;
+  std::string applied_incarnation_;  // the incarnation applied_ counts in
   bool resync_ = false;
   ViewRoots roots_;
   std::shared_ptr<const ViewRoots> published_roots_;

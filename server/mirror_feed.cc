@@ -79,6 +79,28 @@ bool SameLimits(const HistoryLimits& a, const HistoryLimits& b) {
   return a.window_ns == b.window_ns && a.max_samples == b.max_samples;
 }
 
+// Whether an operation of `event` set the history limits of `name` (a batch may trim with one
+// limit and restore the old one: the history is then not what merging the samples gives).
+bool SetsLimits(const ChangeEvent& event, const std::string& name) {
+  for (const FrameOp& op : event.batch.ops) {
+    const auto* put = std::get_if<PutFrame>(&op);
+    if (put != nullptr && put->name == name && put->history.has_value()) return true;
+  }
+  return false;
+}
+
+// The frames of `root`'s subtree in `snapshot` that `caller` may read.
+absl::flat_hash_set<std::string> ReadableUnder(const Snapshot& snapshot, const std::string& root,
+                                               const Caller& caller) {
+  absl::flat_hash_set<std::string> out;
+  absl::StatusOr<std::vector<FrameRecord>> all = snapshot.ListFrames(root, false);
+  if (!all.ok()) return out;
+  for (const FrameRecord& f : *all) {
+    if (caller.MayRead(f.name)) out.insert(f.name);
+  }
+  return out;
+}
+
 }  // namespace
 
 size_t AppendFullChange(const FrameRecord& frame, size_t from, v1::FrameChange::Kind kind,
@@ -107,6 +129,19 @@ size_t AppendFullChange(const FrameRecord& frame, size_t from, v1::FrameChange::
   if (i == from && from > 0 && !first) return from;  // a continuation with nothing in it
   *out->add_changes() = std::move(change);
   return i;
+}
+
+bool AppendSnapshotFrame(const FrameRecord& frame, const StreamView& view, size_t max_bytes,
+                         size_t* next_sample, size_t* bytes, v1::WatchTreeEvent* out) {
+  const int had = out->changes_size();
+  *next_sample = AppendFullChange(frame, *next_sample, v1::FrameChange::KIND_CREATED, view,
+                                  max_bytes - std::min(*bytes, max_bytes), out);
+  const bool appended = out->changes_size() > had;
+  if (appended) *bytes += FieldBytes(out->changes(had).ByteSizeLong());
+  // Not in this part at all (a frame without samples too), or not all of it.
+  if (!appended || *next_sample < frame.samples.size()) return false;
+  *next_sample = 0;
+  return true;
 }
 
 bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapshot& after,
@@ -157,7 +192,7 @@ bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapsho
     if (sent.contains(name)) continue;
     const bool full = change.kind != ChangeKind::kUpdated || now->kind == FrameKind::kStatic ||
                       !in_before || old->kind != now->kind || old->parent != now->parent ||
-                      !SameLimits(old->history, now->history);
+                      !SameLimits(old->history, now->history) || SetsLimits(event, name);
     if (full) {
       AppendFullChange(*now, 0, KindOf(change.kind), view, kWhole, out);
       sent.insert(name);
@@ -188,6 +223,43 @@ bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapsho
       auto it = std::lower_bound(history.begin(), history.end(), stamp,
                                  [](const Sample& s, TimeNs t) { return s.stamp_ns < t; });
       if (it != history.end() && it->stamp_ns == stamp) ToStored(*it, delta->add_written());
+    }
+  }
+  if (subtree && view.caller.authenticated()) {
+    // A caller limited to prefixes sees frames below one it may not read as roots of their
+    // own: a move or deletion anywhere (of a frame it may not read, too) can take such frames
+    // in or out of the subtree unseen by the changes above. The readable frames under the root
+    // before and after tell.
+    bool moved = false;
+    for (const FrameChange& change : event.changes) {
+      moved = moved || change.kind == ChangeKind::kReparented ||
+              change.kind == ChangeKind::kDeleted || change.kind == ChangeKind::kExpired;
+    }
+    if (moved) {
+      if (before == nullptr) return false;
+      absl::flat_hash_set<std::string> told;
+      for (const v1::FrameChange& c : out->changes()) told.insert(c.frame().name());
+      const absl::flat_hash_set<std::string> was = ReadableUnder(*before, view.root, view.caller);
+      const absl::flat_hash_set<std::string> is = ReadableUnder(after, view.root, view.caller);
+      for (const std::string& name : was) {
+        if (is.contains(name) || told.contains(name)) continue;
+        absl::StatusOr<FrameRecord> gone = after.GetFrame(name, false);
+        v1::FrameChange* left = out->add_changes();
+        left->set_kind(v1::FrameChange::KIND_DELETED);
+        left->mutable_frame()->set_name(name);
+        left->mutable_frame()->set_parent(gone.ok() ? gone->parent : "");
+        left->set_left_view(gone.ok());
+      }
+      absl::StatusOr<std::vector<FrameRecord>> entered = after.ListFrames(view.root, true);
+      if (entered.ok()) {
+        wire::SortParentsFirst(*entered);
+        for (const FrameRecord& frame : *entered) {
+          if (!is.contains(frame.name) || was.contains(frame.name) || told.contains(frame.name)) {
+            continue;
+          }
+          AppendFullChange(frame, 0, v1::FrameChange::KIND_CREATED, view, kWhole, out);
+        }
+      }
     }
   }
   return true;

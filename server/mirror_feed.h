@@ -44,6 +44,13 @@ struct StreamView {
 size_t AppendFullChange(const FrameRecord& frame, size_t from, v1::FrameChange::Kind kind,
                         const StreamView& view, size_t budget, v1::WatchTreeEvent* out);
 
+// One frame of a snapshot part: appends what fits of `frame` from sample `*next_sample` on to
+// `out`, whose changes take `*bytes` (both updated), within `max_bytes`. True when the frame is
+// in whole (then *next_sample is 0 again); false when the part is full: the next part starts
+// with this frame, at *next_sample.
+bool AppendSnapshotFrame(const FrameRecord& frame, const StreamView& view, size_t max_bytes,
+                         size_t* next_sample, size_t* bytes, v1::WatchTreeEvent* out);
+
 // The mirror event of `event` for `view`: `after` is the snapshot at its revision, `before` the
 // one before it (nullptr if no longer retained). False when the event needs `before` (a frame
 // in a subtree view went, or changed in place) and it is missing: the stream has fallen behind.

@@ -416,14 +416,7 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
         *snapshot_, caller_, snapshot_next_, kSnapshotEventFrames, [&](const FrameRecord& frame) {
           if (mirror_) {
             // Whole histories, a frame's in several parts when it does not fit one.
-            const int had = out.changes_size();
-            snapshot_sample_ =
-                AppendFullChange(frame, snapshot_sample_, v1::FrameChange::KIND_CREATED, view,
-                                 kMaxPageBytes - std::min(bytes, kMaxPageBytes), &out);
-            if (out.changes_size() > had) bytes += FieldBytes(out.changes(had).ByteSizeLong());
-            if (snapshot_sample_ < frame.samples.size()) return false;
-            snapshot_sample_ = 0;
-            return true;
+            return AppendSnapshotFrame(frame, view, kMaxPageBytes, &snapshot_sample_, &bytes, &out);
           }
           v1::FrameChange change;
           change.set_kind(v1::FrameChange::KIND_CREATED);
@@ -484,6 +477,15 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
   const std::string root_;
   absl::Status Reauthorize(const Caller& caller) override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (!root_.empty()) FRAMETREE_RETURN_IF_ERROR(caller.CheckRead(root_, "root"));
+    if (mirror_) {
+      // A copy made under the old prefixes would keep frames the caller may no longer read,
+      // and lack those it now may: the mirror takes a fresh copy (client/mirror.h).
+      v1::ErrorDetail detail;
+      detail.set_revision(last_sent_);
+      return WithDetail(absl::AbortedError("a mirror stream starts afresh "
+                                           "under the new prefixes"),
+                        detail);
+    }
     caller_ = caller;  // its prefixes filter the events from now on
     return absl::OkStatus();
   }

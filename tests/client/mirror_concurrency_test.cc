@@ -120,7 +120,12 @@ TEST(MirrorConcurrencyTest, ReadersInThreadsAndInAnotherProcessNeverSeeHalfABatc
   }
   const absl::Time end = absl::Now() + absl::Seconds(2);
   int k = 1;
-  for (; absl::Now() < end; ++k) ASSERT_OK(client->PutFrames(AllAt(k)).status());
+  bool wrote = true;
+  for (; absl::Now() < end && wrote; ++k) {
+    absl::Status s = client->PutFrames(AllAt(k)).status();
+    EXPECT_TRUE(s.ok()) << s;  // not ASSERT: the readers and the other process must be ended
+    wrote = s.ok();
+  }
   writing = false;
   for (std::thread& t : readers) t.join();
   int status = 0;

@@ -5,6 +5,7 @@ add_executable(service_tests
   revision_waiters_test.cc
   health_service_test.cc
   list_frames_paging_test.cc
+  mirror_feed_test.cc
   frametree_service_test.cc frametree_service_watch_test.cc
   prefix_access_test.cc
   presence_test.cc

@@ -83,6 +83,16 @@ std::optional<Sample> Snapshot::NewestSample(absl::string_view name) const {
   return Sample{h.stamp(last), h.pose(last)};
 }
 
+std::optional<Snapshot::HistoryExtent> Snapshot::Extent(absl::string_view name) const {
+  const FrameId id = Find(name);
+  if (id == kNoFrame) return std::nullopt;
+  const FrameNode& n = data().nodes[id];
+  if (n.kind == FrameKind::kStatic) return std::nullopt;
+  const EdgeView h = ResolveHistory(n, revision_);
+  if (h.empty()) return HistoryExtent{};
+  return HistoryExtent{h.size(), h.stamp(0), h.stamp(h.size() - 1)};
+}
+
 absl::StatusOr<std::vector<FrameRecord>> Snapshot::ListFrames(absl::string_view subtree_root,
                                                               bool with_samples) const {
   FrameId root = kNoFrame;

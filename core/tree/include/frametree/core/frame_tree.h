@@ -59,6 +59,14 @@ class Snapshot {
   // The newest sample of a frame without copying its history (a static frame's pose, at
   // stamp 0); nullopt for an unknown frame or a dynamic one with no sample.
   std::optional<Sample> NewestSample(absl::string_view name) const;
+  // A dynamic frame's history without copying it: how many samples, the oldest and newest
+  // stamps (0, 0, 0 when it has none); nullopt for an unknown or static frame.
+  struct HistoryExtent {
+    int64_t count = 0;
+    TimeNs oldest_ns = 0;
+    TimeNs newest_ns = 0;
+  };
+  std::optional<HistoryExtent> Extent(absl::string_view name) const;
   // Every frame, sorted by name; with `subtree_root` set, only that frame and its descendants
   // (NOT_FOUND if it does not exist).
   absl::StatusOr<std::vector<FrameRecord>> ListFrames(absl::string_view subtree_root = "",
