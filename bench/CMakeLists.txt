@@ -65,3 +65,6 @@ add_subdirectory(tf2_ros)
 # ---- BEGIN frametree-load (owned by the load-generator engineer) ----
 add_subdirectory(load)
 # ---- END frametree-load ----
+
+# Mirror processes following one server, and a big tree's first sync (bench/mirror/).
+add_subdirectory(mirror)
