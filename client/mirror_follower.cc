@@ -2,6 +2,8 @@
 // its snapshot built into a FrameTree aside and swapped in whole, every later event replayed
 // into that tree as one revision (FrameTree::Replay), so that the copy equals the server's view
 // at every revision. See FrameChange.full in the proto for what each change carries.
+#include <malloc.h>
+
 #include <algorithm>
 #include <utility>
 
@@ -60,6 +62,12 @@ PutFrame Put(std::string name, std::string parent, FrameKind kind) {
   put.parent = std::move(parent);
   put.kind = kind;
   return put;
+}
+
+void ReleaseFreedMemory() {
+#ifdef __GLIBC__
+  malloc_trim(0);
+#endif
 }
 
 absl::Status Protocol(absl::string_view what) {
@@ -332,7 +340,10 @@ absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
   tree_options.retained_revisions = std::max(1, mirror_->options_.retained_revisions);
   absl::StatusOr<std::unique_ptr<FrameTree>> tree = FrameTree::Restore(
       tree_options, event.revision(), wire::FromTimestamp(event.commit_time()), building_);
-  building_.clear();
+  std::vector<FrameRecord>().swap(building_);
+  // The records were a second copy of the whole tree: give their pages back (glibc keeps freed
+  // heap; a process holding a big copy would otherwise keep twice its size).
+  ReleaseFreedMemory();
   if (!tree.ok())
     return Protocol(absl::StrCat("the snapshot is not a tree: ", tree.status().message()));
   const bool resynced = tree_ != nullptr;
