@@ -116,14 +116,17 @@ size_t AppendFullChange(const FrameRecord& frame, size_t from, v1::FrameChange::
   const bool first = out->changes_size() == 0;
   size_t used = FieldBytes(change.ByteSizeLong()) + 10;  // + the length's growth
   if (used > budget && !first) return from;
+  // A sample's most bytes (a 10-byte stamp, eight non-zero doubles), so that a part is
+  // bounded without sizing every sample: the history, tag and length included.
+  constexpr size_t kMostSampleBytes = 2 + (1 + 10) + 2 + 2 * (2 + 4 * 9);
   size_t i = from;
-  for (; i < frame.samples.size(); ++i) {
-    v1::StoredSample sample;
-    ToStored(frame.samples[i], &sample);
-    const size_t add = FieldBytes(sample.ByteSizeLong());
-    if (used + add > budget && !(first && i == from)) break;
-    used += add;
-    *change.add_history() = std::move(sample);
+  if (budget > used) {
+    const size_t fit = (budget - used) / kMostSampleBytes;
+    const size_t end = std::min(frame.samples.size(), from + std::max<size_t>(fit, first ? 1 : 0));
+    change.mutable_history()->Reserve(static_cast<int>(end - from));
+    for (; i < end; ++i) ToStored(frame.samples[i], change.add_history());
+  } else if (first && from < frame.samples.size()) {
+    ToStored(frame.samples[i++], change.add_history());  // every part makes progress
   }
   if (i < frame.samples.size()) change.set_history_continues(true);
   if (i == from && from > 0 && !first) return from;  // a continuation with nothing in it
