@@ -266,7 +266,15 @@ class TreeWatcher final : public StreamingWatcher<v1::WatchTreeEvent> {
       ListingCache& listings = *service()->listings();
       snapshot_ = listings.Find(snapshot->revision(), root_, service()->Now());
       if (snapshot_ == nullptr) {
-        FRAMETREE_ASSIGN_OR_RETURN(snapshot_, MakeListing(snapshot, root_));
+        absl::StatusOr<std::shared_ptr<const Listing>> listing = MakeListing(snapshot, root_);
+        if (!listing.ok() && mirror_ && absl::IsNotFound(listing.status())) {
+          // A mirror of a subtree whose root does not exist (yet) holds nothing until it does.
+          auto empty = std::make_shared<Listing>();
+          empty->snapshot = snapshot;
+          empty->root = root_;
+          listing = std::shared_ptr<const Listing>(std::move(empty));
+        }
+        FRAMETREE_ASSIGN_OR_RETURN(snapshot_, std::move(listing));
         // Streams started at once on the same revision (a restart's reconnections) share it.
         if (snapshot_->order.size() > kSnapshotEventFrames) {
           listings.Put(snapshot_, service()->Now());

@@ -186,6 +186,11 @@ TEST(MirrorTest, EqualsTheServerAtEveryRevisionOfRandomBatches) {
   ASSERT_OK(client->PutStatic("world", "", RigidTransform::Identity()).status());
   std::unique_ptr<Mirror> mirror = Mirror::Start(*client);
   ASSERT_OK(mirror->WaitUntilSynced(absl::Now() + absl::Seconds(10)));
+  // And a mirror of f1's subtree, which frames enter and leave as they are re-parented.
+  MirrorOptions sub_options;
+  sub_options.root = "f1";
+  std::unique_ptr<Mirror> sub = Mirror::Start(*client, sub_options);
+  int sub_compared = 0;
 
   std::mt19937 rng(20261222);
   auto uniform = [&](int n) { return static_cast<int>(rng() % static_cast<unsigned>(n)); };
@@ -284,6 +289,20 @@ TEST(MirrorTest, EqualsTheServerAtEveryRevisionOfRandomBatches) {
       ASSERT_OK(want.status());
       ASSERT_OK(got.status());
       ExpectSameTree(**want, **got, r);
+      // The subtree mirror holds f1's subtree at r (frames brought in below a re-parented frame
+      // keep the authority and revision of that re-parenting: not compared).
+      ASSERT_OK(sub->WaitForRevision(r, absl::Now() + absl::Seconds(10)));
+      absl::StatusOr<std::shared_ptr<const Snapshot>> got_sub = sub->snapshot(r);
+      ASSERT_OK(got_sub.status());
+      if ((*want)->Contains("f1")) {
+        absl::StatusOr<std::vector<FrameRecord>> names = (*want)->ListFrames("f1");
+        std::vector<std::string> brought;
+        for (const FrameRecord& f : *names) brought.push_back(f.name);
+        ExpectSameTree(**want, **got_sub, r, "f1", brought);
+        ++sub_compared;
+      } else {
+        EXPECT_EQ((*got_sub)->frame_count(), 0) << "revision " << r;
+      }
       if ((*want)->event() != nullptr) {
         for (const FrameChange& change : (*want)->event()->changes) {
           seen[static_cast<int>(change.kind)] += 1;
@@ -304,6 +323,8 @@ TEST(MirrorTest, EqualsTheServerAtEveryRevisionOfRandomBatches) {
     checked = newest;
   }
   EXPECT_GT(committed, 200);
+  EXPECT_GT(sub_compared, 50);
+  EXPECT_EQ(sub->status().resyncs, 0);
   // Every kind of change went through the mirror: created, updated, re-parented, retyped,
   // deleted, expired; and moves.
   for (int kind = 0; kind < 6; ++kind) EXPECT_GT(seen[kind], 0) << "change kind " << kind;

@@ -249,7 +249,7 @@ class MirrorCliTest(unittest.TestCase):
                     (["--staleness_bound=-1s"], 5, "--staleness_bound"),
                     (["--retained_revisions=0"], 5, "--retained_revisions"),
                     (["a", "b"], 2, "usage"),
-                    (["no_such_frame", "--count=5"], 4, "NOT_FOUND")]:
+                    (["bad//name", "--count=5"], 5, "INVALID_ARGUMENT")]:
                 r = subprocess.run([ft_e2e.CLI, f"--server={address}", "mirror", *flags],
                                    capture_output=True, text=True, timeout=WAIT)
                 self.assertEqual(r.returncode, code, f"{flags}: {r.stdout}{r.stderr}")
