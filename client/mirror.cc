@@ -70,6 +70,15 @@ std::unique_ptr<Mirror> Mirror::Start(Client& client, MirrorOptions options) {
   return mirror;
 }
 
+std::unique_ptr<Mirror> Mirror::Start(std::shared_ptr<grpc::Channel> channel, MirrorOptions options,
+                                      const ClientOptions& client_options) {
+  std::unique_ptr<Client> client = Client::FromChannel(std::move(channel), client_options);
+  std::unique_ptr<Mirror> mirror(new Mirror(*client, std::move(options)));
+  mirror->own_client_ = std::move(client);
+  mirror->follower_ = std::make_unique<Follower>(mirror.get(), *mirror->own_client_);
+  return mirror;
+}
+
 Mirror::~Mirror() {
   follower_->Stop();  // first: its thread (an on_revision callback) may still call status()
   follower_.reset();

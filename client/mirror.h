@@ -97,6 +97,11 @@ class Mirror {
   // Starts following the server `client` talks to, on a thread of its own. Reads fail
   // UNAVAILABLE until the first copy is complete (WaitUntilSynced).
   static std::unique_ptr<Mirror> Start(Client& client, MirrorOptions options = {});
+  // The same over `channel` (e.g. client::MakeChannel's), with a Client of its own made with
+  // `client_options` (its token; its retry jitter spreads the reconnections).
+  static std::unique_ptr<Mirror> Start(std::shared_ptr<grpc::Channel> channel,
+                                       MirrorOptions options = {},
+                                       const ClientOptions& client_options = {});
   ~Mirror();  // stops the stream and joins its thread
   Mirror(const Mirror&) = delete;
   Mirror& operator=(const Mirror&) = delete;
@@ -156,7 +161,8 @@ class Mirror {
   void Publish(std::shared_ptr<const View> view);
 
   const MirrorOptions options_;
-  const uint64_t id_;  // process-wide unique: the key of the threads' caches
+  const uint64_t id_;                   // process-wide unique: the key of the threads' caches
+  std::unique_ptr<Client> own_client_;  // when started from a channel
   std::unique_ptr<Follower> follower_;
 
   mutable std::mutex mu_;

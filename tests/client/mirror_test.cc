@@ -153,6 +153,12 @@ TEST(MirrorTest, AnswersAsTheServerAndReadsItsOwnWrites) {
   EXPECT_EQ(waited.code(), absl::StatusCode::kDeadlineExceeded);
   EXPECT_NE(waited.message().find(absl::StrCat("not yet at ", w->revision + 5)), std::string::npos);
 
+  // A mirror made from a channel (with a Client of its own) answers the same.
+  std::unique_ptr<Mirror> from_channel = Mirror::Start(grpc::CreateChannel(
+      absl::StrCat("127.0.0.1:", server->port()), grpc::InsecureChannelCredentials()));
+  ASSERT_OK(from_channel->WaitForRevision(w->revision, absl::Now() + absl::Seconds(10)));
+  ExpectSameBits(from_channel->Lookup("world", "tool")->X_TS, X_WT->X_TS, "from a channel");
+
   MirrorStatus status = mirror->status();
   EXPECT_EQ(status.state, MirrorStatus::State::kLive);
   EXPECT_EQ(status.revision, w->revision);
