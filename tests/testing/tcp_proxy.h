@@ -72,6 +72,9 @@ class TcpProxy {
   bool Drained() {
     absl::MutexLock lock(&mu_);
     for (const auto& c : conns_) {
+      // A connection whose pump ended (a side closed) forwards nothing more: bytes left in its
+      // sockets are for no one.
+      if (c->done.load()) continue;
       for (int fd : {c->client_fd, c->server_fd}) {
         int pending = 0;
         if (ioctl(fd, FIONREAD, &pending) == 0 && pending > 0) return false;
@@ -84,6 +87,7 @@ class TcpProxy {
   struct Conn {
     int client_fd = -1;
     int server_fd = -1;
+    std::atomic<bool> done{false};  // Pump returned
     std::thread thread;
   };
 
@@ -115,7 +119,11 @@ class TcpProxy {
       auto& conn = conns_.emplace_back(std::make_unique<Conn>());
       conn->client_fd = client_fd;
       conn->server_fd = server_fd;
-      conn->thread = std::thread([this, client_fd, server_fd] { Pump(client_fd, server_fd); });
+      Conn* c = conn.get();
+      conn->thread = std::thread([this, c] {
+        Pump(c->client_fd, c->server_fd);
+        c->done = true;
+      });
     }
   }
 
