@@ -39,24 +39,6 @@ void ToStored(const Sample& sample, v1::StoredSample* out) {
   wire::ToProto(q.dual(), out->mutable_pose()->mutable_dual());
 }
 
-v1::FrameChange::Kind KindOf(ChangeKind kind) {
-  switch (kind) {
-    case ChangeKind::kCreated:
-      return v1::FrameChange::KIND_CREATED;
-    case ChangeKind::kUpdated:
-      return v1::FrameChange::KIND_UPDATED;
-    case ChangeKind::kReparented:
-      return v1::FrameChange::KIND_REPARENTED;
-    case ChangeKind::kRetyped:
-      return v1::FrameChange::KIND_RETYPED;
-    case ChangeKind::kDeleted:
-      return v1::FrameChange::KIND_DELETED;
-    case ChangeKind::kExpired:
-      return v1::FrameChange::KIND_EXPIRED;
-  }
-  return v1::FrameChange::KIND_UNSPECIFIED;
-}
-
 // The stamps `event` wrote samples of dynamic frame `name` at, ascending, without repeats.
 std::vector<TimeNs> WrittenStamps(const ChangeEvent& event, const std::string& name) {
   std::vector<TimeNs> stamps;
@@ -165,7 +147,7 @@ bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapsho
         if (!InSubtree(*before, name, view.root)) continue;
       }
       v1::FrameChange* gone = out->add_changes();
-      gone->set_kind(KindOf(change.kind));
+      gone->set_kind(wire::ToProto(change.kind));
       gone->mutable_frame()->set_name(name);
       gone->mutable_frame()->set_parent(change.parent);
       continue;
@@ -197,7 +179,7 @@ bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapsho
                       !in_before || old->kind != now->kind || old->parent != now->parent ||
                       !SameLimits(old->history, now->history) || SetsLimits(event, name);
     if (full) {
-      AppendFullChange(*now, 0, KindOf(change.kind), view, kWhole, out);
+      AppendFullChange(*now, 0, wire::ToProto(change.kind), view, kWhole, out);
       sent.insert(name);
       if (subtree && !in_before) {
         // It entered the view (re-parented into the subtree) with its descendants.

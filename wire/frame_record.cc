@@ -44,9 +44,7 @@ void ToProto(const FrameRecord& record, v1::Frame* out) {
   out->set_child_count(record.child_count);
 }
 
-namespace {
-
-v1::FrameChange::Kind ChangeKindToProto(ChangeKind kind) {
+v1::FrameChange::Kind ToProto(ChangeKind kind) {
   switch (kind) {
     case ChangeKind::kCreated:
       return v1::FrameChange::KIND_CREATED;
@@ -64,15 +62,13 @@ v1::FrameChange::Kind ChangeKindToProto(ChangeKind kind) {
   return v1::FrameChange::KIND_UNSPECIFIED;
 }
 
-}  // namespace
-
 void ToProto(const ChangeEvent& event, const Snapshot* after, v1::WatchTreeEvent* out) {
   out->set_revision(event.revision);
   *out->mutable_commit_time() = ToTimestamp(event.commit_time_ns);
   out->set_authority(event.authority);
   for (const FrameChange& change : event.changes) {
     v1::FrameChange* c = out->add_changes();
-    c->set_kind(ChangeKindToProto(change.kind));
+    c->set_kind(ToProto(change.kind));
     absl::StatusOr<FrameRecord> record = after != nullptr && change.kind != ChangeKind::kDeleted &&
                                                  change.kind != ChangeKind::kExpired
                                              ? after->GetFrame(change.frame, true)

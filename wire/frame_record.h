@@ -19,6 +19,7 @@ FrameKind FrameKindFromProto(v1::FrameKind kind);
 // sorted by name: the order of ListFramesResponse.frames and of a snapshot event.
 void SortParentsFirst(std::vector<FrameRecord>& frames);
 void ToProto(const FrameRecord& record, v1::Frame* out);
+v1::FrameChange::Kind ToProto(ChangeKind kind);
 // The event with each changed frame as of `after` (the snapshot at the event's revision;
 // nullptr or a frame gone: its name and parent only) and the samples the event wrote.
 void ToProto(const ChangeEvent& event, const Snapshot* after, v1::WatchTreeEvent* out);

@@ -152,6 +152,29 @@ int64_t WatchKey(const ft::WatchTransformEvent& e) {
 }
 int64_t TickKey(const fb::Tick& t) { return t.sequence(); }
 
+// The baseline of the fan-out runs: Echo.Publish at `rate` to `streams` Echo.Subscribe streams
+// spread over `stubs` (one connection each).
+json EchoFanOut(Env& env, const std::vector<std::unique_ptr<fb::Echo::Stub>>& stubs, int streams,
+                double rate) {
+  const fb::Empty empty;
+  return RunFanOut<fb::Tick>(
+      streams, rate,
+      [&](StreamReader<fb::Tick>* r, int i) {
+        stubs[i % stubs.size()]->async()->Subscribe(&r->context, &empty, r);
+        r->Begin();
+      },
+      &TickKey,
+      [&](int64_t i, int64_t* key, int64_t*) {
+        fb::Tick tick;
+        tick.set_sequence(i + 1);
+        grpc::ClientContext context;
+        fb::Empty response;
+        if (!env.echo_stub->Publish(&context, tick, &response).ok()) return false;
+        *key = i + 1;
+        return true;
+      });
+}
+
 }  // namespace
 
 json WatchWorkload(Env& env) {
@@ -190,25 +213,7 @@ json WatchWorkload(Env& env) {
           return true;
         });
   };
-  const fb::Empty empty;
-  auto run_echo = [&] {
-    return RunFanOut<fb::Tick>(
-        streams, rate,
-        [&](StreamReader<fb::Tick>* r, int i) {
-          echo_stubs[i % connections]->async()->Subscribe(&r->context, &empty, r);
-          r->Begin();
-        },
-        &TickKey,
-        [&](int64_t i, int64_t* key, int64_t*) {
-          fb::Tick tick;
-          tick.set_sequence(i + 1);
-          grpc::ClientContext context;
-          fb::Empty response;
-          if (!env.echo_stub->Publish(&context, tick, &response).ok()) return false;
-          *key = i + 1;
-          return true;
-        });
-  };
+  auto run_echo = [&] { return EchoFanOut(env, echo_stubs, streams, rate); };
   // --repeats runs of each side, alternately (the echo first in odd repeats); each side's run
   // with the median p99 is kept (the service's by commit-to-delivery p99, the figure judged).
   const auto [services, echoes] = Alternately(run_service, run_echo, /*alternate=*/true);
@@ -308,25 +313,7 @@ json MirrorWorkload(Env& env) {
     j["p99_us"] = Percentile(send_to_visible, 0.99) * 1e-3;
     return j;
   };
-  const fb::Empty empty;
-  auto run_echo = [&] {
-    return RunFanOut<fb::Tick>(
-        mirrors, rate,
-        [&](StreamReader<fb::Tick>* r, int i) {
-          echo_stubs[i % connections]->async()->Subscribe(&r->context, &empty, r);
-          r->Begin();
-        },
-        &TickKey,
-        [&](int64_t i, int64_t* key, int64_t*) {
-          fb::Tick tick;
-          tick.set_sequence(i + 1);
-          grpc::ClientContext context;
-          fb::Empty response;
-          if (!env.echo_stub->Publish(&context, tick, &response).ok()) return false;
-          *key = i + 1;
-          return true;
-        });
-  };
+  auto run_echo = [&] { return EchoFanOut(env, echo_stubs, mirrors, rate); };
   const auto [services, echoes] = Alternately(run_service, run_echo, /*alternate=*/true);
   for (size_t i = 0; i < services.size(); ++i) {
     std::fprintf(stderr, "mirror x%d: p99 %.0f us vs echo %.0f us\n", mirrors,
