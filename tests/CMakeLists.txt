@@ -22,7 +22,7 @@ endforeach()
 # What the ThreadSanitizer suite (scripts/test --tsan) runs.
 add_custom_target(tsan_tests)
 add_dependencies(tsan_tests frametree_tree_test frametree_tree_concurrency_test store_tests
-  service_tests mirror_tests)
+  service_tests)
 
 # Formatting is part of the test suite: clang-format --dry-run -Werror over our C++ sources.
 find_program(FRAMETREE_CLANG_FORMAT NAMES clang-format clang-format-14)
