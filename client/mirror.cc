@@ -26,6 +26,15 @@ namespace {
 // result of the tree passes).
 RigidTransform AsSent(const RigidTransform& X) { return X.Canonicalized().Normalized(); }
 
+// A lookup's answer as a Client reads it from the server's reply at `revision` (the reply has no
+// source time: a time-travel lookup reports the target leg's).
+LookupResult AsSent(LookupResult result, int64_t revision) {
+  result.X_TS = AsSent(result.X_TS);
+  result.source_time_ns.reset();
+  result.revision = revision;
+  return result;
+}
+
 // An inline transform as the server reads what a Client sends.
 absl::StatusOr<RigidTransform> AsReceived(const RigidTransform& X, const std::string& field) {
   v1::TransformInput in;
@@ -242,12 +251,7 @@ absl::StatusOr<LookupResult> Mirror::LookupIn(const View& view, const Snapshot& 
     absl::StatusOr<LookupResult> result = snapshot.Lookup(
         query.target, query.source, query.time,
         LookupOptions{.interpolation = query.interpolation, .want_path = query.include_path});
-    if (result.ok() && wire::IsFinite(result->X_TS)) {
-      result->X_TS = AsSent(result->X_TS);
-      result->source_time_ns.reset();
-      result->revision = revision;
-      return result;
-    }
+    if (result.ok() && wire::IsFinite(result->X_TS)) return AsSent(*std::move(result), revision);
   }
   // The request as the server parses it (its checks and errors), then the server's run.
   v1::LookupRequest request;
@@ -256,10 +260,7 @@ absl::StatusOr<LookupResult> Mirror::LookupIn(const View& view, const Snapshot& 
   if (!spec.ok()) return Explain(view, spec.status(), revision);
   absl::StatusOr<LookupResult> result = wire::RunLookup(snapshot, *spec);
   if (!result.ok()) return Explain(view, result.status(), revision);
-  result->X_TS = AsSent(result->X_TS);
-  result->source_time_ns.reset();
-  result->revision = revision;
-  return result;
+  return AsSent(*std::move(result), revision);
 }
 
 absl::StatusOr<LookupResult> Mirror::Lookup(const std::string& target, const std::string& source,
@@ -268,9 +269,7 @@ absl::StatusOr<LookupResult> Mirror::Lookup(const std::string& target, const std
   // The fast path without building a query (the hot loop of a control process).
   absl::StatusOr<LookupResult> result = view->snapshot->Lookup(target, source, time);
   if (result.ok() && wire::IsFinite(result->X_TS)) {
-    result->X_TS = AsSent(result->X_TS);
-    result->revision = view->revision;
-    return result;
+    return AsSent(*std::move(result), view->revision);
   }
   return LookupIn(*view, *view->snapshot, view->revision, LookupQuery::Of(target, source, time),
                   "");
