@@ -3,6 +3,7 @@
 // into that tree as one revision (FrameTree::Replay), so that the copy equals the server's view
 // at every revision. See FrameChange.full in the proto for what each change carries.
 #include <malloc.h>
+#include <pthread.h>
 
 #include <algorithm>
 #include <utility>
@@ -70,14 +71,15 @@ void ReleaseFreedMemory() {
 #endif
 }
 
-absl::Status Protocol(absl::string_view what) {
-  return absl::InternalError(absl::StrCat("mirror stream: ", what));
-}
-
 }  // namespace
 
 Mirror::Follower::Follower(Mirror* mirror, Client& client) : mirror_(mirror), client_(client) {
-  thread_ = std::thread([this] { Run(); });
+  thread_ = std::thread([this] {
+#ifdef __linux__
+    pthread_setname_np(pthread_self(), "ft-mirror");  // (at most 15 characters)
+#endif
+    Run();
+  });
 }
 
 Mirror::Follower::~Follower() { Stop(); }
@@ -155,111 +157,6 @@ void Mirror::Follower::Run() {
   }
 }
 
-absl::Status Mirror::Follower::RunStream(bool fresh) {
-  grpc::ClientContext context;
-  client::Prepare(context, absl::InfiniteFuture(), client_.options().token);
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (stopping_) return absl::CancelledError("mirror stopped");
-    context_ = &context;
-  }
-  struct Unregister {
-    Follower* f;
-    ~Unregister() {
-      std::lock_guard<std::mutex> lock(f->mu_);
-      f->context_ = nullptr;
-    }
-  } unregister{this};
-
-  const MirrorOptions& options = mirror_->options_;
-  v1::WatchTreeRequest request;
-  request.set_mirror(true);
-  request.set_root(options.root);
-  request.set_start_after_revision(fresh ? 0 : applied_);
-  *request.mutable_keepalive_interval() =
-      wire::ToDuration(absl::ToInt64Nanoseconds(options.keepalive));
-  std::unique_ptr<grpc::ClientReader<v1::WatchTreeEvent>> reader =
-      client_.stub().WatchTree(&context, request);
-  reader->WaitForInitialMetadata();
-  const auto& metadata = context.GetServerInitialMetadata();
-  // Absent when the call failed (Read then fails too), or from a server without incarnations.
-  if (auto it = metadata.find(wire::kIncarnationMetadata); it != metadata.end()) {
-    const std::string incarnation(it->second.data(), it->second.size());
-    std::string had;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      had = incarnation_;
-    }
-    if (!fresh && incarnation != had) {
-      // Another tree (a memory store restarted, another store): revisions do not carry over.
-      resync_ = true;
-      context.TryCancel();
-      (void)reader->Finish();
-      return absl::AbortedError(absl::StrCat("the server's incarnation changed from '", had,
-                                             "' to '", incarnation, "': resyncing"));
-    }
-    std::lock_guard<std::mutex> lock(mu_);
-    // Another history's revisions say nothing of this one's: the newest revision heard of is
-    // this server's from now on (a restarted memory store counts again from 0).
-    if (incarnation != incarnation_) server_revision_ = 0;
-    incarnation_ = incarnation;
-    state_ = fresh ? (tree_ == nullptr ? MirrorStatus::State::kConnecting
-                                       : MirrorStatus::State::kResyncing)
-                   : MirrorStatus::State::kLive;
-  }
-
-  building_.clear();
-  building_continues_ = false;
-  if (fresh) roots_.clear();  // the snapshot's parts say them again
-  bool synced = !fresh;
-  absl::Status broke;
-  v1::WatchTreeEvent event;
-  while (reader->Read(&event)) {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      server_revision_ = std::max({server_revision_, event.server_revision(), event.revision()});
-      if (server_revision_ > applied_published_ && behind_since_ == absl::InfinitePast()) {
-        behind_since_ = absl::Now();
-      }
-      largest_message_bytes_ =
-          std::max(largest_message_bytes_, static_cast<int64_t>(event.ByteSizeLong()));
-    }
-    // A healthy stream that follows: the copy is current up to what it now applies (marked
-    // before it is published, so that a reader woken by it is not told it is stale).
-    if (synced) MarkFresh();
-    if (event.snapshot()) {
-      if (synced) {
-        broke = Protocol("a snapshot after the stream's start");
-      } else if (absl::Status s = AddSnapshotPart(event); !s.ok()) {
-        broke = s;
-      } else if (event.snapshot_complete()) {
-        broke = SwapIn(event);
-        synced = broke.ok();
-      }
-    } else if (!synced) {
-      broke = Protocol("an event before the snapshot completed");
-    } else if (event.progress()) {
-      if (event.revision() > applied_) {
-        applied_ = event.revision();
-        PublishView(wire::FromTimestamp(event.commit_time()));
-      }
-    } else {
-      broke = ApplyEvent(event);
-    }
-    if (!broke.ok()) {
-      resync_ = true;  // the copy can no longer follow: take a fresh one
-      context.TryCancel();
-      break;
-    }
-  }
-  const grpc::Status finished = reader->Finish();
-  if (!broke.ok()) return broke;
-  absl::Status status = wire::FromGrpcStatus(finished);
-  if (!fresh) resync_ = NeedsFreshCopy(status);
-  if (status.ok()) status = absl::UnavailableError("the server ended the stream");
-  return status;
-}
-
 bool Mirror::Follower::NeedsFreshCopy(const absl::Status& status) const {
   const std::optional<v1::ErrorDetail> detail = wire::PayloadDetail(status);
   if (absl::IsOutOfRange(status)) {
@@ -271,6 +168,23 @@ bool Mirror::Follower::NeedsFreshCopy(const absl::Status& status) const {
   // later attempt may pass), or the credentials were reloaded (another view).
   if (absl::IsResourceExhausted(status)) return absl::StrContains(status.message(), "fell behind");
   return absl::IsAborted(status);
+}
+
+absl::StatusOr<Mirror::Follower::FrameLimits> Mirror::Follower::LimitsOf(
+    const v1::Frame& frame) const {
+  FrameLimits limits;
+  if (frame.has_time_to_live()) {
+    FRAMETREE_ASSIGN_OR_RETURN(TimeNs ttl, wire::FromProto(frame.time_to_live(), "ttl"));
+    limits.ttl_ns = ttl;
+  }
+  HistoryLimits server;
+  if (frame.has_history_window()) {
+    FRAMETREE_ASSIGN_OR_RETURN(server.window_ns,
+                               wire::FromProto(frame.history_window(), "history_window"));
+  }
+  if (frame.max_samples() > 0) server.max_samples = frame.max_samples();
+  limits.history = Capped(server, mirror_->options_.max_history);
+  return limits;
 }
 
 absl::StatusOr<FrameRecord> Mirror::Follower::RecordOf(const v1::FrameChange& change) const {
@@ -285,17 +199,9 @@ absl::StatusOr<FrameRecord> Mirror::Follower::RecordOf(const v1::FrameChange& ch
     r.samples.push_back(s);
   }
   if (r.kind == FrameKind::kDynamic) {
-    if (frame.has_time_to_live()) {
-      FRAMETREE_ASSIGN_OR_RETURN(TimeNs ttl, wire::FromProto(frame.time_to_live(), "ttl"));
-      r.ttl_ns = ttl;
-    }
-    HistoryLimits server;
-    if (frame.has_history_window()) {
-      FRAMETREE_ASSIGN_OR_RETURN(server.window_ns,
-                                 wire::FromProto(frame.history_window(), "history_window"));
-    }
-    if (frame.max_samples() > 0) server.max_samples = frame.max_samples();
-    r.history = Capped(server, mirror_->options_.max_history);
+    FRAMETREE_ASSIGN_OR_RETURN(FrameLimits limits, LimitsOf(frame));
+    r.ttl_ns = limits.ttl_ns;
+    r.history = limits.history;
   }
   r.authority = frame.authority();
   r.modified_revision = frame.modified_revision();
@@ -317,7 +223,7 @@ absl::Status Mirror::Follower::AddSnapshotPart(const v1::WatchTreeEvent& event) 
       std::vector<Sample>& history = building_.back().samples;
       history.insert(history.end(), record.samples.begin(), record.samples.end());
     } else if (building_continues_) {
-      return Protocol(absl::StrCat("the history of '", building_.back().name, "' broke off"));
+      return ProtocolError(absl::StrCat("the history of '", building_.back().name, "' broke off"));
     } else {
       building_.push_back(std::move(record));
     }
@@ -330,7 +236,7 @@ absl::Status Mirror::Follower::AddSnapshotPart(const v1::WatchTreeEvent& event) 
 }
 
 absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
-  if (building_continues_) return Protocol("the snapshot ended inside a frame's history");
+  if (building_continues_) return ProtocolError("the snapshot ended inside a frame's history");
   if (mirror_->options_.max_history) {
     for (FrameRecord& r : building_) {
       if (r.kind == FrameKind::kDynamic) Trim(r.samples, r.history);
@@ -345,7 +251,7 @@ absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
   // heap; a process holding a big copy would otherwise keep twice its size).
   ReleaseFreedMemory();
   if (!tree.ok())
-    return Protocol(absl::StrCat("the snapshot is not a tree: ", tree.status().message()));
+    return ProtocolError(absl::StrCat("the snapshot is not a tree: ", tree.status().message()));
   const bool resynced = tree_ != nullptr;
   std::string incarnation;
   {
@@ -359,6 +265,7 @@ absl::Status Mirror::Follower::SwapIn(const v1::WatchTreeEvent& event) {
   }
   applied_incarnation_ = incarnation;
   tree_ = std::shared_ptr<FrameTree>(std::move(*tree));
+  prepared_.clear();  // (they name frames of the tree before)
   applied_ = event.revision();
   resync_ = false;
   // roots_ was rebuilt from this snapshot's parts (cleared when the stream started afresh).
@@ -393,7 +300,69 @@ void Mirror::Follower::PublishView(TimeNs commit_time_ns) {
   if (mirror_->options_.on_revision) mirror_->options_.on_revision(revision);
 }
 
+absl::Status Mirror::Follower::CheckHistory(const Snapshot& after, const v1::Frame& frame,
+                                            int64_t revision) const {
+  // Its newest stamp, and, when the mirror keeps every sample, its oldest stamp and count too.
+  if (frame.kind() != v1::FRAME_KIND_DYNAMIC) return absl::OkStatus();
+  const std::optional<Snapshot::HistoryExtent> extent = after.Extent(frame.name());
+  const bool same = extent.has_value() &&
+                    (frame.sample_count() == 0
+                         ? extent->count == 0
+                         : extent->newest_ns == wire::FromTimestamp(frame.newest_stamp()) &&
+                               (mirror_->options_.max_history.has_value() ||
+                                (extent->count == frame.sample_count() &&
+                                 extent->oldest_ns == wire::FromTimestamp(frame.oldest_stamp()))));
+  if (same) return absl::OkStatus();
+  return ProtocolError(absl::StrCat("revision ", revision, " left the history of '", frame.name(),
+                                    "' other than the server's"));
+}
+
+absl::StatusOr<bool> Mirror::Follower::ApplyOneSample(const v1::WatchTreeEvent& event) {
+  if (mirror_->options_.max_history.has_value() || event.changes_size() != 1) return false;
+  const v1::FrameChange& change = event.changes(0);
+  const v1::Frame& frame = change.frame();
+  if (change.full() || Gone(change) || change.written_size() != 1 ||
+      frame.kind() != v1::FRAME_KIND_DYNAMIC) {
+    return false;
+  }
+  // The batch of ReplaySample keeps the frame's TTL and history limits: the event's must be
+  // the copy's (a revision that changes them takes the general path).
+  FRAMETREE_ASSIGN_OR_RETURN(FrameLimits limits, LimitsOf(frame));
+  auto it = prepared_.find(frame.name());
+  if (it == prepared_.end() || it->second.sample.authority() != event.authority()) {
+    // The frame's parent in the copy (a view root has none), and its limits.
+    absl::StatusOr<FrameRecord> held = tree_->snapshot()->GetFrame(frame.name(), false);
+    if (!held.ok() || held->kind != FrameKind::kDynamic) return false;  // (the general path says)
+    if (prepared_.size() >= kMaxPreparedSamples) prepared_.clear();
+    it = prepared_
+             .insert_or_assign(frame.name(), Prepared{PreparedSample(frame.name(), held->parent,
+                                                                     event.authority()),
+                                                      FrameLimits{held->ttl_ns, held->history}})
+             .first;
+  }
+  if (!(limits == it->second.limits)) return false;
+  FRAMETREE_ASSIGN_OR_RETURN(Sample sample, SampleOf(change.written(0)));
+  if (absl::Status s =
+          tree_->ReplaySample(it->second.sample, PoseInput{sample.stamp_ns, sample.X_PC},
+                              event.revision(), wire::FromTimestamp(event.commit_time()),
+                              /*allow_gap=*/true);
+      !s.ok()) {
+    return ProtocolError(
+        absl::StrCat("revision ", event.revision(), " does not apply: ", s.message()));
+  }
+  FRAMETREE_RETURN_IF_ERROR(CheckHistory(*tree_->snapshot(), frame, event.revision()));
+  return true;
+}
+
 absl::Status Mirror::Follower::ApplyEvent(const v1::WatchTreeEvent& event) {
+  FRAMETREE_ASSIGN_OR_RETURN(bool applied, ApplyOneSample(event));
+  if (applied) {
+    applied_ = std::max(applied_, event.revision());
+    PublishView(wire::FromTimestamp(event.commit_time()));
+    return absl::OkStatus();
+  }
+  // The general path: the prepared samples' parents may change below.
+  prepared_.clear();
   const std::optional<HistoryLimits>& cap = mirror_->options_.max_history;
   std::shared_ptr<const Snapshot> current = tree_->snapshot();
   const Snapshot& cur = *current;
@@ -484,7 +453,8 @@ absl::Status Mirror::Follower::ApplyEvent(const v1::WatchTreeEvent& event) {
     FRAMETREE_ASSIGN_OR_RETURN(FrameRecord r, RecordOf(*change));
     absl::StatusOr<FrameRecord> existing = cur.GetFrame(r.name, false);
     if (!existing.ok() || existing->kind != FrameKind::kDynamic) {
-      return Protocol(absl::StrCat("an update of '", r.name, "', which the copy does not hold"));
+      return ProtocolError(
+          absl::StrCat("an update of '", r.name, "', which the copy does not hold"));
     }
     PutFrame put = Put(r.name, existing->parent, FrameKind::kDynamic);
     std::vector<Sample> written;
@@ -513,29 +483,14 @@ absl::Status Mirror::Follower::ApplyEvent(const v1::WatchTreeEvent& event) {
     replay.authority = event.authority();
     replay.batch = std::move(batch);
     if (absl::Status s = tree_->Replay(replay, /*allow_gap=*/true); !s.ok()) {
-      return Protocol(
+      return ProtocolError(
           absl::StrCat("revision ", event.revision(), " does not apply: ", s.message()));
     }
-    // What the server says each frame's history holds now: its newest stamp, and, when the
-    // mirror keeps every sample, its oldest stamp and count too.
+    // What the server says each frame's history holds now.
     std::shared_ptr<const Snapshot> after = tree_->snapshot();
     for (const std::vector<const v1::FrameChange*>* changes : {&full, &delta}) {
       for (const v1::FrameChange* change : *changes) {
-        const v1::Frame& frame = change->frame();
-        if (frame.kind() != v1::FRAME_KIND_DYNAMIC) continue;
-        const std::optional<Snapshot::HistoryExtent> extent = after->Extent(frame.name());
-        const bool same =
-            extent.has_value() &&
-            (frame.sample_count() == 0
-                 ? extent->count == 0
-                 : extent->newest_ns == wire::FromTimestamp(frame.newest_stamp()) &&
-                       (cap.has_value() ||
-                        (extent->count == frame.sample_count() &&
-                         extent->oldest_ns == wire::FromTimestamp(frame.oldest_stamp()))));
-        if (!same) {
-          return Protocol(absl::StrCat("revision ", event.revision(), " left the history of '",
-                                       frame.name(), "' other than the server's"));
-        }
+        FRAMETREE_RETURN_IF_ERROR(CheckHistory(*after, change->frame(), event.revision()));
       }
     }
   }

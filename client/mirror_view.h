@@ -16,6 +16,8 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/string_view.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "client/mirror.h"
@@ -27,6 +29,11 @@ namespace frametree {
 // The frames whose parent is outside the view (held as roots of the copy): their parent and
 // depth in the server's tree, as of their last change.
 using ViewRoots = absl::flat_hash_map<std::string, std::pair<std::string, int32_t>>;
+
+// A stream the copy cannot follow (INTERNAL; the follower then takes a fresh copy).
+inline absl::Status ProtocolError(absl::string_view what) {
+  return absl::InternalError(absl::StrCat("mirror stream: ", what));
+}
 
 struct Mirror::View {
   uint64_t epoch = 0;
@@ -53,15 +60,45 @@ class Mirror::Follower {
 
  private:
   void Run();
+  class Stream;
+  // Where a stream stands, for HandleEvent.
+  struct StreamState {
+    grpc::ClientContext* context;
+    bool fresh;            // it started from a snapshot
+    bool synced;           // its copy is complete (a resumed stream's from the start)
+    bool checked = false;  // the server's incarnation was checked
+  };
   // One stream, until it ends; `fresh`: from a snapshot. Returns why it ended.
   absl::Status RunStream(bool fresh);
+  // One event of a stream, in order (never two at once). An error breaks the stream off.
+  absl::Status HandleEvent(const v1::WatchTreeEvent& event, StreamState* state);
+  // On a stream's first event (or its end, when it had none): OK when the server's incarnation
+  // (its initial metadata) is the one the copy follows, or the stream starts a fresh copy;
+  // ABORTED otherwise.
+  absl::Status CheckIncarnation(const grpc::ClientContext& context, bool fresh);
   // Adds a snapshot part's frames to building_.
   absl::Status AddSnapshotPart(const v1::WatchTreeEvent& event);
   // The tree of building_ at the snapshot's revision, published whole.
   absl::Status SwapIn(const v1::WatchTreeEvent& event);
   // One revision replayed into tree_.
   absl::Status ApplyEvent(const v1::WatchTreeEvent& event);
+  // ApplyEvent's hot path: a revision that wrote one sample of a dynamic frame the copy holds,
+  // replayed through a prepared sample (FrameTree::ReplaySample). False when the event is not
+  // one (ApplyEvent's general path then applies it).
+  absl::StatusOr<bool> ApplyOneSample(const v1::WatchTreeEvent& event);
+  // INTERNAL when `frame`'s history in `after` is not what the server says it is.
+  absl::Status CheckHistory(const Snapshot& after, const v1::Frame& frame, int64_t revision) const;
   absl::StatusOr<FrameRecord> RecordOf(const v1::FrameChange& change) const;
+  // A dynamic frame's TTL and history limits in the copy (the server's, capped by max_history).
+  struct FrameLimits {
+    std::optional<TimeNs> ttl_ns;
+    HistoryLimits history;
+    bool operator==(const FrameLimits& o) const {
+      return ttl_ns == o.ttl_ns && history.window_ns == o.history.window_ns &&
+             history.max_samples == o.history.max_samples;
+    }
+  };
+  absl::StatusOr<FrameLimits> LimitsOf(const v1::Frame& frame) const;
   // Whether the error that ended a resumed stream means the copy must start afresh.
   bool NeedsFreshCopy(const absl::Status& status) const;
   void PublishView(TimeNs commit_time_ns);
@@ -97,6 +134,14 @@ class Mirror::Follower {
   bool resync_ = false;
   ViewRoots roots_;
   std::shared_ptr<const ViewRoots> published_roots_;
+  // ApplyOneSample's, by frame name, with the frame's parent in the copy and the authority
+  // last written with (cleared whenever the general path runs, and when too many).
+  static constexpr size_t kMaxPreparedSamples = 4096;
+  struct Prepared {
+    PreparedSample sample;
+    FrameLimits limits;  // the frame's in the copy
+  };
+  absl::flat_hash_map<std::string, Prepared> prepared_;
   std::vector<FrameRecord> building_;
   bool building_continues_ = false;  // building_.back()'s history goes on in the next change
   std::thread thread_;

@@ -202,6 +202,9 @@ bool MirrorEvent(const ChangeEvent& event, const Snapshot* before, const Snapsho
     v1::FrameChange* delta = out->add_changes();
     delta->set_kind(v1::FrameChange::KIND_UPDATED);
     wire::ToProto(*now, delta->mutable_frame());
+    // The copy holds the newest sample itself: its pose is not sent again (half the bytes of a
+    // one-sample event, which every mirror parses).
+    delta->mutable_frame()->clear_pose();
     delta->set_view_root(view.IsViewRoot(*now));
     const std::vector<Sample>& history = now->samples;
     for (TimeNs stamp : WrittenStamps(event, name)) {

@@ -14,6 +14,7 @@ add_executable(frametree_tree_test
   persistent_table_test.cc
   ttl_set_test.cc
   path_product_test.cc
+  replay_sample_test.cc
   restore_replay_test.cc
   retained_bytes_test.cc
   retention_test.cc

@@ -7,6 +7,7 @@
 #include <variant>
 
 #include "frametree/core/frame_tree.h"
+#include "frametree/core/status_macros.h"
 #include "internal/snapshot_data.h"
 #include "internal/tree_writer.h"
 
@@ -79,6 +80,31 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
   const Snapshot& base = *retained_.back();  // (changes only under write_mu_)
   const TimeNs now = options_.clock();
   const int64_t revision = base.revision() + 1;
+  if (AppendSampleLocked(base, prepared, pose, revision, now)) return revision;
+  // Everything else, as the batch it stands for.
+  absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
+      StageLocked(prepared.ToBatch(pose), /*undoable=*/false, now, detail);
+  if (!event.ok()) return event.status();
+  PublishStagedLocked();
+  return revision;
+}
+
+absl::Status FrameTree::ReplaySample(PreparedSample& prepared, const PoseInput& pose,
+                                     int64_t revision, TimeNs commit_time_ns, bool allow_gap) {
+  std::lock_guard<std::mutex> write_lock(write_mu_);
+  FRAMETREE_RETURN_IF_ERROR(CheckReplayLocked(revision, allow_gap));
+  const Snapshot& base = *retained_.back();
+  if (AppendSampleLocked(base, prepared, pose, revision, commit_time_ns)) return absl::OkStatus();
+  ChangeEvent recorded;
+  recorded.revision = revision;
+  recorded.commit_time_ns = commit_time_ns;
+  recorded.authority = prepared.authority();
+  recorded.batch = prepared.ToBatch(pose);
+  return ReplayLocked(recorded);
+}
+
+bool FrameTree::AppendSampleLocked(const Snapshot& base, PreparedSample& prepared,
+                                   const PoseInput& pose, int64_t revision, TimeNs now) {
   const TimeNs stamp = pose.stamp_ns.value_or(now);
   // The conditions of TreeWriter::FastAppend for this one operation: an existing dynamic frame
   // with the same parent and the frame's last authority, a stamp newer than its newest, room
@@ -92,14 +118,7 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
       if (size > 0 && size < b->capacity() && stamp > b->stamps()[size - 1]) buffer = b;
     }
   }
-  if (buffer == nullptr) {
-    // Everything else, as the batch it stands for.
-    absl::StatusOr<std::shared_ptr<const ChangeEvent>> event =
-        StageLocked(prepared.ToBatch(pose), /*undoable=*/false, now, detail);
-    if (!event.ok()) return event.status();
-    PublishStagedLocked();
-    return revision;
-  }
+  if (buffer == nullptr) return false;
   // Nothing below can fail.
   buffer->Append(stamp, pose.X_PC, revision, now);
   uint64_t filled_by = 0;
@@ -141,7 +160,7 @@ absl::StatusOr<int64_t> FrameTree::CommitSample(PreparedSample& prepared, const 
   snap->event_sample_serial_ = prepared.serial_;
   ++fast_path_revisions_;
   Publish(std::move(snap));
-  return revision;
+  return true;
 }
 
 }  // namespace frametree

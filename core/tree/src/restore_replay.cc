@@ -85,20 +85,29 @@ absl::StatusOr<std::vector<std::size_t>> ParentsFirst(const std::vector<FrameRec
 
 absl::Status FrameTree::Replay(const ChangeEvent& recorded, bool allow_gap) {
   std::lock_guard<std::mutex> write_lock(write_mu_);
+  FRAMETREE_RETURN_IF_ERROR(CheckReplayLocked(recorded.revision, allow_gap));
+  return ReplayLocked(recorded);
+}
+
+absl::Status FrameTree::CheckReplayLocked(int64_t revision, bool allow_gap) const {
   if (!staged_.empty()) {
     return absl::FailedPreconditionError(
         "Replay: revisions are staged; publish or discard them first");
   }
-  std::shared_ptr<const Snapshot> base = snapshot();
-  if (recorded.revision <= base->revision() ||
-      (!allow_gap && recorded.revision != base->revision() + 1)) {
-    return absl::FailedPreconditionError(absl::StrCat("cannot replay revision ", recorded.revision,
-                                                      ": the tree is at ", base->revision()));
+  const int64_t at = retained_.back()->revision();
+  if (revision <= at || (!allow_gap && revision != at + 1)) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot replay revision ", revision, ": the tree is at ", at));
   }
+  return absl::OkStatus();
+}
+
+absl::Status FrameTree::ReplayLocked(const ChangeEvent& recorded) {
+  const Snapshot& base = *retained_.back();
   auto event = std::make_shared<ChangeEvent>(recorded);
   event->batch.expected_revision.reset();
   const bool expiry = recorded.source == EventSource::kExpiry;
-  TreeWriter writer(*base, options_, &free_ids_, recorded.revision, recorded.commit_time_ns,
+  TreeWriter writer(base, options_, &free_ids_, recorded.revision, recorded.commit_time_ns,
                     recorded.authority, expiry);
   writer.ReserveChanges(event->batch.ops.size());
   for (std::size_t i = 0; i < event->batch.ops.size(); ++i) {

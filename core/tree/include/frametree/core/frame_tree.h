@@ -298,6 +298,13 @@ class FrameTree {
   // SnapshotAt(r) then answers the last snapshot at or before r, and ChangesSince skips the
   // numbers no event has.
   absl::Status Replay(const ChangeEvent& event, bool allow_gap = false);
+  // Replays a recorded one-sample revision: exactly Replay of the event {revision,
+  // commit_time_ns, authority = prepared.authority(), batch = prepared.ToBatch(pose)} (an
+  // unstamped pose at commit_time_ns), with Replay's preconditions and errors, but appended in
+  // place, with no batch built, when CommitSample would be: the hot path of a copy that follows
+  // another tree's revisions (a mirror).
+  absl::Status ReplaySample(PreparedSample& prepared, const PoseInput& pose, int64_t revision,
+                            TimeNs commit_time_ns, bool allow_gap = false);
   // Replaces the whole tree in place by Restore's result (a replica reloading its store):
   // older revisions are no longer readable; watchers behind `revision` get OUT_OF_RANGE from
   // ChangesSince. FAILED_PRECONDITION while revisions are staged.
@@ -368,6 +375,15 @@ class FrameTree {
   // else nullptr.
   const tree_internal::FrameNode* SampleTargetLocked(const Snapshot& base,
                                                      PreparedSample& prepared) const;
+  // The in-place path of CommitSample and ReplaySample: prepared.ToBatch(pose) published as
+  // `revision` at `now` on top of `base` (the newest, nothing staged) when the sample only
+  // extends its frame; false (nothing done) otherwise.
+  bool AppendSampleLocked(const Snapshot& base, PreparedSample& prepared, const PoseInput& pose,
+                          int64_t revision, TimeNs now);
+  // Replay's preconditions (nothing staged; `revision` next, or later with allow_gap) and its
+  // general path.
+  absl::Status CheckReplayLocked(int64_t revision, bool allow_gap) const;
+  absl::Status ReplayLocked(const ChangeEvent& recorded);
   // Drops the node tables and names the spare snapshots hold (when the newest ones change).
   void ReleaseSpareTablesLocked();
   // `undoable`: log in-place appends so that DiscardStaged can undo them (Stage, not Commit).
