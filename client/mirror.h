@@ -56,8 +56,11 @@ struct MirrorOptions {
   // Reconnection after the stream breaks: exponential from initial to max (no attempt limit).
   absl::Duration initial_backoff = absl::Milliseconds(100);
   absl::Duration max_backoff = absl::Seconds(2);
-  // Called on the mirror's thread right after each revision it publishes (the first copy
-  // included), with that revision. Keep it short: the next event waits for it.
+  // Called right after each revision the mirror publishes (the first copy included), with
+  // that revision, on the thread that applied it: one of gRPC's callback threads for most
+  // revisions, the mirror's own thread for the first copy and big revisions. Calls never
+  // overlap. Keep it short and never block in it: the next event waits for it, and so may
+  // other calls of this process on gRPC's threads.
   std::function<void(int64_t revision)> on_revision;
 };
 
@@ -94,7 +97,8 @@ const char* MirrorStateName(MirrorStatus::State state);
 
 class Mirror {
  public:
-  // Starts following the server `client` talks to, on a thread of its own. Reads fail
+  // Starts following the server `client` talks to (with a thread of its own for the first
+  // copy, resyncs and reconnects; small revisions are applied on gRPC's threads). Reads fail
   // UNAVAILABLE until the first copy is complete (WaitUntilSynced).
   static std::unique_ptr<Mirror> Start(Client& client, MirrorOptions options = {});
   // The same over `channel` (e.g. client::MakeChannel's), with a Client of its own made with
