@@ -15,6 +15,7 @@
 #include "client/call_context.h"
 #include "client/mirror_view.h"
 #include "frametree/core/status_macros.h"
+#include "google/protobuf/arena.h"
 #include "wire/grpc_status.h"
 #include "wire/metadata.h"
 #include "wire/time.h"
@@ -48,7 +49,7 @@ class Mirror::Follower::Stream final : public grpc::ClientReadReactor<v1::WatchT
   std::pair<grpc::Status, absl::Status> Run(v1::FrameTree::Stub& stub,
                                             const v1::WatchTreeRequest& request) {
     stub.async()->WatchTree(state_.context, &request, this);
-    StartRead(&event_);
+    NextRead();
     StartCall();
     std::unique_lock<std::mutex> lock(mu_);
     while (true) {
@@ -56,7 +57,7 @@ class Mirror::Follower::Stream final : public grpc::ClientReadReactor<v1::WatchT
       if (done_) break;
       handed_over_ = false;
       lock.unlock();
-      if (Handle()) StartRead(&event_);
+      if (Handle()) NextRead();
       RemoveHold();  // (OnDone may run from here on)
       lock.lock();
     }
@@ -70,8 +71,8 @@ class Mirror::Follower::Stream final : public grpc::ClientReadReactor<v1::WatchT
 
   void OnReadDone(bool ok) override {
     if (!ok) return;  // the stream ended: OnDone follows
-    if (state_.synced && Small(event_)) {
-      if (Handle()) StartRead(&event_);
+    if (state_.synced && Small(*event_)) {
+      if (Handle()) NextRead();
       return;
     }
     // With no read in flight the call could end (OnDone) before Run() starts the next one:
@@ -92,12 +93,28 @@ class Mirror::Follower::Stream final : public grpc::ClientReadReactor<v1::WatchT
   }
 
  private:
+  // The next event, read into a message on arena_: the one before is let go at once, and a
+  // small event is parsed without a call to malloc (a message of its own would allocate and
+  // free each of its sub-messages, which costs more than parsing them).
+  void NextRead() {
+    arena_.Reset();
+    event_ = google::protobuf::Arena::CreateMessage<v1::WatchTreeEvent>(&arena_);
+    StartRead(event_);
+  }
+
+  static google::protobuf::ArenaOptions ArenaOn(char* block, size_t size) {
+    google::protobuf::ArenaOptions options;
+    options.initial_block = block;
+    options.initial_block_size = size;
+    return options;
+  }
+
   // Handles event_; false (the call cancelled, broke_ set) when the stream must end.
   bool Handle() {
     // Events are handled one at a time already (one read in flight); the lock also orders
     // the follower's state between the threads that handle them in a way tools can see.
     std::lock_guard<std::mutex> lock(handle_mu_);
-    absl::Status handled = follower_->HandleEvent(event_, &state_);
+    absl::Status handled = follower_->HandleEvent(*event_, &state_);
     if (handled.ok()) return true;
     broke_ = std::move(handled);
     state_.context->TryCancel();
@@ -105,9 +122,11 @@ class Mirror::Follower::Stream final : public grpc::ClientReadReactor<v1::WatchT
   }
 
   Follower* const follower_;
-  StreamState state_;         // handle_mu_
-  v1::WatchTreeEvent event_;  // the read in flight's, then the event being handled
-  absl::Status broke_;        // handle_mu_ (read by Run() after OnDone)
+  StreamState state_;                 // handle_mu_
+  alignas(16) char block_[16 << 10];  // arena_'s first block
+  google::protobuf::Arena arena_{ArenaOn(block_, sizeof(block_))};
+  v1::WatchTreeEvent* event_ = nullptr;  // the read in flight's, then the event being handled
+  absl::Status broke_;                   // handle_mu_ (read by Run() after OnDone)
   std::mutex handle_mu_;
   std::mutex mu_;
   std::condition_variable wake_;
