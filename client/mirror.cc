@@ -140,6 +140,7 @@ MirrorStatus Mirror::status() const {
     status.revision = view->revision;
     status.frames = view->snapshot->frame_count();
     status.approximate_bytes = view->snapshot->ApproximateBytes();
+    status.replayed_in_place = view->tree->fast_path_revisions();
   }
   status.server_revision = std::max(status.server_revision, status.revision);
   status.behind = status.server_revision - status.revision;

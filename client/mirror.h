@@ -60,7 +60,7 @@ struct MirrorOptions {
   // that revision, on the thread that applied it: one of gRPC's callback threads for most
   // revisions, the mirror's own thread for the first copy and big revisions. Calls never
   // overlap. Keep it short and never block in it: the next event waits for it, and so may
-  // other calls of this process on gRPC's threads.
+  // other calls of this process on gRPC's threads. Never destroy the Mirror from it.
   std::function<void(int64_t revision)> on_revision;
 };
 
@@ -91,6 +91,9 @@ struct MirrorStatus {
   absl::Duration first_sync = absl::ZeroDuration();
   // The largest message the stream has delivered (a snapshot part or an event), bytes.
   int64_t largest_message_bytes = 0;
+  // Revisions of the current copy replayed in place (one sample appended to a frame it holds,
+  // FrameTree::ReplaySample's fast path) rather than by the general writer.
+  int64_t replayed_in_place = 0;
 };
 
 const char* MirrorStateName(MirrorStatus::State state);

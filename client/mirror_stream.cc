@@ -23,15 +23,26 @@
 namespace frametree {
 namespace {
 
-// The most changes, and samples sent whole, that an event may carry to be handled on the gRPC
-// thread that received it (a few tens of microseconds of work at most).
+// The most changes, and samples, that an event may carry to be handled on the gRPC thread that
+// received it (a few tens of microseconds of work at most).
 constexpr int kInlineChanges = 16;
 constexpr int kInlineSamples = 256;
 
+// Whether an event is cheap to apply: a few frames written or created. Deletions, departures
+// from the view, re-parents and retypes may touch a whole subtree of the copy (a recursive
+// delete, the depths below a moved frame): they go to the follower's thread, as big events do.
 bool Small(const v1::WatchTreeEvent& event) {
   if (event.snapshot() || event.changes_size() > kInlineChanges) return false;
   int samples = 0;
   for (const v1::FrameChange& change : event.changes()) {
+    switch (change.kind()) {
+      case v1::FrameChange::KIND_CREATED:
+      case v1::FrameChange::KIND_UPDATED:
+        break;
+      default:
+        return false;
+    }
+    if (change.left_view()) return false;
     samples += change.history_size() + change.written_size();
   }
   return samples <= kInlineSamples;
@@ -93,9 +104,10 @@ class Mirror::Follower::Stream final : public grpc::ClientReadReactor<v1::WatchT
   }
 
  private:
-  // The next event, read into a message on arena_: the one before is let go at once, and a
-  // small event is parsed without a call to malloc (a message of its own would allocate and
-  // free each of its sub-messages, which costs more than parsing them).
+  // The next event, read into a message on arena_, reset first: a plain message reused for
+  // every read would free and allocate each of its sub-messages again on every parse (they
+  // have no presence bits to be cleared by), which costs more than parsing them; on the arena
+  // they come from a few blocks, let go at once at the next reset.
   void NextRead() {
     arena_.Reset();
     event_ = google::protobuf::Arena::CreateMessage<v1::WatchTreeEvent>(&arena_);
@@ -111,8 +123,8 @@ class Mirror::Follower::Stream final : public grpc::ClientReadReactor<v1::WatchT
 
   // Handles event_; false (the call cancelled, broke_ set) when the stream must end.
   bool Handle() {
-    // Events are handled one at a time already (one read in flight); the lock also orders
-    // the follower's state between the threads that handle them in a way tools can see.
+    // Events are handled one at a time already (one read in flight, ordered by gRPC); the
+    // lock makes that plain where the follower's state passes between threads.
     std::lock_guard<std::mutex> lock(handle_mu_);
     absl::Status handled = follower_->HandleEvent(*event_, &state_);
     if (handled.ok()) return true;

@@ -12,7 +12,8 @@ add_executable(mirror_reader mirror_reader_main.cc)
 target_link_libraries(mirror_reader PRIVATE frametree::client)
 frametree_target_options(mirror_reader)
 find_package(nlohmann_json 3 REQUIRED)
-add_executable(mirror_tests mirror_test.cc mirror_follow_test.cc mirror_concurrency_test.cc
+add_executable(mirror_tests mirror_test.cc mirror_apply_test.cc mirror_follow_test.cc
+  mirror_concurrency_test.cc
   mirror_vectors_test.cc ${PROJECT_SOURCE_DIR}/tests/conformance/case_common.cc)
 target_include_directories(mirror_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/conformance)
 target_link_libraries(mirror_tests PRIVATE

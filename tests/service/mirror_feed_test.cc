@@ -107,6 +107,7 @@ TEST(MirrorFeedTest, LimitsSetAndRestoredInOneBatchSendTheHistoryWhole) {
   ASSERT_EQ(out.changes_size(), 1);
   EXPECT_TRUE(out.changes(0).full());
   EXPECT_EQ(out.changes(0).history_size(), 2);  // what the trim left, not the 10 before
+  EXPECT_TRUE(out.changes(0).frame().has_pose());
 
   // A plain append (and a move) is sent as the samples written, as stored.
   MoveFrame move;
@@ -123,6 +124,9 @@ TEST(MirrorFeedTest, LimitsSetAndRestoredInOneBatchSendTheHistoryWhole) {
   EXPECT_EQ(append.changes(0).written(0).stamp_ns(), 1'500 * kMs);
   EXPECT_EQ(append.changes(0).written(1).stamp_ns(), 2'000 * kMs);
   EXPECT_EQ(append.changes(0).frame().sample_count(), 4);
+  // Without the newest pose: the copy holds it (written, here) in its history.
+  EXPECT_FALSE(append.changes(0).frame().has_pose());
+  EXPECT_TRUE(append.changes(0).frame().has_newest_stamp());
 }
 
 TEST(MirrorFeedTest, FramesBelowAnUnreadableFrameEnterAndLeaveASubtreeView) {

@@ -27,23 +27,57 @@ using testing::Seeded;
 using testing::Static;
 using testing::WithClock;
 
-// The two trees alike: revision, commit time, and every frame with its samples bit for bit.
-::testing::AssertionResult SameTree(const FrameTree& a, const FrameTree& b) {
-  auto sa = a.snapshot();
-  auto sb = b.snapshot();
-  if (sa->revision() != sb->revision() || sa->commit_time_ns() != sb->commit_time_ns()) {
+// Two snapshots alike: revision, commit time, and every frame with its samples bit for bit.
+::testing::AssertionResult SameSnapshot(const Snapshot& sa, const Snapshot& sb) {
+  if (sa.revision() != sb.revision() || sa.commit_time_ns() != sb.commit_time_ns()) {
     return ::testing::AssertionFailure()
-           << "revision " << sa->revision() << " vs " << sb->revision() << ", commit time "
-           << sa->commit_time_ns() << " vs " << sb->commit_time_ns();
+           << "revision " << sa.revision() << " vs " << sb.revision() << ", commit time "
+           << sa.commit_time_ns() << " vs " << sb.commit_time_ns();
   }
-  auto fa = sa->ListFrames("", true);
-  auto fb = sb->ListFrames("", true);
+  auto fa = sa.ListFrames("", true);
+  auto fb = sb.ListFrames("", true);
   if (!fa.ok() || !fb.ok() || fa->size() != fb->size()) {
-    return ::testing::AssertionFailure() << "the frame lists differ";
+    return ::testing::AssertionFailure() << "the frame lists differ at " << sa.revision();
   }
   for (std::size_t i = 0; i < fa->size(); ++i) {
     ::testing::AssertionResult same = SameRecord((*fa)[i], (*fb)[i]);
+    if (!same) return same << " at revision " << sa.revision();
+  }
+  return ::testing::AssertionSuccess();
+}
+
+// The two trees alike at every revision both retain (a slot appended in place later must stay
+// hidden from the older snapshots), with the same change events.
+::testing::AssertionResult SameTree(const FrameTree& a, const FrameTree& b) {
+  if (a.revision() != b.revision() ||
+      a.oldest_retained_revision() != b.oldest_retained_revision()) {
+    return ::testing::AssertionFailure()
+           << "revisions " << a.oldest_retained_revision() << ".." << a.revision() << " vs "
+           << b.oldest_retained_revision() << ".." << b.revision();
+  }
+  for (int64_t r = a.oldest_retained_revision(); r <= a.revision(); ++r) {
+    auto sa = a.SnapshotAt(r);
+    auto sb = b.SnapshotAt(r);
+    if (!sa.ok() || !sb.ok()) return ::testing::AssertionFailure() << "no snapshot at " << r;
+    ::testing::AssertionResult same = SameSnapshot(**sa, **sb);
     if (!same) return same;
+  }
+  auto ea = a.ChangesSince(a.oldest_retained_revision());
+  auto eb = b.ChangesSince(b.oldest_retained_revision());
+  if (!ea.ok() || !eb.ok() || ea->size() != eb->size()) {
+    return ::testing::AssertionFailure() << "the change events differ";
+  }
+  for (std::size_t i = 0; i < ea->size(); ++i) {
+    const ChangeEvent& x = *(*ea)[i];
+    const ChangeEvent& y = *(*eb)[i];
+    bool same = x.revision == y.revision && x.commit_time_ns == y.commit_time_ns &&
+                x.authority == y.authority && x.source == y.source &&
+                x.changes.size() == y.changes.size() && x.batch.ops.size() == y.batch.ops.size();
+    for (std::size_t k = 0; same && k < x.changes.size(); ++k) {
+      same = x.changes[k].frame == y.changes[k].frame && x.changes[k].kind == y.changes[k].kind &&
+             x.changes[k].parent == y.changes[k].parent;
+    }
+    if (!same) return ::testing::AssertionFailure() << "the events of " << x.revision << " differ";
   }
   return ::testing::AssertionSuccess();
 }
@@ -69,10 +103,12 @@ TEST(ReplaySample, AgreesWithReplayAtEveryRevision) {
   FrameTreeOptions options = WithClock(clock);
   options.retained_revisions = 8;
   auto seed = [&](FrameTree& tree) {
-    MustCommit(tree,
-               Batch(Static("world", "", RigidTransform::Identity()),
-                     Static("table", "world", Pose(7)), Seeded("arm", "world", 40, -39 * kMs, kMs),
-                     Seeded("cup", "table", 40, -39 * kMs, kMs)));
+    PutFrame cup = Seeded("cup", "table", 40, -39 * kMs, kMs);
+    cup.history = HistoryLimits{30 * kMs, 6};  // trimmed on every append
+    cup.ttl_ns = 500 * kMs;
+    MustCommit(tree, Batch(Static("world", "", RigidTransform::Identity()),
+                           Static("table", "world", Pose(7)),
+                           Seeded("arm", "world", 40, -39 * kMs, kMs), std::move(cup)));
   };
   FrameTree by_replay(options), by_sample(options);
   seed(by_replay);
