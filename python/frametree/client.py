@@ -220,11 +220,38 @@ class Client:
                 if (retry and e.code() in _RETRYABLE and attempt < policy.max_attempts):
                     wait = _jittered(backoff, policy.jitter)
                     if _time.monotonic() + wait < deadline:
-                        _time.sleep(wait)
+                        self._backoff_wait(wait)
                         backoff = min(backoff * policy.multiplier, policy.max_backoff)
                         attempt += 1
                         continue
                 raise errors.from_rpc_error(e) from None
+
+    def _backoff_wait(self, seconds: float, started: Optional[Callable[[Any], None]] = None,
+                      interrupt: Optional[threading.Event] = None) -> None:
+        """Waits `seconds` before a retry, ending early once the server answers SERVING.
+
+        The wait is a health check with wait_for_ready: gRPC's pick-first channel (1.51) that
+        failed to connect (a refused connection: the server is down) stays in
+        TRANSIENT_FAILURE and fails calls at once without trying again until a call waits for
+        it, so the wait itself is such a call. `started` receives the call (a future), so that
+        a watch's close() can cancel it; setting `interrupt` ends the rest of the wait.
+        """
+        end = _time.monotonic() + seconds
+        probe = self._health.future(HealthCheckRequest(), timeout=seconds,
+                                    metadata=self._metadata, wait_for_ready=True)
+        if started is not None:
+            started(probe)
+        try:
+            serving = probe.result().status == HealthCheckResponse.SERVING
+        except (grpc.RpcError, grpc.FutureCancelledError):
+            serving = False
+        if not serving:
+            remaining = end - _time.monotonic()
+            if remaining > 0 and not probe.cancelled():
+                if interrupt is not None:
+                    interrupt.wait(remaining)
+                else:
+                    _time.sleep(remaining)
 
     # ------------------------------------------------------------------------------ writes
 

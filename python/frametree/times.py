@@ -33,6 +33,7 @@ __all__ = [
     "to_ns_list",
     "duration_ns",
     "to_datetime",
+    "to_datetime64",
     "INT64_MIN",
     "INT64_MAX",
 ]
@@ -102,6 +103,8 @@ def to_ns(t: TimeLike, what: str = "time") -> int:
     if isinstance(t, bool):
         raise TypeError(f"{what}: expected int nanoseconds, datetime or numpy.datetime64, "
                         f"not bool")
+    if isinstance(t, np.timedelta64):
+        raise TypeError(f"{what}: a numpy.timedelta64 is a duration, not a time")
     if isinstance(t, (int, np.integer)):
         return _check_range(int(t), what)
     if isinstance(t, _dt.datetime):
@@ -145,12 +148,13 @@ def duration_ns(d: DurationLike, what: str = "duration") -> int:
     if isinstance(d, bool):
         raise TypeError(f"{what}: expected int nanoseconds, timedelta or numpy.timedelta64, "
                         f"not bool")
+    # numpy.timedelta64 is a numpy integer too: it is told apart first.
+    if isinstance(d, np.timedelta64):
+        return _numpy_ns(d, what)
     if isinstance(d, (int, np.integer)):
         return _check_range(int(d), what)
     if isinstance(d, _dt.timedelta):
         return _check_range(_timedelta_ns(d), what)
-    if isinstance(d, np.timedelta64):
-        return _numpy_ns(d, what)
     if isinstance(d, (float, np.floating)):
         raise TypeError(f"{what}: a float ({d!r}) is not accepted as a duration: give int "
                         f"nanoseconds, a timedelta or a numpy.timedelta64")

@@ -209,7 +209,15 @@ class _Watch(Iterator[E]):
         if self._deadline is not None:
             wait = min(wait, max(self._deadline - now, 0.0))
         self._backoff = min(self._backoff * 2.0, self._max_backoff)
-        self._closed.wait(wait)
+        if wait > 0:
+            self._client._backoff_wait(wait, started=self._set_call, interrupt=self._closed)
+            self._set_call(None)
+
+    def _set_call(self, call: Any) -> None:
+        with self._lock:
+            self._call = call
+        if call is not None and self._closed.is_set():
+            call.cancel()
 
 
 class TreeWatch(_Watch[TreeEvent]):
