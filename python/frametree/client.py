@@ -208,7 +208,11 @@ class Client:
     def _call(self, method: Callable[..., Any], request: Any, timeout: Optional[float],
               retry: bool) -> Any:
         """One RPC with the call's deadline and token; reads retried as the C++ client."""
-        deadline = _time.monotonic() + (self.timeout if timeout is None else timeout)
+        if timeout is None:
+            timeout = self.timeout
+        elif not timeout > 0:
+            raise ValueError(f"timeout must be a positive number of seconds, not {timeout!r}")
+        deadline = _time.monotonic() + timeout
         policy = self.retry
         backoff = policy.initial_backoff
         attempt = 1
