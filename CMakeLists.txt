@@ -33,6 +33,13 @@ if(FRAMETREE_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+# The Python package (python/): frametree.core and frametree._mirror (pybind11) and the package
+# assembled at <build>/python/frametree. On by default when Debian's pybind11 and numpy are
+# there; off under the sanitizers (an ASan/TSan extension cannot load into Debian's python3).
+include(FrametreePython)
+if(FRAMETREE_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 if(FRAMETREE_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
