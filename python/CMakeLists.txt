@@ -16,7 +16,7 @@ set(_pkg ${FRAMETREE_PYTHON_DIR}/frametree)
 
 # frametree.core
 pybind11_add_module(frametree_py_core MODULE NO_EXTRAS src/core_module.cc src/core_math.cc
-  src/core_tree.cc src/py_status.cc src/py_arrays.cc)
+  src/core_tree.cc src/py_status.cc src/py_arrays.cc src/py_tree_args.cc)
 target_link_libraries(frametree_py_core PRIVATE frametree::tree Python::NumPy)
 target_include_directories(frametree_py_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 set_target_properties(frametree_py_core PROPERTIES OUTPUT_NAME core
