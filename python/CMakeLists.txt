@@ -23,17 +23,14 @@ set_target_properties(frametree_py_core PROPERTIES OUTPUT_NAME core
   LIBRARY_OUTPUT_DIRECTORY ${_pkg})
 frametree_target_options(frametree_py_core)
 
-set(_py_targets frametree_py_core)
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/mirror_module.cc)
-  pybind11_add_module(frametree_py_mirror MODULE NO_EXTRAS src/mirror_module.cc src/py_status.cc
-    src/py_arrays.cc)
-  target_link_libraries(frametree_py_mirror PRIVATE frametree::client Python::NumPy)
-  target_include_directories(frametree_py_mirror PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-  set_target_properties(frametree_py_mirror PROPERTIES OUTPUT_NAME _mirror
-    LIBRARY_OUTPUT_DIRECTORY ${_pkg})
-  frametree_target_options(frametree_py_mirror)
-  list(APPEND _py_targets frametree_py_mirror)
-endif()
+# frametree._mirror
+pybind11_add_module(frametree_py_mirror MODULE NO_EXTRAS src/mirror_module.cc src/py_status.cc
+  src/py_arrays.cc src/py_tree_args.cc src/py_results.cc)
+target_link_libraries(frametree_py_mirror PRIVATE frametree::client Python::NumPy)
+target_include_directories(frametree_py_mirror PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+set_target_properties(frametree_py_mirror PROPERTIES OUTPUT_NAME _mirror
+  LIBRARY_OUTPUT_DIRECTORY ${_pkg})
+frametree_target_options(frametree_py_mirror)
 
 # The pure-Python sources, copied (re-globbed at build time when files are added).
 file(GLOB _py_sources CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
@@ -66,7 +63,7 @@ add_custom_command(OUTPUT ${_v1_outs}
   COMMENT "Python stubs of frametree.v1" VERBATIM)
 
 add_custom_target(frametree_python ALL DEPENDS ${_py_copies} ${_v1_outs})
-add_dependencies(frametree_python ${_py_targets})
+add_dependencies(frametree_python frametree_py_core frametree_py_mirror)
 
 # The tests: every python/tests/test_*.py is one ctest python.<stem> (re-run cmake after adding
 # a file). pytest exits 5 when it collected nothing; a module skipped as a whole (pytest.skip

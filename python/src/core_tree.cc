@@ -417,6 +417,13 @@ void BindTree(py::module_& m) {
   BindOps(m);
   BindSnapshot(m);
   BindFrameTree(m);
+  // frametree._mirror hands a mirror's snapshot over in a capsule (Mirror.snapshot()).
+  m.def("_snapshot_from_capsule", [](py::capsule c) {
+    if (std::string(c.name() ? c.name() : "") != "frametree.Snapshot") {
+      throw py::type_error("not a frametree.Snapshot capsule");
+    }
+    return PySnapshot{*static_cast<std::shared_ptr<const Snapshot>*>(c.get_pointer())};
+  });
 }
 
 }  // namespace frametree::python
