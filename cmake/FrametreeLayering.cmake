@@ -73,4 +73,11 @@ function(frametree_check_layering)
     "the wire library converts between Protobuf and the core only")
   _frametree_forbid(frametree_client "^(frametree_server_lib|frametree_watch_hub|frametree_store.*)$"
     "what users link never carries the server")
+  # The Python package's extensions (python/): frametree.core is the core alone.
+  if(TARGET frametree_py_core)
+    _frametree_forbid(frametree_py_core "${transport}" "frametree.core is the core: no gRPC or Protobuf")
+    _frametree_forbid(frametree_py_core "${above_core}" "frametree.core is the core alone")
+    _frametree_forbid(frametree_py_mirror "^(frametree_server_lib|frametree_watch_hub|frametree_store.*)$"
+      "what users link never carries the server")
+  endif()
 endfunction()
