@@ -169,33 +169,45 @@ class PyMirror {
 
   ~PyMirror() { Close(); }
 
+  // Taken out under the GIL, so that no other thread reads a Mirror being destroyed; a wait
+  // in progress holds its own reference, and the last one joins the follower thread.
   void Close() {
-    if (!mirror_) return;
-    py::gil_scoped_release release;  // joins the follower thread
+    std::shared_ptr<Mirror> m = std::move(mirror_);
     mirror_.reset();
+    if (!m) return;
+    py::gil_scoped_release release;
+    m.reset();
   }
 
+  // Reads run with the GIL held: Close() cannot run meanwhile.
   const Mirror& Get() const {
     if (!mirror_) throw py::value_error("Mirror is closed");
     return *mirror_;
   }
+  // For a call that releases the GIL.
+  std::shared_ptr<const Mirror> Hold() const {
+    if (!mirror_) throw py::value_error("Mirror is closed");
+    return mirror_;
+  }
 
   void WaitUntilSynced(double timeout_s) const {
-    const Mirror& m = Get();
+    const std::shared_ptr<const Mirror> m = Hold();
+    const absl::Time deadline = absl::Now() + Seconds(timeout_s, "timeout");
     absl::Status s;
     {
       py::gil_scoped_release release;
-      s = m.WaitUntilSynced(absl::Now() + Seconds(timeout_s, "timeout"));
+      s = m->WaitUntilSynced(deadline);
     }
     if (!s.ok()) Raise(s);
   }
 
   void WaitForRevision(int64_t revision, double timeout_s) const {
-    const Mirror& m = Get();
+    const std::shared_ptr<const Mirror> m = Hold();
+    const absl::Time deadline = absl::Now() + Seconds(timeout_s, "timeout");
     absl::Status s;
     {
       py::gil_scoped_release release;
-      s = m.WaitForRevision(revision, absl::Now() + Seconds(timeout_s, "timeout"));
+      s = m->WaitForRevision(revision, deadline);
     }
     if (!s.ok()) Raise(s);
   }
@@ -217,11 +229,11 @@ class PyMirror {
                          py::handle fixed_frame, py::handle source_time) const {
     const QueryArgs a = ToQuery(target, source, time, interpolation, include_path, fixed_frame,
                                 source_time, "time");
-    const Mirror& m = Get();
+    const std::shared_ptr<const Mirror> m = Hold();
     absl::StatusOr<LookupResult> r;
     {
       py::gil_scoped_release release;
-      r = m.Lookup(a.query, at_revision);
+      r = m->Lookup(a.query, at_revision);
     }
     if (!r.ok()) Raise(r.status());
     return MakeLookupResult(*r, a.source_time_ns);
@@ -269,12 +281,12 @@ class PyMirror {
     for (std::size_t i = 0; i < py::len(poses); ++i) {
       poses_B.push_back(ToRigidTransform(poses[i], "poses"));
     }
-    const Mirror& m = Get();
+    const std::shared_ptr<const Mirror> m = Hold();
     absl::StatusOr<ApplyResult> r;
     {
       // Large point clouds take milliseconds: other threads may run meanwhile.
       py::gil_scoped_release release;
-      r = m.Apply(X_AB, points_B, vectors_B, poses_B, at_revision);
+      r = m->Apply(X_AB, points_B, vectors_B, poses_B, at_revision);
     }
     if (!r.ok()) Raise(r.status());
     py::list poses_A;
@@ -337,7 +349,7 @@ class PyMirror {
   }
 
  private:
-  std::unique_ptr<Mirror> mirror_;
+  std::shared_ptr<Mirror> mirror_;
 };
 
 }  // namespace

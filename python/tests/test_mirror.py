@@ -5,6 +5,9 @@ wait_for_revision, the staleness bound, the status fields, subtrees, tokens."""
 import dataclasses
 import hashlib
 import math
+import os
+import subprocess
+import sys
 import threading
 import time
 
@@ -391,3 +394,37 @@ def test_snapshot_is_a_core_snapshot(mirror):
     r = snap.lookup("world", "camera")
     assert Transform._wrap(r.transform).isclose(mirror.lookup("world", "camera").transform,
                                                 1e-12)
+
+
+def test_close_while_another_thread_waits(client, tree):
+    m = frametree.Mirror(client)
+    m.wait_until_synced(10.0)
+    caught = []
+
+    def wait():
+        try:
+            m.wait_for_revision(m.revision + 1000, 2.0)
+        except Exception as e:  # the wait ends with its deadline, on the mirror it held
+            caught.append(e)
+
+    t = threading.Thread(target=wait)
+    t.start()
+    time.sleep(0.2)
+    m.close()  # while the other thread waits without the GIL
+    with pytest.raises(ValueError, match="closed"):
+        m.lookup("world", "camera")
+    t.join(10.0)
+    assert not t.is_alive()
+    assert len(caught) == 1 and isinstance(caught[0], errors.DeadlineExceeded)
+
+
+def test_a_mirror_left_open_at_exit_does_not_hang(server, tree, build_dir):
+    program = ("import frametree\n"
+               f"m = frametree.Mirror(frametree.Client({server.address!r}))\n"
+               "m.wait_until_synced(10.0)\n"
+               "print(m.lookup('world', 'camera').revision > 0)\n")
+    env = dict(os.environ, PYTHONPATH=os.path.join(build_dir, "python"))
+    r = subprocess.run([sys.executable, "-c", program], env=env, capture_output=True, text=True,
+                       timeout=30)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "True"
