@@ -15,6 +15,7 @@ from .times import TimeLike, to_ns
 from .transform import Transform
 
 _NS = 1_000_000_000
+_from_stored = _core.RigidTransform.from_stored_dual_quaternion
 _Timestamp = pb.google_dot_protobuf_dot_timestamp__pb2.Timestamp
 _Duration = pb.google_dot_protobuf_dot_duration__pb2.Duration
 
@@ -55,12 +56,13 @@ def duration_ns(d: Any) -> int:
 # ------------------------------------------------------------------------------ transforms
 
 def transform_from_proto(t: Any) -> Transform:
-    """A wire Transform (both forms; the dual quaternion is the exact one) -> Transform."""
-    r = t.dual_quaternion.real
-    d = t.dual_quaternion.dual
+    """A wire Transform -> Transform: its dual quaternion (the exact form of the two), kept
+    bit for bit as the server computed it."""
+    q = t.dual_quaternion
+    r = q.real
+    d = q.dual
     try:
-        rt = _core.RigidTransform.from_dual_quaternion((r.w, r.x, r.y, r.z),
-                                                       (d.w, d.x, d.y, d.z))
+        rt = _from_stored((r.w, r.x, r.y, r.z), (d.w, d.x, d.y, d.z))
     except (ValueError, RuntimeError) as e:
         raise errors.Internal(f"the server sent a transform that is not rigid: {e}") from None
     return Transform._wrap(rt)
@@ -134,9 +136,7 @@ def transform_from_proto_input(t: Any) -> Transform:
     """A TransformInput (either form) -> Transform, through the core's checks."""
     if t.HasField("dual_quaternion"):
         r, d = t.dual_quaternion.real, t.dual_quaternion.dual
-        rt = _core.RigidTransform.from_dual_quaternion((r.w, r.x, r.y, r.z),
-                                                       (d.w, d.x, d.y, d.z))
-        return Transform._wrap(rt)
+        return Transform.from_dual_quaternion((r.w, r.x, r.y, r.z), (d.w, d.x, d.y, d.z))
     rt_in = t.rotation_translation
     q, v = rt_in.rotation, rt_in.translation
     return Transform(rotation_wxyz=(q.w, q.x, q.y, q.z), translation=(v.x, v.y, v.z))
