@@ -15,7 +15,7 @@ from .times import TimeLike, to_ns
 from .transform import Transform
 
 _NS = 1_000_000_000
-_from_stored = _core.RigidTransform.from_stored_dual_quaternion
+_from_dual_quaternion = _core.RigidTransform.from_dual_quaternion
 _Timestamp = pb.google_dot_protobuf_dot_timestamp__pb2.Timestamp
 _Duration = pb.google_dot_protobuf_dot_duration__pb2.Duration
 
@@ -56,13 +56,14 @@ def duration_ns(d: Any) -> int:
 # ------------------------------------------------------------------------------ transforms
 
 def transform_from_proto(t: Any) -> Transform:
-    """A wire Transform -> Transform: its dual quaternion (the exact form of the two), kept
-    bit for bit as the server computed it."""
+    """A wire Transform -> Transform: its dual quaternion (the exact form of the two),
+    checked and normalised as the C++ client does (wire::FromProto), so that the Client, the
+    C++ client and a Mirror read the same bits."""
     q = t.dual_quaternion
     r = q.real
     d = q.dual
     try:
-        rt = _from_stored((r.w, r.x, r.y, r.z), (d.w, d.x, d.y, d.z))
+        rt = _from_dual_quaternion((r.w, r.x, r.y, r.z), (d.w, d.x, d.y, d.z))
     except (ValueError, RuntimeError) as e:
         raise errors.Internal(f"the server sent a transform that is not rigid: {e}") from None
     return Transform._wrap(rt)
