@@ -80,7 +80,7 @@ class Tls:
 @dataclass(frozen=True)
 class RetryPolicy:
     """Retries of reads that failed with UNAVAILABLE (or CANCELLED by a stopping server):
-    ``max_attempts`` in all (1 = no retry); waits from ``initial_backoff`` seconds growing by
+    ``max_attempts`` in all (1 = no retry, 0 = until the deadline); waits from ``initial_backoff`` seconds growing by
     ``multiplier`` up to ``max_backoff``, spread by ±``jitter``. The C++ client's defaults."""
 
     max_attempts: int = 5
@@ -221,7 +221,8 @@ class Client:
                 return method(request, timeout=max(deadline - _time.monotonic(), 0.0),
                               metadata=self._metadata)
             except grpc.RpcError as e:
-                if (retry and e.code() in _RETRYABLE and attempt < policy.max_attempts):
+                if (retry and e.code() in _RETRYABLE
+                        and (policy.max_attempts <= 0 or attempt < policy.max_attempts)):
                     wait = _jittered(backoff, policy.jitter)
                     if _time.monotonic() + wait < deadline:
                         self._backoff_wait(wait)

@@ -172,7 +172,11 @@ class _Watch(Iterator[E]):
                         self._finish()
                         raise error from None
                     raise broken from None
-                self._handle(message)
+                try:
+                    self._handle(message)
+                except errors.FrametreeError:
+                    self._finish()  # an answer that does not read: the watch cannot go on
+                    raise
             except _Broken as broken:
                 self._reconnect(broken)
 
@@ -191,6 +195,9 @@ class _Watch(Iterator[E]):
         self._stream_reset()
         if self._closed.is_set():
             return
+        if self._client._closed:
+            self._finish()
+            raise errors.Cancelled("the watch's client was closed") from None
         now = _time.monotonic()
         if self._deadline is not None and now >= self._deadline:
             self._finish()

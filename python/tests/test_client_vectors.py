@@ -10,7 +10,6 @@ import json
 import math
 import os
 
-import pytest
 
 import frametree
 from frametree import Batch, Query, Transform, errors

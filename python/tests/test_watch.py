@@ -215,3 +215,15 @@ def test_bounded_reconnects_end_with_the_last_error(start_server):
         with pytest.raises(errors.Unavailable):
             next(watch)
         assert time.monotonic() - t < 5
+
+
+def test_closing_the_client_ends_its_watches(start_server):
+    s = start_server()
+    c = frametree.Client(s.address)
+    c.put_static("world", "", Transform())
+    watch = c.watch_tree()
+    next(watch)
+    c.close()
+    with pytest.raises(errors.Cancelled, match="client was closed"):
+        next(watch)
+    assert list(watch) == []
