@@ -9,9 +9,15 @@ built or installed (python/gen_protos.py):
 
 from __future__ import annotations
 
-from .v1 import frametree_pb2 as pb  # noqa: F401  (re-exported)
-from .v1 import frametree_pb2_grpc as pb_grpc  # noqa: F401  (re-exported)
-from .v1 import health_pb2, status_pb2
+from typing import Any
+
+from .v1 import frametree_pb2, frametree_pb2_grpc, health_pb2, status_pb2
+
+# The generated modules have no type stubs: typed as Any for the checker.
+pb: Any = frametree_pb2
+pb_grpc: Any = frametree_pb2_grpc
+_status: Any = status_pb2
+_health: Any = health_pb2
 
 __all__ = ["pb", "pb_grpc", "Status", "HealthCheckRequest", "HealthCheckResponse",
            "HEALTH_CHECK_METHOD", "SERVING_STATUS_NAMES", "ERROR_DETAIL_TYPE",
@@ -23,9 +29,9 @@ STATUS_DETAILS_KEY = "grpc-status-details-bin"
 ERROR_DETAIL_TYPE = "frametree.v1.ErrorDetail"
 HEALTH_CHECK_METHOD = "/grpc.health.v1.Health/Check"
 
-Status = status_pb2.Status
-HealthCheckRequest = health_pb2.HealthCheckRequest
-HealthCheckResponse = health_pb2.HealthCheckResponse
+Status: Any = _status.Status
+HealthCheckRequest: Any = _health.HealthCheckRequest
+HealthCheckResponse: Any = _health.HealthCheckResponse
 # Serving status number -> name ("SERVING", ...).
 SERVING_STATUS_NAMES = {
     v.number: v.name for v in HealthCheckResponse.DESCRIPTOR.enum_types_by_name[

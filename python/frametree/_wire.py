@@ -3,7 +3,7 @@ results, times), and the packed ``repeated double`` fast path of Apply."""
 
 from __future__ import annotations
 
-from typing import Any, List, Optional, Sequence, Tuple, Union
+from typing import Any, Iterable, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -81,7 +81,7 @@ def as_transform(x: Any, what: str) -> Transform:
     raise TypeError(f"{what}: expected a Transform or a 4x4 matrix, not {type(x).__name__}")
 
 
-def dq_input(dq: Sequence[float]) -> Any:
+def dq_input(dq: Iterable[float]) -> Any:
     """A TransformInput from 8 numbers: real w, x, y, z, then dual w, x, y, z."""
     rw, rx, ry, rz, dw, dx, dy, dz = (float(v) for v in dq)
     return pb.TransformInput(dual_quaternion=pb.DualQuaternion(
@@ -255,7 +255,7 @@ def packed_field(number: int, a: np.ndarray) -> List[Any]:
     C-contiguous): tag, length, then the array's own bytes (as a buffer, not copied)."""
     if a.size == 0:
         return []
-    return [_varint(number << 3 | 2), _varint(a.nbytes), memoryview(a).cast("B")]
+    return [_varint(number << 3 | 2), _varint(a.nbytes), a.data.cast("B")]
 
 
 def _read_varint(data: bytes, pos: int) -> Tuple[int, int]:

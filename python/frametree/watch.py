@@ -75,7 +75,8 @@ class _Watch(Iterator[E]):
         self._failures = 0
         self._closed = threading.Event()
         self._lock = threading.Lock()
-        self._call: Any = None  # the stream of the current attempt (a grpc Call and iterator)
+        # The stream of the current attempt (a grpc Call and iterator), or a backoff's probe.
+        self._call: Any = None
         self._ready: Deque[E] = collections.deque()
         self._done = False
         #: Reconnections made so far.
@@ -129,7 +130,7 @@ class _Watch(Iterator[E]):
     def __iter__(self) -> "_Watch[E]":
         return self
 
-    def _open(self) -> None:
+    def _open(self) -> Any:
         timeout = None
         if self._deadline is not None:
             timeout = max(self._deadline - _time.monotonic(), 0.0)
@@ -139,6 +140,7 @@ class _Watch(Iterator[E]):
             self._call = call
         if self._closed.is_set():
             call.cancel()
+        return call
 
     def _deliver(self) -> E:
         self._failures = 0
@@ -153,10 +155,9 @@ class _Watch(Iterator[E]):
                 self._finish()
                 raise StopIteration
             try:
-                if self._call is None:
-                    self._open()
+                call = self._call if self._call is not None else self._open()
                 try:
-                    message = next(self._call)
+                    message = next(call)
                 except StopIteration:
                     # The server never ends a watch with OK: treat it as a break.
                     raise _Broken(errors.Unavailable("the server ended the watch stream")) \
