@@ -12,12 +12,15 @@
 Each lookup measurement alternates the two sides in blocks of 50 calls (both see the same
 machine), ``--repeats`` times; apply alternates whole calls. Medians are reported; the server
 is a fresh ``frametree-server --store=memory`` on a free loopback port, ended by its pid. Prints
-a table and PASS/FAIL lines, and writes JSON (``--out``).
+a table and PASS/FAIL lines, and writes JSON (``--out``: the rows and verdicts that
+bench/python/report.py merges, and every run).
 
-  FRAMETREE_BUILD_DIR=build /usr/bin/python3 bench/python/client_bench.py
-      [--repeats=5] [--seconds=1.0] [--points=1000000] [--out=bench/results/python_client.json]
+  FRAMETREE_BUILD_DIR=build /usr/bin/python3 bench/python/client_bench.py [--build=DIR]
+      [--server=BINARY] [--repeats=5] [--seconds=1.0] [--points=1000000] [--quick]
+      [--out=bench/results/python_client.json]
 
-It imports the package from ``<build>/python`` (the build assembles it there).
+It imports the package from ``<build>/python`` (the build assembles it there); scripts/bench
+runs it with the other bench/python/*_bench.py (``--build``, ``--server``, ``--out``).
 """
 
 import argparse
@@ -34,8 +37,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.abspath(os.path.join(HERE, "..", ".."))
 
 
-def start_server(build):
-    binary = os.path.join(build, "frametree-server")
+def start_server(binary):
     proc = subprocess.Popen([binary, "--listen=127.0.0.1:0", "--store=memory"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 20
@@ -84,12 +86,17 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--build", default=os.environ.get("FRAMETREE_BUILD_DIR",
                                                       os.path.join(REPO, "build")))
+    ap.add_argument("--server", help="the frametree-server binary (default: <build>/...)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=1.0, help="per lookup measurement")
     ap.add_argument("--points", type=int, default=1_000_000)
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run: 1 repeat, 0.3 s, 1e5 points (not for BENCHMARKS.md)")
     ap.add_argument("--out", default=os.path.join(REPO, "bench", "results",
                                                   "python_client.json"))
     a = ap.parse_args()
+    if a.quick:
+        a.repeats, a.seconds, a.points = 1, 0.3, 100_000
     sys.path.insert(0, os.path.join(os.path.abspath(a.build), "python"))
     import grpc
     import numpy as np
@@ -98,7 +105,7 @@ def main():
     from frametree.v1 import frametree_pb2 as pb
     from frametree.v1 import frametree_pb2_grpc as pb_grpc
 
-    proc, address = start_server(a.build)
+    proc, address = start_server(a.server or os.path.join(a.build, "frametree-server"))
     try:
         client = frametree.Client(address, timeout=60)
         chain = ["world"] + [f"link{i}" for i in range(1, 8)]
@@ -162,31 +169,49 @@ def main():
             proc.wait()
 
     med = {k: statistics.median(v) for k, v in runs.items()}
+    lookup_ratio = med["client_lookup"] / med["raw_lookup"]
+    apply_ratio = med["client_apply"] / med["raw_apply"]
+    points = f"{a.points:.0e}".replace("e+0", "e")
+    # The schema bench/python/report.py merges (rows and verdicts), with the raw runs.
     results = {
+        "bench": "client",
+        "rows": [
+            {"name": "Client.lookup (8-frame chain)", "us_per_call": 1e6 / med["client_lookup"],
+             "calls_per_s": med["client_lookup"]},
+            {"name": "raw grpcio stub Lookup, same request", "us_per_call":
+             1e6 / med["raw_lookup"], "calls_per_s": med["raw_lookup"]},
+            {"name": f"Client.apply, {points} points", "us_per_call":
+             1e6 * a.points / med["client_apply"], "calls_per_s": med["client_apply"] / a.points,
+             "points_per_s": med["client_apply"]},
+            {"name": f"raw grpcio stub Apply, {points} points", "us_per_call":
+             1e6 * a.points / med["raw_apply"], "calls_per_s": med["raw_apply"] / a.points,
+             "points_per_s": med["raw_apply"]},
+        ],
+        "verdicts": [
+            {"target": "Client.lookup >= 0.8x the raw stub's calls/s", "value": lookup_ratio,
+             "pass": lookup_ratio >= 0.8},
+            {"target": f"Client.apply of {points} points >= 0.8x the raw stub's points/s",
+             "value": apply_ratio, "pass": apply_ratio >= 0.8},
+        ],
         "load_average_1m": os.getloadavg()[0],
         "repeats": a.repeats,
         "points": a.points,
         "runs": runs,
-        "median": med,
-        "lookup_ratio": med["client_lookup"] / med["raw_lookup"],
-        "apply_ratio": med["client_apply"] / med["raw_apply"],
+        "lookup_ratio": lookup_ratio,
+        "apply_ratio": apply_ratio,
     }
     print(f"{'':26}{'Client':>14}{'raw stub':>14}{'ratio':>8}")
     print(f"{'lookup (calls/s)':26}{med['client_lookup']:>14.0f}{med['raw_lookup']:>14.0f}"
           f"{results['lookup_ratio']:>8.2f}")
-    print(f"{'apply 1e6 pts (points/s)':26}{med['client_apply']:>14.3g}{med['raw_apply']:>14.3g}"
+    print(f"{'apply ' + points + ' pts (points/s)':26}{med['client_apply']:>14.3g}{med['raw_apply']:>14.3g}"
           f"{results['apply_ratio']:>8.2f}")
-    ok = True
-    for name in ("lookup", "apply"):
-        passed = results[f"{name}_ratio"] >= 0.8
-        ok = ok and passed
-        print(f"{'PASS' if passed else 'FAIL'} {name}: Client {results[name + '_ratio']:.2f}x "
-              f"the raw stub (target >= 0.8x)")
-    os.makedirs(os.path.dirname(a.out), exist_ok=True)
+    for v in results["verdicts"]:
+        print(f"{'PASS' if v['pass'] else 'FAIL'} {v['target']}: {v['value']:.2f}x")
+    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out + ".tmp", "w") as f:
         json.dump(results, f, indent=1)
     os.replace(a.out + ".tmp", a.out)
-    return 0 if ok else 1
+    return 0  # a missed target is a verdict, not a failure of the run
 
 
 if __name__ == "__main__":
