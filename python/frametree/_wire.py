@@ -16,6 +16,7 @@ from .transform import Transform
 
 _NS = 1_000_000_000
 _from_dual_quaternion = _core.RigidTransform.from_dual_quaternion
+_wrap = Transform._wrap
 _Timestamp = pb.google_dot_protobuf_dot_timestamp__pb2.Timestamp
 _Duration = pb.google_dot_protobuf_dot_duration__pb2.Duration
 
@@ -66,7 +67,7 @@ def transform_from_proto(t: Any) -> Transform:
         rt = _from_dual_quaternion((r.w, r.x, r.y, r.z), (d.w, d.x, d.y, d.z))
     except (ValueError, RuntimeError) as e:
         raise errors.Internal(f"the server sent a transform that is not rigid: {e}") from None
-    return Transform._wrap(rt)
+    return _wrap(rt)
 
 
 def as_transform(x: Any, what: str) -> Transform:
@@ -200,10 +201,15 @@ def query_request(q: Any, what: str) -> Tuple[Any, Optional[int]]:
 
 
 def lookup_result(r: Any, source_ns: Optional[int]) -> LookupResult:
-    return LookupResult(
-        transform=transform_from_proto(r.transform), revision=r.revision,
-        time_ns=timestamp_ns(r.time_used) if r.HasField("time_used") else None,
-        source_time_ns=source_ns, path=tuple(r.path))
+    """A LookupResponse -> LookupResult (the hot path of every lookup: kept lean)."""
+    if r.HasField("time_used"):
+        t = r.time_used
+        time_ns: Optional[int] = t.seconds * _NS + t.nanos
+    else:
+        time_ns = None
+    path = r.path
+    return LookupResult(transform_from_proto(r.transform), r.revision, time_ns, source_ns,
+                        tuple(path) if path else ())
 
 
 def compose_term(term: Any, what: str) -> Any:
