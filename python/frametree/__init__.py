@@ -54,3 +54,7 @@ def __getattr__(name: str) -> Any:
         from . import mirror
         return getattr(mirror, name)
     raise AttributeError(f"module 'frametree' has no attribute {name!r}")
+
+
+def __dir__() -> list:
+    return sorted(set(globals()) | {"Mirror", "MirrorStatus"})
