@@ -91,6 +91,8 @@ class RetryPolicy:
 
 
 _RETRYABLE = (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED)
+# How long a background reconnect probe waits for the server (a later failure starts another).
+_PROBE_SECONDS = 10.0
 _EMPTY_STATS = pb.GetStatsRequest()
 
 
@@ -173,6 +175,7 @@ class Client:
             response_deserializer=HealthCheckResponse.FromString)
         self._closed = False
         self._lock = threading.Lock()
+        self._probe: Any = None  # the background reconnect probe (_reconnect_soon)
 
     # ------------------------------------------------------------------------------ lifecycle
 
@@ -181,6 +184,8 @@ class Client:
         with self._lock:
             if not self._closed:
                 self._closed = True
+                if self._probe is not None:
+                    self._probe.cancel()
                 self._channel.close()
 
     def __enter__(self) -> "Client":
@@ -229,7 +234,22 @@ class Client:
                         backoff = min(backoff * policy.multiplier, policy.max_backoff)
                         attempt += 1
                         continue
+                if e.code() == grpc.StatusCode.UNAVAILABLE:
+                    self._reconnect_soon()
                 raise errors.from_rpc_error(e) from None
+
+    def _reconnect_soon(self) -> None:
+        """After an UNAVAILABLE that is not retried (a write, the last attempt of a read):
+        a wait-for-ready health check in the background, so that the channel tries to connect
+        again and the next call finds the server once it is back. (gRPC's pick-first channel
+        that failed to connect stays in TRANSIENT_FAILURE, failing calls at once, until a call
+        waits for it: without this, a client that only writes would never reconnect after a
+        server restart.)"""
+        with self._lock:
+            if self._closed or (self._probe is not None and not self._probe.done()):
+                return
+            self._probe = self._health.future(HealthCheckRequest(), timeout=_PROBE_SECONDS,
+                                              metadata=self._metadata, wait_for_ready=True)
 
     def _backoff_wait(self, seconds: float, started: Optional[Callable[[Any], None]] = None,
                       interrupt: Optional[threading.Event] = None) -> None:

@@ -220,3 +220,23 @@ def test_unavailable_reads_retry_until_the_server_is_back_writes_do_not(start_se
             assert c.list_frames(timeout=15).frames == []  # a memory store starts empty
         finally:
             restart.join()
+
+
+def test_a_client_that_only_writes_finds_a_restarted_server(start_server):
+    # Writes are not retried, but the channel must still reconnect once the server is back
+    # (gRPC's channel stays failed after a refused connection until a call waits for it).
+    s = start_server()
+    with frametree.Client(s.address) as c:
+        c.put_static("world", "", Transform())
+        s.stop()
+        with pytest.raises(errors.Unavailable):
+            c.put_static("world", "", Transform())
+        s.restart()
+        deadline = time.monotonic() + 5
+        while True:
+            try:
+                c.put_static("world", "", Transform())
+                break
+            except errors.Unavailable:
+                assert time.monotonic() < deadline, "the client never reconnected"
+                time.sleep(0.1)
