@@ -3,7 +3,7 @@ results, times), and the packed ``repeated double`` fast path of Apply."""
 
 from __future__ import annotations
 
-from typing import Any, List, Optional, Sequence, Tuple, Union
+from typing import Any, Iterable, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -15,6 +15,8 @@ from .times import TimeLike, to_ns
 from .transform import Transform
 
 _NS = 1_000_000_000
+_from_dual_quaternion = _core.RigidTransform.from_dual_quaternion
+_wrap = Transform._wrap
 _Timestamp = pb.google_dot_protobuf_dot_timestamp__pb2.Timestamp
 _Duration = pb.google_dot_protobuf_dot_duration__pb2.Duration
 
@@ -55,15 +57,17 @@ def duration_ns(d: Any) -> int:
 # ------------------------------------------------------------------------------ transforms
 
 def transform_from_proto(t: Any) -> Transform:
-    """A wire Transform (both forms; the dual quaternion is the exact one) -> Transform."""
-    r = t.dual_quaternion.real
-    d = t.dual_quaternion.dual
+    """A wire Transform -> Transform: its dual quaternion (the exact form of the two),
+    checked and normalised as the C++ client does (wire::FromProto), so that the Client, the
+    C++ client and a Mirror read the same bits."""
+    q = t.dual_quaternion
+    r = q.real
+    d = q.dual
     try:
-        rt = _core.RigidTransform.from_dual_quaternion((r.w, r.x, r.y, r.z),
-                                                       (d.w, d.x, d.y, d.z))
+        rt = _from_dual_quaternion((r.w, r.x, r.y, r.z), (d.w, d.x, d.y, d.z))
     except (ValueError, RuntimeError) as e:
         raise errors.Internal(f"the server sent a transform that is not rigid: {e}") from None
-    return Transform._wrap(rt)
+    return _wrap(rt)
 
 
 def as_transform(x: Any, what: str) -> Transform:
@@ -78,7 +82,7 @@ def as_transform(x: Any, what: str) -> Transform:
     raise TypeError(f"{what}: expected a Transform or a 4x4 matrix, not {type(x).__name__}")
 
 
-def dq_input(dq: Sequence[float]) -> Any:
+def dq_input(dq: Iterable[float]) -> Any:
     """A TransformInput from 8 numbers: real w, x, y, z, then dual w, x, y, z."""
     rw, rx, ry, rz, dw, dx, dy, dz = (float(v) for v in dq)
     return pb.TransformInput(dual_quaternion=pb.DualQuaternion(
@@ -134,9 +138,7 @@ def transform_from_proto_input(t: Any) -> Transform:
     """A TransformInput (either form) -> Transform, through the core's checks."""
     if t.HasField("dual_quaternion"):
         r, d = t.dual_quaternion.real, t.dual_quaternion.dual
-        rt = _core.RigidTransform.from_dual_quaternion((r.w, r.x, r.y, r.z),
-                                                       (d.w, d.x, d.y, d.z))
-        return Transform._wrap(rt)
+        return Transform.from_dual_quaternion((r.w, r.x, r.y, r.z), (d.w, d.x, d.y, d.z))
     rt_in = t.rotation_translation
     q, v = rt_in.rotation, rt_in.translation
     return Transform(rotation_wxyz=(q.w, q.x, q.y, q.z), translation=(v.x, v.y, v.z))
@@ -199,10 +201,15 @@ def query_request(q: Any, what: str) -> Tuple[Any, Optional[int]]:
 
 
 def lookup_result(r: Any, source_ns: Optional[int]) -> LookupResult:
-    return LookupResult(
-        transform=transform_from_proto(r.transform), revision=r.revision,
-        time_ns=timestamp_ns(r.time_used) if r.HasField("time_used") else None,
-        source_time_ns=source_ns, path=tuple(r.path))
+    """A LookupResponse -> LookupResult (the hot path of every lookup: kept lean)."""
+    if r.HasField("time_used"):
+        t = r.time_used
+        time_ns: Optional[int] = t.seconds * _NS + t.nanos
+    else:
+        time_ns = None
+    path = r.path
+    return LookupResult(transform_from_proto(r.transform), r.revision, time_ns, source_ns,
+                        tuple(path) if path else ())
 
 
 def compose_term(term: Any, what: str) -> Any:
@@ -254,7 +261,7 @@ def packed_field(number: int, a: np.ndarray) -> List[Any]:
     C-contiguous): tag, length, then the array's own bytes (as a buffer, not copied)."""
     if a.size == 0:
         return []
-    return [_varint(number << 3 | 2), _varint(a.nbytes), memoryview(a).cast("B")]
+    return [_varint(number << 3 | 2), _varint(a.nbytes), a.data.cast("B")]
 
 
 def _read_varint(data: bytes, pos: int) -> Tuple[int, int]:

@@ -80,7 +80,7 @@ class Tls:
 @dataclass(frozen=True)
 class RetryPolicy:
     """Retries of reads that failed with UNAVAILABLE (or CANCELLED by a stopping server):
-    ``max_attempts`` in all (1 = no retry); waits from ``initial_backoff`` seconds growing by
+    ``max_attempts`` in all (1 = no retry, 0 = until the deadline); waits from ``initial_backoff`` seconds growing by
     ``multiplier`` up to ``max_backoff``, spread by ±``jitter``. The C++ client's defaults."""
 
     max_attempts: int = 5
@@ -91,6 +91,8 @@ class RetryPolicy:
 
 
 _RETRYABLE = (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED)
+# How long a background reconnect probe waits for the server (a later failure starts another).
+_PROBE_SECONDS = 10.0
 _EMPTY_STATS = pb.GetStatsRequest()
 
 
@@ -173,6 +175,7 @@ class Client:
             response_deserializer=HealthCheckResponse.FromString)
         self._closed = False
         self._lock = threading.Lock()
+        self._probe: Any = None  # the background reconnect probe (_reconnect_soon)
 
     # ------------------------------------------------------------------------------ lifecycle
 
@@ -181,6 +184,8 @@ class Client:
         with self._lock:
             if not self._closed:
                 self._closed = True
+                if self._probe is not None:
+                    self._probe.cancel()
                 self._channel.close()
 
     def __enter__(self) -> "Client":
@@ -221,14 +226,30 @@ class Client:
                 return method(request, timeout=max(deadline - _time.monotonic(), 0.0),
                               metadata=self._metadata)
             except grpc.RpcError as e:
-                if (retry and e.code() in _RETRYABLE and attempt < policy.max_attempts):
+                if (retry and e.code() in _RETRYABLE
+                        and (policy.max_attempts <= 0 or attempt < policy.max_attempts)):
                     wait = _jittered(backoff, policy.jitter)
                     if _time.monotonic() + wait < deadline:
                         self._backoff_wait(wait)
                         backoff = min(backoff * policy.multiplier, policy.max_backoff)
                         attempt += 1
                         continue
+                if e.code() == grpc.StatusCode.UNAVAILABLE:
+                    self._reconnect_soon()
                 raise errors.from_rpc_error(e) from None
+
+    def _reconnect_soon(self) -> None:
+        """After an UNAVAILABLE that is not retried (a write, the last attempt of a read):
+        a wait-for-ready health check in the background, so that the channel tries to connect
+        again and the next call finds the server once it is back. (gRPC's pick-first channel
+        that failed to connect stays in TRANSIENT_FAILURE, failing calls at once, until a call
+        waits for it: without this, a client that only writes would never reconnect after a
+        server restart.)"""
+        with self._lock:
+            if self._closed or (self._probe is not None and not self._probe.done()):
+                return
+            self._probe = self._health.future(HealthCheckRequest(), timeout=_PROBE_SECONDS,
+                                              metadata=self._metadata, wait_for_ready=True)
 
     def _backoff_wait(self, seconds: float, started: Optional[Callable[[Any], None]] = None,
                       interrupt: Optional[threading.Event] = None) -> None:
