@@ -15,6 +15,7 @@ Client.lookup's calls/s.
 import argparse
 import json
 import os
+import random
 import re
 import signal
 import statistics
@@ -43,15 +44,21 @@ def start_server(binary):
     raise SystemExit("mirror_bench: frametree-server did not start")
 
 
-def per_call_us(fn, calls, repeats):
-    """Median over `repeats` runs of `calls` calls, µs per call (and every run's value)."""
-    runs = []
+def interleaved(cases, repeats, seed=24):
+    """µs per call of each case (name, fn, calls): `repeats` rounds, each running every case
+    once in a random order, so that a busy moment of a shared machine falls on all of them;
+    the median of each case's runs."""
+    rng = random.Random(seed)
+    runs = {name: [] for name, _, _ in cases}
     for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        runs.append((time.perf_counter() - t) / calls * 1e6)
-    return statistics.median(runs), runs
+        order = list(cases)
+        rng.shuffle(order)
+        for name, fn, calls in order:
+            t = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            runs[name].append((time.perf_counter() - t) / calls * 1e6)
+    return {name: (statistics.median(r), r) for name, r in runs.items()}
 
 
 def main():
@@ -86,33 +93,42 @@ def main():
         snapshot = mirror.snapshot()
         assert mirror.lookup("f0", leaf) == client.lookup("f0", leaf)
 
+        m = mirror._m  # the binding itself, for the GIL variants (the same arguments)
+        pts = np.random.default_rng(1).normal(size=(1000, 3))
+        names = {
+            "core": "core.Snapshot.lookup (leaf to root, latest)",
+            "mirror": "Mirror.lookup (leaf to root, latest)",
+            "nogil": "Mirror binding, GIL released around the engine's lookup",
+            "gil": "Mirror binding, GIL held (the same call as Mirror.lookup)",
+            "at": "Mirror.lookup at a time (ScLERP, 17 edges)",
+            "apply": "Mirror.apply of 1000 points",
+            "client": "Client.lookup (leaf to root, latest; unary RPC)",
+        }
+        cases = [
+            (names["core"], lambda: snapshot.lookup("f0", leaf), mirror_calls),
+            (names["mirror"], lambda: mirror.lookup("f0", leaf), mirror_calls),
+            (names["nogil"],
+             lambda: m.lookup_nogil("f0", leaf, None, "sclerp", False, 0, None, None),
+             mirror_calls),
+            (names["gil"], lambda: m.lookup("f0", leaf, None, "sclerp", False, 0, None, None),
+             mirror_calls),
+            (names["at"], lambda: mirror.lookup("f0", "dyn", at), mirror_calls),
+            (names["apply"], lambda: mirror.apply(("f0", leaf), pts),
+             max(mirror_calls // 100, 100)),
+            (names["client"], lambda: client.lookup("f0", leaf), client_calls),
+        ]
+        measured = interleaved(cases, repeats)
         rows = []
-
-        def row(name, fn, calls):
-            median, runs = per_call_us(fn, calls, repeats)
+        for name, _, calls in cases:
+            median, runs = measured[name]
             rows.append({"name": name, "us_per_call": median, "calls_per_s": 1e6 / median,
                          "runs_us": runs, "calls": calls})
-            print(f"{name:<52} {median:9.3f} µs/call  {1e6 / median:12.0f} calls/s", flush=True)
-            return median
-
-        m = mirror._m  # the binding itself, for the GIL variant (same arguments)
-        row("core.Snapshot.lookup (leaf to root, latest)",
-            lambda: snapshot.lookup("f0", leaf), mirror_calls)
-        mirror_us = row("Mirror.lookup (leaf to root, latest)",
-                        lambda: mirror.lookup("f0", leaf), mirror_calls)
-        row("Mirror.lookup, GIL released around the engine",
-            lambda: m.lookup_nogil("f0", leaf, None, "sclerp", False, 0, None, None),
-            mirror_calls)
-        row("Mirror.lookup, GIL held (the same binding call)",
-            lambda: m.lookup("f0", leaf, None, "sclerp", False, 0, None, None), mirror_calls)
-        row("Mirror.lookup at a time (ScLERP, 17 edges)",
-            lambda: mirror.lookup("f0", "dyn", at), mirror_calls)
-        pts = np.random.default_rng(1).normal(size=(1000, 3))
-        row("Mirror.apply of 1000 points", lambda: mirror.apply(("f0", leaf), pts),
-            max(mirror_calls // 100, 100))
-        client_us = row("Client.lookup (leaf to root, latest; unary RPC)",
-                        lambda: client.lookup("f0", leaf), client_calls)
+            print(f"{name:<58} {median:9.3f} µs/call  {1e6 / median:12.0f} calls/s", flush=True)
+        mirror_us = measured[names["mirror"]][0]
+        client_us = measured[names["client"]][0]
         ratio = client_us / mirror_us
+        gil, nogil = measured[names["gil"]][0], measured[names["nogil"]][0]
+        print(f"GIL released / held: {nogil / gil:.3f} (the Mirror keeps the GIL for lookups)")
         verdicts = [
             {"target": "Mirror.lookup <= 3 µs per call", "value": mirror_us, "pass": mirror_us <= 3.0},
             {"target": "Mirror.lookup >= 20x Client.lookup calls/s", "value": ratio,
@@ -128,7 +144,8 @@ def main():
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
             json.dump({"bench": "python_mirror", "rows": rows, "verdicts": verdicts,
-                       "mirror_to_client_ratio": ratio, "quick": args.quick}, f, indent=1)
+                       "mirror_to_client_ratio": ratio, "gil_released_to_held": nogil / gil,
+                       "quick": args.quick}, f, indent=1)
 
 
 if __name__ == "__main__":

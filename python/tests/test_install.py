@@ -31,7 +31,17 @@ def test_readme_says_the_command(repo_dir):
     assert README_COMMAND in section
 
 
-def test_install_into_a_fresh_venv(repo_dir, build_dir, tmp_path, server):
+def readme_example(repo_dir):
+    """The ```python block of the README's section "Python"."""
+    with open(os.path.join(repo_dir, "README.md"), encoding="utf-8") as f:
+        readme = f.read()
+    section = readme[readme.index("\n## Python"):]
+    section = section[:section.index("\n## ", 1)]
+    return section[section.index("```python\n") + 10:section.index("\n```", section.index(
+        "```python\n"))]
+
+
+def test_install_into_a_fresh_venv(repo_dir, build_dir, tmp_path, server, start_server):
     src = tmp_path / "frametree"
     for rel in tracked_files(repo_dir):
         path = os.path.join(repo_dir, rel)
@@ -72,3 +82,11 @@ def test_install_into_a_fresh_venv(repo_dir, build_dir, tmp_path, server):
     assert r.returncode == 0, r.stderr
     assert re.search(r"^core \[1\.0, 2\.0, 4\.0\] 1$", r.stdout, re.M), r.stdout
     assert "mirror True" in r.stdout
+
+    # The README's example, with the installed package, against a fresh server.
+    fresh = start_server()
+    example = readme_example(repo_dir).replace("127.0.0.1:50051", fresh.address)
+    r = subprocess.run([str(venv / "bin" / "python"), "-c", example], cwd=tmp_path, env=run_env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[[1. 1. 0.]]"
