@@ -6,10 +6,12 @@ import dataclasses
 import hashlib
 import math
 import os
+import shutil
 import subprocess
 import sys
 import threading
 import time
+import types
 
 import numpy as np
 import pytest
@@ -428,3 +430,31 @@ def test_a_mirror_left_open_at_exit_does_not_hang(server, tree, build_dir):
                        timeout=30)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "True"
+
+
+def test_tls_settings_are_taken_from_the_client(start_server, tmp_path):
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed (scripts/install-deps.sh test installs it)")
+    # A self-signed certificate for localhost and 127.0.0.1, made here.
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt",
+                    "ec_paramgen_curve:prime256v1", "-nodes", "-days", "1", "-subj",
+                    "/CN=localhost", "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1",
+                    "-keyout", str(tmp_path / "tls.key"), "-out", str(tmp_path / "tls.pem")],
+                   check=True, capture_output=True, timeout=60)
+    s = start_server(f"--tls_cert={tmp_path / 'tls.pem'}", f"--tls_key={tmp_path / 'tls.key'}")
+    tls = frametree.Tls(ca=str(tmp_path / "tls.pem"), server_name="localhost")
+    client = frametree.Client(s.address, tls=tls)
+    w = client.put_static("world", "", Transform((1, 0, 0, 0), (0, 0, 1)))
+    with frametree.Mirror(client) as m:
+        m.wait_for_revision(w.revision, 10.0)
+        assert m.lookup("world", "world") == client.lookup("world", "world")
+    # Plaintext to a TLS server never syncs; a CA file that does not exist is refused at once.
+    plain = frametree.Client(s.address, timeout=2.0)
+    with frametree.Mirror(plain, initial_backoff=0.05, max_backoff=0.1) as m:
+        with pytest.raises(errors.DeadlineExceeded):
+            m.wait_until_synced(0.5)
+    # (The Mirror reads only address, tls, token and timeout of the client it is given.)
+    bad = types.SimpleNamespace(address=s.address, tls=frametree.Tls(
+        ca=str(tmp_path / "missing.pem")), token=None, timeout=2.0)
+    with pytest.raises(errors.NotFound, match="missing.pem"):
+        frametree.Mirror(bad)
