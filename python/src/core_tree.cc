@@ -14,6 +14,8 @@
 #include <variant>
 #include <vector>
 
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "core_bindings.h"
 #include "frametree/core/frame_tree.h"
 #include "py_arrays.h"
@@ -342,7 +344,24 @@ void BindFrameTree(py::module_& m) {
              options.retained_revisions = retained_revisions;
              options.retained_bytes = retained_bytes;
              options.default_history = HistoryLimits{history_window_ns, history_max_samples};
-             if (clock) options.clock = *clock;
+             if (clock) {
+               // The tree calls the clock inside a commit: a Python error cannot unwind
+               // through it. It is reported (sys.unraisablehook) and the system clock used.
+               options.clock = [f = *std::move(clock)]() -> TimeNs {
+                 try {
+                   return f();
+                 } catch (py::error_already_set& e) {
+                   e.discard_as_unraisable("frametree.core.FrameTree clock");
+                 } catch (const py::cast_error&) {
+                   if (PyErr_WarnEx(PyExc_RuntimeWarning,
+                                    "frametree.core.FrameTree: the clock did not return an int",
+                                    1) < 0) {
+                     PyErr_WriteUnraisable(nullptr);  // warnings made errors
+                   }
+                 }
+                 return absl::ToUnixNanos(absl::Now());
+               };
+             }
              return std::make_unique<FrameTree>(std::move(options));
            }),
            py::kw_only(), py::arg("retained_revisions") = 64,

@@ -3,6 +3,8 @@
 as frametree.errors exceptions with their ErrorDetail)."""
 
 import math
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -244,3 +246,20 @@ def test_retention_clock_and_expiry():
     assert ev.source == "expiry" and [(c.frame, c.kind) for c in ev.changes] == [("d", "expired")]
     with pytest.raises(ValueError):
         core.FrameTree(retained_revisions=0)
+
+
+def test_a_clock_that_raises_is_reported_and_the_system_clock_used(monkeypatch):
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: seen.append(u.exc_type))
+
+    def clock():
+        raise KeyError("no time")
+
+    tree = core.FrameTree(clock=clock)
+    before = time.time_ns()
+    ev = tree.commit([core.PutFrame("w")])
+    assert seen == [KeyError]
+    assert before <= ev.commit_time_ns <= time.time_ns()
+    with pytest.warns(RuntimeWarning, match="did not return an int"):
+        ev = core.FrameTree(clock=lambda: "noon").commit([core.PutFrame("w")])
+    assert ev.commit_time_ns >= before
