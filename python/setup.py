@@ -46,10 +46,13 @@ class CMakeBuild(build_ext):
         env.setdefault("CCACHE_BASEDIR", REPO)
         env.setdefault("CCACHE_NOHASHDIR", "1")
         generator = ["-G", "Ninja"] if shutil.which("ninja") else []
-        if not os.path.exists(os.path.join(out, "CMakeCache.txt")):
-            run(["cmake", "-S", REPO, "-B", out, *generator, "-DCMAKE_BUILD_TYPE=Release",
-                 "-DFRAMETREE_BUILD_TESTS=OFF", "-DFRAMETREE_BUILD_PYTHON=ON",
-                 f"-DPython_EXECUTABLE={sys.executable}"], env)
+        if os.path.exists(os.path.join(out, "CMakeCache.txt")):
+            generator = []  # an existing build directory keeps its generator
+        # Configured every time (a few seconds): the interpreter may be another one than the
+        # last install's (the extensions are built for sys.executable).
+        run(["cmake", "-S", REPO, "-B", out, *generator, "-DCMAKE_BUILD_TYPE=Release",
+             "-DFRAMETREE_BUILD_TESTS=OFF", "-DFRAMETREE_BUILD_PYTHON=ON",
+             f"-DPython_EXECUTABLE={sys.executable}"], env)
         jobs = os.environ.get("FRAMETREE_BUILD_JOBS", "2")
         run(["cmake", "--build", out, "--target", "frametree_python", "-j", jobs], env)
         assembled = os.path.join(out, "python", "frametree")
