@@ -1,6 +1,8 @@
 """Shared pytest fixtures of python/tests (see the contract in docs/python-core.md):
 
-  server         a fresh frametree-server (--listen=127.0.0.1:0 --store=memory), module scope
+  server         a fresh frametree-server (--listen=127.0.0.1:0 --store=memory), module scope;
+                 .address, .pid, .stop(), .restart(), .pause() / .resume() (SIGSTOP, waited
+                 for, / SIGCONT), .log_text()
   start_server   factory for servers with other flags, function scope, all stopped at teardown
   client         frametree.Client(server.address), module scope
   build_dir      the build directory (env FRAMETREE_BUILD_DIR)
@@ -103,6 +105,23 @@ class Server:
             self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
             self._kill()
+
+    def pause(self, timeout=5.0):
+        """SIGSTOP, and waits until the kernel shows the process stopped (kill() returns before
+        the signal is delivered: a request may still be answered meanwhile otherwise)."""
+        os.kill(self.proc.pid, signal.SIGSTOP)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with open(f"/proc/{self.proc.pid}/stat", encoding="ascii") as f:
+                # "pid (comm) state ...": the state follows the last ')'.
+                if f.read().rsplit(")", 1)[1].split()[0] in ("T", "t"):
+                    return
+            time.sleep(0.005)
+        raise RuntimeError(f"frametree-server (pid {self.proc.pid}) did not stop")
+
+    def resume(self):
+        """SIGCONT after pause()."""
+        os.kill(self.proc.pid, signal.SIGCONT)
 
     def restart(self):
         """Stops the server and starts it again on the same port with the same arguments."""

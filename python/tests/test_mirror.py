@@ -458,3 +458,30 @@ def test_tls_settings_are_taken_from_the_client(start_server, tmp_path):
         ca=str(tmp_path / "missing.pem")), token=None, timeout=2.0)
     with pytest.raises(errors.NotFound, match="missing.pem"):
         frametree.Mirror(bad)
+
+
+def test_staleness_bound_on_a_frozen_server(start_server):
+    # The stream stays open but nothing arrives, not even keepalives: past the bound, reads
+    # fail Unavailable; once the server runs again they answer.
+    s = start_server()
+    c = frametree.Client(s.address)
+    w = c.put_static("world", "", Transform())
+    with frametree.Mirror(c, staleness_bound=0.5, keepalive=0.1) as m:
+        m.wait_for_revision(w.revision, 10.0)
+        assert m.lookup("world", "world").revision == w.revision
+        s.pause()
+        try:
+            time.sleep(1.0)
+            with pytest.raises(errors.Unavailable, match="stale|current|confirmed"):
+                m.lookup("world", "world")
+            assert m.status().age > 0.5
+        finally:
+            s.resume()
+        deadline = time.monotonic() + 10.0
+        while True:
+            try:
+                assert m.lookup("world", "world").revision == w.revision
+                break
+            except errors.Unavailable:
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
