@@ -1,8 +1,9 @@
 """The README's install command on a clone-like copy of the repository (the files git tracks,
 plus new ones not ignored), into a fresh virtual environment made with --system-site-packages;
 then the installed package, run from outside the repository, answers a lookup through
-frametree.core, and a Mirror of a real server a lookup through the C++ engine. Offline: pip is
-run with --no-index. ccache (CCACHE_BASEDIR = the copy) keeps the build to about a minute."""
+frametree.core, a Mirror of a real server a lookup through the C++ engine, and the README's
+example runs. Offline: pip is run with --no-index. ccache (CCACHE_BASEDIR = the copy) keeps
+the build to well under a minute."""
 
 import os
 import re
@@ -11,17 +12,28 @@ import subprocess
 import sys
 import textwrap
 
-import pytest
-
 README_COMMAND = "scripts/install-python"
 
 
-def tracked_files(repo):
-    if shutil.which("git") is None or not os.path.exists(os.path.join(repo, ".git")):
-        pytest.skip("needs git and a git checkout to make a clone-like copy")
-    out = subprocess.run(["git", "-C", repo, "ls-files", "-z", "--cached", "--others",
-                          "--exclude-standard"], check=True, capture_output=True).stdout
-    return [f for f in out.decode().split("\0") if f]
+# Without git (a copied checkout, as scripts/test-fresh makes): everything but these.
+EXCLUDED_DIRS = {".git", ".venv", ".cache", "__pycache__"}
+
+
+def source_files(repo):
+    """The files of a clone: those git tracks plus new ones it does not ignore; without git,
+    every file but the build trees (build*/), virtual environments and caches."""
+    if shutil.which("git") is not None and os.path.exists(os.path.join(repo, ".git")):
+        out = subprocess.run(["git", "-C", repo, "ls-files", "-z", "--cached", "--others",
+                              "--exclude-standard"], check=True, capture_output=True).stdout
+        return [f for f in out.decode().split("\0") if f]
+    files = []
+    for top, dirs, names in os.walk(repo):
+        rel_top = os.path.relpath(top, repo)
+        dirs[:] = [d for d in dirs if d not in EXCLUDED_DIRS and not d.endswith(".egg-info")
+                   and not (rel_top == "." and d.startswith("build"))
+                   and not (rel_top == "python" and d == "build")]
+        files += [os.path.normpath(os.path.join(rel_top, n)) for n in names if n != ".git"]
+    return files
 
 
 def test_readme_says_the_command(repo_dir):
@@ -43,7 +55,7 @@ def readme_example(repo_dir):
 
 def test_install_into_a_fresh_venv(repo_dir, build_dir, tmp_path, server, start_server):
     src = tmp_path / "frametree"
-    for rel in tracked_files(repo_dir):
+    for rel in source_files(repo_dir):
         path = os.path.join(repo_dir, rel)
         if not os.path.isfile(path):
             continue  # deleted in the work tree
