@@ -131,3 +131,16 @@ def test_put_samples_from_numpy_stamps_and_pose_arrays(c):
         c.put_samples("d_ns", "world", stamps_ns.reshape(5, 1), X)
     with pytest.raises(TypeError, match="float64"):
         c.put_samples("d_ns", "world", stamps_ns.astype(np.float64), X)
+
+
+def test_a_non_finite_coordinate_is_named_by_its_packed_index(c):
+    p = np.zeros((3, 3))
+    p[1, 0] = np.nan  # point 1, x: the packed double 3
+    with pytest.raises(frametree.InvalidArgument) as info:
+        c.apply(X_WORLD_A, p)
+    assert info.value.detail.field == "points[3]"
+    v = np.zeros((2, 3), dtype=np.float32)
+    v[1, 2] = np.inf  # vector 1, z: the packed double 5
+    with pytest.raises(frametree.InvalidArgument) as info:
+        c.apply(X_WORLD_A, vectors=v)
+    assert info.value.detail.field == "vectors[5]"
