@@ -227,3 +227,14 @@ def test_closing_the_client_ends_its_watches(start_server):
     with pytest.raises(errors.Cancelled, match="client was closed"):
         next(watch)
     assert list(watch) == []
+
+
+def test_a_watch_beyond_the_servers_limit_is_resource_exhausted(start_server):
+    s = start_server("--max_watchers=1")
+    with frametree.Client(s.address) as c:
+        c.put_static("world", "", Transform())
+        with c.watch_tree() as first:
+            assert next(first).snapshot
+            with pytest.raises(errors.ResourceExhausted) as info:
+                next(c.watch_transform("world", "world"))
+            assert "--max_watchers" in info.value.detail.message
