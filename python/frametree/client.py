@@ -41,15 +41,17 @@ __all__ = ["Client", "Tls", "DEFAULT_ADDRESS", "RetryPolicy"]
 
 #: The address used when neither the argument nor $FRAMETREE_SERVER gives one (as the CLI).
 DEFAULT_ADDRESS = "127.0.0.1:50051"
+#: The CA certificates ``Tls(ca=None)`` trusts when the file exists (Debian's ca-certificates).
+SYSTEM_CA_BUNDLE = "/etc/ssl/certs/ca-certificates.crt"
 #: The page size list_frames asks for (the server's largest), as the C++ client.
 LIST_PAGE_SIZE = 10_000
 
 
 @dataclass(frozen=True)
 class Tls:
-    """TLS to the server: ``ca`` (PEM file of the CA certificates to trust; None: gRPC's
-    default roots, which on Debian are the system's CA certificates), ``cert`` and ``key``
-    (PEM files of a client certificate for mTLS, both or neither) and ``server_name`` (the
+    """TLS to the server: ``ca`` (PEM file of the CA certificates to trust; None: the
+    system's, /etc/ssl/certs/ca-certificates.crt, else gRPC's default roots), ``cert`` and
+    ``key`` (PEM files of a client certificate for mTLS, both or neither) and ``server_name`` (the
     name expected in the server's certificate instead of the address's host)."""
 
     ca: Optional[str] = None
@@ -72,7 +74,16 @@ class Tls:
                 raise FileNotFoundError(f"Tls.{what}: cannot read {path!r}: {e.strerror}") \
                     from None
 
-        return grpc.ssl_channel_credentials(root_certificates=read(self.ca, "ca"),
+        roots = read(self.ca, "ca")
+        if roots is None and not os.environ.get("GRPC_DEFAULT_SSL_ROOTS_FILE_PATH"):
+            # The system's CA certificates (Debian's ca-certificates bundle, with what
+            # update-ca-certificates added); without it, gRPC's own roots.
+            try:
+                with open(SYSTEM_CA_BUNDLE, "rb") as f:
+                    roots = f.read()
+            except OSError:
+                roots = None
+        return grpc.ssl_channel_credentials(root_certificates=roots,
                                             private_key=read(self.key, "key"),
                                             certificate_chain=read(self.cert, "cert"))
 
@@ -80,8 +91,9 @@ class Tls:
 @dataclass(frozen=True)
 class RetryPolicy:
     """Retries of reads that failed with UNAVAILABLE (or CANCELLED by a stopping server):
-    ``max_attempts`` in all (1 = no retry, 0 = until the deadline); waits from ``initial_backoff`` seconds growing by
-    ``multiplier`` up to ``max_backoff``, spread by ±``jitter``. The C++ client's defaults."""
+    ``max_attempts`` in all (1 = no retry, 0 = until the deadline); waits from
+    ``initial_backoff`` seconds growing by ``multiplier`` up to ``max_backoff``, spread by
+    ±``jitter``. The C++ client's defaults."""
 
     max_attempts: int = 5
     initial_backoff: float = 0.1
@@ -121,7 +133,7 @@ class Client:
     """A client of the frametree server at `address` (``"host:port"`` or ``"unix:/path"``).
 
     ``address`` None: ``$FRAMETREE_SERVER`` if set and not empty, else ``127.0.0.1:50051``
-    (as the CLI). ``tls``: None or False for plaintext, True for TLS trusting the default CA
+    (as the CLI). ``tls``: None or False for plaintext, True for TLS trusting the system's CA
     certificates, or a :class:`Tls`. ``token``: a bearer token sent as ``authorization:
     Bearer <token>`` with every call. ``timeout``: the default deadline of a call, seconds
     (every method also takes ``timeout=``). ``authority``: recorded as the author of writes

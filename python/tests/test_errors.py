@@ -183,12 +183,25 @@ def test_resource_exhausted(small, start_server):
         assert info.value.detail is None
 
 
+def wait_stopped(pid, timeout=5.0):
+    """Until the process `pid` is stopped (state T in /proc/PID/stat)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with open(f"/proc/{pid}/stat") as f:
+            state = f.read().rsplit(")", 1)[1].split()[0]
+        if state in ("T", "t"):
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"process {pid} did not stop")
+
+
 def test_deadline_exceeded_on_a_stopped_server(start_server):
     s = start_server()
     with frametree.Client(s.address) as c:
         assert c.health() == "SERVING"  # connected
         os.kill(s.pid, signal.SIGSTOP)
         try:
+            wait_stopped(s.pid)  # the signal is delivered asynchronously
             t = time.monotonic()
             with pytest.raises(errors.DeadlineExceeded):
                 c.lookup("a", "b", timeout=0.3)
