@@ -16,7 +16,7 @@ TEST_PKGS=(
   libgtest-dev libgmock-dev clang-format python3 python3-grpcio python3-grpc-tools
   python3-protobuf python3-h2 openssl etcd-server etcd-client libeigen3-dev mount
   python3-numpy pybind11-dev python3-pybind11 python3-pytest python3-setuptools python3-venv
-  python3-pip python3-wheel
+  python3-pip python3-wheel python3-dev
 )
 RUNTIME_PKGS=(
   libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libsqlite3-0 zlib1g libssl3 ca-certificates

@@ -46,7 +46,7 @@ def timestamp_ns(t: Any) -> int:
 
 def duration(ns: int) -> Any:
     """int64 ns -> google.protobuf.Duration (seconds and nanos of the same sign)."""
-    seconds = int(ns / _NS) if ns < 0 else ns // _NS
+    seconds = -((-ns) // _NS) if ns < 0 else ns // _NS  # (integers only: exact at any size)
     return _Duration(seconds=seconds, nanos=ns - seconds * _NS)
 
 
@@ -267,6 +267,8 @@ def packed_field(number: int, a: np.ndarray) -> List[Any]:
 def _read_varint(data: bytes, pos: int) -> Tuple[int, int]:
     result = shift = 0
     while True:
+        if pos >= len(data):
+            raise ValueError("truncated varint")
         byte = data[pos]
         pos += 1
         result |= (byte & 0x7F) << shift

@@ -26,6 +26,7 @@ from frametree import _mirror
 from frametree import core as _core
 from frametree import errors as _errors
 from frametree import results as _results
+from frametree import times as _times
 from frametree.results import Query
 from frametree.transform import Transform
 
@@ -74,17 +75,6 @@ def _seconds(value: Seconds, what: str) -> float:
     return float(value)
 
 
-def _duration_ns(value: Any, what: str) -> int:
-    if isinstance(value, _dt.timedelta):
-        return (value.days * 86_400 + value.seconds) * 1_000_000_000 + value.microseconds * 1_000
-    if isinstance(value, np.timedelta64):
-        return int(value.astype("timedelta64[ns]").astype(np.int64))
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{what}: expected int nanoseconds or a timedelta, not "
-                        f"{type(value).__name__}")
-    return int(value)
-
-
 def _max_history(value: Any) -> Optional[Tuple[int, int]]:
     """None, an int (samples kept per frame) or (window, samples)."""
     if value is None:
@@ -93,7 +83,7 @@ def _max_history(value: Any) -> Optional[Tuple[int, int]]:
     if isinstance(value, tuple):
         if len(value) != 2:
             raise ValueError("max_history: expected samples or (window, samples)")
-        window = _duration_ns(value[0], "max_history window")
+        window = _times.duration_ns(value[0], "max_history window")
         value = value[1]
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise TypeError("max_history: expected samples (int) or (window, samples)")

@@ -142,14 +142,15 @@ class Transform:
         return self._rt.is_approx(other._rt, atol if rot_atol is None else rot_atol, atol)
 
     def __eq__(self, other: object) -> bool:
-        """Exact: the same dual quaternion, component by component (q and −q differ here;
-        use isclose for the same motion)."""
+        """Exact: the same dual quaternion, component by component as doubles compare (0.0
+        equals -0.0; q and −q differ here: use isclose for the same motion)."""
         if not isinstance(other, Transform):
             return NotImplemented
         return self._rt.exactly_equal(other._rt)
 
     def __hash__(self) -> int:
-        return hash(self._rt.dual_quaternion().tobytes())
+        # As __eq__ compares (0.0 == -0.0): the same hash for both zeros.
+        return hash((self._rt.dual_quaternion() + 0.0).tobytes())
 
     def __repr__(self) -> str:
         q = self._rt.rotation_wxyz

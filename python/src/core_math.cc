@@ -63,7 +63,7 @@ std::string Repr(const RigidTransform& X) {
       q.w(), q.x(), q.y(), q.z(), t.x, t.y, t.z);
 }
 
-// The same 8 components, bit for bit (no tolerance, no double cover).
+// The same 8 components as doubles compare (0.0 == -0.0; no tolerance, no double cover).
 bool ExactlyEqual(const RigidTransform& a, const RigidTransform& b) {
   const auto parts = [](const RigidTransform& X) {
     const Quaternion& r = X.dual_quaternion().real();
@@ -260,7 +260,8 @@ void BindRigidTransform(py::module_& m) {
            py::arg("trans_tol_m"), "Within both tolerances, whatever the signs.")
       .def("rotation_angle_to", &RigidTransform::RotationAngleTo, py::arg("other"))
       .def("translation_distance_to", &RigidTransform::TranslationDistanceTo, py::arg("other"))
-      .def("exactly_equal", &ExactlyEqual, py::arg("other"), "The same 8 components, bit for bit.")
+      .def("exactly_equal", &ExactlyEqual, py::arg("other"),
+           "The same 8 components, as doubles compare (no tolerance).")
       .def("__repr__", &Repr)
       .def(py::pickle(
           [](const RigidTransform& X) { return DualQuaternionArray(X.dual_quaternion()); },

@@ -6,7 +6,7 @@
 
 namespace frametree::python {
 
-const RigidTransform& ToRigidTransform(py::handle obj, const char* name) {
+RigidTransform ToRigidTransform(py::handle obj, const char* name) {
   if (py::isinstance<RigidTransform>(obj)) return obj.cast<const RigidTransform&>();
   if (py::hasattr(obj, "core")) {
     py::object inner = obj.attr("core");

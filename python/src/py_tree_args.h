@@ -20,7 +20,7 @@ namespace py = pybind11;
 
 // A core.RigidTransform, or an object with `.core` holding one (frametree.Transform);
 // TypeError naming `name` otherwise.
-const RigidTransform& ToRigidTransform(py::handle obj, const char* name);
+RigidTransform ToRigidTransform(py::handle obj, const char* name);
 
 // "latest", "latest_common" or "at".
 const char* LookupTimeModeName(LookupTime::Mode mode);

@@ -183,12 +183,11 @@ def client(server):
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """All collected tests skipped (or a module skipped as a whole): exit 77, ctest's skip."""
+    """Any test skipped (the others passed): exit 77, ctest's skip, so that CI's list of allowed
+    skips (FRAMETREE_ALLOWED_SKIPS) sees it; the skip's reason is in the output."""
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     if reporter is None or exitstatus not in (0, 5):
         return
     stats = reporter.stats
-    ran = len(stats.get("passed", [])) + len(stats.get("failed", [])) + len(
-        stats.get("error", []))
-    if ran == 0 and stats.get("skipped"):
+    if stats.get("skipped") and not stats.get("failed") and not stats.get("error"):
         session.exitstatus = 77

@@ -224,9 +224,10 @@ def test_unavailable_reads_retry_until_the_server_is_back_writes_do_not(start_se
         with pytest.raises(errors.Unavailable):
             c.get_frame("world", timeout=0.5)
         assert time.monotonic() - t >= 0.1, "a read was not retried"
-    # The server comes back while a read is retrying (5 attempts over about 1.5 s): the read
-    # succeeds. (A fresh client: the channel's own reconnect backoff starts at 100 ms.)
-    with frametree.Client(s.address) as c:
+    # The server comes back while a read is retrying (here until the call's deadline, so that
+    # a slow restart on a busy machine still falls inside it): the read succeeds. (A fresh
+    # client: the channel's own reconnect backoff starts at 100 ms.)
+    with frametree.Client(s.address, retry=frametree.RetryPolicy(max_attempts=0)) as c:
         restart = threading.Thread(target=lambda: (time.sleep(0.2), s.restart()))
         restart.start()
         try:
