@@ -1,0 +1,163 @@
+#include "web/gateway/foxglove_server.h"
+
+#include <cstdint>
+#include <cstdio>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <thread>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "web/gateway/json_out.h"
+#include "web/gateway/ws_endpoint.h"
+
+namespace frametree::web {
+namespace {
+
+using nlohmann::json;
+using ConnectionId = WsEndpoint::ConnectionId;
+
+constexpr const char* kSubprotocol = "foxglove.websocket.v1";
+constexpr uint32_t kTfChannel = 1;
+// A connection that lets this much go unsent is too slow for the tree's rate: it is closed
+// rather than let the gateway's memory grow.
+constexpr std::size_t kMaxBuffered = 32u << 20;
+
+// Message Data (opcode 0x01): subscription id (uint32) and a timestamp (uint64, ns), little
+// endian, then the payload.
+std::string MessageData(uint32_t subscription, uint64_t time_ns, const std::string& payload) {
+  std::string out;
+  out.reserve(13 + payload.size());
+  out.push_back(static_cast<char>(0x01));
+  for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((subscription >> (8 * i)) & 0xff));
+  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((time_ns >> (8 * i)) & 0xff));
+  out += payload;
+  return out;
+}
+
+std::string TransformsPayload(const std::vector<std::pair<std::string, Edge>>& edges) {
+  json transforms = json::array();
+  for (const auto& [child, e] : edges) {
+    transforms.push_back(FoxgloveTransform(e.parent, child, e.stamp_ns, e.X_PC));
+  }
+  return json{{"transforms", std::move(transforms)}}.dump();
+}
+
+}  // namespace
+
+struct FoxgloveServer::Impl {
+  std::unique_ptr<WsEndpoint> ws;
+  const TreeFeed* feed = nullptr;
+  // Endpoint thread only: each connection's subscriptions of /tf.
+  std::map<ConnectionId, std::set<uint32_t>> subscriptions;
+  std::string session_id;
+
+  void SendStatus(ConnectionId c, int level, const std::string& message) {
+    ws->SendText(c, json{{"op", "status"}, {"level", level}, {"message", message}}.dump());
+  }
+
+  void OnOpen(ConnectionId c) {
+    subscriptions[c];
+    ws->SendText(c, json{{"op", "serverInfo"},
+                         {"name", "frametree-web"},
+                         {"capabilities", json::array()},
+                         {"sessionId", session_id}}
+                        .dump());
+    ws->SendText(c, json{{"op", "advertise"},
+                         {"channels", json::array({{{"id", kTfChannel},
+                                                    {"topic", "/tf"},
+                                                    {"encoding", "json"},
+                                                    {"schemaName", "foxglove.FrameTransforms"},
+                                                    {"schemaEncoding", "jsonschema"},
+                                                    {"schema", FrameTransformsJsonSchema()}}})}}
+                        .dump());
+  }
+
+  void OnText(ConnectionId c, const std::string& text) {
+    json j = json::parse(text, nullptr, false);
+    if (!j.is_object() || !j.contains("op") || !j["op"].is_string()) {
+      SendStatus(c, 2, "a JSON object with a string field \"op\" was expected");
+      return;
+    }
+    const std::string op = j["op"];
+    std::set<uint32_t>& subs = subscriptions[c];
+    if (op == "subscribe" && j.contains("subscriptions") && j["subscriptions"].is_array()) {
+      for (const json& s : j["subscriptions"]) {
+        if (!s.is_object() || !s.contains("id") || !s["id"].is_number_unsigned() ||
+            !s.contains("channelId") || !s["channelId"].is_number_unsigned()) {
+          SendStatus(c, 2, "subscribe: each subscription needs an unsigned id and channelId");
+          continue;
+        }
+        const uint32_t id = s["id"], channel = s["channelId"];
+        if (channel != kTfChannel) {
+          SendStatus(c, 1, absl::StrCat("subscribe: no channel ", channel, " (only 1, /tf)"));
+          continue;
+        }
+        if (!subs.insert(id).second) {
+          SendStatus(c, 1, absl::StrCat("subscribe: subscription id ", id, " is in use"));
+          continue;
+        }
+        // The current tree first, so that the subscriber holds every edge.
+        const uint64_t now = static_cast<uint64_t>(absl::ToUnixNanos(absl::Now()));
+        ws->SendBinary(c, MessageData(id, now, TransformsPayload(feed->Edges())), kMaxBuffered);
+      }
+    } else if (op == "unsubscribe" && j.contains("subscriptionIds") &&
+               j["subscriptionIds"].is_array()) {
+      for (const json& id : j["subscriptionIds"]) {
+        if (id.is_number_unsigned()) subs.erase(id.get<uint32_t>());
+      }
+    } else {
+      SendStatus(c, 1, absl::StrCat("unsupported op '", op, "'"));
+    }
+  }
+
+  // Endpoint thread: one message per delta to every subscription.
+  void Broadcast(const std::shared_ptr<const Delta>& delta) {
+    if (delta->changed.empty()) return;  // FrameTransforms cannot say "removed"
+    const std::string payload = TransformsPayload(delta->changed);
+    for (auto& [c, subs] : subscriptions) {
+      for (uint32_t id : subs) {
+        ws->SendBinary(c, MessageData(id, static_cast<uint64_t>(delta->commit_time_ns), payload),
+                       kMaxBuffered);
+      }
+    }
+  }
+};
+
+FoxgloveServer::FoxgloveServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+absl::StatusOr<std::unique_ptr<FoxgloveServer>> FoxgloveServer::Start(const std::string& host,
+                                                                      int port,
+                                                                      const TreeFeed* feed) {
+  auto impl = std::make_unique<Impl>();
+  impl->feed = feed;
+  impl->session_id = absl::StrCat(absl::ToUnixNanos(absl::Now()));
+  Impl* self = impl.get();
+  WsEndpoint::Handlers handlers;
+  handlers.on_open = [self](ConnectionId c) { self->OnOpen(c); };
+  handlers.on_text = [self](ConnectionId c, const std::string& t) { self->OnText(c, t); };
+  handlers.on_binary = [self](ConnectionId c) {
+    self->SendStatus(c, 2, "binary client messages are not supported (no clientPublish)");
+  };
+  handlers.on_close = [self](ConnectionId c) { self->subscriptions.erase(c); };
+  std::string error;
+  impl->ws = WsEndpoint::Start(host, port, kSubprotocol, std::move(handlers), &error);
+  if (impl->ws == nullptr) return absl::UnavailableError(absl::StrCat("--foxglove_listen: ", error));
+  return std::unique_ptr<FoxgloveServer>(new FoxgloveServer(std::move(impl)));
+}
+
+FoxgloveServer::~FoxgloveServer() { impl_->ws.reset(); }
+
+int FoxgloveServer::port() const { return impl_->ws->port(); }
+
+void FoxgloveServer::Publish(std::shared_ptr<const Delta> delta) {
+  Impl* self = impl_.get();
+  self->ws->Post([self, delta = std::move(delta)] { self->Broadcast(delta); });
+}
+
+}  // namespace frametree::web

@@ -1,0 +1,78 @@
+#include "web/gateway/upstream.h"
+
+#include <cstdlib>
+#include <fstream>
+#include <string>
+#include <utility>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
+#include "client/channel.h"
+
+namespace {
+std::string Env(const char* name, const char* fallback = "") {
+  const char* env = std::getenv(name);
+  return env != nullptr && *env != '\0' ? env : fallback;
+}
+}  // namespace
+
+ABSL_FLAG(std::string, server, Env("FRAMETREE_SERVER", "127.0.0.1:50051"),
+          "The frametree server: HOST:PORT or unix:/path (default $FRAMETREE_SERVER).");
+ABSL_FLAG(std::string, ca, Env("FRAMETREE_CA"), "TLS: PEM CA certificate(s) to trust.");
+ABSL_FLAG(std::string, cert, Env("FRAMETREE_CERT"), "mTLS: PEM client certificate chain.");
+ABSL_FLAG(std::string, key, Env("FRAMETREE_KEY"), "mTLS: PEM private key of --cert.");
+ABSL_FLAG(bool, tls, false, "TLS, trusting the system's CA certificates (without --ca).");
+ABSL_FLAG(std::string, tls_server_name, Env("FRAMETREE_TLS_SERVER_NAME"),
+          "TLS: expect this name in the server's certificate.");
+ABSL_FLAG(std::string, token_file, Env("FRAMETREE_TOKEN_FILE"),
+          "A file holding the bearer token (else $FRAMETREE_TOKEN).");
+
+namespace frametree::web {
+
+absl::StatusOr<std::unique_ptr<Client>> ConnectUpstream() {
+  ClientOptions options;
+  const std::string ca = absl::GetFlag(FLAGS_ca), cert = absl::GetFlag(FLAGS_cert),
+                    key = absl::GetFlag(FLAGS_key);
+  if (absl::GetFlag(FLAGS_tls) || !ca.empty() || !cert.empty() || !key.empty()) {
+    absl::StatusOr<client::TlsOptions> tls = client::LoadTls(ca, cert, key);
+    if (!tls.ok()) return tls.status();
+    options.channel.tls = *std::move(tls);
+    options.channel.tls.server_name = absl::GetFlag(FLAGS_tls_server_name);
+  }
+  if (const std::string file = absl::GetFlag(FLAGS_token_file); !file.empty()) {
+    std::ifstream in(file);
+    if (!in) {
+      return absl::InvalidArgumentError(absl::StrCat("--token_file: cannot read '", file, "'"));
+    }
+    std::getline(in, options.token);
+    options.token = std::string(absl::StripAsciiWhitespace(options.token));
+    if (options.token.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("--token_file: '", file, "' is empty"));
+    }
+  } else {
+    options.token = Env("FRAMETREE_TOKEN");
+  }
+  return Client::Connect(absl::GetFlag(FLAGS_server), options);
+}
+
+absl::Status ParseListen(const std::string& text, const std::string& flag, std::string* host,
+                         int* port) {
+  const std::size_t colon = text.rfind(':');
+  if (colon == std::string::npos || colon == 0) {
+    return absl::InvalidArgumentError(absl::StrCat(flag, ": '", text, "' is not HOST:PORT"));
+  }
+  std::string h = text.substr(0, colon);
+  if (h.size() > 2 && h.front() == '[' && h.back() == ']') h = h.substr(1, h.size() - 2);
+  int p = 0;
+  if (!absl::SimpleAtoi(text.substr(colon + 1), &p) || p < 0 || p > 65535) {
+    return absl::InvalidArgumentError(absl::StrCat(flag, ": '", text, "' has no port 0-65535"));
+  }
+  *host = std::move(h);
+  *port = p;
+  return absl::OkStatus();
+}
+
+}  // namespace frametree::web
