@@ -3,7 +3,7 @@
 # is missing, with apt-get (as root, or through sudo).
 #
 #   scripts/install-deps.sh [build] [test] [runtime] [etcd] [bench] [container] [deploy] [clang]
-#                           [fuzz] [all]
+#                           [fuzz] [web] [all]
 #   (no argument = build + test)
 set -euo pipefail
 
@@ -42,6 +42,11 @@ CONTAINER_PKGS=(
 DEPLOY_PKGS=(
   "${CONTAINER_PKGS[@]}" podman-compose catatonit
 )
+# frametree-web (web/): its HTTP and WebSocket libraries, and chromium for its browser test
+# (web.browser); its npm packages below (WEB_NODE_DIR). Part of `test` and `all`.
+WEB_PKGS=(
+  libcpp-httplib-dev libwebsocketpp-dev libasio-dev chromium
+)
 
 want=()
 sets=("$@")
@@ -56,6 +61,7 @@ for s in "${sets[@]}"; do
     container) want+=("${CONTAINER_PKGS[@]}") ;;
     deploy) want+=("${DEPLOY_PKGS[@]}") ;;
     clang | fuzz) want+=("${CLANG_PKGS[@]}") ;;
+    web) ;;  # WEB_PKGS, below
     all) want+=("${BUILD_PKGS[@]}" "${TEST_PKGS[@]}" "${RUNTIME_PKGS[@]}" "${BENCH_PKGS[@]}" "${DEPLOY_PKGS[@]}" "${CLANG_PKGS[@]}") ;;
     *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, etcd, bench, container, deploy, clang, fuzz, all)" >&2; exit 2 ;;
   esac
@@ -101,6 +107,23 @@ k8s_schema_ok() {
     [ -d "$K8S_SCHEMA_DIR/node_modules/kubernetes-models" ]
 }
 
+# The web page's and the web tests' npm packages (three, dagre, esbuild, @foxglove/ws-protocol,
+# puppeteer-core, ws), pinned with their dependencies by web/package-lock.json, installed with
+# `npm ci` outside the repository; web/CMakeLists.txt finds them there.
+WEB_NODE_DIR=/usr/local/share/frametree/web-node-modules
+want_web=0
+for s in "${sets[@]}"; do
+  [[ "$s" == web || "$s" == test || "$s" == all ]] && want_web=1
+done
+if [ $want_web -eq 1 ]; then
+  want+=("${WEB_PKGS[@]}")
+  command -v npm >/dev/null 2>&1 || want+=(npm)
+fi
+web_npm_ok() {
+  cmp -s "$(dirname "$0")/../web/package-lock.json" "$WEB_NODE_DIR/package-lock.json" &&
+    [ -x "$WEB_NODE_DIR/node_modules/.bin/esbuild" ]
+}
+
 missing=()
 for p in "${want[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q '^install ok installed$'; then
@@ -108,7 +131,9 @@ for p in "${want[@]}"; do
   fi
 done
 if [ ${#missing[@]} -eq 0 ] && { [ $want_linter -eq 0 ] || linter_ok; } &&
-  { [ $want_k8s_schema -eq 0 ] || k8s_schema_ok; }; then exit 0; fi
+  { [ $want_k8s_schema -eq 0 ] || k8s_schema_ok; } && { [ $want_web -eq 0 ] || web_npm_ok; }; then
+  exit 0
+fi
 
 SUDO=()
 if [ "$(id -u)" -ne 0 ]; then
@@ -139,4 +164,10 @@ if [ $want_k8s_schema -eq 1 ] && ! k8s_schema_ok; then
   "${SUDO[@]}" install -D -m 644 -t "$K8S_SCHEMA_DIR" "$(dirname "$0")/k8s-schema/package.json" \
     "$(dirname "$0")/k8s-schema/package-lock.json"
   "${SUDO[@]}" npm ci --prefix "$K8S_SCHEMA_DIR" --no-fund --no-audit --omit=dev >/dev/null
+fi
+if [ $want_web -eq 1 ] && ! web_npm_ok; then
+  echo "install-deps.sh: installing the web page's npm packages (npm ci) in $WEB_NODE_DIR" >&2
+  "${SUDO[@]}" install -D -m 644 -t "$WEB_NODE_DIR" "$(dirname "$0")/../web/package.json" \
+    "$(dirname "$0")/../web/package-lock.json"
+  "${SUDO[@]}" npm ci --prefix "$WEB_NODE_DIR" --no-fund --no-audit >/dev/null
 fi
