@@ -147,7 +147,8 @@ absl::StatusOr<std::unique_ptr<FoxgloveServer>> FoxgloveServer::Start(const std:
   handlers.on_close = [self](ConnectionId c) { self->subscriptions.erase(c); };
   std::string error;
   impl->ws = WsEndpoint::Start(host, port, kSubprotocol, std::move(handlers), &error);
-  if (impl->ws == nullptr) return absl::UnavailableError(absl::StrCat("--foxglove_listen: ", error));
+  if (impl->ws == nullptr)
+    return absl::UnavailableError(absl::StrCat("--foxglove_listen: ", error));
   return std::unique_ptr<FoxgloveServer>(new FoxgloveServer(std::move(impl)));
 }
 

@@ -76,7 +76,9 @@ absl::Status ReadTime(const httplib::Request& req, LookupTime* time, int64_t* re
   return absl::OkStatus();
 }
 
-json TimeJson(const LookupTime& t) { return t.mode == LookupTime::Mode::kAt ? json(t.time_ns) : json(); }
+json TimeJson(const LookupTime& t) {
+  return t.mode == LookupTime::Mode::kAt ? json(t.time_ns) : json();
+}
 
 // Server-Sent Events: one "data:" line per event; a comment when idle. Ends (false) when the
 // peer has gone.
@@ -93,8 +95,7 @@ void StartStream(httplib::Response& res, std::shared_ptr<EventQueue> queue,
   res.set_header("Cache-Control", "no-store");
   res.set_header("X-Accel-Buffering", "no");
   res.set_chunked_content_provider(
-      "text/event-stream",
-      [queue, keep, stopping](size_t, httplib::DataSink& sink) {
+      "text/event-stream", [queue, keep, stopping](size_t, httplib::DataSink& sink) {
         if (stopping->load()) return false;
         bool lost = false;
         std::vector<std::string> events = queue->Pop(kStreamIdle, &lost);
@@ -280,12 +281,13 @@ void HttpServer::Publish(std::shared_ptr<const Delta> delta) {
   json changed = json::array(), removed = json::array();
   for (const auto& [name, edge] : delta->changed) changed.push_back(name);
   for (const std::string& name : delta->removed) removed.push_back(name);
-  impl_->events.Broadcast(json{{"type", "revision"},
-                               {"revision", delta->revision},
-                               {"commit_time_ns", delta->commit_time_ns},
-                               {"changed", std::move(changed)},
-                               {"removed", std::move(removed)}}
-                              .dump());
+  impl_->events.Broadcast(json{
+      {"type", "revision"},
+      {"revision", delta->revision},
+      {"commit_time_ns", delta->commit_time_ns},
+      {"changed", std::move(changed)},
+      {"removed",
+       std::move(removed)}}.dump());
 }
 
 void HttpServer::PublishStatus() {

@@ -11,8 +11,9 @@ using nlohmann::json;
 
 const std::string& FrameTransformsJsonSchema() {
   static const std::string* schema = [] {
-    const json time = {{"type", "object"},
-                       {"properties", {{"sec", {{"type", "integer"}}}, {"nsec", {{"type", "integer"}}}}}};
+    const json time = {
+        {"type", "object"},
+        {"properties", {{"sec", {{"type", "integer"}}}, {"nsec", {{"type", "integer"}}}}}};
     const json number = {{"type", "number"}};
     const json vector3 = {{"type", "object"},
                           {"properties", {{"x", number}, {"y", number}, {"z", number}}}};

@@ -70,16 +70,16 @@ int main(int argc, char** argv) {
   }
   const bool foxglove = !absl::GetFlag(FLAGS_foxglove_listen).empty();
   if (foxglove) {
-    if (absl::Status s = web::ParseListen(absl::GetFlag(FLAGS_foxglove_listen),
-                                          "--foxglove_listen", &fox_host, &fox_port);
+    if (absl::Status s = web::ParseListen(absl::GetFlag(FLAGS_foxglove_listen), "--foxglove_listen",
+                                          &fox_host, &fox_port);
         !s.ok()) {
       return Fail(s);
     }
   }
   for (const std::string& host : {http_host, fox_host}) {
     if (!host.empty() && !IsLoopback(host) && !absl::GetFlag(FLAGS_allow_remote)) {
-      return Fail(absl::InvalidArgumentError(
-          "listening on '" + host + "' (not loopback) needs --allow_remote"));
+      return Fail(absl::InvalidArgumentError("listening on '" + host +
+                                             "' (not loopback) needs --allow_remote"));
     }
   }
   absl::StatusOr<std::unique_ptr<Client>> client = web::ConnectUpstream();

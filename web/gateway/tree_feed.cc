@@ -56,24 +56,22 @@ void TreeFeed::Run() {
       std::unique_lock<std::mutex> lock(mu_);
       // A second's timeout also catches a revision published before the feed's Notify was
       // wired (the first copy may land while the gateway starts).
-      wake_.wait_for(lock, std::chrono::seconds(1),
-                     [&] { return stop_ || notified_ != done; });
+      wake_.wait_for(lock, std::chrono::seconds(1), [&] { return stop_ || notified_ != done; });
       if (stop_) return;
     }
     const MirrorStatus status = mirror_.status();
     if (status.revision == 0) continue;  // no copy yet
     // Another history (a restarted memory server) or a fresh copy: compare every frame's edge
     // by value, since revision numbers then say nothing about what the listeners hold.
-    const bool by_value = status.incarnation != incarnation_ || status.resyncs != resyncs_ ||
-                          status.revision < done;
+    const bool by_value =
+        status.incarnation != incarnation_ || status.resyncs != resyncs_ || status.revision < done;
     incarnation_ = status.incarnation;
     resyncs_ = status.resyncs;
     const int64_t newest = status.revision;
     if (newest == done && !by_value) continue;
     // One delta per revision while the mirror retains them; else one for the newest.
-    int64_t from = by_value || newest - done > mirror_.options().retained_revisions
-                       ? newest
-                       : done + 1;
+    int64_t from =
+        by_value || newest - done > mirror_.options().retained_revisions ? newest : done + 1;
     for (int64_t r = from; r <= newest; ++r) {
       absl::StatusOr<std::shared_ptr<const Snapshot>> snapshot = mirror_.snapshot(r);
       if (!snapshot.ok()) {

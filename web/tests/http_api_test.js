@@ -1,0 +1,135 @@
+// web.http_api: the page's HTTP API of frametree-web (docs/web.md) against a real server:
+// the page's files, /api/tree, /api/poses, /api/lookup (equal to `frametree lookup --json`
+// to 1e-9, now and at a time), /api/events and /api/watch (event streams), the errors, and
+// the refusal of a non-loopback listen address without --allow_remote.
+'use strict';
+const http = require('node:http');
+const { spawnSync } = require('node:child_process');
+const path = require('node:path');
+const h = require('./harness');
+
+function get(port, p) {
+  return new Promise((resolve, reject) => {
+    http.get({ host: '127.0.0.1', port, path: p }, (res) => {
+      let body = '';
+      res.setEncoding('utf8');
+      res.on('data', (c) => { body += c; });
+      res.on('end', () => resolve({ status: res.statusCode, type: res.headers['content-type'], body }));
+    }).on('error', reject);
+  });
+}
+async function getJson(port, p) {
+  const r = await get(port, p);
+  return { status: r.status, json: JSON.parse(r.body) };
+}
+
+// Reads `count` events of an event stream, then closes it.
+function events(port, p, count, timeoutMs = 5000) {
+  return new Promise((resolve, reject) => {
+    const got = [];
+    const req = http.get({ host: '127.0.0.1', port, path: p }, (res) => {
+      if (!/text\/event-stream/.test(res.headers['content-type'])) reject(new Error(`type ${res.headers['content-type']}`));
+      let buf = '';
+      res.setEncoding('utf8');
+      res.on('data', (c) => {
+        buf += c;
+        let i;
+        while ((i = buf.indexOf('\n\n')) >= 0) {
+          const block = buf.slice(0, i);
+          buf = buf.slice(i + 2);
+          const data = block.split('\n').filter((l) => l.startsWith('data: ')).map((l) => l.slice(6)).join('');
+          if (data) got.push(JSON.parse(data));
+          if (got.length >= count) { req.destroy(); resolve(got); return; }
+        }
+      });
+    });
+    req.on('error', () => {});
+    setTimeout(() => { req.destroy(); reject(new Error(`${got.length} of ${count} events from ${p}: ${JSON.stringify(got)}`)); }, timeoutMs);
+  });
+}
+
+function checkReadout(v, x, what) {
+  for (let i = 0; i < 3; ++i) h.near(v.translation[i], x.translation[i], `${what} translation[${i}]`);
+  for (const k of ['w', 'x', 'y', 'z']) h.near(v.quaternion[k], x.quaternion[k], `${what} quaternion.${k}`);
+  for (let i = 0; i < 3; ++i) h.near(v.rpy[i], x.rpy[i], `${what} rpy[${i}]`);
+}
+
+h.run(async () => {
+  // A listen address other than loopback needs --allow_remote (exit 2, usage).
+  const remote = spawnSync(path.join(h.BUILD, 'frametree-web'), ['--http_listen=0.0.0.0:0'], { encoding: 'utf8' });
+  if (remote.status !== 2 || !/--allow_remote/.test(remote.stderr)) {
+    throw new Error(`0.0.0.0 without --allow_remote: exit ${remote.status}: ${remote.stderr}`);
+  }
+
+  const server = await h.startServer();
+  h.cli(server.address, 'load', h.TREE_YAML);
+  const gw = await h.startGateway(server.address);
+  const port = gw.httpPort;
+
+  const index = await get(port, '/');
+  if (index.status !== 200 || !/<script src="app.js">/.test(index.body)) throw new Error(`/: ${index.status}`);
+  const app = await get(port, '/app.js');
+  if (app.status !== 200 || app.body.length < 10000) throw new Error(`/app.js: ${app.status}, ${app.body.length} bytes`);
+
+  const tree = await h.until(async () => { const t = await getJson(port, '/api/tree'); return t.status === 200 && t.json.frames.length === 5 && t; }, '/api/tree');
+  const names = tree.json.frames.map((f) => f.name);
+  if (names[0] !== 'world') throw new Error(`parents first: ${names}`);
+  const gripper = tree.json.frames.find((f) => f.name === 'gripper');
+  if (gripper.kind !== 'dynamic' || gripper.samples !== 2 || gripper.rate_hz !== 1 ||
+      gripper.newest_ns !== 1767225601000000000 || gripper.authority !== 'example-loader') {
+    throw new Error(`gripper: ${JSON.stringify(gripper)}`);
+  }
+  const sub = await getJson(port, '/api/tree?root=base_link');
+  if (sub.json.frames.length !== 4) throw new Error(`subtree: ${JSON.stringify(sub.json)}`);
+
+  for (const [a, b] of [['world', 'camera'], ['camera', 'gripper'], ['lidar', 'world']]) {
+    const r = await getJson(port, `/api/lookup?target=${a}&source=${b}`);
+    checkReadout(r.json, h.lookupJson(server.address, a, b), `X_${a}_${b}`);
+  }
+  const at = await getJson(port, '/api/lookup?target=base_link&source=gripper&time=1767225600500000000');
+  checkReadout(at.json, JSON.parse(h.cli(server.address, '--json', '--at=2026-01-01T00:00:00.5Z', 'lookup', 'base_link', 'gripper')), 'X_base_link_gripper at 00:00:00.5');
+
+  const poses = await getJson(port, '/api/poses?fixed=camera');
+  if (poses.json.poses.length !== 5) throw new Error(`poses: ${JSON.stringify(poses.json)}`);
+  for (const p of poses.json.poses) {
+    const x = h.lookupJson(server.address, 'camera', p.frame);
+    for (let i = 0; i < 3; ++i) h.near(p.translation[i], x.translation[i], `X_camera_${p.frame}`);
+  }
+
+  // Errors: the code and message, with an HTTP status of their class.
+  const missing = await getJson(port, '/api/lookup?target=world&source=nope');
+  if (missing.status !== 404 || missing.json.error.code !== 'NOT_FOUND' || !/nope/.test(missing.json.error.message)) {
+    throw new Error(`unknown frame: ${missing.status} ${JSON.stringify(missing.json)}`);
+  }
+  const badTime = await getJson(port, '/api/poses?fixed=world&time=soon');
+  if (badTime.status !== 400 || badTime.json.error.code !== 'INVALID_ARGUMENT') throw new Error(`bad time: ${JSON.stringify(badTime)}`);
+  const outOfRange = await getJson(port, '/api/lookup?target=base_link&source=gripper&time=1');
+  if (outOfRange.status !== 409 || outOfRange.json.error.code !== 'OUT_OF_RANGE') throw new Error(`out of range: ${JSON.stringify(outOfRange)}`);
+
+  // /api/events: the status first, then one event per revision with the changed frames.
+  const ev = events(port, '/api/events', 2);
+  await h.sleep(200);
+  const rev = Number(h.cli(server.address, 'put', 'lidar', '--parent=base_link', '--translation=0.1,0,0.5', '--static').match(/revision (\d+)/)[1]);
+  const [first, second] = await ev;
+  if (first.type !== 'status' || first.status.state !== 'live') throw new Error(`first event ${JSON.stringify(first)}`);
+  const revisionEvent = second.type === 'revision' ? second : null;
+  if (!revisionEvent || revisionEvent.revision !== rev || JSON.stringify(revisionEvent.changed) !== '["lidar"]') {
+    throw new Error(`revision event ${JSON.stringify(second)}`);
+  }
+
+  // /api/watch: X_AB now, then after a change; an unknown frame's error.
+  const w = events(port, '/api/watch?target=world&source=lidar', 2);
+  await h.sleep(300);
+  h.cli(server.address, 'put', 'lidar', '--parent=base_link', '--translation=0.3,0.2,0.5', '--static');
+  const [now, next] = await w;
+  if (now.type !== 'transform' || next.type !== 'transform' || next.revision <= now.revision) {
+    throw new Error(`watch events ${JSON.stringify([now, next])}`);
+  }
+  checkReadout(next.value, h.lookupJson(server.address, 'world', 'lidar'), 'watched X_world_lidar');
+  const [gone] = await events(port, '/api/watch?target=world&source=nope', 1);
+  if (gone.error.code !== 'NOT_FOUND') throw new Error(`watch of an unknown frame: ${JSON.stringify(gone)}`);
+
+  const exit = await gw.stop();
+  if (exit.code !== 0) throw new Error(`frametree-web exited ${JSON.stringify(exit)}`);
+  await server.stop();
+});
