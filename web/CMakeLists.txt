@@ -70,6 +70,15 @@ else()
     "bundled and the web.* tests are not registered (scripts/install-deps.sh web)")
 endif()
 
+# The gateway's C++ is clang-formatted like the rest (scripts/check-format covers the other
+# folders).
+find_program(FRAMETREE_WEB_CLANG_FORMAT NAMES clang-format clang-format-14)
+if(FRAMETREE_BUILD_TESTS AND FRAMETREE_WEB_CLANG_FORMAT)
+  file(GLOB web_cxx ${CMAKE_CURRENT_SOURCE_DIR}/gateway/*.h ${CMAKE_CURRENT_SOURCE_DIR}/gateway/*.cc)
+  add_test(NAME web.format COMMAND ${FRAMETREE_WEB_CLANG_FORMAT} --dry-run -Werror ${web_cxx}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+endif()
+
 if(FRAMETREE_BUILD_TESTS AND FRAMETREE_WEB_PAGE)
   find_program(FRAMETREE_CHROMIUM NAMES chromium chromium-browser)
   set(web_env "FRAMETREE_BUILD_DIR=${CMAKE_BINARY_DIR}"

@@ -31,7 +31,9 @@ h.run(async () => {
   const browser = await puppeteer.launch({
     executablePath: CHROMIUM,
     headless: true,
-    args: ['--no-sandbox', '--enable-unsafe-swiftshader', '--use-angle=swiftshader',
+    // As root (CI containers) chromium needs --no-sandbox; containers' /dev/shm is small; WebGL
+    // through SwiftShader, the software renderer, since headless has no GPU.
+    args: ['--no-sandbox', '--disable-dev-shm-usage', '--enable-unsafe-swiftshader', '--use-angle=swiftshader',
       '--ignore-gpu-blocklist', '--window-size=1400,900'],
     defaultViewport: { width: 1400, height: 900 },
   });

@@ -117,7 +117,7 @@ export class Scene {
     const center = box.getCenter(new THREE.Vector3());
     const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, 0.5);
     this.controls.target.copy(center);
-    this.camera.position.copy(center).add(new THREE.Vector3(0.9, -1.3, 1.1).multiplyScalar(radius * 1.2));
+    this.camera.position.copy(center).add(new THREE.Vector3(0.9, -1.3, 1.1).normalize().multiplyScalar(radius * 4.5));
     this.controls.update();
   }
 }
