@@ -96,3 +96,10 @@ if(FRAMETREE_BUILD_TESTS AND FRAMETREE_WEB_PAGE)
     message(WARNING "web/: chromium not found: web.browser is not registered (scripts/install-deps.sh web)")
   endif()
 endif()
+
+# The load of the gateway's benchmark (bench/web/web_bench.js): batches changing N frames.
+add_executable(frametree-web-bench-writer ${PROJECT_SOURCE_DIR}/bench/web/writer.cc)
+target_link_libraries(frametree-web-bench-writer PRIVATE frametree::client absl::flags
+  absl::flags_parse absl::str_format)
+frametree_target_options(frametree-web-bench-writer)
+frametree_binary(frametree-web-bench-writer)
