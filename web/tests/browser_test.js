@@ -1,9 +1,9 @@
 // web.browser: Debian's chromium, headless, driven by puppeteer-core (npm), against a real
 // frametree-server and frametree-web. The page shows every frame of docs/examples/tree.yaml in
 // the graph and the 3D view; a change made with the CLI appears within 1 s; the X_AB readout
-// equals `frametree lookup --json` to 1e-9, live; the time slider reads the history; the page
-// recovers after a server restart; a deleted frame is reported. The screenshot is saved to
-// the build directory (web-view.png).
+// equals `frametree lookup --json` to 1e-9, live; the subtree filter; the time slider reads the
+// history; the page recovers after a server restart; a deleted frame is reported. The
+// screenshot is saved to the build directory (web-view.png).
 'use strict';
 const path = require('node:path');
 const puppeteer = require('puppeteer-core');
@@ -102,6 +102,16 @@ h.run(async () => {
     const shot = path.join(h.BUILD, 'web-view.png');
     await page.screenshot({ path: shot });
     console.log(`screenshot: ${shot}`);
+
+    // The subtree filter: base_link and its descendants only, in the graph and the 3D view.
+    await page.$eval('#subtree', (e) => { e.value = 'base_link'; e.dispatchEvent(new Event('change')); });
+    const SUBTREE = ['base_link', 'camera', 'gripper', 'lidar'];
+    await h.until(async () => {
+      const s = await shown();
+      return JSON.stringify(s.graph) === JSON.stringify(SUBTREE) && s.scene === SUBTREE.join(',');
+    }, 'the subtree filter showing base_link\'s subtree');
+    await page.$eval('#subtree', (e) => { e.value = ''; e.dispatchEvent(new Event('change')); });
+    await h.until(async () => (await shown()).graph.length === FRAMES.length, 'every frame again');
 
     // The time slider: X_base_link_gripper at the oldest retained time is the first sample's.
     await page.select('#frame-a', 'base_link');

@@ -23,8 +23,9 @@ async function getJson(port, p) {
   return { status: r.status, json: JSON.parse(r.body) };
 }
 
-// Reads `count` events of an event stream, then closes it.
-function events(port, p, count, timeoutMs = 5000) {
+// Reads events of an event stream until `enough(events)` (a number: that many), then closes it.
+function events(port, p, enough, timeoutMs = 5000) {
+  const done = typeof enough === 'number' ? (got) => got.length >= enough : enough;
   return new Promise((resolve, reject) => {
     const got = [];
     const req = http.get({ host: '127.0.0.1', port, path: p }, (res) => {
@@ -39,12 +40,12 @@ function events(port, p, count, timeoutMs = 5000) {
           buf = buf.slice(i + 2);
           const data = block.split('\n').filter((l) => l.startsWith('data: ')).map((l) => l.slice(6)).join('');
           if (data) got.push(JSON.parse(data));
-          if (got.length >= count) { req.destroy(); resolve(got); return; }
+          if (done(got)) { req.destroy(); resolve(got); return; }
         }
       });
     });
     req.on('error', () => {});
-    setTimeout(() => { req.destroy(); reject(new Error(`${got.length} of ${count} events from ${p}: ${JSON.stringify(got)}`)); }, timeoutMs);
+    setTimeout(() => { req.destroy(); reject(new Error(`not enough events from ${p}: ${JSON.stringify(got)}`)); }, timeoutMs);
   });
 }
 
@@ -106,19 +107,22 @@ h.run(async () => {
   const outOfRange = await getJson(port, '/api/lookup?target=base_link&source=gripper&time=1');
   if (outOfRange.status !== 409 || outOfRange.json.error.code !== 'OUT_OF_RANGE') throw new Error(`out of range: ${JSON.stringify(outOfRange)}`);
 
-  // /api/events: the status first, then one event per revision with the changed frames.
-  const ev = events(port, '/api/events', 2);
+  // /api/events: the status first, then one event per revision with the changed frames (and
+  // a status event every second in between).
+  const ev = events(port, '/api/events', (got) => got.some((e) => e.type === 'revision'));
   await h.sleep(200);
   const rev = Number(h.cli(server.address, 'put', 'lidar', '--parent=base_link', '--translation=0.1,0,0.5', '--static').match(/revision (\d+)/)[1]);
-  const [first, second] = await ev;
+  const got = await ev;
+  const first = got[0];
   if (first.type !== 'status' || first.status.state !== 'live') throw new Error(`first event ${JSON.stringify(first)}`);
-  const revisionEvent = second.type === 'revision' ? second : null;
-  if (!revisionEvent || revisionEvent.revision !== rev || JSON.stringify(revisionEvent.changed) !== '["lidar"]') {
-    throw new Error(`revision event ${JSON.stringify(second)}`);
+  const revisionEvent = got[got.length - 1];
+  if (revisionEvent.revision !== rev || JSON.stringify(revisionEvent.changed) !== '["lidar"]' ||
+      JSON.stringify(revisionEvent.removed) !== '[]' || got.slice(1, -1).some((e) => e.type !== 'status')) {
+    throw new Error(`events ${JSON.stringify(got)}`);
   }
 
   // /api/watch: X_AB now, then after a change; an unknown frame's error.
-  const w = events(port, '/api/watch?target=world&source=lidar', 2);
+  const w = events(port, '/api/watch?target=world&source=lidar', (got) => got.length >= 2);
   await h.sleep(300);
   h.cli(server.address, 'put', 'lidar', '--parent=base_link', '--translation=0.3,0.2,0.5', '--static');
   const [now, next] = await w;
