@@ -52,9 +52,11 @@ std::string TransformsPayload(const std::vector<std::pair<std::string, Edge>>& e
 
 struct FoxgloveServer::Impl {
   std::unique_ptr<WsEndpoint> ws;
-  const TreeFeed* feed = nullptr;
-  // Endpoint thread only: each connection's subscriptions of /tf.
+  // Endpoint thread only: each connection's subscriptions of /tf, and every edge as the
+  // deltas broadcast so far left it (what a new subscription starts from: in the order of the
+  // deltas, so that no delta still queued can overwrite a newer edge it was sent).
   std::map<ConnectionId, std::set<uint32_t>> subscriptions;
+  std::map<std::string, Edge> edges;
   std::string session_id;
 
   void SendStatus(ConnectionId c, int level, const std::string& message) {
@@ -104,7 +106,8 @@ struct FoxgloveServer::Impl {
         }
         // The current tree first, so that the subscriber holds every edge.
         const uint64_t now = static_cast<uint64_t>(absl::ToUnixNanos(absl::Now()));
-        ws->SendBinary(c, MessageData(id, now, TransformsPayload(feed->Edges())), kMaxBuffered);
+        const std::vector<std::pair<std::string, Edge>> all(edges.begin(), edges.end());
+        ws->SendBinary(c, MessageData(id, now, TransformsPayload(all)), kMaxBuffered);
       }
     } else if (op == "unsubscribe" && j.contains("subscriptionIds") &&
                j["subscriptionIds"].is_array()) {
@@ -118,6 +121,8 @@ struct FoxgloveServer::Impl {
 
   // Endpoint thread: one message per delta to every subscription.
   void Broadcast(const std::shared_ptr<const Delta>& delta) {
+    for (const auto& [child, edge] : delta->changed) edges[child] = edge;
+    for (const std::string& child : delta->removed) edges.erase(child);
     if (delta->changed.empty()) return;  // FrameTransforms cannot say "removed"
     const std::string payload = TransformsPayload(delta->changed);
     for (auto& [c, subs] : subscriptions) {
@@ -132,10 +137,8 @@ struct FoxgloveServer::Impl {
 FoxgloveServer::FoxgloveServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
 absl::StatusOr<std::unique_ptr<FoxgloveServer>> FoxgloveServer::Start(const std::string& host,
-                                                                      int port,
-                                                                      const TreeFeed* feed) {
+                                                                      int port) {
   auto impl = std::make_unique<Impl>();
-  impl->feed = feed;
   impl->session_id = absl::StrCat(absl::ToUnixNanos(absl::Now()));
   Impl* self = impl.get();
   WsEndpoint::Handlers handlers;

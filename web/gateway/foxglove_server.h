@@ -15,10 +15,10 @@ namespace frametree::web {
 
 class FoxgloveServer {
  public:
-  // Listens on host:port (port 0: a free one); serves from a thread of its own. `feed` gives
-  // the edges a new subscription starts from; Publish must be wired as one of its sinks.
-  static absl::StatusOr<std::unique_ptr<FoxgloveServer>> Start(const std::string& host, int port,
-                                                               const TreeFeed* feed);
+  // Listens on host:port (port 0: a free one); serves from a thread of its own. Publish must
+  // get every delta of the feed from its first on: the server keeps the edges they leave, which
+  // a new subscription gets first.
+  static absl::StatusOr<std::unique_ptr<FoxgloveServer>> Start(const std::string& host, int port);
   ~FoxgloveServer();  // closes every connection and joins the thread
   FoxgloveServer(const FoxgloveServer&) = delete;
   FoxgloveServer& operator=(const FoxgloveServer&) = delete;

@@ -112,7 +112,7 @@ int main(int argc, char** argv) {
 
   if (foxglove) {
     absl::StatusOr<std::unique_ptr<web::FoxgloveServer>> f =
-        web::FoxgloveServer::Start(fox_host, fox_port, feed_ptr);
+        web::FoxgloveServer::Start(fox_host, fox_port);
     if (!f.ok()) {
       servers_ready.Notify();
       return Fail(f.status());

@@ -38,12 +38,6 @@ void TreeFeed::Notify(int64_t revision) {
   wake_.notify_one();
 }
 
-std::vector<std::pair<std::string, Edge>> TreeFeed::Edges() const {
-  std::lock_guard<std::mutex> lock(mu_);
-  std::vector<std::pair<std::string, Edge>> out(sent_.begin(), sent_.end());
-  return out;
-}
-
 int64_t TreeFeed::revision() const {
   std::lock_guard<std::mutex> lock(mu_);
   return revision_;
@@ -100,7 +94,6 @@ std::shared_ptr<Delta> TreeFeed::Diff(const Snapshot& snapshot, bool by_value) {
   if (!frames.ok()) return delta;
   std::unordered_set<std::string> present;
   present.reserve(frames->size());
-  std::lock_guard<std::mutex> lock(mu_);
   for (const FrameRecord& f : *frames) {
     if (f.parent.empty()) continue;  // a root: no edge
     present.insert(f.name);

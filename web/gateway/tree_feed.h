@@ -51,8 +51,6 @@ class TreeFeed {
 
   // Called from MirrorOptions::on_revision: wakes the thread (never blocks for long).
   void Notify(int64_t revision);
-  // Every edge as last sent, for a listener that joins (Foxglove's subscribe, the page).
-  std::vector<std::pair<std::string, Edge>> Edges() const;
   int64_t revision() const;
 
  private:
@@ -66,7 +64,7 @@ class TreeFeed {
   std::condition_variable wake_;
   int64_t notified_ = 0;  // guarded by mu_
   bool stop_ = false;     // guarded by mu_
-  // What the listeners hold (guarded by mu_ for Edges(); written by the thread only).
+  // What the listeners hold (the feed's thread only).
   std::unordered_map<std::string, Edge> sent_;
   std::unordered_map<std::string, int64_t> sent_revision_;  // frame -> its modified_revision
   int64_t revision_ = 0;                                    // guarded by mu_
