@@ -119,9 +119,10 @@ if [ $want_web -eq 1 ]; then
   want+=("${WEB_PKGS[@]}")
   command -v npm >/dev/null 2>&1 || want+=(npm)
 fi
+# installed-package-lock.json is written only after `npm ci` succeeded: the stamp of a
+# complete install of exactly this lockfile.
 web_npm_ok() {
-  cmp -s "$(dirname "$0")/../web/package-lock.json" "$WEB_NODE_DIR/package-lock.json" &&
-    [ -x "$WEB_NODE_DIR/node_modules/.bin/esbuild" ]
+  cmp -s "$(dirname "$0")/../web/package-lock.json" "$WEB_NODE_DIR/installed-package-lock.json"
 }
 
 missing=()
@@ -169,5 +170,7 @@ if [ $want_web -eq 1 ] && ! web_npm_ok; then
   echo "install-deps.sh: installing the web page's npm packages (npm ci) in $WEB_NODE_DIR" >&2
   "${SUDO[@]}" install -D -m 644 -t "$WEB_NODE_DIR" "$(dirname "$0")/../web/package.json" \
     "$(dirname "$0")/../web/package-lock.json"
+  "${SUDO[@]}" rm -f "$WEB_NODE_DIR/installed-package-lock.json"
   "${SUDO[@]}" npm ci --prefix "$WEB_NODE_DIR" --no-fund --no-audit >/dev/null
+  "${SUDO[@]}" cp "$WEB_NODE_DIR/package-lock.json" "$WEB_NODE_DIR/installed-package-lock.json"
 fi

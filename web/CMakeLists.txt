@@ -9,9 +9,21 @@ if(PkgConfig_FOUND)
 endif()
 find_package(websocketpp CONFIG QUIET)
 find_path(FRAMETREE_ASIO_INCLUDE asio.hpp)
+# The web.* tests are registered whatever is missing: a test whose prerequisite is missing
+# exits 77 (skipped, with the reason), which scripts/test counts as a failure under CI=true.
+function(frametree_web_skip_tests reason)
+  if(FRAMETREE_BUILD_TESTS)
+    foreach(t web.foxglove web.http_api web.shutdown web.browser web.engines)
+      add_test(NAME ${t} COMMAND sh -c "echo \"${t} skipped: $1\" >&2; exit 77" sh "${reason}")
+      set_tests_properties(${t} PROPERTIES SKIP_RETURN_CODE 77)
+    endforeach()
+  endif()
+endfunction()
 if(NOT FRAMETREE_HTTPLIB_FOUND OR NOT websocketpp_FOUND OR NOT FRAMETREE_ASIO_INCLUDE)
   message(STATUS "web/: libcpp-httplib-dev, libwebsocketpp-dev or libasio-dev not found: "
     "frametree-web is not built (scripts/install-deps.sh web)")
+  frametree_web_skip_tests("libcpp-httplib-dev, libwebsocketpp-dev or libasio-dev not found \
+at configure time: frametree-web is not built (scripts/install-deps.sh web)")
   return()
 endif()
 find_package(nlohmann_json 3 REQUIRED)
@@ -67,7 +79,7 @@ if(FRAMETREE_NODE AND EXISTS ${FRAMETREE_WEB_NODE_MODULES}/.bin/esbuild)
   set(FRAMETREE_WEB_PAGE ON)
 else()
   message(WARNING "web/: node or ${FRAMETREE_WEB_NODE_MODULES} missing: the page is not "
-    "bundled and the web.* tests are not registered (scripts/install-deps.sh web)")
+    "bundled and the web.* tests exit 77 (scripts/install-deps.sh web)")
 endif()
 
 # The gateway's C++ is clang-formatted like the rest (scripts/check-format covers the other
@@ -79,22 +91,25 @@ if(FRAMETREE_BUILD_TESTS AND FRAMETREE_WEB_CLANG_FORMAT)
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 endif()
 
-if(FRAMETREE_BUILD_TESTS AND FRAMETREE_WEB_PAGE)
+if(FRAMETREE_BUILD_TESTS AND NOT FRAMETREE_WEB_PAGE)
+  frametree_web_skip_tests("node or the npm packages (${FRAMETREE_WEB_NODE_MODULES}) not found \
+at configure time: the page is not bundled (scripts/install-deps.sh web)")
+elseif(FRAMETREE_BUILD_TESTS)
   find_program(FRAMETREE_CHROMIUM NAMES chromium chromium-browser)
   set(web_env "FRAMETREE_BUILD_DIR=${CMAKE_BINARY_DIR}"
     "NODE_PATH=${FRAMETREE_WEB_NODE_MODULES}" "FRAMETREE_REPO=${PROJECT_SOURCE_DIR}")
   add_test(NAME web.foxglove COMMAND ${FRAMETREE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/foxglove_test.js)
   add_test(NAME web.http_api COMMAND ${FRAMETREE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/http_api_test.js)
-  set_tests_properties(web.foxglove web.http_api PROPERTIES ENVIRONMENT "${web_env}" TIMEOUT 120
+  add_test(NAME web.shutdown COMMAND ${FRAMETREE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/shutdown_test.js)
+  # Every installed npm package accepts Debian 12's node (18.19), the oldest the project runs on.
+  add_test(NAME web.engines COMMAND ${FRAMETREE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/engines_test.js)
+  set_tests_properties(web.foxglove web.http_api web.shutdown web.engines PROPERTIES ENVIRONMENT "${web_env}"
+    TIMEOUT 120 SKIP_RETURN_CODE 77)
+  # Without chromium web.browser runs and exits 77 saying so (browser_test.js).
+  add_test(NAME web.browser COMMAND ${FRAMETREE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/browser_test.js)
+  set_tests_properties(web.browser PROPERTIES
+    ENVIRONMENT "${web_env};FRAMETREE_CHROMIUM=${FRAMETREE_CHROMIUM}" TIMEOUT 180
     SKIP_RETURN_CODE 77)
-  if(FRAMETREE_CHROMIUM)
-    add_test(NAME web.browser COMMAND ${FRAMETREE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/browser_test.js)
-    set_tests_properties(web.browser PROPERTIES
-      ENVIRONMENT "${web_env};FRAMETREE_CHROMIUM=${FRAMETREE_CHROMIUM}" TIMEOUT 180
-      SKIP_RETURN_CODE 77)
-  else()
-    message(WARNING "web/: chromium not found: web.browser is not registered (scripts/install-deps.sh web)")
-  endif()
 endif()
 
 # The load of the gateway's benchmark (bench/web/web_bench.js): batches changing N frames.

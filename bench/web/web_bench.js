@@ -8,6 +8,7 @@
 //     node bench/web/web_bench.js [--seconds=10] [--frames=100] [--rate=100]
 'use strict';
 const fs = require('node:fs');
+const http = require('node:http');
 const path = require('node:path');
 const { FoxgloveClient } = require('@foxglove/ws-protocol');
 const WebSocket = require('ws');
@@ -28,7 +29,21 @@ function cpuSeconds(pid) {
   return (Number(fields[11]) + Number(fields[12])) / 100;  // USER_HZ is 100 on Linux
 }
 
+// The revision the gateway's mirror holds (GET /api/status).
+function gatewayRevision(port) {
+  return new Promise((resolve, reject) => {
+    http.get({ host: '127.0.0.1', port, path: '/api/status' }, (res) => {
+      let body = '';
+      res.on('data', (c) => { body += c; });
+      res.on('end', () => resolve(JSON.parse(body).status.revision));
+    }).on('error', reject);
+  });
+}
+
+// CPU of the gateway and the server, the revisions per second the gateway followed (the
+// writer's rate achieved), and the rates of `counters`, over --seconds.
 async function measure(gateway, server, counters) {
+  const v0 = await gatewayRevision(gateway.httpPort);
   const c0 = cpuSeconds(gateway.proc.pid);
   const s0 = cpuSeconds(server.proc.pid);
   const n0 = { ...counters() };
@@ -36,11 +51,13 @@ async function measure(gateway, server, counters) {
   await h.sleep(SECONDS * 1000);
   const secs = (Date.now() - t0) / 1000;
   const n1 = counters();
+  const v1 = await gatewayRevision(gateway.httpPort);
   const rates = {};
   for (const k of Object.keys(n1)) rates[k] = Number(((n1[k] - n0[k]) / secs).toFixed(1));
   return {
     gateway_cpu_percent: Number(((cpuSeconds(gateway.proc.pid) - c0) / secs * 100).toFixed(1)),
     server_cpu_percent: Number(((cpuSeconds(server.proc.pid) - s0) / secs * 100).toFixed(1)),
+    revisions_per_s: Number(((v1 - v0) / secs).toFixed(1)),
     ...rates,
   };
 }
@@ -50,10 +67,11 @@ h.run(async () => {
   const gateway = await h.startGateway(server.address);
   const writer = h.start(path.join(h.BUILD, 'frametree-web-bench-writer'), [
     `--server=${server.address}`, `--frames=${FRAMES}`, `--rate=${RATE}`,
-    `--duration=${SECONDS * 3 + 8}s`]);
+    `--duration=${SECONDS * 3 + 60}s`]);  // stopped (SIGTERM) after the last phase
   await h.sleep(2000);  // the frames exist and the gateway follows
   const counts = { foxglove_messages: 0, foxglove_transforms: 0, page_refreshes: 0 };
-  const result = { frames: FRAMES, rate_hz: RATE, seconds: SECONDS, uptime: fs.readFileSync('/proc/loadavg', 'utf8').trim() };
+  const result = { frames: FRAMES, rate_hz: RATE, seconds: SECONDS,
+    loadavg_before: fs.readFileSync('/proc/loadavg', 'utf8').trim() };
 
   result.gateway_alone = await measure(gateway, server, () => ({}));
 
@@ -94,7 +112,10 @@ h.run(async () => {
   }
   fox.close();
   const w = await writer.stop();
+  // The writer's own count: {"batches", "errors", "rate"} (batches per second it reached).
+  result.writer = writer.out.trim() ? JSON.parse(writer.out.trim()) : null;
   result.writer_exit = w;
+  result.loadavg_after = fs.readFileSync('/proc/loadavg', 'utf8').trim();
   console.log(JSON.stringify(result, null, 2));
   await gateway.stop();
   await server.stop();

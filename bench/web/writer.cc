@@ -1,8 +1,9 @@
 // frametree-web-bench-writer: the load of bench/web/web_bench.js. It creates --frames dynamic
 // frames under a root and then writes, --rate times a second for --duration, one batch with a
 // new sample of every frame (stamped now): each batch is one revision that changes every frame.
-// Prints the batches written and the rate reached.
+// Prints the batches written and the rate reached (also when stopped early by SIGTERM/SIGINT).
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <string>
 
@@ -17,8 +18,15 @@ ABSL_FLAG(int, frames, 100, "Dynamic frames, all changing in every batch.");
 ABSL_FLAG(double, rate, 100, "Batches per second.");
 ABSL_FLAG(absl::Duration, duration, absl::Seconds(10), "How long to write.");
 
+namespace {
+volatile std::sig_atomic_t g_stop = 0;
+void OnSignal(int) { g_stop = 1; }
+}  // namespace
+
 int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
+  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnSignal);
   using namespace frametree;
   absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(absl::GetFlag(FLAGS_server));
   if (!client.ok()) return 1;
@@ -27,7 +35,7 @@ int main(int argc, char** argv) {
   const absl::Duration period = absl::Seconds(1) / absl::GetFlag(FLAGS_rate);
   const absl::Time start = absl::Now(), end = start + absl::GetFlag(FLAGS_duration);
   int64_t batches = 0, errors = 0;
-  for (absl::Time next = start; next < end; next += period) {
+  for (absl::Time next = start; next < end && !g_stop; next += period) {
     absl::SleepFor(next - absl::Now());
     const double t = absl::ToDoubleSeconds(absl::Now() - start);
     WriteBatch batch;

@@ -27,6 +27,8 @@ constexpr uint32_t kTfChannel = 1;
 // A connection that lets this much go unsent is too slow for the tree's rate: it is closed
 // rather than let the gateway's memory grow.
 constexpr std::size_t kMaxBuffered = 32u << 20;
+// Subscriptions of one connection (the channel is one; a client needs a few).
+constexpr std::size_t kMaxSubscriptions = 64;
 
 // Message Data (opcode 0x01): subscription id (uint32) and a timestamp (uint64, ns), little
 // endian, then the payload.
@@ -57,29 +59,37 @@ struct FoxgloveServer::Impl {
   // deltas, so that no delta still queued can overwrite a newer edge it was sent).
   std::map<ConnectionId, std::set<uint32_t>> subscriptions;
   std::map<std::string, Edge> edges;
+  bool have_tree = false;  // a delta (the mirror's first copy) was broadcast
   std::string session_id;
 
   void SendStatus(ConnectionId c, int level, const std::string& message) {
-    ws->SendText(c, json{{"op", "status"}, {"level", level}, {"message", message}}.dump());
+    ws->SendText(c, json{{"op", "status"}, {"level", level}, {"message", message}}.dump(),
+                 kMaxBuffered);
   }
 
   void OnOpen(ConnectionId c) {
     subscriptions[c];
-    ws->SendText(c, json{{"op", "serverInfo"},
-                         {"name", "frametree-web"},
-                         {"capabilities", json::array()},
-                         {"sessionId", session_id}}
-                        .dump());
-    ws->SendText(c, json{{"op", "advertise"},
-                         {"channels", json::array({{{"id", kTfChannel},
-                                                    {"topic", "/tf"},
-                                                    {"encoding", "json"},
-                                                    {"schemaName", "foxglove.FrameTransforms"},
-                                                    {"schemaEncoding", "jsonschema"},
-                                                    {"schema", FrameTransformsJsonSchema()}}})}}
-                        .dump());
+    ws->SendText(c,
+                 json{{"op", "serverInfo"},
+                      {"name", "frametree-web"},
+                      {"capabilities", json::array()},
+                      {"sessionId", session_id}}
+                     .dump(),
+                 kMaxBuffered);
+    ws->SendText(c,
+                 json{{"op", "advertise"},
+                      {"channels", json::array({{{"id", kTfChannel},
+                                                 {"topic", "/tf"},
+                                                 {"encoding", "json"},
+                                                 {"schemaName", "foxglove.FrameTransforms"},
+                                                 {"schemaEncoding", "jsonschema"},
+                                                 {"schema", FrameTransformsJsonSchema()}}})}}
+                     .dump(),
+                 kMaxBuffered);
   }
 
+  // At most one status answers a client message (the first problem in it), so that a client
+  // cannot make the gateway queue more than it sent.
   void OnText(ConnectionId c, const std::string& text) {
     json j = json::parse(text, nullptr, false);
     if (!j.is_object() || !j.contains("op") || !j["op"].is_string()) {
@@ -88,39 +98,66 @@ struct FoxgloveServer::Impl {
     }
     const std::string op = j["op"];
     std::set<uint32_t>& subs = subscriptions[c];
-    if (op == "subscribe" && j.contains("subscriptions") && j["subscriptions"].is_array()) {
+    int problem_level = 0;
+    std::string problem;
+    auto note = [&](int level, std::string message) {
+      if (problem.empty()) problem_level = level, problem = std::move(message);
+    };
+    if (op == "subscribe") {
+      if (!j.contains("subscriptions") || !j["subscriptions"].is_array()) {
+        SendStatus(c, 2, "subscribe: the field \"subscriptions\" must be an array");
+        return;
+      }
       for (const json& s : j["subscriptions"]) {
         if (!s.is_object() || !s.contains("id") || !s["id"].is_number_unsigned() ||
-            !s.contains("channelId") || !s["channelId"].is_number_unsigned()) {
-          SendStatus(c, 2, "subscribe: each subscription needs an unsigned id and channelId");
+            !s.contains("channelId") || !s["channelId"].is_number_unsigned() ||
+            s["id"].get<uint64_t>() > UINT32_MAX) {
+          note(2, "subscribe: each subscription needs an id (uint32) and a channelId");
           continue;
         }
-        const uint32_t id = s["id"], channel = s["channelId"];
+        const uint32_t id = s["id"].get<uint32_t>();
+        const uint64_t channel = s["channelId"].get<uint64_t>();
         if (channel != kTfChannel) {
-          SendStatus(c, 1, absl::StrCat("subscribe: no channel ", channel, " (only 1, /tf)"));
+          note(1, absl::StrCat("subscribe: no channel ", channel, " (only 1, /tf)"));
           continue;
         }
-        if (!subs.insert(id).second) {
-          SendStatus(c, 1, absl::StrCat("subscribe: subscription id ", id, " is in use"));
+        if (subs.count(id) != 0) {
+          note(1, absl::StrCat("subscribe: subscription id ", id, " is in use"));
           continue;
         }
-        // The current tree first, so that the subscriber holds every edge.
+        if (subs.size() >= kMaxSubscriptions) {
+          note(2, absl::StrCat("subscribe: at most ", kMaxSubscriptions,
+                               " subscriptions per connection"));
+          continue;
+        }
+        subs.insert(id);
+        // The current tree first, so that the subscriber holds every edge; before the mirror's
+        // first copy reached this server there is none yet, and the first delta (every edge)
+        // is this subscription's first message.
+        if (!have_tree) continue;
         const uint64_t now = static_cast<uint64_t>(absl::ToUnixNanos(absl::Now()));
         const std::vector<std::pair<std::string, Edge>> all(edges.begin(), edges.end());
         ws->SendBinary(c, MessageData(id, now, TransformsPayload(all)), kMaxBuffered);
       }
-    } else if (op == "unsubscribe" && j.contains("subscriptionIds") &&
-               j["subscriptionIds"].is_array()) {
+    } else if (op == "unsubscribe") {
+      if (!j.contains("subscriptionIds") || !j["subscriptionIds"].is_array()) {
+        SendStatus(c, 2, "unsubscribe: the field \"subscriptionIds\" must be an array");
+        return;
+      }
       for (const json& id : j["subscriptionIds"]) {
-        if (id.is_number_unsigned()) subs.erase(id.get<uint32_t>());
+        if (id.is_number_unsigned() && id.get<uint64_t>() <= UINT32_MAX) {
+          subs.erase(id.get<uint32_t>());
+        }
       }
     } else {
-      SendStatus(c, 1, absl::StrCat("unsupported op '", op, "'"));
+      note(1, absl::StrCat("unsupported op '", op, "' (subscribe and unsubscribe are)"));
     }
+    if (!problem.empty()) SendStatus(c, problem_level, problem);
   }
 
   // Endpoint thread: one message per delta to every subscription.
   void Broadcast(const std::shared_ptr<const Delta>& delta) {
+    have_tree = true;
     for (const auto& [child, edge] : delta->changed) edges[child] = edge;
     for (const std::string& child : delta->removed) edges.erase(child);
     if (delta->changed.empty()) return;  // FrameTransforms cannot say "removed"
@@ -136,8 +173,8 @@ struct FoxgloveServer::Impl {
 
 FoxgloveServer::FoxgloveServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
-absl::StatusOr<std::unique_ptr<FoxgloveServer>> FoxgloveServer::Start(const std::string& host,
-                                                                      int port) {
+absl::StatusOr<std::unique_ptr<FoxgloveServer>> FoxgloveServer::Start(
+    const std::string& host, int port, std::function<bool(const std::string&)> accept_origin) {
   auto impl = std::make_unique<Impl>();
   impl->session_id = absl::StrCat(absl::ToUnixNanos(absl::Now()));
   Impl* self = impl.get();
@@ -148,6 +185,7 @@ absl::StatusOr<std::unique_ptr<FoxgloveServer>> FoxgloveServer::Start(const std:
     self->SendStatus(c, 2, "binary client messages are not supported (no clientPublish)");
   };
   handlers.on_close = [self](ConnectionId c) { self->subscriptions.erase(c); };
+  handlers.accept_origin = std::move(accept_origin);
   std::string error;
   impl->ws = WsEndpoint::Start(host, port, kSubprotocol, std::move(handlers), &error);
   if (impl->ws == nullptr)

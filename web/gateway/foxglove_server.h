@@ -5,6 +5,7 @@
 #ifndef FRAMETREE_WEB_GATEWAY_FOXGLOVE_SERVER_H_
 #define FRAMETREE_WEB_GATEWAY_FOXGLOVE_SERVER_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -18,7 +19,9 @@ class FoxgloveServer {
   // Listens on host:port (port 0: a free one); serves from a thread of its own. Publish must
   // get every delta of the feed from its first on: the server keeps the edges they leave, which
   // a new subscription gets first.
-  static absl::StatusOr<std::unique_ptr<FoxgloveServer>> Start(const std::string& host, int port);
+  // `accept_origin` decides on a handshake's Origin header ("" when none).
+  static absl::StatusOr<std::unique_ptr<FoxgloveServer>> Start(
+      const std::string& host, int port, std::function<bool(const std::string&)> accept_origin);
   ~FoxgloveServer();  // closes every connection and joins the thread
   FoxgloveServer(const FoxgloveServer&) = delete;
   FoxgloveServer& operator=(const FoxgloveServer&) = delete;

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <thread>
 #include <utility>
@@ -14,14 +15,17 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "web/gateway/json_out.h"
+#include "web/gateway/upstream.h"
 
 namespace frametree::web {
 namespace {
 
 using nlohmann::json;
 
-// Threads for requests: every open event stream holds one (a page holds two).
+// Threads for requests: every open event stream holds one (a page holds two), so that at most
+// kMaxStreams are open at once (more are answered 503) and the rest serve requests.
 constexpr int kHttpThreads = 64;
+constexpr int kMaxStreams = 16;
 // How often an idle event stream gets a comment line (keeps proxies and the browser's
 // EventSource from thinking it dead, and finds a closed one).
 constexpr std::chrono::milliseconds kStreamIdle(1000);
@@ -76,6 +80,27 @@ absl::Status ReadTime(const httplib::Request& req, LookupTime* time, int64_t* re
   return absl::OkStatus();
 }
 
+// With ?clamp=history, a time before the oldest sample of the tree (at `revision`) reads at the
+// oldest, one after the newest at the newest: the page's time slider sends its ends as
+// doubles, which cannot hold every nanosecond near 1.7e18.
+absl::Status ClampToHistory(const httplib::Request& req, const Mirror& mirror, int64_t revision,
+                            LookupTime* time) {
+  if (time->mode != LookupTime::Mode::kAt || !req.has_param("clamp")) return absl::OkStatus();
+  if (req.get_param_value("clamp") != "history") {
+    return absl::InvalidArgumentError("clamp: 'history' expected");
+  }
+  absl::StatusOr<FrameList> list = mirror.ListFrames("", revision);
+  if (!list.ok()) return list.status();
+  std::optional<TimeNs> lo, hi;
+  for (const FrameInfo& f : list->frames) {
+    if (f.oldest_stamp_ns && (!lo || *f.oldest_stamp_ns < *lo)) lo = f.oldest_stamp_ns;
+    if (f.newest_stamp_ns && (!hi || *f.newest_stamp_ns > *hi)) hi = f.newest_stamp_ns;
+  }
+  if (lo && time->time_ns < *lo) time->time_ns = *lo;
+  if (hi && time->time_ns > *hi) time->time_ns = *hi;
+  return absl::OkStatus();
+}
+
 json TimeJson(const LookupTime& t) {
   return t.mode == LookupTime::Mode::kAt ? json(t.time_ns) : json();
 }
@@ -90,12 +115,31 @@ bool WriteEvents(httplib::DataSink& sink, const std::vector<std::string>& events
   return sink.write(out.data(), out.size());
 }
 
+// One open event stream counted in `open`: taken before the stream starts, given back when the
+// response (which holds it) is destroyed.
+struct StreamSlot {
+  std::atomic<int>* open;
+  ~StreamSlot() { open->fetch_sub(1); }
+};
+std::shared_ptr<StreamSlot> TakeStreamSlot(std::atomic<int>* open) {
+  if (open->fetch_add(1) >= kMaxStreams) {
+    open->fetch_sub(1);
+    return nullptr;
+  }
+  return std::make_shared<StreamSlot>(StreamSlot{open});
+}
+absl::Status TooManyStreams() {
+  return absl::UnavailableError(
+      absl::StrCat("too many open event streams (at most ", kMaxStreams, "); close one"));
+}
+
 void StartStream(httplib::Response& res, std::shared_ptr<EventQueue> queue,
-                 std::shared_ptr<void> keep, const std::atomic<bool>* stopping) {
+                 std::shared_ptr<StreamSlot> slot, std::shared_ptr<void> keep,
+                 const std::atomic<bool>* stopping) {
   res.set_header("Cache-Control", "no-store");
   res.set_header("X-Accel-Buffering", "no");
   res.set_chunked_content_provider(
-      "text/event-stream", [queue, keep, stopping](size_t, httplib::DataSink& sink) {
+      "text/event-stream", [queue, slot, keep, stopping](size_t, httplib::DataSink& sink) {
         if (stopping->load()) return false;
         bool lost = false;
         std::vector<std::string> events = queue->Pop(kStreamIdle, &lost);
@@ -113,16 +157,18 @@ struct HttpServer::Impl {
   std::thread thread;
   int port = 0;
   std::atomic<bool> stopping{false};
+  std::atomic<int> open_streams{0};
 
-  void Routes(const std::string& web_root);
+  bool Routes(const std::string& web_root);
   void Tree(const httplib::Request& req, httplib::Response& res);
   void Poses(const httplib::Request& req, httplib::Response& res);
   void Lookup(const httplib::Request& req, httplib::Response& res);
   void Watch(const httplib::Request& req, httplib::Response& res);
 };
 
-void HttpServer::Impl::Routes(const std::string& web_root) {
-  if (!web_root.empty()) http.set_mount_point("/", web_root);
+// False when `web_root` is not a directory.
+bool HttpServer::Impl::Routes(const std::string& web_root) {
+  if (!web_root.empty() && !http.set_mount_point("/", web_root)) return false;
   http.Get("/api/status", [this](const httplib::Request&, httplib::Response& res) {
     SendJson(res, {{"status", StatusJson(mirror->status())},
                    {"now_ns", absl::ToUnixNanos(absl::Now())}});
@@ -133,11 +179,14 @@ void HttpServer::Impl::Routes(const std::string& web_root) {
            [this](const httplib::Request& q, httplib::Response& r) { Lookup(q, r); });
   http.Get("/api/watch", [this](const httplib::Request& q, httplib::Response& r) { Watch(q, r); });
   http.Get("/api/events", [this](const httplib::Request&, httplib::Response& res) {
+    std::shared_ptr<StreamSlot> slot = TakeStreamSlot(&open_streams);
+    if (slot == nullptr) return SendError(res, TooManyStreams());
     std::shared_ptr<EventQueue> queue = events.Subscribe();
     // The stream starts with the status, so that the page knows at once where things stand.
     queue->Push(json{{"type", "status"}, {"status", StatusJson(mirror->status())}}.dump());
-    StartStream(res, queue, nullptr, &stopping);
+    StartStream(res, queue, std::move(slot), nullptr, &stopping);
   });
+  return true;
 }
 
 // GET /api/tree[?root=F][&revision=R]: every frame (of F's subtree), parents first.
@@ -163,6 +212,9 @@ void HttpServer::Impl::Poses(const httplib::Request& req, httplib::Response& res
   LookupTime time;
   int64_t revision = 0;
   if (absl::Status s = ReadTime(req, &time, &revision); !s.ok()) return SendError(res, s);
+  if (absl::Status s = ClampToHistory(req, *mirror, revision, &time); !s.ok()) {
+    return SendError(res, s);
+  }
   const std::string fixed = req.get_param_value("fixed");
   if (fixed.empty()) return SendError(res, absl::InvalidArgumentError("fixed: a frame expected"));
   absl::StatusOr<FrameList> list = mirror->ListFrames("", revision);
@@ -198,6 +250,9 @@ void HttpServer::Impl::Lookup(const httplib::Request& req, httplib::Response& re
   LookupTime time;
   int64_t revision = 0;
   if (absl::Status s = ReadTime(req, &time, &revision); !s.ok()) return SendError(res, s);
+  if (absl::Status s = ClampToHistory(req, *mirror, revision, &time); !s.ok()) {
+    return SendError(res, s);
+  }
   LookupQuery query =
       LookupQuery::Of(req.get_param_value("target"), req.get_param_value("source"), time);
   absl::StatusOr<LookupResult> r = mirror->Lookup(query, revision);
@@ -217,6 +272,8 @@ void HttpServer::Impl::Watch(const httplib::Request& req, httplib::Response& res
   if (target.empty() || source.empty()) {
     return SendError(res, absl::InvalidArgumentError("target and source: frames expected"));
   }
+  std::shared_ptr<StreamSlot> slot = TakeStreamSlot(&open_streams);
+  if (slot == nullptr) return SendError(res, TooManyStreams());
   auto queue = std::make_shared<EventQueue>(64);
   WatchTransformOptions options;
   options.watch.on_disconnect = [queue](const absl::Status& s) {
@@ -238,20 +295,35 @@ void HttpServer::Impl::Watch(const httplib::Request& req, httplib::Response& res
         return true;
       });
   // The stream holds the watch: it is cancelled when the page closes the stream.
-  StartStream(res, queue, watch, &stopping);
+  StartStream(res, queue, std::move(slot), watch, &stopping);
 }
 
 HttpServer::HttpServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
 absl::StatusOr<std::unique_ptr<HttpServer>> HttpServer::Start(const std::string& host, int port,
                                                               const std::string& web_root,
-                                                              Client& client,
-                                                              const Mirror& mirror) {
+                                                              Client& client, const Mirror& mirror,
+                                                              bool allow_remote) {
   auto impl = std::make_unique<Impl>();
+  if (!allow_remote) {
+    impl->http.set_pre_routing_handler([](const httplib::Request& req, httplib::Response& res) {
+      const std::string host = req.get_header_value("Host");
+      if (host.empty() || IsLoopbackAuthority(host))
+        return httplib::Server::HandlerResponse::Unhandled;
+      SendError(res, absl::PermissionDeniedError(
+                         absl::StrCat("Host '", host,
+                                      "' is not this machine (frametree-web runs without "
+                                      "--allow_remote)")));
+      return httplib::Server::HandlerResponse::Handled;
+    });
+  }
   impl->client = &client;
   impl->mirror = &mirror;
   impl->http.new_task_queue = [] { return new httplib::ThreadPool(kHttpThreads); };
-  impl->Routes(web_root);
+  if (!impl->Routes(web_root)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--web_root: '", web_root, "' is not a directory (the page's files)"));
+  }
   if (port == 0) {
     impl->port = impl->http.bind_to_any_port(host);
     if (impl->port < 0) {

@@ -19,10 +19,12 @@ namespace frametree::web {
 class HttpServer {
  public:
   // Listens on host:port (0: a free port) and serves from threads of its own. `client` (for
-  // WatchTransform) and `mirror` must outlive the server.
+  // WatchTransform) and `mirror` must outlive the server. Without `allow_remote` a request
+  // whose Host header is not this machine (localhost, a loopback address) is refused (403).
   static absl::StatusOr<std::unique_ptr<HttpServer>> Start(const std::string& host, int port,
                                                            const std::string& web_root,
-                                                           Client& client, const Mirror& mirror);
+                                                           Client& client, const Mirror& mirror,
+                                                           bool allow_remote);
   ~HttpServer();  // stops listening, ends the streams and joins the threads
   HttpServer(const HttpServer&) = delete;
   HttpServer& operator=(const HttpServer&) = delete;

@@ -7,7 +7,9 @@
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <functional>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -35,16 +37,16 @@ ABSL_FLAG(bool, allow_remote, false,
           "Allow a listen address other than loopback (the page and the Foxglove port have no "
           "authentication of their own: anyone who reaches them reads the tree).");
 
+ABSL_FLAG(std::vector<std::string>, allowed_origins, {},
+          "Origins (e.g. https://app.foxglove.dev) whose pages may open the Foxglove port, "
+          "besides loopback ones (comma-separated; --allow_remote allows every one).");
+
 ABSL_DECLARE_FLAG(std::string, server);
 
 namespace {
 
 volatile std::sig_atomic_t g_stop = 0;
 void OnSignal(int) { g_stop = 1; }
-
-bool IsLoopback(const std::string& host) {
-  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
-}
 
 int Fail(const absl::Status& s) {
   std::fprintf(stderr, "frametree-web: %s: %s\n", frametree::StatusCodeName(s.code()),
@@ -77,7 +79,7 @@ int main(int argc, char** argv) {
     }
   }
   for (const std::string& host : {http_host, fox_host}) {
-    if (!host.empty() && !IsLoopback(host) && !absl::GetFlag(FLAGS_allow_remote)) {
+    if (!host.empty() && !web::IsLoopbackAddress(host) && !absl::GetFlag(FLAGS_allow_remote)) {
       return Fail(absl::InvalidArgumentError("listening on '" + host +
                                              "' (not loopback) needs --allow_remote"));
     }
@@ -85,8 +87,11 @@ int main(int argc, char** argv) {
   absl::StatusOr<std::unique_ptr<Client>> client = web::ConnectUpstream();
   if (!client.ok()) return Fail(client.status());
 
-  // The feed is made before the mirror, so that the mirror's first revision reaches it; the
-  // sinks are set once the servers exist (the feed waits for them below).
+  // The feed is made before the servers, so that the mirror's first revision reaches it; the
+  // sinks see the servers once they exist (the feed waits for them below). Every exit, the
+  // error paths included, tears down in one order (the guard below): the mirror's callback
+  // stops reaching the feed, the feed's thread ends (no sink runs any more), then the
+  // servers, then the mirror.
   std::unique_ptr<web::FoxgloveServer> fox;
   std::unique_ptr<web::HttpServer> http;
   absl::Notification servers_ready;
@@ -94,38 +99,58 @@ int main(int argc, char** argv) {
   std::unique_ptr<web::TreeFeed> feed;
   MirrorOptions options;
   options.root = absl::GetFlag(FLAGS_root);
-  web::TreeFeed* feed_ptr = nullptr;
-  std::atomic<web::TreeFeed*> feed_for_mirror{nullptr};
-  options.on_revision = [&feed_for_mirror](int64_t revision) {
-    if (web::TreeFeed* f = feed_for_mirror.load()) f->Notify(revision);
+  // The feed as the mirror's threads see it; guarded by feed_mu, so that once it is null no
+  // on_revision is inside Notify.
+  std::mutex feed_mu;
+  web::TreeFeed* feed_for_mirror = nullptr;
+  options.on_revision = [&feed_mu, &feed_for_mirror](int64_t revision) {
+    std::lock_guard<std::mutex> lock(feed_mu);
+    if (feed_for_mirror != nullptr) feed_for_mirror->Notify(revision);
   };
+  struct Teardown {
+    std::function<void()> run;
+    ~Teardown() { run(); }
+  } teardown{[&] {
+    {
+      std::lock_guard<std::mutex> lock(feed_mu);
+      feed_for_mirror = nullptr;
+    }
+    if (!servers_ready.HasBeenNotified()) servers_ready.Notify();
+    feed.reset();
+    http.reset();
+    fox.reset();
+    mirror.reset();
+  }};
   mirror = Mirror::Start(**client, options);
   std::vector<web::TreeFeed::Sink> sinks;
   sinks.push_back([&](std::shared_ptr<const web::Delta> d) {
     servers_ready.WaitForNotification();
     if (fox) fox->Publish(d);
-    http->Publish(d);
+    if (http) http->Publish(d);
   });
   feed = std::make_unique<web::TreeFeed>(*mirror, std::move(sinks));
-  feed_ptr = feed.get();
-  feed_for_mirror = feed_ptr;
+  {
+    std::lock_guard<std::mutex> lock(feed_mu);
+    feed_for_mirror = feed.get();
+  }
 
   if (foxglove) {
     absl::StatusOr<std::unique_ptr<web::FoxgloveServer>> f =
-        web::FoxgloveServer::Start(fox_host, fox_port);
-    if (!f.ok()) {
-      servers_ready.Notify();
-      return Fail(f.status());
-    }
+        web::FoxgloveServer::Start(fox_host, fox_port, [](const std::string& origin) {
+          if (origin.empty() || absl::GetFlag(FLAGS_allow_remote)) return true;
+          if (web::IsLoopbackAuthority(origin)) return true;
+          for (const std::string& o : absl::GetFlag(FLAGS_allowed_origins)) {
+            if (o == origin) return true;
+          }
+          return false;
+        });
+    if (!f.ok()) return Fail(f.status());
     fox = *std::move(f);
   }
-  absl::StatusOr<std::unique_ptr<web::HttpServer>> h = web::HttpServer::Start(
-      http_host, http_port, absl::GetFlag(FLAGS_web_root), **client, *mirror);
-  if (!h.ok()) {
-    fox.reset();
-    servers_ready.Notify();
-    return Fail(h.status());
-  }
+  absl::StatusOr<std::unique_ptr<web::HttpServer>> h =
+      web::HttpServer::Start(http_host, http_port, absl::GetFlag(FLAGS_web_root), **client, *mirror,
+                             absl::GetFlag(FLAGS_allow_remote));
+  if (!h.ok()) return Fail(h.status());
   http = *std::move(h);
   servers_ready.Notify();
   std::fprintf(stderr, "frametree-web: upstream %s\n", absl::GetFlag(FLAGS_server).c_str());
@@ -152,10 +177,5 @@ int main(int argc, char** argv) {
     }
   }
   std::fprintf(stderr, "frametree-web: stopping\n");
-  feed_for_mirror = nullptr;
-  http.reset();
-  fox.reset();
-  feed.reset();
-  mirror.reset();
-  return 0;
+  return 0;  // the teardown guard stops the feed, the servers and the mirror, in that order
 }

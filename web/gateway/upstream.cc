@@ -1,6 +1,9 @@
 #include "web/gateway/upstream.h"
 
+#include <arpa/inet.h>
+
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <string>
 #include <utility>
@@ -58,6 +61,33 @@ absl::StatusOr<std::unique_ptr<Client>> ConnectUpstream() {
   return Client::Connect(absl::GetFlag(FLAGS_server), options);
 }
 
+bool IsLoopbackAddress(const std::string& host) {
+  unsigned char addr[16];
+  if (inet_pton(AF_INET, host.c_str(), addr) == 1) return addr[0] == 127;
+  if (inet_pton(AF_INET6, host.c_str(), addr) != 1) return false;
+  static const unsigned char kLoopback6[16] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1};
+  return std::memcmp(addr, kLoopback6, 16) == 0;
+}
+
+bool IsLoopbackAuthority(const std::string& authority) {
+  std::string a = authority;
+  if (const std::size_t scheme = a.find("://"); scheme != std::string::npos)
+    a = a.substr(scheme + 3);
+  std::string host;
+  if (!a.empty() && a.front() == '[') {
+    const std::size_t close = a.find(']');
+    if (close == std::string::npos) return false;
+    host = a.substr(1, close - 1);
+    const std::string rest = a.substr(close + 1);
+    if (!rest.empty() && rest.front() != ':') return false;
+  } else {
+    const std::size_t colon = a.find(':');
+    host = a.substr(0, colon);
+    if (colon != std::string::npos && a.find(':', colon + 1) != std::string::npos) return false;
+  }
+  return absl::AsciiStrToLower(host) == "localhost" || IsLoopbackAddress(host);
+}
+
 absl::Status ParseListen(const std::string& text, const std::string& flag, std::string* host,
                          int* port) {
   const std::size_t colon = text.rfind(':');
@@ -66,6 +96,12 @@ absl::Status ParseListen(const std::string& text, const std::string& flag, std::
   }
   std::string h = text.substr(0, colon);
   if (h.size() > 2 && h.front() == '[' && h.back() == ']') h = h.substr(1, h.size() - 2);
+  // An IP address, not a name: what is loopback is then decided on the address itself.
+  unsigned char addr[16];
+  if (inet_pton(AF_INET, h.c_str(), addr) != 1 && inet_pton(AF_INET6, h.c_str(), addr) != 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(flag, ": '", h, "' is not an IP address (e.g. 127.0.0.1 or [::1])"));
+  }
   int p = 0;
   if (!absl::SimpleAtoi(text.substr(colon + 1), &p) || p < 0 || p > 65535) {
     return absl::InvalidArgumentError(absl::StrCat(flag, ": '", text, "' has no port 0-65535"));

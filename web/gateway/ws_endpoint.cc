@@ -55,8 +55,17 @@ std::unique_ptr<WsEndpoint> WsEndpoint::Start(const std::string& host, int port,
     return nullptr;
   }
   ws.set_reuse_addr(true);
+  // A client message is a subscribe or unsubscribe: a MiB is plenty (websocketpp's default
+  // is 32 MiB per message).
+  ws.set_max_message_size(kMaxMessageSize);
   ws.set_validate_handler([self](Handle h) {
     WsServer::connection_ptr con = self->ws.get_con_from_hdl(h);
+    if (self->handlers.accept_origin && !self->handlers.accept_origin(con->get_origin())) {
+      con->set_status(websocketpp::http::status_code::forbidden);
+      con->set_body("frametree-web: the Origin '" + con->get_origin() +
+                    "' is not loopback (see --allowed_origins)\n");
+      return false;
+    }
     for (const std::string& p : con->get_requested_subprotocols()) {
       if (p == self->subprotocol) {
         con->select_subprotocol(p);
@@ -132,14 +141,16 @@ void WsEndpoint::Post(std::function<void()> task) {
   asio::post(impl_->ws.get_io_service(), std::move(task));
 }
 
-void WsEndpoint::SendText(ConnectionId id, const std::string& text) {
-  auto it = impl_->handles.find(id);
-  if (it == impl_->handles.end()) return;
-  websocketpp::lib::error_code ec;
-  impl_->ws.send(it->second, text, websocketpp::frame::opcode::text, ec);
+void WsEndpoint::SendText(ConnectionId id, const std::string& text, std::size_t max_buffered) {
+  Send(id, text, /*binary=*/false, max_buffered);
 }
 
 void WsEndpoint::SendBinary(ConnectionId id, const std::string& data, std::size_t max_buffered) {
+  Send(id, data, /*binary=*/true, max_buffered);
+}
+
+void WsEndpoint::Send(ConnectionId id, const std::string& data, bool binary,
+                      std::size_t max_buffered) {
   auto it = impl_->handles.find(id);
   if (it == impl_->handles.end()) return;
   websocketpp::lib::error_code ec;
@@ -149,7 +160,9 @@ void WsEndpoint::SendBinary(ConnectionId id, const std::string& data, std::size_
     con->close(websocketpp::close::status::policy_violation, "reader too slow", ec);
     return;
   }
-  impl_->ws.send(it->second, data.data(), data.size(), websocketpp::frame::opcode::binary, ec);
+  impl_->ws.send(it->second, data.data(), data.size(),
+                 binary ? websocketpp::frame::opcode::binary : websocketpp::frame::opcode::text,
+                 ec);
 }
 
 }  // namespace frametree::web

@@ -21,6 +21,9 @@ class WsEndpoint {
     std::function<void(ConnectionId, const std::string& text)> on_text;
     std::function<void(ConnectionId)> on_binary;  // a binary message (its payload unused)
     std::function<void(ConnectionId)> on_close;
+    // Whether a handshake with this Origin header ("" when none) is accepted (unset: every
+    // one); a refused one gets HTTP 403.
+    std::function<bool(const std::string& origin)> accept_origin;
   };
   // Listens on host:port (0: a free port), accepting only handshakes that offer `subprotocol`
   // (selected in the answer; others get HTTP 400). "" in *error on success.
@@ -36,13 +39,16 @@ class WsEndpoint {
   void Post(std::function<void()> task);
   // Endpoint thread only. A connection with more than `max_buffered` bytes unsent is closed
   // (a reader too slow for the stream) and the message dropped.
-  void SendText(ConnectionId id, const std::string& text);
+  void SendText(ConnectionId id, const std::string& text, std::size_t max_buffered);
   void SendBinary(ConnectionId id, const std::string& data, std::size_t max_buffered);
+  // The largest client message accepted (a larger one closes the connection, 1009).
+  static constexpr std::size_t kMaxMessageSize = 1u << 20;
 
   struct Impl;
 
  private:
   explicit WsEndpoint(std::unique_ptr<Impl> impl);
+  void Send(ConnectionId id, const std::string& data, bool binary, std::size_t max_buffered);
   std::unique_ptr<Impl> impl_;
 };
 

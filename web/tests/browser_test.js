@@ -6,15 +6,19 @@
 // screenshot is saved to the build directory (web-view.png).
 'use strict';
 const path = require('node:path');
-const puppeteer = require('puppeteer-core');
+const fs = require('node:fs');
 const h = require('./harness');
+const puppeteer = h.requireOrSkip('puppeteer-core');
 
 const FRAMES = ['world', 'base_link', 'lidar', 'camera', 'gripper'];
-const CHROMIUM = process.env.FRAMETREE_CHROMIUM || '/usr/bin/chromium';
+const CHROMIUM = process.env.FRAMETREE_CHROMIUM;
+if (!CHROMIUM || !fs.existsSync(CHROMIUM)) h.skip(`chromium not found at configure time (FRAMETREE_CHROMIUM='${CHROMIUM || ''}'; scripts/install-deps.sh web)`);
 
 function revisionOf(out) { return Number(out.match(/revision (\d+)/)[1]); }
 
-// The readout's value (full precision, data-value) equals lookup --json of A, B.
+// The readout's value equals lookup --json of A, B to 1e-9. It is read from the readout's
+// data-value attribute (the JSON of the value at full precision), not from the shown text,
+// which is rounded for reading.
 function checkReadout(v, x, what) {
   for (let i = 0; i < 3; ++i) h.near(v.translation[i], x.translation[i], `${what} translation[${i}]`);
   for (const k of ['w', 'x', 'y', 'z']) h.near(v.quaternion[k], x.quaternion[k], `${what} quaternion.${k}`);

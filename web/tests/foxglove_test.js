@@ -4,9 +4,9 @@
 // message per revision holding the changed edges only, each equal to `frametree lookup --json`
 // of its parent/child pair to 1e-9, stamped with the sample's stamp.
 'use strict';
-const { FoxgloveClient } = require('@foxglove/ws-protocol');
-const WebSocket = require('ws');
 const h = require('./harness');
+const { FoxgloveClient } = h.requireOrSkip('@foxglove/ws-protocol');
+const WebSocket = h.requireOrSkip('ws');
 
 // A subscriber of /tf: `edges` holds the newest transform per child, `messages` every message.
 function subscribe(port) {

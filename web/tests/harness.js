@@ -7,6 +7,21 @@ const fs = require('node:fs');
 const os = require('node:os');
 const path = require('node:path');
 
+// A missing prerequisite: the test exits 77 (ctest's SKIP_RETURN_CODE) saying what is missing.
+function skip(reason) {
+  console.error(`SKIP: ${reason}`);
+  process.exit(77);
+}
+// `require(name)`, or a skip naming the package when it is not installed.
+function requireOrSkip(name) {
+  try {
+    return require(name);
+  } catch (e) {
+    if (e && e.code === 'MODULE_NOT_FOUND') skip(`npm package ${name} not installed (scripts/install-deps.sh web): ${e.message.split('\n')[0]}`);
+    throw e;
+  }
+}
+
 const BUILD = process.env.FRAMETREE_BUILD_DIR;
 const REPO = process.env.FRAMETREE_REPO;
 if (!BUILD || !REPO) throw new Error('FRAMETREE_BUILD_DIR and FRAMETREE_REPO must be set (ctest sets them)');
@@ -14,14 +29,20 @@ const SERVER = path.join(BUILD, 'frametree-server');
 const CLI = path.join(BUILD, 'frametree');
 const GATEWAY = path.join(BUILD, 'frametree-web');
 const TREE_YAML = path.join(REPO, 'docs/examples/tree.yaml');
+for (const b of [SERVER, CLI, GATEWAY]) {
+  if (!fs.existsSync(b)) skip(`${b} is not built`);
+}
 
 const started = [];
 
-// A child process whose stderr is kept; `waitFor(re)` resolves with the first match of a line.
+// A child process whose stderr is kept (`child.log`); `waitFor(re)` resolves with the first match of a line.
+// `child.out` collects its stdout.
 function start(binary, args) {
-  const proc = spawn(binary, args, { stdio: ['ignore', 'ignore', 'pipe'] });
+  const proc = spawn(binary, args, { stdio: ['ignore', 'pipe', 'pipe'] });
   started.push(proc);
-  const child = { proc, log: '', waiters: [] };
+  const child = { proc, log: '', out: '', waiters: [] };
+  proc.stdout.setEncoding('utf8');
+  proc.stdout.on('data', (chunk) => { child.out += chunk; });
   proc.stderr.setEncoding('utf8');
   proc.stderr.on('data', (chunk) => {
     child.log += chunk;
@@ -46,6 +67,11 @@ function start(binary, args) {
       const i = child.waiters.indexOf(w);
       if (i >= 0) { child.waiters.splice(i, 1); reject(new Error(`no ${re} within ${timeoutMs} ms: ${child.log}`)); }
     }, timeoutMs);
+  });
+  // Resolves with { code, signal } when the process exits by itself.
+  child.wait = () => new Promise((resolve) => {
+    if (child.exited) return resolve(child.exited);
+    proc.once('exit', (code, sig) => resolve({ code, signal: sig }));
   });
   child.stop = (signal = 'SIGTERM') => new Promise((resolve) => {
     if (child.exited) return resolve(child.exited);
@@ -114,5 +140,5 @@ function run(main) {
     (e) => { console.error('FAIL:', e && e.stack ? e.stack : e); cleanup(); process.exit(1); });
 }
 
-module.exports = { BUILD, REPO, CLI, TREE_YAML, start, startServer, startGateway, cli, lookupJson,
+module.exports = { skip, requireOrSkip, BUILD, REPO, CLI, TREE_YAML, start, startServer, startGateway, cli, lookupJson,
   tmpDir, near, sleep, until, run };

@@ -24,9 +24,12 @@ async function getJson(port, p) {
 }
 
 // Reads events of an event stream until `enough(events)` (a number: that many), then closes it.
+// The promise's `first` resolves when the first event came (the stream is subscribed).
 function events(port, p, enough, timeoutMs = 5000) {
   const done = typeof enough === 'number' ? (got) => got.length >= enough : enough;
-  return new Promise((resolve, reject) => {
+  let firstCame;
+  const first = new Promise((r) => { firstCame = r; });
+  const all = new Promise((resolve, reject) => {
     const got = [];
     const req = http.get({ host: '127.0.0.1', port, path: p }, (res) => {
       if (!/text\/event-stream/.test(res.headers['content-type'])) reject(new Error(`type ${res.headers['content-type']}`));
@@ -39,7 +42,7 @@ function events(port, p, enough, timeoutMs = 5000) {
           const block = buf.slice(0, i);
           buf = buf.slice(i + 2);
           const data = block.split('\n').filter((l) => l.startsWith('data: ')).map((l) => l.slice(6)).join('');
-          if (data) got.push(JSON.parse(data));
+          if (data) { got.push(JSON.parse(data)); firstCame(); }
           if (done(got)) { req.destroy(); resolve(got); return; }
         }
       });
@@ -47,6 +50,14 @@ function events(port, p, enough, timeoutMs = 5000) {
     req.on('error', () => {});
     setTimeout(() => { req.destroy(); reject(new Error(`not enough events from ${p}: ${JSON.stringify(got)}`)); }, timeoutMs);
   });
+  all.first = first;
+  return all;
+}
+
+// frametree-web with `args` and a --server nobody listens on, run to its exit (bounded).
+function runGateway(args) {
+  return spawnSync(path.join(h.BUILD, 'frametree-web'), ['--server=127.0.0.1:1', ...args],
+    { encoding: 'utf8', timeout: 20000, killSignal: 'SIGKILL' });
 }
 
 function checkReadout(v, x, what) {
@@ -56,10 +67,17 @@ function checkReadout(v, x, what) {
 }
 
 h.run(async () => {
-  // A listen address other than loopback needs --allow_remote (exit 2, usage).
-  const remote = spawnSync(path.join(h.BUILD, 'frametree-web'), ['--http_listen=0.0.0.0:0'], { encoding: 'utf8' });
-  if (remote.status !== 2 || !/--allow_remote/.test(remote.stderr)) {
-    throw new Error(`0.0.0.0 without --allow_remote: exit ${remote.status}: ${remote.stderr}`);
+  // Bad flags exit 2 (usage) with a message: a listen address other than loopback without
+  // --allow_remote, one that is not an IP address, a --web_root that is not a directory.
+  for (const [args, re] of [
+    [['--http_listen=0.0.0.0:0'], /--allow_remote/],
+    [['--http_listen=127.0.0.1.example.com:0'], /--http_listen: '127\.0\.0\.1\.example\.com' is not an IP address/],
+    [['--http_listen=127.0.0.1:0', '--foxglove_listen=localhost:0'], /--foxglove_listen: 'localhost' is not an IP address/],
+    [['--http_listen=[::2]:0'], /--allow_remote/],
+    [['--http_listen=127.0.0.1:0', '--foxglove_listen=127.0.0.1:0', '--web_root=/nonexistent/page'], /--web_root: '\/nonexistent\/page' is not a directory/],
+  ]) {
+    const r = runGateway(args);
+    if (r.status !== 2 || !re.test(r.stderr)) throw new Error(`${args.join(' ')}: exit ${r.status ?? r.signal}: ${r.stderr}`);
   }
 
   const server = await h.startServer();
@@ -90,6 +108,11 @@ h.run(async () => {
   const at = await getJson(port, '/api/lookup?target=base_link&source=gripper&time=1767225600500000000');
   checkReadout(at.json, JSON.parse(h.cli(server.address, '--json', '--at=2026-01-01T00:00:00.5Z', 'lookup', 'base_link', 'gripper')), 'X_base_link_gripper at 00:00:00.5');
 
+  // clamp=history: a time before the oldest sample reads at the oldest (the slider's end).
+  const clamped = await getJson(port, '/api/lookup?target=base_link&source=gripper&time=1767225599999999000&clamp=history');
+  if (clamped.status !== 200 || clamped.json.time_ns !== 1767225600000000000) throw new Error(`clamped: ${JSON.stringify(clamped)}`);
+  checkReadout(clamped.json, JSON.parse(h.cli(server.address, '--json', '--at=2026-01-01T00:00:00Z', 'lookup', 'base_link', 'gripper')), 'X_base_link_gripper clamped to the oldest sample');
+
   const poses = await getJson(port, '/api/poses?fixed=camera');
   if (poses.json.poses.length !== 5) throw new Error(`poses: ${JSON.stringify(poses.json)}`);
   for (const p of poses.json.poses) {
@@ -110,7 +133,7 @@ h.run(async () => {
   // /api/events: the status first, then one event per revision with the changed frames (and
   // a status event every second in between).
   const ev = events(port, '/api/events', (got) => got.some((e) => e.type === 'revision'));
-  await h.sleep(200);
+  await ev.first;
   const rev = Number(h.cli(server.address, 'put', 'lidar', '--parent=base_link', '--translation=0.1,0,0.5', '--static').match(/revision (\d+)/)[1]);
   const got = await ev;
   const first = got[0];
@@ -123,7 +146,7 @@ h.run(async () => {
 
   // /api/watch: X_AB now, then after a change; an unknown frame's error.
   const w = events(port, '/api/watch?target=world&source=lidar', (got) => got.length >= 2);
-  await h.sleep(300);
+  await w.first;
   h.cli(server.address, 'put', 'lidar', '--parent=base_link', '--translation=0.3,0.2,0.5', '--static');
   const [now, next] = await w;
   if (now.type !== 'transform' || next.type !== 'transform' || next.revision <= now.revision) {

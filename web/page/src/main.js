@@ -132,7 +132,7 @@ async function refresh() {
       syncSelects();
       const time = view.live ? undefined : timeParam();
       view.poses = view.fixed
-        ? await getJson('/api/poses', { fixed: view.fixed, time, revision: tree.revision }) : null;
+        ? await getJson('/api/poses', { fixed: view.fixed, time, clamp: time && 'history', revision: tree.revision }) : null;
       if (!view.live) await lookupAtTime();
       const missing = [view.subtree, view.sel.a, view.sel.b].filter((n) => n && !names.includes(n));
       showError(missing.length ? `frame gone: ${missing.join(', ')}` : '');
@@ -193,7 +193,7 @@ function watchXab() {
 async function lookupAtTime() {
   if (!view.sel.a || !view.sel.b) return;
   try {
-    const r = await getJson('/api/lookup', { target: view.sel.a, source: view.sel.b, time: timeParam() });
+    const r = await getJson('/api/lookup', { target: view.sel.a, source: view.sel.b, time: timeParam(), clamp: 'history' });
     showXab({ value: r, revision: r.revision });
   } catch (e) {
     showXab({ error: { code: e.code, message: e.message } });
