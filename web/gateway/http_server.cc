@@ -118,15 +118,18 @@ bool WriteEvents(httplib::DataSink& sink, const std::vector<std::string>& events
 // One open event stream counted in `open`: taken before the stream starts, given back when the
 // response (which holds it) is destroyed.
 struct StreamSlot {
-  std::atomic<int>* open;
+  explicit StreamSlot(std::atomic<int>* o) : open(o) {}
+  StreamSlot(const StreamSlot&) = delete;
+  StreamSlot& operator=(const StreamSlot&) = delete;
   ~StreamSlot() { open->fetch_sub(1); }
+  std::atomic<int>* open;
 };
 std::shared_ptr<StreamSlot> TakeStreamSlot(std::atomic<int>* open) {
   if (open->fetch_add(1) >= kMaxStreams) {
     open->fetch_sub(1);
     return nullptr;
   }
-  return std::make_shared<StreamSlot>(StreamSlot{open});
+  return std::make_shared<StreamSlot>(open);
 }
 absl::Status TooManyStreams() {
   return absl::UnavailableError(
@@ -320,6 +323,12 @@ absl::StatusOr<std::unique_ptr<HttpServer>> HttpServer::Start(const std::string&
   impl->client = &client;
   impl->mirror = &mirror;
   impl->http.new_task_queue = [] { return new httplib::ThreadPool(kHttpThreads); };
+  // SO_REUSEADDR only: httplib's default, SO_REUSEPORT, lets a second gateway bind a port in
+  // use and share its requests instead of failing.
+  impl->http.set_socket_options([](socket_t sock) {
+    int yes = 1;
+    setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+  });
   if (!impl->Routes(web_root)) {
     return absl::InvalidArgumentError(
         absl::StrCat("--web_root: '", web_root, "' is not a directory (the page's files)"));

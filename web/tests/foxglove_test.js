@@ -56,6 +56,44 @@ h.run(async () => {
     });
     plain.on('error', () => {});
   });
+  // A page of another site (its Origin) is refused (403); a loopback one is not.
+  const handshake = (origin) => new Promise((resolve) => {
+    const ws = new WebSocket(`ws://127.0.0.1:${gateway.foxglovePort}/`, ['foxglove.websocket.v1'], { origin });
+    ws.on('open', () => { ws.close(); resolve(101); });
+    ws.on('unexpected-response', (_req, res) => resolve(res.statusCode));
+    ws.on('error', () => {});
+  });
+  for (const [origin, want] of [['http://evil.example', 403], ['http://127.0.0.1.evil.example:8080', 403],
+    ['http://localhost:8080', 101], ['http://127.0.0.1:9', 101]]) {
+    const got = await handshake(origin);
+    if (got !== want) throw new Error(`Origin ${origin}: ${got}, expected ${want}`);
+  }
+
+  // Bad client messages: one status per message (its first problem), 64 subscriptions at most.
+  await new Promise((resolve, reject) => {
+    const ws = new WebSocket(`ws://127.0.0.1:${gateway.foxglovePort}/`, ['foxglove.websocket.v1']);
+    const statuses = [];
+    ws.on('open', () => {
+      ws.send(JSON.stringify({ op: 'subscribe' }));
+      ws.send(JSON.stringify({ op: 'subscribe', subscriptions: [{ id: 2 ** 32, channelId: 1 }, { id: 1, channelId: 9 }] }));
+      ws.send(JSON.stringify({ op: 'subscribe', subscriptions: Array.from({ length: 70 }, (_, i) => ({ id: i, channelId: 1 })) }));
+    });
+    ws.on('message', (data, binary) => {
+      if (binary) return;
+      const m = JSON.parse(data.toString());
+      if (m.op !== 'status') return;
+      statuses.push(m);
+      if (statuses.length < 3) return;
+      setTimeout(() => {
+        ws.close();
+        const want = [/"subscriptions" must be an array/, /id \(uint32\)/, /at most 64 subscriptions/];
+        if (statuses.length !== 3 || !want.every((re, i) => re.test(statuses[i].message) && statuses[i].level === 2)) {
+          reject(new Error(`statuses ${JSON.stringify(statuses)}`));
+        } else resolve();
+      }, 300);
+    });
+    ws.on('error', reject);
+  });
 
   const sub = subscribe(gateway.foxglovePort);
   // The whole tree first: every non-root frame of tree.yaml.

@@ -27,12 +27,17 @@ async function getJson(port, p) {
 // The promise's `first` resolves when the first event came (the stream is subscribed).
 function events(port, p, enough, timeoutMs = 5000) {
   const done = typeof enough === 'number' ? (got) => got.length >= enough : enough;
-  let firstCame;
-  const first = new Promise((r) => { firstCame = r; });
+  let firstCame, notStream;
+  const first = new Promise((r, j) => { firstCame = r; notStream = j; });
+  first.catch(() => {});
   const all = new Promise((resolve, reject) => {
     const got = [];
     const req = http.get({ host: '127.0.0.1', port, path: p }, (res) => {
-      if (!/text\/event-stream/.test(res.headers['content-type'])) reject(new Error(`type ${res.headers['content-type']}`));
+      if (!/text\/event-stream/.test(res.headers['content-type'])) {
+        const e = new Error(`${p}: HTTP ${res.statusCode}, type ${res.headers['content-type']}`);
+        notStream(e);
+        reject(e);
+      }
       let buf = '';
       res.setEncoding('utf8');
       res.on('data', (c) => {
@@ -155,6 +160,32 @@ h.run(async () => {
   checkReadout(next.value, h.lookupJson(server.address, 'world', 'lidar'), 'watched X_world_lidar');
   const [gone] = await events(port, '/api/watch?target=world&source=nope', 1);
   if (gone.error.code !== 'NOT_FOUND') throw new Error(`watch of an unknown frame: ${JSON.stringify(gone)}`);
+
+  // A Host that is not this machine (DNS rebinding) is refused.
+  const rebound = await new Promise((resolve, reject) => {
+    http.get({ host: '127.0.0.1', port, path: '/api/status', headers: { Host: `evil.example:${port}` } }, (res) => {
+      let body = '';
+      res.on('data', (c) => { body += c; });
+      res.on('end', () => resolve({ status: res.statusCode, body }));
+    }).on('error', reject);
+  });
+  if (rebound.status !== 403 || !/PERMISSION_DENIED/.test(rebound.body)) throw new Error(`Host evil.example: ${JSON.stringify(rebound)}`);
+  const named = await get(port, '/api/status');
+  if (named.status !== 200) throw new Error(`Host 127.0.0.1: ${named.status}`);
+
+  // At most 16 event streams at once: one more is answered 503. (The streams closed above give
+  // their slots back within a second, when the gateway next writes to them.)
+  const open = [];
+  for (let i = 0; i < 16; ++i) {
+    open.push(await h.until(async () => {
+      const s = events(port, '/api/events', () => false, 30000);
+      s.catch(() => {});
+      await s.first;
+      return { stream: s };  // not the promise itself, which an async function would adopt
+    }, `event stream ${i + 1} of 16`, 5000, 100));
+  }
+  const extra = await getJson(port, '/api/events');
+  if (extra.status !== 503 || extra.json.error.code !== 'UNAVAILABLE') throw new Error(`17th stream: ${JSON.stringify(extra)}`);
 
   const exit = await gw.stop();
   if (exit.code !== 0) throw new Error(`frametree-web exited ${JSON.stringify(exit)}`);
