@@ -4,7 +4,7 @@ find_package(yaml-cpp REQUIRED)
 
 # The client library users link: channels, typed calls returning core types, watches.
 add_library(frametree_client STATIC
-  call_context.cc channel.cc client.cc mirror.cc mirror_follower.cc mirror_stream.cc watch.cc)
+  call_context.cc channel.cc client.cc connection_flags.cc mirror.cc mirror_follower.cc mirror_stream.cc watch.cc)
 add_library(frametree::client ALIAS frametree_client)
 target_include_directories(frametree_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(frametree_client PUBLIC

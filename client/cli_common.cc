@@ -2,16 +2,14 @@
 
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
 #include <string>
 #include <utility>
 
 #include "absl/flags/flag.h"
-#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/strip.h"
 #include "client/cli_flags.h"
 #include "client/cli_format.h"
+#include "client/connection_flags.h"
 #include "client/exit_codes.h"
 
 namespace frametree::cli {
@@ -39,27 +37,16 @@ absl::StatusOr<std::unique_ptr<Client>> Connect() {
   ClientOptions options;
   options.default_timeout = absl::GetFlag(FLAGS_timeout);
   options.authority = absl::GetFlag(FLAGS_authority);
-  const std::string ca = absl::GetFlag(FLAGS_ca), cert = absl::GetFlag(FLAGS_cert),
-                    key = absl::GetFlag(FLAGS_key);
-  if (absl::GetFlag(FLAGS_tls) || !ca.empty() || !cert.empty() || !key.empty()) {
-    absl::StatusOr<client::TlsOptions> tls = client::LoadTls(ca, cert, key);
-    if (!tls.ok()) return tls.status();
-    options.channel.tls = *std::move(tls);
-    options.channel.tls.server_name = absl::GetFlag(FLAGS_tls_server_name);
-  }
-  if (const std::string file = absl::GetFlag(FLAGS_token_file); !file.empty()) {
-    std::ifstream in(file);
-    if (!in) {
-      return absl::InvalidArgumentError(absl::StrCat("--token_file: cannot read '", file, "'"));
-    }
-    std::getline(in, options.token);
-    options.token = std::string(absl::StripAsciiWhitespace(options.token));
-    if (options.token.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("--token_file: '", file, "' is empty"));
-    }
-  } else {
-    options.token = Env("FRAMETREE_TOKEN");
-  }
+  const client::ConnectionFlags flags{
+      .tls = absl::GetFlag(FLAGS_tls),
+      .ca_file = absl::GetFlag(FLAGS_ca),
+      .cert_file = absl::GetFlag(FLAGS_cert),
+      .key_file = absl::GetFlag(FLAGS_key),
+      .tls_server_name = absl::GetFlag(FLAGS_tls_server_name),
+      .token_file = absl::GetFlag(FLAGS_token_file),
+      .token = Env("FRAMETREE_TOKEN"),
+  };
+  if (absl::Status s = client::ApplyConnectionFlags(flags, &options); !s.ok()) return s;
   return Client::Connect(absl::GetFlag(FLAGS_server), options);
 }
 

@@ -17,6 +17,7 @@ TEST_PKGS=(
   python3-protobuf python3-h2 openssl etcd-server etcd-client libeigen3-dev mount
   python3-numpy pybind11-dev python3-pybind11 python3-pytest python3-setuptools python3-venv
   python3-pip python3-wheel python3-dev
+  libcpp-httplib-dev libbrotli-dev libwebsocketpp-dev libasio-dev chromium
 )
 RUNTIME_PKGS=(
   libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libsqlite3-0 zlib1g libssl3 ca-certificates
@@ -44,10 +45,10 @@ CONTAINER_PKGS=(
 DEPLOY_PKGS=(
   "${CONTAINER_PKGS[@]}" podman-compose catatonit
 )
-# frametree-web (web/): its HTTP and WebSocket libraries, and chromium for its browser test
-# (web.browser); its npm packages below (WEB_NODE_DIR). Part of `test` and `all`.
+# frametree-web (web/) alone: its HTTP and WebSocket libraries and chromium for its browser
+# test (web.browser), as in the test set; its npm packages below (WEB_NODE_DIR).
 WEB_PKGS=(
-  libcpp-httplib-dev libwebsocketpp-dev libasio-dev chromium
+  libcpp-httplib-dev libbrotli-dev libwebsocketpp-dev libasio-dev chromium
 )
 
 want=()
@@ -63,7 +64,7 @@ for s in "${sets[@]}"; do
     container) want+=("${CONTAINER_PKGS[@]}") ;;
     deploy) want+=("${DEPLOY_PKGS[@]}") ;;
     clang | fuzz) want+=("${CLANG_PKGS[@]}") ;;
-    web) ;;  # WEB_PKGS, below
+    web) want+=("${WEB_PKGS[@]}") ;;
     all) want+=("${BUILD_PKGS[@]}" "${TEST_PKGS[@]}" "${RUNTIME_PKGS[@]}" "${BENCH_PKGS[@]}" "${DEPLOY_PKGS[@]}" "${CLANG_PKGS[@]}") ;;
     *) echo "install-deps.sh: unknown set '$s' (build, test, runtime, etcd, bench, container, deploy, clang, fuzz, all)" >&2; exit 2 ;;
   esac
@@ -118,7 +119,6 @@ for s in "${sets[@]}"; do
   [[ "$s" == web || "$s" == test || "$s" == all ]] && want_web=1
 done
 if [ $want_web -eq 1 ]; then
-  want+=("${WEB_PKGS[@]}")
   command -v npm >/dev/null 2>&1 || want+=(npm)
 fi
 # installed-package-lock.json is written only after `npm ci` succeeded: the stamp of a
